@@ -1,0 +1,82 @@
+"""The ``gpuskin`` command.
+
+Each subcommand lives in ``engine/commands/<name>.py`` and exposes
+``register(subparsers)``, which adds its parser and sets ``func(args) -> int``.
+User errors (:class:`engine.GpuskinError`, which includes ``ParseError``) are
+printed as one line on stderr with exit status 2, never as a traceback;
+:class:`engine.LoadWarning` warnings are printed as ``warning: ...`` lines.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import logging
+import sys
+import warnings
+
+from engine.formats.errors import GpuskinError, LoadWarning
+
+#: Subcommand modules under engine.commands, in the order ``--help`` lists them.
+COMMANDS = ("demo", "view", "render", "check", "info", "bench")
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    if issubclass(category, LoadWarning):
+        print(f"warning: {message}", file=sys.stderr)
+    else:
+        sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from engine import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="gpuskin",
+        description="GPU-compute skinning engine: OBJ/MTL models driven by BVH motion.",
+    )
+    parser.add_argument("--version", action="version", version=f"gpuskin {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log what the engine does")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        modname = f"engine.commands.{name}"
+        if importlib.util.find_spec(modname) is None:
+            continue
+        importlib.import_module(modname).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        format="%(name)s: %(message)s",
+    )
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    warnings.showwarning = _show_warning
+    warnings.simplefilter("default", LoadWarning)
+    try:
+        return int(args.func(args) or 0)
+    except GpuskinError as exc:
+        print(f"gpuskin: {exc}" if not _has_place(exc) else str(exc), file=sys.stderr)
+        return 2
+    except FileNotFoundError as exc:
+        print(f"{exc.filename}: no such file", file=sys.stderr)
+        return 2
+    except IsADirectoryError as exc:
+        print(f"{exc.filename}: is a directory", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+def _has_place(exc: Exception) -> bool:
+    return hasattr(exc, "source") and hasattr(exc, "line")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

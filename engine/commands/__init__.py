@@ -1,0 +1,1 @@
+"""Subcommands of the ``gpuskin`` CLI; see :mod:`engine.cli`."""
