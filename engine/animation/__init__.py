@@ -1,0 +1,1 @@
+"""Animation: skeleton posing, binding, playback clock."""

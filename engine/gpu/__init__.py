@@ -1,0 +1,1 @@
+"""GPU: the only package that imports moderngl."""
