@@ -1,0 +1,270 @@
+"""The compute pass: one dispatch skins every animated instance of a scene.
+
+Buffers (all SSBOs, bindings in :mod:`engine.gpu.bindings`):
+
+* ``rest``: every model's rest vertices once, (V, 4) uint32 = position float bits
+  + palette slot, and ``rest_normals`` (V, 3) float32 (or one snorm 10:10:10:2
+  word per vertex with ``packed_normals=True``);
+* ``instances``: per instance ``(rest_base, count, out_base, palette_base)``;
+* ``groups``: per workgroup ``(instance, first vertex)``: a workgroup never
+  straddles two instances;
+* ``palette``: (instances * slots, 4, 4) float32, row-major, the only upload per frame;
+* ``output``: the skinned vertices, which the raster pass binds as its VBO with
+  :attr:`SkinPass.vertex_format` (``"3f 3f"``: position, normal; or ``"3f u4"``).
+
+After the dispatch a memory barrier (vertex-attrib, storage, buffer-update) makes
+the writes visible to the draw, to the next incremental dispatch and to read-back.
+
+Forms: ``"absolute"`` skins the rest pose with ``S = G W_j W_rest^-1``;
+``"incremental"`` (the seed's) reads the output back as its input and applies the
+frame's increment ``M_G`` in place, normals by ``N = v + n, N* = M_G N, n* = N* - v*``.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+
+import moderngl
+import numpy as np
+
+from engine.gpu import bindings
+from engine.gpu.shaders import compute_shader
+from engine.skinning.layout import SkinLayout
+
+log = logging.getLogger(__name__)
+
+DEFAULT_WORKGROUP_SIZE = 64
+FORMS = ("absolute", "incremental")
+
+#: moderngl's cap on one dispatch dimension is 65535 workgroups; larger scenes use y.
+_MAX_GROUPS_X = 65535
+
+BARRIERS = (
+    moderngl.VERTEX_ATTRIB_ARRAY_BARRIER_BIT
+    | moderngl.SHADER_STORAGE_BARRIER_BIT
+    | moderngl.BUFFER_UPDATE_BARRIER_BIT
+)
+
+
+def pack_normals(normals: np.ndarray) -> np.ndarray:
+    """(..., 3) float -> (...,) uint32 snorm 10:10:10:2 words (x in the low bits)."""
+    q = np.rint(np.clip(normals, -1.0, 1.0) * 511.0).astype(np.int32) & 0x3FF
+    q = q.astype(np.uint32)
+    return q[..., 0] | (q[..., 1] << 10) | (q[..., 2] << 20)
+
+
+def unpack_normals(words: np.ndarray) -> np.ndarray:
+    """(...,) uint32 snorm 10:10:10:2 words -> (..., 3) float32."""
+    w = np.asarray(words, dtype=np.uint32)
+    out = np.stack([(w >> s) & 0x3FF for s in (0, 10, 20)], axis=-1).astype(np.int32)
+    out = np.where(out >= 512, out - 1024, out).astype(np.float32) / 511.0
+    return np.maximum(out, -1.0)
+
+
+class SkinPass:
+    """GPU skinning of ``counts[b]`` instances of each ``layouts[b]``, one dispatch.
+
+    Output vertices are ordered batch by batch, instance by instance: instance
+    ``i`` of batch ``b`` occupies output vertices
+    ``batch_offsets[b] + i * layouts[b].num_vertices`` onwards.
+
+    Args:
+        ctx: a GL >= 4.3 context.
+        layouts: one :class:`SkinLayout` per batch (model).
+        counts: instances of each batch (>= 1).
+        workgroup_size: threads per workgroup (``WORKGROUP_SIZE`` define).
+        packed_normals: store normals as snorm 10:10:10:2 (fewer bytes, ~1e-3 error).
+    """
+
+    def __init__(
+        self,
+        ctx: moderngl.Context,
+        layouts: Sequence[SkinLayout],
+        counts: Sequence[int],
+        *,
+        workgroup_size: int = DEFAULT_WORKGROUP_SIZE,
+        packed_normals: bool = False,
+    ) -> None:
+        if len(layouts) != len(counts):
+            raise ValueError(f"counts: expected {len(layouts)} entries, got {len(counts)}")
+        if any(int(c) < 1 for c in counts):
+            raise ValueError(f"counts: every batch needs >= 1 instance, got {list(counts)}")
+        if workgroup_size < 1 or workgroup_size > 1024:
+            raise ValueError(f"workgroup_size: expected 1..1024, got {workgroup_size}")
+        self.ctx = ctx
+        self.layouts = list(layouts)
+        self.counts = [int(c) for c in counts]
+        self.workgroup_size = int(workgroup_size)
+        self.packed_normals = bool(packed_normals)
+        self.stride_words = 4 if packed_normals else 6
+        self.vertex_format = "3f u4" if packed_normals else "3f 3f"
+
+        rest_base = np.cumsum([0] + [lay.num_vertices for lay in self.layouts])
+        per_batch = [lay.num_vertices * n for lay, n in zip(self.layouts, self.counts, strict=True)]
+        self.batch_offsets = [int(x) for x in np.cumsum([0] + per_batch)[:-1]]
+        self.num_vertices = int(sum(per_batch))
+        slots = [lay.num_slots * n for lay, n in zip(self.layouts, self.counts, strict=True)]
+        palette_base = np.cumsum([0] + slots)
+        self.num_matrices = int(palette_base[-1])
+
+        instances = []
+        groups = []
+        wg = self.workgroup_size
+        for b, (lay, n) in enumerate(zip(self.layouts, self.counts, strict=True)):
+            for i in range(n):
+                index = len(instances)
+                instances.append((
+                    rest_base[b],
+                    lay.num_vertices,
+                    self.batch_offsets[b] + i * lay.num_vertices,
+                    palette_base[b] + i * lay.num_slots,
+                ))
+                groups.extend((index, start) for start in range(0, lay.num_vertices, wg))
+        self.num_groups = len(groups)
+
+        rest = np.zeros((int(rest_base[-1]), 4), dtype=np.uint32)
+        normals = []
+        start = 0
+        for lay in self.layouts:
+            stop = start + lay.num_vertices
+            rest[start:stop, :3] = np.ascontiguousarray(lay.rest_positions, np.float32).view(
+                np.uint32)
+            rest[start:stop, 3] = lay.bone_index
+            n = np.asarray(lay.rest_normals, np.float32)
+            normals.append(pack_normals(n) if packed_normals else n.reshape(-1).view(np.uint32))
+            start = stop
+        normal_words = np.concatenate(normals) if normals else np.zeros(0, np.uint32)
+
+        # A zero-sized buffer is invalid in GL; an empty scene keeps 16 bytes.
+        def buffer(data: np.ndarray | None = None, reserve: int = 0) -> moderngl.Buffer:
+            if data is not None and data.nbytes:
+                return ctx.buffer(np.ascontiguousarray(data).tobytes())
+            return ctx.buffer(reserve=max(reserve, 16))
+
+        self.rest = buffer(rest)
+        self.rest_normals = buffer(normal_words)
+        self.instances = buffer(np.asarray(instances, np.uint32).reshape(-1, 4))
+        self.groups = buffer(np.asarray(groups, np.uint32).reshape(-1, 2))
+        self.palette = buffer(reserve=self.num_matrices * 64)
+        self.output = buffer(reserve=self.num_vertices * self.stride_words * 4)
+        #: (num_matrices, 4, 4) float32 staging array; :meth:`palette_views` slices it.
+        self.palette_staging = np.zeros((self.num_matrices, 4, 4), np.float32)
+        self._views = [
+            self.palette_staging[palette_base[b]:palette_base[b + 1]].reshape(
+                n, lay.num_slots, 4, 4)
+            for b, (lay, n) in enumerate(zip(self.layouts, self.counts, strict=True))
+        ]
+        defines = {"WORKGROUP_SIZE": wg, "PACKED_NORMALS": int(packed_normals)}
+        self._programs = {
+            form: compute_shader(ctx, "compute/skin.comp",
+                                 {**defines, "INCREMENTAL": int(form == "incremental")})
+            for form in FORMS
+        }
+        log.info("skin pass: %d batches, %d vertices out, %d workgroups of %d",
+                 len(self.layouts), self.num_vertices, self.num_groups, wg)
+
+    # -- per frame ---------------------------------------------------------------
+
+    def palette_views(self) -> list[np.ndarray]:
+        """Per batch, a (N_b, S_b, 4, 4) float32 view into the staging palette,
+        for ``SkinBatch.palettes(out=view)`` to fill without a copy."""
+        return self._views
+
+    def upload_palettes(self, palettes: Sequence[np.ndarray] | None = None) -> None:
+        """Copy ``palettes`` (per batch (N_b, S_b, 4, 4)) into staging, then upload it.
+
+        With ``None`` the staging array (filled through :meth:`palette_views`) goes up as is.
+        """
+        if palettes is not None:
+            if len(palettes) != len(self._views):
+                raise ValueError(f"palettes: expected {len(self._views)} arrays, got "
+                                 f"{len(palettes)}")
+            for b, (view, pal) in enumerate(zip(self._views, palettes, strict=True)):
+                if pal.shape != view.shape:
+                    raise ValueError(f"palettes[{b}]: expected shape {view.shape}, got "
+                                     f"{pal.shape}")
+                view[...] = pal
+        if self.num_matrices:
+            self.palette.write(self.palette_staging)
+
+    def dispatch(self, form: str = "absolute") -> None:
+        """Run the compute pass on the uploaded palette, then the barrier."""
+        if form not in FORMS:
+            raise ValueError(f"form: expected one of {FORMS}, got {form!r}")
+        if not self.num_groups:
+            return
+        self.rest.bind_to_storage_buffer(bindings.SSBO_REST)
+        self.rest_normals.bind_to_storage_buffer(bindings.SSBO_REST_NORMALS)
+        self.instances.bind_to_storage_buffer(bindings.SSBO_INSTANCES)
+        self.groups.bind_to_storage_buffer(bindings.SSBO_GROUPS)
+        self.palette.bind_to_storage_buffer(bindings.SSBO_PALETTE)
+        self.output.bind_to_storage_buffer(bindings.SSBO_OUT)
+        gx = min(self.num_groups, _MAX_GROUPS_X)
+        gy = -(-self.num_groups // gx)
+        self._programs[form].run(gx, gy, 1)
+        # Without this the draw may read stale vertices (bgfx #3878, shadPS4 #4611).
+        self.ctx.memory_barrier(BARRIERS)
+
+    def run(self, palettes: Sequence[np.ndarray] | None = None, form: str = "absolute") -> None:
+        """:meth:`upload_palettes` then :meth:`dispatch`."""
+        self.upload_palettes(palettes)
+        self.dispatch(form)
+
+    # -- writing and reading the output -----------------------------------------
+
+    def _batch_span(self, batch: int) -> tuple[int, int, int]:
+        if not 0 <= batch < len(self.layouts):
+            raise ValueError(f"batch: expected 0..{len(self.layouts) - 1}, got {batch}")
+        n, v = self.counts[batch], self.layouts[batch].num_vertices
+        return self.batch_offsets[batch], n, v
+
+    def write_vertices(self, batch: int, positions: np.ndarray, normals: np.ndarray) -> None:
+        """Overwrite batch ``batch``'s output with CPU results (the CPU path, or the
+        starting state of the incremental form).
+
+        Args:
+            positions: (N, V, 3) float, normals: (N, V, 3) float.
+        """
+        first, n, v = self._batch_span(batch)
+        for name, arr in (("positions", positions), ("normals", normals)):
+            if np.shape(arr) != (n, v, 3):
+                raise ValueError(f"{name}: expected shape {(n, v, 3)}, got {np.shape(arr)}")
+        words = np.empty((n * v, self.stride_words), np.uint32)
+        words[:, :3] = np.asarray(positions, np.float32).reshape(-1, 3).view(np.uint32)
+        if self.packed_normals:
+            words[:, 3] = pack_normals(np.asarray(normals).reshape(-1, 3))
+        else:
+            words[:, 3:] = np.asarray(normals, np.float32).reshape(-1, 3).view(np.uint32)
+        self.output.write(words, offset=first * self.stride_words * 4)
+
+    def _read_words(self, batch: int) -> tuple[np.ndarray, int, int]:
+        first, n, v = self._batch_span(batch)
+        size = n * v * self.stride_words * 4
+        raw = self.output.read(size=size, offset=first * self.stride_words * 4)
+        return np.frombuffer(raw, np.uint32).reshape(n, v, self.stride_words), n, v
+
+    def read_positions(self, batch: int = 0) -> np.ndarray:
+        """(N, V, 3) float32 skinned positions of batch ``batch`` (reads the GPU buffer)."""
+        words, _, _ = self._read_words(batch)
+        return np.ascontiguousarray(words[..., :3]).view(np.float32)
+
+    def read_normals(self, batch: int = 0) -> np.ndarray:
+        """(N, V, 3) float32 skinned normals of batch ``batch`` (reads the GPU buffer)."""
+        words, _, _ = self._read_words(batch)
+        if self.packed_normals:
+            return unpack_normals(words[..., 3])
+        return np.ascontiguousarray(words[..., 3:]).view(np.float32)
+
+    def fill_output(self, word: int) -> None:
+        """Fill the whole output with one 32-bit pattern (tests poison it with NaN)."""
+        data = np.full(self.num_vertices * self.stride_words, word, np.uint32)
+        if data.size:
+            self.output.write(data)
+
+    def release(self) -> None:
+        """Free every GL object this pass owns."""
+        for obj in (self.rest, self.rest_normals, self.instances, self.groups, self.palette,
+                    self.output, *self._programs.values()):
+            obj.release()
+        self._programs = {}

@@ -1,0 +1,123 @@
+#version 430
+// Rigid (segmented) skinning of every animated instance of the scene, one thread per
+// output vertex, one dispatch per frame. Python (engine/gpu/skin.py) defines the
+// BINDING_* indices (engine/gpu/bindings.py) and overrides the defaults below.
+//
+// absolute form (INCREMENTAL 0): v* = S v_rest with S = G W_j W_rest^-1, n* = R n_rest
+//   (R the upper 3x3 of S, renormalised so a scaled G still gives unit normals).
+// incremental form (INCREMENTAL 1), the seed's: the output is read back as the input,
+//   v* = M_G v, and the normal is moved to the vertex's tip and back:
+//   N = v + n, N* = M_G N, n* = N* - v*.
+#ifndef WORKGROUP_SIZE
+#define WORKGROUP_SIZE 64
+#endif
+#ifndef INCREMENTAL
+#define INCREMENTAL 0
+#endif
+#ifndef PACKED_NORMALS
+#define PACKED_NORMALS 0
+#endif
+
+layout(local_size_x = WORKGROUP_SIZE) in;
+
+// Rest pose of every model, one uvec4 per vertex: xyz = position (float bits),
+// w = palette slot. Stored as uint so the slot never passes through a float register.
+layout(std430, binding = BINDING_SSBO_REST) readonly restrict buffer RestPositions {
+    uvec4 rest[];
+};
+
+// Rest normals: xyz float32 tightly packed (a vec3[] would be padded to 16 bytes
+// by std430), or one snorm 10:10:10:2 word per vertex.
+layout(std430, binding = BINDING_SSBO_REST_NORMALS) readonly restrict buffer RestNormals {
+    uint rest_normal[];
+};
+
+// Per instance: x = its model's first rest vertex, y = vertex count,
+// z = its first output vertex, w = its first palette matrix.
+layout(std430, binding = BINDING_SSBO_INSTANCES) readonly restrict buffer Instances {
+    uvec4 instances[];
+};
+
+// Per workgroup: x = instance, y = the instance's vertex this group starts at, so a
+// group never straddles two instances and no thread searches for its instance.
+layout(std430, binding = BINDING_SSBO_GROUPS) readonly restrict buffer Groups {
+    uvec2 groups[];
+};
+
+// The frame's matrices, instances * slots of them, written by numpy row-major:
+// palette[k][i] is row i of the matrix that acts on column vectors.
+layout(std430, binding = BINDING_SSBO_PALETTE) readonly restrict buffer Palette {
+    mat4 palette[];
+};
+
+// The skinned vertices, bound as the raster pass's VBO: per vertex position xyz then
+// normal xyz (float bits), or position xyz then one packed normal word.
+layout(std430, binding = BINDING_SSBO_OUT) restrict buffer Skinned {
+    uint skinned[];
+};
+
+#if PACKED_NORMALS
+#define OUT_STRIDE 4u
+vec3 unpack_normal(uint w) {
+    ivec3 q = ivec3(bitfieldExtract(int(w), 0, 10), bitfieldExtract(int(w), 10, 10),
+                    bitfieldExtract(int(w), 20, 10));
+    return max(vec3(q) / 511.0, vec3(-1.0));
+}
+uint pack_normal(vec3 n) {
+    ivec3 q = ivec3(round(clamp(n, -1.0, 1.0) * 511.0));
+    return uint(q.x & 0x3ff) | (uint(q.y & 0x3ff) << 10) | (uint(q.z & 0x3ff) << 20);
+}
+vec3 load_rest_normal(uint v) { return unpack_normal(rest_normal[v]); }
+#else
+#define OUT_STRIDE 6u
+vec3 load_rest_normal(uint v) {
+    return uintBitsToFloat(uvec3(rest_normal[3u * v], rest_normal[3u * v + 1u],
+                                 rest_normal[3u * v + 2u]));
+}
+#endif
+
+void main() {
+    uint group = gl_WorkGroupID.x + gl_WorkGroupID.y * gl_NumWorkGroups.x;
+    if (group >= uint(groups.length())) {
+        return;
+    }
+    uvec2 g = groups[group];
+    uvec4 inst = instances[g.x];
+    uint local = g.y + gl_LocalInvocationID.x;
+    if (local >= inst.y) {
+        return;
+    }
+    uint src = inst.x + local;
+    uint dst = (inst.z + local) * OUT_STRIDE;
+    uvec4 r = rest[src];
+    mat4 m = palette[inst.w + r.w];
+
+#if INCREMENTAL
+    vec4 v = vec4(uintBitsToFloat(uvec3(skinned[dst], skinned[dst + 1u], skinned[dst + 2u])), 1.0);
+#if PACKED_NORMALS
+    vec3 n = unpack_normal(skinned[dst + 3u]);
+#else
+    vec3 n = uintBitsToFloat(uvec3(skinned[dst + 3u], skinned[dst + 4u], skinned[dst + 5u]));
+#endif
+    vec3 p = vec3(dot(m[0], v), dot(m[1], v), dot(m[2], v));
+    vec4 tip = vec4(v.xyz + n, 1.0);
+    vec3 nn = vec3(dot(m[0], tip), dot(m[1], tip), dot(m[2], tip)) - p;
+#else
+    vec4 v = vec4(uintBitsToFloat(r.xyz), 1.0);
+    vec3 n = load_rest_normal(src);
+    vec3 p = vec3(dot(m[0], v), dot(m[1], v), dot(m[2], v));
+    vec3 nn = vec3(dot(m[0].xyz, n), dot(m[1].xyz, n), dot(m[2].xyz, n));
+    nn *= inversesqrt(max(dot(nn, nn), 1e-30));
+#endif
+
+    skinned[dst] = floatBitsToUint(p.x);
+    skinned[dst + 1u] = floatBitsToUint(p.y);
+    skinned[dst + 2u] = floatBitsToUint(p.z);
+#if PACKED_NORMALS
+    skinned[dst + 3u] = pack_normal(nn);
+#else
+    skinned[dst + 3u] = floatBitsToUint(nn.x);
+    skinned[dst + 4u] = floatBitsToUint(nn.y);
+    skinned[dst + 5u] = floatBitsToUint(nn.z);
+#endif
+}
