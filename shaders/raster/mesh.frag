@@ -1,0 +1,42 @@
+#version 430
+// Blinn-Phong with the MTL's Ka, Kd (times map_Kd), Ks, Ns, Ke and d, one point
+// light, in linear space; the result is encoded to sRGB here.
+#include "srgb.glsl"
+
+in vec3 world_position;
+in vec3 world_normal;
+in vec2 uv;
+
+uniform vec3 ka;
+uniform vec3 kd;
+uniform vec3 ks;
+uniform vec3 ke;
+uniform float ns;
+uniform float opacity;          // MTL d
+uniform sampler2D diffuse_map;  // sRGB texture, white when the material has none
+uniform vec3 eye;
+uniform vec3 light_position;
+uniform vec3 light_color;
+uniform vec3 ambient_light;     // multiplies Ka, and a weak fill on Kd so shadows aren't black
+
+out vec4 frag_color;
+
+void main() {
+    vec3 n = normalize(world_normal);
+    // OBJ files are not consistent about winding: light the side we see.
+    if (!gl_FrontFacing) {
+        n = -n;
+    }
+    vec3 to_light = light_position - world_position;
+    float dist2 = max(dot(to_light, to_light), 1e-12);
+    vec3 l = to_light * inversesqrt(dist2);
+    vec3 v = normalize(eye - world_position);
+    vec3 h = normalize(l + v);
+    vec4 tex = texture(diffuse_map, uv);
+    vec3 albedo = kd * tex.rgb;
+    float lambert = max(dot(n, l), 0.0);
+    float spec = lambert > 0.0 ? pow(max(dot(n, h), 0.0), max(ns, 1.0)) : 0.0;
+    vec3 color = ke + ambient_light * (ka + 0.25 * albedo)
+               + light_color * (albedo * lambert + ks * spec);
+    frag_color = vec4(linear_to_srgb(color), opacity * tex.a);
+}
