@@ -1,0 +1,262 @@
+"""Posing a BVH skeleton: local bone matrices and world matrices down the tree.
+
+Conventions (the seed's, see ``shared/spec/SEED_EN.md``, "The mathematics"):
+
+* matrices act on column vectors, ``p' = M @ [p, 1]``; float64 throughout;
+* a bone's local matrix is ``B = M_Tr · M_Rot``: the translation is the joint's
+  OFFSET, except that position channels, where a joint has them, replace the
+  matching OFFSET component (any joint, not only the root; an axis the joint
+  has no position channel for keeps its OFFSET component);
+* ``M_Rot`` is the product of the joint's rotation channels in the order the
+  file lists them, ``R = R_first · R_second · R_third`` (degrees);
+* world matrices ``W = P · B``, P the parent's world matrix.
+
+The **rest pose** is the skeleton with every rotation zero and every bone
+translated by its OFFSET alone (position channels ignored): for the usual root
+with a zero OFFSET the character stands at the origin. This is the pose a
+segmented OBJ is modelled in. A user may name a frame instead
+(``rest_world_matrices(motion, frame=k)``).
+
+Two implementations of the world matrices: :func:`world_matrices` (the one
+the engine uses: one pass over joints, every frame at once) and
+:func:`world_matrices_stack` (the seed's stack traversal, kept line for line
+as the seed describes it, for one frame).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from engine.formats.motion import Motion
+
+_AXIS = {"X": 0, "Y": 1, "Z": 2}
+
+
+def _frame_values(motion: Motion, frames) -> np.ndarray:
+    """(F, C) float64 channel values for ``frames`` (None = all, int, slice or index array)."""
+    data = np.asarray(motion.frames, dtype=np.float64)
+    if data.ndim != 2:
+        data = data.reshape(0, motion.num_channels)
+    if frames is None:
+        return data
+    if isinstance(frames, int | np.integer):
+        return data[int(frames)][None, :]
+    return data[frames]
+
+
+def _channel_tables(motion: Motion):
+    """Per joint: rotation (column, axis) triples padded to 3 and position columns.
+
+    Returns ``rot_col (J, 3) int64`` (-1 = none), ``rot_axis (J, 3) int64``,
+    ``pos_col (J, 3) int64`` (column of X/Y/Z position channels, -1 = none).
+    """
+    nj = motion.num_joints
+    rot_col = np.full((nj, 3), -1, np.int64)
+    rot_axis = np.zeros((nj, 3), np.int64)
+    pos_col = np.full((nj, 3), -1, np.int64)
+    for j, chans in enumerate(motion.channels):
+        start = int(motion.channel_start[j])
+        k = 0
+        for i, name in enumerate(chans):
+            axis = _AXIS[name[0]]
+            if name.endswith("rotation"):
+                if k >= 3:
+                    raise ValueError(f"motion: joint {motion.joint_names[j]!r} has > 3 rotations")
+                rot_col[j, k] = start + i
+                rot_axis[j, k] = axis
+                k += 1
+            else:
+                pos_col[j, axis] = start + i
+    return rot_col, rot_axis, pos_col
+
+
+def _gather(values: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """values[:, cols] with -1 columns read as 0. (F, *cols.shape)."""
+    out = values[:, np.maximum(cols, 0)] if values.shape[1] else np.zeros(
+        (values.shape[0],) + cols.shape
+    )
+    return np.where(cols >= 0, out, 0.0)
+
+
+def axis_rotations(axis: np.ndarray, degrees: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices about the coordinate axes.
+
+    Args:
+        axis: int array, 0 = X, 1 = Y, 2 = Z, broadcast against ``degrees``.
+        degrees: float array of angles (right-handed, column vectors).
+    """
+    theta = np.radians(degrees)
+    c, s = np.cos(theta), np.sin(theta)
+    axis = np.broadcast_to(axis, theta.shape)
+    out = np.zeros(theta.shape + (3, 3))
+    for a in range(3):
+        i, k = (a + 1) % 3, (a + 2) % 3
+        m = axis == a
+        # Entries of R_a written where the axis is a: one vectorised pass per axis.
+        out[..., a, a] += m
+        out[..., i, i] += np.where(m, c, 0.0)
+        out[..., k, k] += np.where(m, c, 0.0)
+        out[..., i, k] -= np.where(m, s, 0.0)
+        out[..., k, i] += np.where(m, s, 0.0)
+    return out
+
+
+def local_rotations(motion: Motion, frames=None) -> np.ndarray:
+    """(F, J, 3, 3) float64 rotation part M_Rot of every joint's local matrix."""
+    values = _frame_values(motion, frames)
+    rot_col, rot_axis, _ = _channel_tables(motion)
+    angles = _gather(values, rot_col)  # (F, J, 3); absent channels rotate by 0
+    r = axis_rotations(rot_axis[None], angles)  # (F, J, 3, 3, 3)
+    return r[:, :, 0] @ r[:, :, 1] @ r[:, :, 2]
+
+
+def local_translations(motion: Motion, frames=None) -> np.ndarray:
+    """(F, J, 3) float64 translation of every joint's local matrix (OFFSET or position channels)."""
+    values = _frame_values(motion, frames)
+    _, _, pos_col = _channel_tables(motion)
+    pos = _gather(values, pos_col)
+    offsets = np.asarray(motion.offsets, dtype=np.float64)
+    return np.where(pos_col[None] >= 0, pos, offsets[None])
+
+
+def compose(rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
+    """(..., 4, 4) ``M_Tr(t) · M_Rot(R)`` from (..., 3, 3) rotations and (..., 3) translations."""
+    out = np.zeros(rotations.shape[:-2] + (4, 4))
+    out[..., :3, :3] = rotations
+    out[..., :3, 3] = translations
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def local_matrices(motion: Motion, frames=None) -> np.ndarray:
+    """(F, J, 4, 4) float64 local bone matrices ``B = M_Tr · M_Rot``.
+
+    Args:
+        motion: the skeleton and its frames.
+        frames: None (every frame), an int, a slice or an index array.
+    """
+    return compose(local_rotations(motion, frames), local_translations(motion, frames))
+
+
+def hierarchy(parents: np.ndarray, local: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """World matrices ``W_j = W_parent(j) · B_j`` for parents-first joints.
+
+    One pass over joints; each step is one ``np.matmul`` over every leading
+    index (frames, characters) at once.
+
+    Args:
+        parents: (J,) int, -1 for a root, ``parents[j] < j``.
+        local: (..., J, 4, 4) float64 local matrices.
+        out: optional (..., J, 4, 4) array to write into.
+    """
+    if out is None:
+        out = np.empty_like(local)
+    for j, p in enumerate(np.asarray(parents).tolist()):
+        if p < 0:
+            out[..., j, :, :] = local[..., j, :, :]
+        else:
+            np.matmul(out[..., p, :, :], local[..., j, :, :], out=out[..., j, :, :])
+    return out
+
+
+def world_matrices(motion: Motion, frames=None) -> np.ndarray:
+    """(F, J, 4, 4) float64 world matrices ``W = P · B``, every joint and frame (file units)."""
+    return hierarchy(motion.parents, local_matrices(motion, frames))
+
+
+def rest_local_matrices(motion: Motion, frame: int | None = None) -> np.ndarray:
+    """(J, 4, 4) float64 local matrices of the rest pose (see the module note)."""
+    if frame is not None:
+        return local_matrices(motion, int(frame))[0]
+    offsets = np.asarray(motion.offsets, dtype=np.float64)
+    return compose(np.broadcast_to(np.eye(3), (motion.num_joints, 3, 3)), offsets)
+
+
+def rest_world_matrices(motion: Motion, frame: int | None = None) -> np.ndarray:
+    """(J, 4, 4) float64 world matrices of the rest pose.
+
+    Args:
+        frame: None for the BVH rest pose (rotations zero, OFFSETs only), or
+            the index of a frame to use as the rest pose instead.
+    """
+    return hierarchy(motion.parents, rest_local_matrices(motion, frame))
+
+
+def rigid_inverse(m: np.ndarray) -> np.ndarray:
+    """(..., 4, 4) inverse of rigid matrices ``[R t; 0 1]``: ``[R^T, -R^T t; 0 1]``."""
+    out = np.zeros_like(m)
+    rt = np.swapaxes(m[..., :3, :3], -1, -2)
+    out[..., :3, :3] = rt
+    out[..., :3, 3] = -(rt @ m[..., :3, 3, None])[..., 0]
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def world_matrices_stack(motion: Motion, frame: int) -> tuple[np.ndarray, np.ndarray]:
+    """The seed's stack traversal for one frame.
+
+    Returns ``(W, I)``: (J, 4, 4) float64 world matrices and their inverses,
+    ``W_j · I_j = identity``. Follows the seed's text step by step:
+
+    * a bone's matrix is ``B = M_Tr · M_Rot``, its inverse
+      ``B^-1 = M_Rot^T · M_Tr(-t)`` (a rotation's inverse is its transpose);
+    * multiply the bone matrix by the parent's: ``B = P · B``;
+    * its inverse ``I = B^-1 · P^-1 = (P · B)^-1``;
+    * going down to the children, push ``P = B, P^-1 = I``;
+    * going back up to the parent, pop ``P`` and ``P^-1``.
+    """
+    rot = local_rotations(motion, frame)[0]
+    trans = local_translations(motion, frame)[0]
+    nj = motion.num_joints
+    parents = np.asarray(motion.parents).tolist()
+    children: list[list[int]] = [[] for _ in range(nj)]
+    for j, p in enumerate(parents):
+        if p >= 0:
+            children[p].append(j)
+    roots = [j for j, p in enumerate(parents) if p < 0]
+
+    world = np.zeros((nj, 4, 4))
+    inverse = np.zeros((nj, 4, 4))
+    eye = np.eye(4)
+
+    def m_tr(t: np.ndarray) -> np.ndarray:
+        m = np.eye(4)
+        m[:3, 3] = t
+        return m
+
+    def m_rot(r: np.ndarray) -> np.ndarray:
+        m = np.eye(4)
+        m[:3, :3] = r
+        return m
+
+    for root in roots:
+        # The stack holds (P, P^-1, the joints still to visit under P).
+        stack: list[tuple[np.ndarray, np.ndarray, list[int]]] = [(eye, eye, [root])]
+        while stack:
+            p, p_inv, todo = stack[-1]
+            if not todo:
+                stack.pop()  # going back up to the parent: pop P and P^-1
+                continue
+            j = todo.pop(0)
+            b = m_tr(trans[j]) @ m_rot(rot[j])  # B = M_Tr · M_Rot
+            b_inv = m_rot(rot[j]).T @ m_tr(-trans[j])  # B^-1 = M_Rot^T · M_Tr(-t)
+            b = p @ b  # B = P · B
+            i = b_inv @ p_inv  # I = B^-1 · P^-1 = (P · B)^-1
+            world[j], inverse[j] = b, i
+            stack.append((b, i, list(children[j])))  # going down: P = B, P^-1 = I
+    return world, inverse
+
+
+def hierarchy_levels(parents: np.ndarray) -> list[np.ndarray]:
+    """Joints grouped by depth: ``levels[d]`` (k,) int64 are the joints at depth d.
+
+    Lets one pose be composed with one matmul per tree level instead of per joint.
+    """
+    parents = np.asarray(parents).tolist()
+    depth = [0] * len(parents)
+    for j, p in enumerate(parents):
+        depth[j] = 0 if p < 0 else depth[p] + 1
+    if not depth:
+        return []
+    d = np.asarray(depth)
+    return [np.flatnonzero(d == k) for k in range(int(d.max()) + 1)]

@@ -1,0 +1,70 @@
+"""Unit quaternions ``(w, x, y, z)`` for sampling between frames. float64, vectorised."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def axis_quaternions(axis: np.ndarray, degrees: np.ndarray) -> np.ndarray:
+    """(..., 4) rotations by ``degrees`` about coordinate axis 0/1/2 (X/Y/Z)."""
+    half = np.radians(degrees) * 0.5
+    axis = np.broadcast_to(axis, half.shape)
+    q = np.zeros(half.shape + (4,))
+    q[..., 0] = np.cos(half)
+    s = np.sin(half)
+    for a in range(3):
+        q[..., 1 + a] = np.where(axis == a, s, 0.0)
+    return q
+
+
+def multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(..., 4) Hamilton product ``a ⊗ b`` (the rotation ``R_a · R_b``)."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def to_matrices(q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """(..., 3, 3) rotation matrices of unit quaternions (..., 4)."""
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    if out is None:
+        out = np.empty(q.shape[:-1] + (3, 3))
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
+    out[..., 0, 0] = 1 - 2 * (yy + zz)
+    out[..., 0, 1] = 2 * (xy - wz)
+    out[..., 0, 2] = 2 * (xz + wy)
+    out[..., 1, 0] = 2 * (xy + wz)
+    out[..., 1, 1] = 1 - 2 * (xx + zz)
+    out[..., 1, 2] = 2 * (yz - wx)
+    out[..., 2, 0] = 2 * (xz - wy)
+    out[..., 2, 1] = 2 * (yz + wx)
+    out[..., 2, 2] = 1 - 2 * (xx + yy)
+    return out
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, t) -> np.ndarray:
+    """(..., 4) spherical interpolation from ``q0`` (t = 0) to ``q1`` (t = 1), shortest arc.
+
+    ``t`` is a scalar or broadcasts against ``q0[..., 0]``.
+    """
+    t = np.asarray(t, dtype=np.float64)[..., None]
+    d = np.sum(q0 * q1, axis=-1, keepdims=True)
+    q1 = np.where(d < 0, -q1, q1)  # q and -q are the same rotation: take the short way
+    d = np.abs(d)
+    theta = np.arccos(np.clip(d, -1.0, 1.0))
+    sin_theta = np.sin(theta)
+    near = sin_theta < 1e-9
+    safe = np.where(near, 1.0, sin_theta)
+    w0 = np.where(near, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
+    w1 = np.where(near, t, np.sin(t * theta) / safe)
+    q = w0 * q0 + w1 * q1
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)

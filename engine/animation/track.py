@@ -1,0 +1,140 @@
+"""A motion's per-frame tables, computed once at load and shared by every player.
+
+For F frames and J joints, float64:
+
+* ``quats`` (F, J, 4) local rotations, ``trans`` (F, J, 3) local translations
+  (what sampling between frames interpolates);
+* ``world`` (F, J, 4, 4) world matrices W (``Motion.world_matrices()``);
+* ``rest_world`` / ``rest_inverse`` (J, 4, 4) the rest pose W_rest and W_rest^-1;
+* ``skin`` (F, J, 4, 4) ``W · W_rest^-1``: the absolute skinning matrix of each
+  bone before the placement G, so a frame's palette is one matmul.
+
+Root motion can be switched off: the roots' horizontal (X, Z; BVH is Y-up)
+translation is then held at the rest OFFSET, so the character walks on the
+spot. Both variants are built lazily and cached.
+"""
+
+from __future__ import annotations
+
+import weakref
+
+import numpy as np
+
+from engine.animation import pose, quat
+from engine.formats.motion import Motion
+
+_CACHE: dict[tuple[int, int | None], tuple[weakref.ref, Track]] = {}
+
+
+class Track:
+    """Precomputed tables of one motion (see the module note)."""
+
+    def __init__(self, motion: Motion, rest_frame: int | None = None) -> None:
+        self.motion = motion
+        self.rest_frame = rest_frame
+        self.parents = np.asarray(motion.parents, dtype=np.int64)
+        self.levels = pose.hierarchy_levels(self.parents)
+        self.level_parents = [self.parents[lv] for lv in self.levels]
+        self.roots = np.flatnonzero(self.parents < 0)
+        rot_col, rot_axis, _ = pose._channel_tables(motion)
+        values = pose._frame_values(motion, None)
+        angles = pose._gather(values, rot_col)
+        q = quat.axis_quaternions(rot_axis[None], angles)  # (F, J, 3, 4)
+        self.quats = quat.multiply(quat.multiply(q[:, :, 0], q[:, :, 1]), q[:, :, 2])
+        self._trans = {True: pose.local_translations(motion)}
+        self.rest_local = pose.rest_local_matrices(motion, rest_frame)
+        self.rest_world = pose.hierarchy(self.parents, self.rest_local)
+        self.rest_inverse = pose.rigid_inverse(self.rest_world)
+        self.rest_quats = np.zeros((motion.num_joints, 4))
+        if rest_frame is None:
+            self.rest_quats[:, 0] = 1.0
+        else:
+            self.rest_quats[:] = self.quats[rest_frame]
+        self.rest_trans = self.rest_local[:, :3, 3].copy()
+        self.rest_skin = np.broadcast_to(np.eye(4), (motion.num_joints, 4, 4))
+        self._world: dict[bool, np.ndarray] = {}
+        self._skin: dict[bool, np.ndarray] = {}
+
+    @classmethod
+    def of(cls, motion: Motion, rest_frame: int | None = None) -> Track:
+        """The shared track of ``motion`` (built on first use, dropped with the motion)."""
+        key = (id(motion), rest_frame)
+        hit = _CACHE.get(key)
+        if hit is not None and hit[0]() is motion:
+            return hit[1]
+        track = cls(motion, rest_frame)
+        _CACHE[key] = (weakref.ref(motion, lambda _r, k=key: _CACHE.pop(k, None)), track)
+        return track
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.quats.shape[0])
+
+    @property
+    def num_joints(self) -> int:
+        return int(self.parents.shape[0])
+
+    @property
+    def frame_time(self) -> float:
+        return float(self.motion.frame_time)
+
+    def trans(self, root_motion: bool = True) -> np.ndarray:
+        """(F, J, 3) local translations, with or without the roots' horizontal motion."""
+        if root_motion not in self._trans:
+            t = self._trans[True].copy()
+            for r in self.roots:
+                t[:, r, 0] = self.rest_trans[r, 0]
+                t[:, r, 2] = self.rest_trans[r, 2]
+            self._trans[root_motion] = t
+        return self._trans[root_motion]
+
+    def world(self, root_motion: bool = True) -> np.ndarray:
+        """(F, J, 4, 4) world matrices."""
+        if root_motion not in self._world:
+            if root_motion and self.rest_frame is None:
+                w = self.motion.world_matrices()
+            else:
+                rot = quat.to_matrices(self.quats)
+                w = pose.hierarchy(self.parents, pose.compose(rot, self.trans(root_motion)))
+            self._world[root_motion] = w
+        return self._world[root_motion]
+
+    def skin(self, root_motion: bool = True) -> np.ndarray:
+        """(F, J, 4, 4) ``W · W_rest^-1`` of every frame."""
+        if root_motion not in self._skin:
+            self._skin[root_motion] = self.world(root_motion) @ self.rest_inverse
+        return self._skin[root_motion]
+
+    def sample_local(
+        self, position: float, root_motion: bool, loop: bool
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Local pose at fractional frame ``position``: (J, 4) quaternions, (J, 3) translations.
+
+        Rotations are slerped between the two frames around ``position``,
+        translations interpolated linearly; ``loop`` makes the last frame blend into the first.
+        """
+        nf = self.num_frames
+        trans = self.trans(root_motion)
+        if nf == 0:
+            return self.rest_quats, self.rest_trans
+        f0 = int(np.floor(position))
+        a = position - f0
+        f0 = min(max(f0, 0), nf - 1)
+        f1 = (f0 + 1) % nf if loop else min(f0 + 1, nf - 1)
+        if a <= 0.0 or f1 == f0:
+            return self.quats[f0], trans[f0]
+        q = quat.slerp(self.quats[f0], self.quats[f1], a)
+        t = trans[f0] + a * (trans[f1] - trans[f0])
+        return q, t
+
+    def world_from_local(self, quats: np.ndarray, trans: np.ndarray) -> np.ndarray:
+        """(..., J, 4, 4) world matrices from local (..., J, 4) quaternions and (..., J, 3)
+        translations: one matmul per tree level, not per joint."""
+        local = pose.compose(quat.to_matrices(quats), trans)
+        world = np.empty_like(local)
+        for lv, par in zip(self.levels, self.level_parents, strict=True):
+            if par[0] < 0:  # depth 0: roots
+                world[..., lv, :, :] = local[..., lv, :, :]
+            else:
+                world[..., lv, :, :] = world[..., par, :, :] @ local[..., lv, :, :]
+        return world

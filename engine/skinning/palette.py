@@ -1,0 +1,96 @@
+"""Bone palettes: the (S, 4, 4) float32 matrices both skinning paths apply.
+
+Slot ``j < J`` is joint j, slot ``J`` the static slot (triangles bound to no
+joint). Matrices act on column vectors.
+
+* **absolute** (drift-free, the default), applied to the rest-pose vertices:
+  ``S_j = G · W_j · W_rest_j^-1``, static slot ``G``;
+* **incremental** (the seed's), applied to the previous frame's skinned
+  vertices: ``M_L = W_j · W_{j-1}^-1`` per bone, ``M_G = G · M_L · G^-1``,
+  static slot identity. Where the placement moves between the two frames the
+  increment is ``G_j · M_L · G_{j-1}^-1`` (the seed's formula when G is fixed).
+
+Products are formed in float64 and rounded to float32 once, on the write into
+the caller's preallocated palette.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _check_out(out: np.ndarray, num_joints: int, name: str = "out") -> None:
+    if out.dtype != np.float32 or out.shape[-3:] != (num_joints + 1, 4, 4):
+        raise ValueError(
+            f"{name}: expected (..., {num_joints + 1}, 4, 4) float32, got {out.shape} {out.dtype}"
+        )
+
+
+def absolute_palette(
+    G: np.ndarray, skin: np.ndarray, out: np.ndarray | None = None
+) -> np.ndarray:
+    """Absolute palette ``[G · W_j · W_rest_j^-1 ..., G]``.
+
+    Args:
+        G: (4, 4) float64 placement.
+        skin: (J, 4, 4) float64 ``W_j · W_rest_j^-1`` (``Player.skin_matrices()``).
+        out: optional (J + 1, 4, 4) float32 to write into.
+
+    Returns:
+        (J + 1, 4, 4) float32.
+    """
+    nj = skin.shape[-3]
+    if out is None:
+        out = np.empty((nj + 1, 4, 4), np.float32)
+    _check_out(out, nj)
+    out[:nj] = np.matmul(G, skin)
+    out[nj] = G
+    return out
+
+
+def incremental_palette(
+    G: np.ndarray,
+    world: np.ndarray,
+    previous_inverse: np.ndarray,
+    out: np.ndarray | None = None,
+    G_previous: np.ndarray | None = None,
+) -> np.ndarray:
+    """The seed's per-frame increment ``[G · W_j · W_{j-1}^-1 · G^-1 ..., I]``.
+
+    Args:
+        G: (4, 4) float64 placement now.
+        world: (J, 4, 4) float64 world matrices W_j of the new pose.
+        previous_inverse: (J, 4, 4) float64 ``W_{j-1}^-1`` of the pose the
+            vertices are in now (``W_rest^-1`` before the first increment).
+        out: optional (J + 1, 4, 4) float32 to write into.
+        G_previous: the placement the vertices are in now (default ``G``).
+
+    Returns:
+        (J + 1, 4, 4) float32.
+    """
+    nj = world.shape[-3]
+    if out is None:
+        out = np.empty((nj + 1, 4, 4), np.float32)
+    _check_out(out, nj)
+    g_prev_inv = np.linalg.inv(G if G_previous is None else G_previous)
+    out[:nj] = G @ (world @ previous_inverse) @ g_prev_inv
+    out[nj] = G @ g_prev_inv
+    return out
+
+
+def normal_matrices(palette: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """(..., 3, 3) float32 matrices that carry normals for (..., 4, 4) palettes.
+
+    Palettes here are rigid times a uniform scale (BVH has no scale channels;
+    ``Placement.scale`` is one number), so the rotation part divided by the
+    cube root of its determinant is the rotation itself and normals stay unit
+    length without a per-vertex renormalisation.
+    """
+    r = np.asarray(palette[..., :3, :3], dtype=np.float64)
+    det = np.linalg.det(r)
+    scale = np.cbrt(np.where(det == 0, 1.0, det))
+    n = r / scale[..., None, None]
+    if out is None:
+        return n.astype(np.float32)
+    out[...] = n
+    return out
