@@ -1,9 +1,510 @@
-"""Placeholder: being written (see the loaders issue)."""
+"""BVH (Biovision Hierarchy) reader: ``load_bvh`` reads the file, ``parse_bvh`` is pure.
+
+The HIERARCHY is small and read token by token; the MOTION block, which is
+almost all of a file, is read by numpy in one pass (``np.loadtxt`` over the
+data lines after a one-pass character check), and only when that fails is it
+walked line by line to find the exact place of the problem.
+
+Decisions where the format is silent (see the tests for each):
+
+- Keywords (``HIERARCHY``, ``ROOT``, ``JOINT``, ``End Site``, ``OFFSET``,
+  ``CHANNELS``, ``MOTION``, ``Frames:``, ``Frame Time:``) and channel names are
+  matched in any letter case. Joint names are kept as written: the rest of the
+  ``ROOT``/``JOINT`` line up to a brace, so spaces, ``.``, ``:``, ``-`` survive.
+- Several ``ROOT`` blocks are supported; each root gets parent -1 and the
+  channel columns follow the file order.
+- A duplicate joint name is an error: binding matches OBJ groups to joints by
+  name, so two joints with one name cannot both be bound.
+- ``CHANNELS`` may list 0 to 6 distinct channels in any order (3 and 6 are what
+  exporters write); a channel listed twice is an error.
+- ``Frames:`` that disagrees with the data rows present: the rows present are
+  used, with a :class:`LoadWarning`. A ``Frames:`` value larger than the data
+  could possibly hold (each value needs at least one digit and one separator)
+  is a corrupt header and a :class:`ParseError`; nothing is ever allocated
+  from the header's count.
+- ``Frame Time:`` must be a positive number. Zero is accepted only for a file
+  of at most one frame (exporters write it for a single pose), with a warning,
+  and read as 1/30 s.
+- Values must be finite decimal numbers (``nan``, ``inf``, hexadecimal are errors).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import re
+import warnings
+
+import numpy as np
+
+from engine.formats.errors import LoadWarning, ParseError
+from engine.formats.motion import CHANNEL_NAMES, Motion
+
+log = logging.getLogger(__name__)
+
+__all__ = ["decode_text", "load_bvh", "parse_bvh"]
+
+_CHANNEL_BY_LOWER = {name.lower(): name for name in CHANNEL_NAMES}
+_MAX_CHANNELS = len(CHANNEL_NAMES)
+_KEYWORDS = frozenset(
+    {"HIERARCHY", "ROOT", "JOINT", "END", "ENDSITE", "OFFSET", "CHANNELS", "MOTION"}
+)
+_TOKEN = re.compile(r"[{}]|[^\s{}]+")
+_UP_TO_BRACE_OR_EOL = re.compile(r"[^\n{}]*")
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+_COUNT = re.compile(r"\+?\d+")
+_FRAMES = re.compile(r"\s*frames\s*:(.*)", re.IGNORECASE)
+_FRAME_TIME = re.compile(r"\s*frame\s*time\s*:(.*)", re.IGNORECASE)
+#: Bytes a MOTION block of plain decimal numbers is made of; anything else
+#: sends the block to the line-by-line reader.
+_NUMERIC_BYTES = b"0123456789.eE+- \t\n\r\x0b\x0c"
+#: Bytes of a text file; the rest (NUL, other C0 controls) mean binary data.
+_TEXT_BYTES = bytes(range(0x20, 0x100)) + b"\t\n\r\x0b\x0c"
+_DEFAULT_FRAME_TIME = 1.0 / 30.0
 
 
-def load_bvh(path, **kw):
-    raise NotImplementedError
+# --------------------------------------------------------------------------- reading
 
 
-def parse_bvh(text, *, source="<bvh>", **kw):
-    raise NotImplementedError
+def load_bvh(path: str | os.PathLike[str]) -> Motion:
+    """Read a BVH file.
+
+    The bytes must be UTF-8 (a BOM is allowed) or plain ASCII; a file that is
+    not UTF-8 but holds no control bytes is read as Latin-1 with a
+    :class:`LoadWarning`. UTF-16 and binary files raise :class:`ParseError` at line 1.
+
+    Returns:
+        The :class:`Motion`, with ``source`` set to ``path`` as given.
+
+    Raises:
+        ParseError: the file is malformed (``path:line: what is wrong``).
+        FileNotFoundError: ``path`` does not exist.
+    """
+    source = os.fspath(path)
+    with open(path, "rb") as fh:
+        data = fh.read()
+    return parse_bvh(decode_text(data, source), source=source)
+
+
+def decode_text(data: bytes, source: str) -> str:
+    """Bytes of a text file -> str, refusing UTF-16 and binary data with a clear
+    :class:`ParseError` at line 1 (no parser can point at a better place)."""
+    if data.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise ParseError(
+            source, 1, "the file is UTF-16 text (it starts with a UTF-16 byte-order mark); "
+            "save it as UTF-8 or ASCII"
+        )
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    if data.translate(None, _TEXT_BYTES):
+        head = data[:64]
+        half = len(head) // 2
+        if half >= 2 and max(head[0::2].count(0), head[1::2].count(0)) >= half - 1:
+            raise ParseError(
+                source, 1, "the file looks like UTF-16 text without a byte-order mark; "
+                "save it as UTF-8 or ASCII"
+            )
+        bad = next(i for i, b in enumerate(data) if b < 0x20 and b not in b"\t\n\r\x0b\x0c")
+        raise ParseError(
+            source, 1, f"binary data, not a text file (byte 0x{data[bad]:02x} at offset {bad})"
+        )
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        warnings.warn(
+            f"{source}:{line}: not valid UTF-8 (byte 0x{data[exc.start]:02x}); read as Latin-1",
+            LoadWarning,
+            stacklevel=3,
+        )
+        return data.decode("latin-1")
+
+
+def _show(token: str) -> str:
+    """A token quoted for a one-line message, cut when long."""
+    if len(token) > 32:
+        token = token[:32] + "..."
+    return repr(token)
+
+
+class _Tokens:
+    """Whitespace/brace tokens of the text with their 1-based line numbers."""
+
+    def __init__(self, text: str, source: str) -> None:
+        self.text = text
+        self.source = source
+        self.pos = 0
+        self._line = 1
+        self._line_pos = 0
+
+    @property
+    def eof_line(self) -> int:
+        """The line of the last non-blank character: where "end of file" is reported."""
+        content_end = len(self.text.rstrip())
+        return self.text.count("\n", 0, content_end) + 1
+
+    def error(self, line: int | None, message: str) -> ParseError:
+        return ParseError(self.source, self.eof_line if line is None else line, message)
+
+    def _line_at(self, pos: int) -> int:
+        # Tokens are read forwards, so counting from the previous token keeps this linear.
+        if pos < self._line_pos:
+            self._line, self._line_pos = 1, 0
+        self._line += self.text.count("\n", self._line_pos, pos)
+        self._line_pos = pos
+        return self._line
+
+    def next(self) -> tuple[str | None, int | None]:
+        """The next token and its line; (None, None) at the end of the text."""
+        m = _TOKEN.search(self.text, self.pos)
+        if m is None:
+            self.pos = len(self.text)
+            return None, None
+        self.pos = m.end()
+        return m.group(), self._line_at(m.start())
+
+    def peek(self) -> tuple[str | None, int | None]:
+        m = _TOKEN.search(self.text, self.pos)
+        if m is None:
+            return None, None
+        return m.group(), self._line_at(m.start())
+
+    def rest_of_line(self) -> str:
+        """The raw text after the last token up to a brace or the end of the line, stripped."""
+        m = _UP_TO_BRACE_OR_EOL.match(self.text, self.pos)
+        self.pos = m.end()
+        return m.group().strip()
+
+    def skip_line(self) -> str:
+        """The raw rest of the current line (the newline consumed), stripped."""
+        end = self.text.find("\n", self.pos)
+        end = len(self.text) if end < 0 else end
+        rest = self.text[self.pos : end]
+        self.pos = min(end + 1, len(self.text))
+        return rest.strip()
+
+    def next_line(self) -> tuple[str | None, int]:
+        """The next non-blank raw line and its number; (None, eof_line) at the end."""
+        while self.pos < len(self.text):
+            line_no = self._line_at(self.pos)
+            raw = self.skip_line()
+            if raw:
+                return raw, line_no
+        return None, self.eof_line
+
+
+# ----------------------------------------------------------------------- hierarchy
+
+
+class _Skeleton:
+    def __init__(self) -> None:
+        self.names: list[str] = []
+        self.lines: list[int] = []
+        self.kinds: list[str] = []
+        self.parents: list[int] = []
+        self.offsets: list[tuple[float, float, float]] = []
+        self.channels: list[tuple[str, ...]] = []
+        self.name_line: dict[str, int] = {}
+        self.end_site_parents: list[int] = []
+        self.end_site_offsets: list[tuple[float, float, float]] = []
+
+
+def _expect(tz: _Tokens, want: str, what: str) -> int:
+    tok, line = tz.next()
+    if tok is None:
+        raise tz.error(None, f"expected {what}, got end of file")
+    if tok.upper() != want:
+        raise tz.error(line, f"expected {what}, got {_show(tok)}")
+    return line
+
+
+def _read_offset(tz: _Tokens) -> tuple[float, float, float]:
+    line = _expect(tz, "OFFSET", "OFFSET")
+    values: list[float] = []
+    while True:
+        tok, tok_line = tz.peek()
+        if tok is None or not _NUMBER.fullmatch(tok):
+            break
+        tz.next()
+        value = float(tok)
+        if not math.isfinite(value):
+            raise tz.error(tok_line, f"number out of range {_show(tok)} in OFFSET")
+        values.append(value)
+    if len(values) != 3:
+        if tok is not None and tok_line == line and tok not in "{}" and (
+            tok.upper() not in _KEYWORDS
+        ):
+            raise tz.error(tok_line, f"bad number {_show(tok)} in OFFSET")
+        raise tz.error(line, f"OFFSET has {len(values)} numbers, expected 3")
+    return values[0], values[1], values[2]
+
+
+def _read_channels(tz: _Tokens) -> tuple[str, ...]:
+    line = _expect(tz, "CHANNELS", "CHANNELS")
+    tok, tok_line = tz.next()
+    if tok is None:
+        raise tz.error(None, "expected the CHANNELS count, got end of file")
+    if not _COUNT.fullmatch(tok):
+        raise tz.error(tok_line, f"expected the CHANNELS count, got {_show(tok)}")
+    count = int(tok)
+    if count > _MAX_CHANNELS:
+        raise tz.error(tok_line, f"CHANNELS count must be 0 to {_MAX_CHANNELS}, got {count}")
+    names: list[str] = []
+    while len(names) < count:
+        tok, tok_line = tz.peek()
+        if tok is None:
+            raise tz.error(None, "unexpected end of file in CHANNELS")
+        name = _CHANNEL_BY_LOWER.get(tok.lower())
+        if name is None:
+            if tok in "{}" or tok.upper() in _KEYWORDS or _NUMBER.fullmatch(tok):
+                raise tz.error(line, f"CHANNELS count {count} does not match the "
+                                     f"{len(names)} names listed")
+            raise tz.error(tok_line, f"unknown channel {_show(tok)}")
+        if name in names:
+            raise tz.error(tok_line, f"channel {name} listed twice")
+        tz.next()
+        names.append(name)
+    extra = 0
+    while True:
+        tok, _ = tz.peek()
+        if tok is None or tok.lower() not in _CHANNEL_BY_LOWER:
+            break
+        tz.next()
+        extra += 1
+    if extra:
+        raise tz.error(line, f"CHANNELS count {count} does not match the "
+                             f"{count + extra} names listed")
+    return tuple(names)
+
+
+def _open_joint(tz: _Tokens, sk: _Skeleton, kind: str, line: int, parent: int) -> int:
+    name = tz.rest_of_line()
+    if not name:
+        raise tz.error(line, f"{kind} without a name")
+    if name in sk.name_line:
+        raise tz.error(line, f"duplicate joint name {_show(name)} (first at line "
+                             f"{sk.name_line[name]})")
+    _expect(tz, "{", f"'{{' after {kind} {_show(name)}")
+    offset = _read_offset(tz)
+    channels = _read_channels(tz)
+    sk.name_line[name] = line
+    sk.names.append(name)
+    sk.lines.append(line)
+    sk.kinds.append(kind)
+    sk.parents.append(parent)
+    sk.offsets.append(offset)
+    sk.channels.append(channels)
+    return len(sk.names) - 1
+
+
+def _read_end_site(tz: _Tokens, sk: _Skeleton, token: str, line: int, parent: int) -> None:
+    rest = tz.rest_of_line()
+    if token.upper() == "END" and not rest.lower().startswith("site"):
+        raise tz.error(line, f"expected 'End Site', got {_show(('End ' + rest).strip())}")
+    _expect(tz, "{", "'{' after End Site")
+    sk.end_site_offsets.append(_read_offset(tz))
+    sk.end_site_parents.append(parent)
+    tok, tok_line = tz.next()
+    if tok != "}":
+        got = "end of file" if tok is None else _show(tok)
+        raise tz.error(tok_line, f"expected '}}' to close End Site, got {got}")
+
+
+def _read_hierarchy(tz: _Tokens) -> tuple[_Skeleton, int]:
+    """Everything up to and including the MOTION keyword; returns its line."""
+    tok, line = tz.next()
+    if tok is None:
+        raise tz.error(1, "empty file")
+    if tok.upper() != "HIERARCHY":
+        raise tz.error(line, f"expected HIERARCHY, got {_show(tok)}")
+    sk = _Skeleton()
+    # Open joints, innermost last: an explicit stack, so a deep file cannot
+    # exhaust Python's recursion limit.
+    stack: list[int] = []
+    while True:
+        tok, line = tz.next()
+        up = None if tok is None else tok.upper()
+        if not stack:
+            if up == "ROOT":
+                stack.append(_open_joint(tz, sk, "ROOT", line, -1))
+            elif up == "MOTION":
+                if not sk.names:
+                    raise tz.error(line, "HIERARCHY has no ROOT")
+                return sk, line
+            elif tok is None:
+                what = "ROOT or MOTION" if sk.names else "ROOT"
+                raise tz.error(None, f"expected {what}, got end of file")
+            else:
+                raise tz.error(line, f"expected ROOT or MOTION, got {_show(tok)}")
+            continue
+        top = stack[-1]
+        if up == "JOINT":
+            stack.append(_open_joint(tz, sk, "JOINT", line, top))
+        elif up in ("END", "ENDSITE"):
+            _read_end_site(tz, sk, tok, line, top)
+        elif tok == "}":
+            stack.pop()
+        else:
+            opened = f"{sk.kinds[top]} {_show(sk.names[top])} (line {sk.lines[top]})"
+            if tok is None:
+                raise tz.error(None, f"unexpected end of file: {opened} is not closed")
+            if up == "MOTION":
+                raise tz.error(line, f"missing '}}': {opened} is not closed before MOTION")
+            raise tz.error(line, f"expected JOINT, End Site or '}}', got {_show(tok)}")
+
+
+# -------------------------------------------------------------------------- motion
+
+
+def _rows_fast(block: str, num_channels: int) -> np.ndarray | None:
+    """All data rows in one numpy pass, or None when the block needs the careful reader."""
+    if not block.isascii():
+        return None
+    data = block.encode("ascii")
+    if data.translate(None, _NUMERIC_BYTES):
+        return None  # letters, nan/inf, commas...: let the careful reader name them
+    if not data.strip():
+        return np.zeros((0, num_channels))
+    try:
+        # loadtxt's C reader checks every row has as many columns as the first.
+        rows = np.loadtxt(block.split("\n"), dtype=np.float64, ndmin=2, comments=None)
+    except ValueError:
+        return None
+    if rows.shape[1] != num_channels or not np.isfinite(rows).all():
+        return None
+    return rows
+
+
+def _rows_careful(tz: _Tokens, block: str, first_line: int, num_channels: int) -> np.ndarray:
+    """The reference reader: line by line, raising at the first bad line."""
+    rows: list[list[float]] = []
+    for i, raw in enumerate(block.split("\n")):
+        tokens = raw.split()
+        if not tokens:
+            continue
+        line, frame = first_line + i, len(rows) + 1
+        values = []
+        for tok in tokens:
+            if not _NUMBER.fullmatch(tok):
+                raise tz.error(line, f"bad number {_show(tok)} in frame {frame}")
+            value = float(tok)
+            if not math.isfinite(value):
+                raise tz.error(line, f"number out of range {_show(tok)} in frame {frame}")
+            values.append(value)
+        if len(values) != num_channels:
+            raise tz.error(line, f"frame {frame} has {len(values)} values, "
+                                 f"expected {num_channels}")
+        rows.append(values)
+    return np.array(rows, dtype=np.float64).reshape(len(rows), num_channels)
+
+
+def _read_motion(tz: _Tokens, motion_line: int, num_channels: int) -> tuple[float, np.ndarray]:
+    rest = tz.skip_line()
+    if rest:
+        raise tz.error(motion_line, f"unexpected {_show(rest)} after MOTION")
+    raw, frames_line = tz.next_line()
+    m = None if raw is None else _FRAMES.fullmatch(raw)
+    if m is None:
+        got = "end of file" if raw is None else _show(raw)
+        raise tz.error(frames_line, f"expected 'Frames:', got {got}")
+    value = m.group(1).strip()
+    if not _COUNT.fullmatch(value):
+        raise tz.error(frames_line, f"bad frame count {_show(value)} (expected a whole number)")
+    declared = int(value)
+
+    raw, time_line = tz.next_line()
+    m = None if raw is None else _FRAME_TIME.fullmatch(raw)
+    if m is None:
+        got = "end of file" if raw is None else _show(raw)
+        raise tz.error(time_line, f"expected 'Frame Time:', got {got}")
+    value = m.group(1).strip()
+    frame_time = float(value) if _NUMBER.fullmatch(value) else math.nan
+    if not math.isfinite(frame_time):
+        raise tz.error(time_line, f"bad frame time {_show(value)}")
+    if frame_time < 0:
+        raise tz.error(time_line, f"Frame Time must be positive, got {value}")
+
+    block = tz.text[tz.pos :]
+    first_line = time_line + 1
+    # Each value takes at least one digit and one separator, so a count that
+    # cannot fit in the bytes present is a corrupt header (checked before any
+    # allocation, which is only ever sized by the data present).
+    per_row = max(2 * num_channels, 1)
+    can_hold = (len(block) + 1) // per_row
+    if declared > can_hold:
+        raise tz.error(frames_line, f"Frames: {declared} is more than the file holds "
+                                    f"(room for at most {can_hold} frames)")
+    if num_channels == 0:
+        rows = _rows_careful(tz, block, first_line, 0)  # any value at all is an error
+        rows = np.zeros((declared, 0))
+    else:
+        rows = _rows_fast(block, num_channels)
+        if rows is None:
+            rows = _rows_careful(tz, block, first_line, num_channels)
+        if rows.shape[0] != declared:
+            warnings.warn(
+                f"{tz.source}:{frames_line}: Frames: says {declared} but the file has "
+                f"{rows.shape[0]} data rows; using {rows.shape[0]}",
+                LoadWarning,
+                stacklevel=4,
+            )
+    if frame_time == 0:
+        if rows.shape[0] > 1:
+            raise tz.error(time_line, f"Frame Time must be positive, got {value}")
+        warnings.warn(
+            f"{tz.source}:{time_line}: Frame Time: 0 for a single pose; using 1/30 s",
+            LoadWarning,
+            stacklevel=4,
+        )
+        frame_time = _DEFAULT_FRAME_TIME
+    return frame_time, np.ascontiguousarray(rows)
+
+
+def parse_bvh(text: str, *, source: str = "<bvh>") -> Motion:
+    """Parse BVH text into a :class:`Motion`.
+
+    Args:
+        text: the whole file as text (any line ends: LF, CRLF, CR; a leading
+            BOM is ignored). ``bytes`` are decoded as :func:`load_bvh` does.
+        source: the name used in error messages and ``Motion.source``.
+
+    Returns:
+        Motion with ``joint_names`` (J,), ``parents`` (J,) int32 (-1 for roots,
+        parents first), ``offsets`` (J, 3) float64, ``channels`` per joint,
+        ``channel_start`` (J,) int64, ``frame_time`` seconds, ``frames`` (F, C)
+        float64 (F may be 0), ``end_site_parents`` (E,) int32 and
+        ``end_site_offsets`` (E, 3) float64.
+
+    Raises:
+        ParseError: malformed text, with the line of the problem.
+    """
+    source = os.fspath(source)
+    if isinstance(text, (bytes, bytearray, memoryview)):
+        text = decode_text(bytes(text), source)
+    if text.startswith("\ufeff"):
+        text = text[1:]
+    if "\r" in text:
+        text = text.replace("\r\n", "\n").replace("\r", "\n")
+    tz = _Tokens(text, source)
+    sk, motion_line = _read_hierarchy(tz)
+    channel_counts = [len(c) for c in sk.channels]
+    frame_time, frames = _read_motion(tz, motion_line, sum(channel_counts))
+    starts = np.zeros(len(channel_counts), dtype=np.int64)
+    np.cumsum(channel_counts[:-1], out=starts[1:])
+    motion = Motion(
+        joint_names=sk.names,
+        parents=np.array(sk.parents, dtype=np.int32),
+        offsets=np.array(sk.offsets, dtype=np.float64).reshape(-1, 3),
+        channels=sk.channels,
+        channel_start=starts,
+        frame_time=frame_time,
+        frames=frames,
+        end_site_parents=np.array(sk.end_site_parents, dtype=np.int32),
+        end_site_offsets=np.array(sk.end_site_offsets, dtype=np.float64).reshape(-1, 3),
+        source=source,
+    )
+    log.info("%s: %d joints, %d end sites, %d frames of %d channels", source,
+             motion.num_joints, len(sk.end_site_parents), motion.num_frames,
+             motion.num_channels)
+    return motion
