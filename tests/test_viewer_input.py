@@ -215,9 +215,9 @@ def test_keys_queue_their_request(name, mods, request_):
 def test_toggles_and_quit():
     c, s, _ = make()
     c.key("space")
-    assert s.paused
+    assert s.paused and not s.requests
     c.key("space")
-    assert not s.paused
+    assert not s.paused and list(s.requests) == [Request.PLAY]
     c.key("n")
     assert s.paused  # stepping a frame pauses
     c.key("g")

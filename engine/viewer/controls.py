@@ -63,6 +63,7 @@ class Request(enum.Enum):
     """One-shot actions the window's loop carries out against the scene and renderer."""
 
     HELP = "help"
+    PLAY = "play"  # leave a held rest pose when playback resumes
     STEP = "step"  # next frame
     REWIND = "rewind"
     REST_POSE = "rest_pose"
@@ -98,7 +99,7 @@ HELP: tuple[tuple[str, str], ...] = (
     ("Page Up / Page Down", "raise / lower the frame-rate limit"),
     ("Home / Insert", "raise / lower the animation speed"),
     ("A / a", "show / hide the axes (Shift+A shows, A hides)"),
-    ("Space", "play / pause"),
+    ("Space", "play / pause (and leave the rest pose)"),
     ("Right / N", "next frame (pauses)"),
     ("R", "rewind to the first frame"),
     ("P / 0", "rest pose"),
@@ -202,6 +203,8 @@ class Controls:
             s.speed = _step(SPEEDS, s.speed, -1)
         elif name == "space":
             s.paused = not s.paused
+            if not s.paused:
+                s.requests.append(Request.PLAY)
         elif name in ("right", "n"):
             s.paused = True
             s.requests.append(Request.STEP)

@@ -1,0 +1,467 @@
+"""The desktop viewer: a glfw window with a GL 4.3 core context playing a scene.
+
+One frame of :meth:`Viewer.step`::
+
+    poll events -> controls change the ViewerState -> carry out its requests
+    -> push the state into the renderer -> advance the scene by dt
+    -> skin (compute pass, or numpy) -> draw -> HUD -> swap -> sleep to the FPS limit
+
+``dt`` is wall time in the real loop; tests pass ``fixed_dt`` (and may pass
+their own ``clock``/``sleep``), so a run of N frames is reproducible.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from collections.abc import Callable, Iterable
+from datetime import datetime
+from pathlib import Path
+from typing import TextIO
+
+import glfw
+import numpy as np
+
+from engine.formats.errors import GpuskinError
+from engine.viewer.controls import (
+    CROSSFADE_SECONDS,
+    Controls,
+    Request,
+    ViewerState,
+    help_text,
+)
+from engine.viewer.timing import FpsMeter, FrameLimiter
+
+log = logging.getLogger(__name__)
+
+#: glfw key codes -> the names :meth:`Controls.key` takes.
+KEY_NAMES: dict[int, str] = {
+    glfw.KEY_PAGE_UP: "page_up",
+    glfw.KEY_PAGE_DOWN: "page_down",
+    glfw.KEY_HOME: "home",
+    glfw.KEY_INSERT: "insert",
+    glfw.KEY_SPACE: "space",
+    glfw.KEY_RIGHT: "right",
+    glfw.KEY_TAB: "tab",
+    glfw.KEY_ESCAPE: "escape",
+    glfw.KEY_F12: "f12",
+    glfw.KEY_0: "0",
+    glfw.KEY_KP_0: "0",
+    **{getattr(glfw, f"KEY_{c}"): c.lower() for c in "AFGHKNPQRSW"},
+}
+
+BUTTON_NAMES: dict[int, str] = {
+    glfw.MOUSE_BUTTON_LEFT: "left",
+    glfw.MOUSE_BUTTON_RIGHT: "right",
+    glfw.MOUSE_BUTTON_MIDDLE: "middle",
+}
+
+#: An event for ``event_script``: ("key", name, mods), ("press", button, mods),
+#: ("release", button), ("move", x, y), ("scroll", dy) or ("resize", w, h).
+Event = tuple
+
+
+class ViewerError(GpuskinError):
+    """The viewer cannot start (no display, no GL 4.3 window)."""
+
+
+_last_glfw_error: list[str] = []
+
+
+def _on_glfw_error(code: int, description: bytes) -> None:
+    text = description.decode(errors="replace") if isinstance(description, bytes) else description
+    _last_glfw_error[:] = [f"{text} (glfw error {code:#x})"]
+    log.debug("glfw: %s", _last_glfw_error[0])
+
+
+def _init_glfw() -> bool:
+    glfw.set_error_callback(_on_glfw_error)
+    _last_glfw_error.clear()
+    return bool(glfw.init())
+
+
+def display_available() -> bool:
+    """Whether a window can be opened here (an X11 or Wayland display glfw can reach).
+
+    Cheap: initialises and terminates glfw, opens no window. Do not call it while
+    a :class:`Viewer` is open.
+    """
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return False
+    ok = _init_glfw()
+    glfw.terminate()
+    return ok
+
+
+def no_display_message() -> str:
+    """One line saying why no window can be opened, and what to use instead."""
+    why = _last_glfw_error[0] if _last_glfw_error else "no DISPLAY or WAYLAND_DISPLAY is set"
+    return (f"no display to open a window on ({why}); "
+            f"`gpuskin render` draws the same scene to a PNG or a video without one")
+
+
+class Viewer:
+    """A window playing ``scene``; use as a context manager or call :meth:`close`.
+
+    Args:
+        scene: an :class:`engine.scene.Scene`.
+        size: the window's size in screen coordinates (width, height).
+        title: the window title's prefix; the status line follows it.
+        fps_limit: the starting frame-rate limit (0 = none).
+        fixed_dt: seconds of animation per frame; None = wall time between frames.
+        clock, sleep: the time source and sleep used for pacing and the FPS meter.
+        screenshot_dir: where ``S`` / ``F12`` write PNGs.
+        out: where ``H`` prints the key list and screenshots their paths (the
+            CLI passes stdout); None prints nothing.
+        visible: show the window (tests may keep it hidden; xdotool needs it shown).
+    """
+
+    def __init__(
+        self,
+        scene,
+        *,
+        size: tuple[int, int] = (1280, 720),
+        title: str = "gpuskin",
+        fps_limit: int | None = None,
+        fixed_dt: float | None = None,
+        clock: Callable[[], float] = time.perf_counter,
+        sleep: Callable[[float], None] = time.sleep,
+        screenshot_dir: str | os.PathLike = ".",
+        out: TextIO | None = None,
+        visible: bool = True,
+    ) -> None:
+        if len(size) != 2 or min(size) <= 0:
+            raise ValueError(f"size must be (width, height) > 0, got {size!r}")
+        self.scene = scene
+        self.title = title
+        self.fixed_dt = fixed_dt
+        self.screenshot_dir = Path(screenshot_dir)
+        self.out = out
+        self.frames = 0
+        self.screenshots: list[Path] = []
+        self._clock = clock
+        self._limiter = FrameLimiter(clock, sleep)
+        self._meter = FpsMeter(clock)
+        self._last_time: float | None = None
+        self._show_help = False
+        self._pending_after_draw: list[Request] = []
+        self._glfw_up = False
+        self._window = None
+        self.ctx = None
+        self.renderer = None
+        self._overlay = None
+        self._status = ""
+        self._status_shown = ""
+        try:
+            self._open(size, visible)
+        except BaseException:
+            self.close()
+            raise
+        state = ViewerState(
+            camera=self.renderer.camera,
+            light=[float(v) for v in self.renderer.light_position],
+            scale=float(scene.extent()),
+            size=self.framebuffer_size,
+        )
+        if fps_limit is not None:
+            state.fps_limit = int(fps_limit)
+        state.speed = float(getattr(scene, "speed", 1.0))
+        self.state = state
+        self.controls = Controls(state)
+        self._install_callbacks()
+        self._push_state()
+
+    # -- setup and teardown -------------------------------------------------------
+
+    def _open(self, size: tuple[int, int], visible: bool) -> None:
+        from engine.gpu import SceneRenderer
+        from engine.gpu.context import wrap_current
+
+        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            raise ViewerError(no_display_message())
+        if not _init_glfw():
+            raise ViewerError(no_display_message())
+        self._glfw_up = True
+        glfw.default_window_hints()
+        glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 4)
+        glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
+        glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
+        glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
+        glfw.window_hint(glfw.DEPTH_BITS, 24)
+        glfw.window_hint(glfw.VISIBLE, bool(visible))
+        self._window = glfw.create_window(int(size[0]), int(size[1]), self.title, None, None)
+        if not self._window:
+            why = _last_glfw_error[0] if _last_glfw_error else "unknown reason"
+            raise ViewerError(f"cannot open a window with an OpenGL 4.3 core context: {why}")
+        glfw.make_context_current(self._window)
+        glfw.swap_interval(0)  # pacing is the FPS limiter's job, not vsync's
+        # Caps Lock arrives in mods, so "A" (the typed character) is exact.
+        glfw.set_input_mode(self._window, glfw.LOCK_KEY_MODS, True)
+        self.ctx = wrap_current()
+        info = self.ctx.info
+        log.info("window context: %s, %s", info["GL_RENDERER"], info["GL_VERSION"])
+        fb = self.framebuffer_size
+        self.ctx.screen.viewport = (0, 0, *fb)
+        self.renderer = SceneRenderer(self.ctx, self.scene, fb)
+        from engine.viewer.overlay import TextOverlay
+
+        self._overlay = TextOverlay(self.ctx)
+
+    def close(self) -> None:
+        """Release the renderer, the GL context and the window, and terminate glfw.
+
+        Safe to call twice."""
+        if self._overlay is not None:
+            self._overlay.release()
+            self._overlay = None
+        if self.renderer is not None:
+            release = getattr(self.renderer, "release", None)
+            if release is not None:
+                release()
+            self.renderer = None
+        if self.ctx is not None:
+            self.ctx.release()
+            self.ctx = None
+        if self._window is not None:
+            glfw.destroy_window(self._window)
+            self._window = None
+        if self._glfw_up:
+            glfw.terminate()
+            self._glfw_up = False
+
+    def __enter__(self) -> Viewer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- input ---------------------------------------------------------------------
+
+    def _install_callbacks(self) -> None:
+        w = self._window
+        c = self.controls
+
+        def on_key(_w, key, _scancode, action, mods):
+            if action in (glfw.PRESS, glfw.REPEAT) and key in KEY_NAMES:
+                c.key(KEY_NAMES[key], mods)
+
+        def on_button(_w, button, action, mods):
+            if button not in BUTTON_NAMES:
+                return
+            if action == glfw.PRESS:
+                c.move(*glfw.get_cursor_pos(w))  # the drag starts where the press was
+                c.press(BUTTON_NAMES[button], mods)
+            elif action == glfw.RELEASE:
+                c.release(BUTTON_NAMES[button])
+
+        def on_cursor(_w, x, y):
+            c.move(x, y)
+
+        def on_scroll(_w, _dx, dy):
+            c.scroll(dy)
+
+        def on_resize(_w, width, height):
+            self._resize(width, height)
+
+        def on_close(_w):
+            self.state.quit = True
+
+        # Keep references: glfw holds only weak ctypes pointers to them.
+        self._callbacks = (on_key, on_button, on_cursor, on_scroll, on_resize, on_close)
+        glfw.set_key_callback(w, on_key)
+        glfw.set_mouse_button_callback(w, on_button)
+        glfw.set_cursor_pos_callback(w, on_cursor)
+        glfw.set_scroll_callback(w, on_scroll)
+        glfw.set_framebuffer_size_callback(w, on_resize)
+        glfw.set_window_close_callback(w, on_close)
+
+    def inject(self, event: Event) -> None:
+        """Feed one abstract event (see :data:`Event`) to the controls, as glfw would."""
+        kind, *args = event
+        if kind == "resize":
+            self._resize(*args)
+        elif kind in ("key", "press", "release", "move", "scroll"):
+            getattr(self.controls, kind)(*args)
+        else:
+            raise ValueError(f"event kind must be key/press/release/move/scroll/resize, "
+                             f"got {kind!r}")
+
+    def _resize(self, width: int, height: int) -> None:
+        self.controls.resize(width, height)
+        if width > 0 and height > 0:
+            self.ctx.screen.viewport = (0, 0, width, height)
+            self.renderer.resize(width, height)
+
+    # -- the frame -----------------------------------------------------------------
+
+    @property
+    def framebuffer_size(self) -> tuple[int, int]:
+        """(width, height) of the window's framebuffer in pixels."""
+        w, h = glfw.get_framebuffer_size(self._window)
+        return int(w), int(h)
+
+    @property
+    def window(self):
+        """The glfw window handle."""
+        return self._window
+
+    @property
+    def x11_window_id(self) -> int:
+        """The X11 window id (for xdotool), or 0 when glfw is not on X11."""
+        try:
+            return int(glfw.get_x11_window(self._window))
+        except Exception:  # not the X11 platform
+            return 0
+
+    def should_close(self) -> bool:
+        return self.state.quit or bool(glfw.window_should_close(self._window))
+
+    def step(self) -> bool:
+        """Run one frame; False once the user asked to quit (nothing is drawn then)."""
+        glfw.poll_events()
+        if self.should_close():
+            return False
+        self._carry_out_requests()
+        self._push_state()
+        now = self._clock()
+        if self.fixed_dt is not None:
+            dt = self.fixed_dt
+        else:
+            dt = 0.0 if self._last_time is None else now - self._last_time
+        self._last_time = now
+        self.scene.speed = self.state.speed
+        if not self.state.paused and dt > 0:
+            self.scene.advance(dt)
+        w, h = self.state.size
+        if w > 0 and h > 0:  # minimised: keep playing, draw nothing
+            self.renderer.update()
+            self.renderer.draw(self.ctx.screen)
+            if Request.SCREENSHOT in self._pending_after_draw:
+                self._pending_after_draw.remove(Request.SCREENSHOT)
+                self.screenshot()
+            self._draw_hud()
+            glfw.swap_buffers(self._window)
+        self.frames += 1
+        if self._meter.tick() or not self._status:
+            self._update_status()
+        self._limiter.wait(self.state.fps_limit)
+        return True
+
+    def _carry_out_requests(self) -> None:
+        q = self.state.requests
+        while q:
+            r = q.popleft()
+            if r is Request.HELP:
+                self._show_help = not self._show_help
+                if self._show_help and self.out is not None:
+                    print("gpuskin view: keys\n" + help_text(), file=self.out, flush=True)
+            elif r is Request.PLAY:
+                self.scene.play()  # leave a held rest pose
+            elif r is Request.STEP:
+                self.scene.next_frame()
+            elif r is Request.REWIND:
+                self.scene.rewind()
+            elif r is Request.REST_POSE:
+                self.scene.rest_pose()
+            elif r is Request.NEXT_ANIMATION:
+                self.scene.next_animation()
+            elif r is Request.NEXT_ANIMATION_CROSSFADE:
+                self.scene.next_animation(crossfade=CROSSFADE_SECONDS)
+            elif r is Request.FRAME_SCENE:
+                lo, hi = self.scene.bounds()
+                self.renderer.camera.frame_bounds(lo, hi)
+            elif r is Request.SCREENSHOT:
+                self._pending_after_draw.append(r)  # after the scene is drawn, before the HUD
+
+    def _push_state(self) -> None:
+        s, r = self.state, self.renderer
+        r.light_position = np.asarray(s.light, dtype=np.float64)
+        r.show_axes = s.axes
+        r.wireframe = s.wireframe
+        r.show_skeleton = s.skeleton
+        r.skinning = s.skinning
+
+    # -- status, HUD, screenshots ----------------------------------------------------
+
+    def status_text(self) -> str:
+        """FPS, frame, speed, FPS limit and skinning path, as the title shows them."""
+        s = self.state
+        frame = "-"
+        if self.scene.characters:
+            player = self.scene.characters[0].player
+            if getattr(player, "at_rest", False):
+                frame = "rest"
+            else:
+                frame = f"{int(player.frame) + 1}/{player.track.num_frames}"
+        state = "paused" if s.paused else f"{s.speed:g}x"
+        return (f"{self._meter.fps:.0f} fps | frame {frame} | speed {state} | "
+                f"limit {s.fps_limit_text} | {s.skinning.upper()} skinning")
+
+    def _update_status(self) -> None:
+        self._status = self.status_text()
+        title = f"{self.title} - {self._status} | H: help"
+        if title != self._status_shown:
+            glfw.set_window_title(self._window, title)
+            self._status_shown = title
+
+    def _draw_hud(self) -> None:
+        text = f"{self._status}\n\n{help_text()}" if self._show_help else ""
+        self._overlay.set_text(text)
+        self._overlay.draw(self.ctx.screen, self.state.size)
+
+    def read_pixels(self) -> np.ndarray:
+        """The framebuffer as (H, W, 3) uint8, top row first."""
+        w, h = self.state.size
+        raw = self.ctx.screen.read(viewport=(0, 0, w, h), components=3, alignment=1)
+        return np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 3)[::-1].copy()
+
+    def screenshot(self, path: str | os.PathLike | None = None) -> Path:
+        """Write what the scene looks like now (no HUD) to a PNG; returns its path."""
+        from PIL import Image
+
+        if path is None:
+            stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+            path = self.screenshot_dir / f"gpuskin-{stamp}-{self.frames:06d}.png"
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        Image.fromarray(self.read_pixels()).save(path)
+        self.screenshots.append(path)
+        log.info("screenshot: %s", path)
+        if self.out is not None:
+            print(f"gpuskin view: wrote {path}", file=self.out, flush=True)
+        return path
+
+    # -- the loop ------------------------------------------------------------------
+
+    def run(self, max_frames: int | None = None,
+            event_script: Iterable[tuple[int, Event]] | None = None) -> int:
+        """Play until the user quits or ``max_frames`` frames were drawn.
+
+        ``event_script`` is (frame, event) pairs: each event is injected just
+        before that frame (0-based). Returns the number of frames run.
+        """
+        script = sorted(event_script or (), key=lambda fe: fe[0])
+        i = 0
+        while max_frames is None or self.frames < max_frames:
+            while i < len(script) and script[i][0] <= self.frames:
+                self.inject(script[i][1])
+                i += 1
+            if not self.step():
+                break
+        return self.frames
+
+
+def run_viewer(scene, *, size: tuple[int, int] = (1280, 720), title: str = "gpuskin",
+               max_frames: int | None = None,
+               event_script: Iterable[tuple[int, Event]] | None = None,
+               **options) -> int:
+    """Open a window on ``scene``, play it until closed (or for ``max_frames``),
+    release everything, and return the number of frames drawn.
+
+    ``options`` go to :class:`Viewer` (``fps_limit``, ``fixed_dt``,
+    ``screenshot_dir``, ``out``...). Raises :class:`ViewerError` when no
+    window can be opened.
+    """
+    with Viewer(scene, size=size, title=title, **options) as viewer:
+        return viewer.run(max_frames, event_script)

@@ -1,0 +1,123 @@
+"""A real X server for the viewer tests: Xvfb on a free display, plus xdotool.
+
+The ``xvfb`` fixture (session scope) starts ``Xvfb -screen 0 1280x1024x24`` on a
+display number the server picks itself (``-displayfd``, so parallel runs never
+collide), points ``DISPLAY`` at it for the tests and their subprocesses, and
+kills it at the end. It skips only where Xvfb is not installed *and* the run is
+not CI: with ``CI`` set (CI sets ``CI=true``) a missing Xvfb is a failure, so
+the viewer tests cannot silently stop running there.
+
+Import the fixture into a test module with ``from xvfb import xvfb``.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import shutil
+import subprocess
+import time
+from dataclasses import dataclass
+
+import pytest
+
+SCREEN = "1280x1024x24"
+
+
+def _in_ci() -> bool:
+    return os.environ.get("CI", "").lower() not in ("", "0", "false", "no")
+
+
+def need(tool: str) -> str:
+    """Path of ``tool``; skip the test without it, or fail it under CI."""
+    path = shutil.which(tool)
+    if path is None:
+        message = f"{tool} is not installed (apt-get install xvfb xdotool)"
+        if _in_ci():
+            pytest.fail(f"{message}; CI must run the viewer tests", pytrace=False)
+        pytest.skip(message)
+    return path
+
+
+@dataclass
+class XServer:
+    display: str  # ":N"
+    process: subprocess.Popen
+
+    def env(self, **extra: str) -> dict[str, str]:
+        """An environment for a subprocess that talks to this server only."""
+        env = dict(os.environ, DISPLAY=self.display, **extra)
+        env.pop("WAYLAND_DISPLAY", None)
+        return env
+
+    def xdotool(self, *args: str, timeout: float = 10.0) -> str:
+        """Run xdotool against this server; its stdout."""
+        done = subprocess.run(
+            [need("xdotool"), *args], env=self.env(), capture_output=True, text=True,
+            timeout=timeout,
+        )
+        if done.returncode != 0:
+            raise AssertionError(f"xdotool {' '.join(args)} failed: {done.stderr.strip()}")
+        return done.stdout
+
+
+def start_xvfb(screen: str = SCREEN, timeout: float = 10.0) -> XServer:
+    """Start Xvfb on a display number of its own choosing; return once it accepts clients."""
+    binary = need("Xvfb")
+    read_fd, write_fd = os.pipe()
+    proc = subprocess.Popen(
+        [binary, "-displayfd", str(write_fd), "-screen", "0", screen,
+         "-nolisten", "tcp", "-noreset"],
+        pass_fds=(write_fd,), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    )
+    os.close(write_fd)
+    number = b""
+    deadline = time.monotonic() + timeout
+    try:
+        # Xvfb writes the display number to the fd once it is ready for clients.
+        while not number.endswith(b"\n"):
+            left = deadline - time.monotonic()
+            ready, _, _ = select.select([read_fd], [], [], max(left, 0))
+            if not ready:
+                raise RuntimeError(f"Xvfb did not start within {timeout:g} s")
+            chunk = os.read(read_fd, 16)
+            if not chunk:
+                err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
+                raise RuntimeError(f"Xvfb exited ({proc.wait()}): {err.strip()}")
+            number += chunk
+    except BaseException:
+        stop_xvfb(proc)
+        raise
+    finally:
+        os.close(read_fd)
+    return XServer(f":{int(number)}", proc)
+
+
+def stop_xvfb(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    if proc.stderr:
+        proc.stderr.close()
+
+
+@pytest.fixture(scope="session")
+def xvfb():
+    """A running Xvfb; ``DISPLAY`` points at it for the whole session's viewer tests."""
+    server = start_xvfb()
+    saved = {k: os.environ.get(k) for k in ("DISPLAY", "WAYLAND_DISPLAY")}
+    os.environ["DISPLAY"] = server.display
+    os.environ.pop("WAYLAND_DISPLAY", None)  # glfw must pick X11, i.e. this server
+    try:
+        yield server
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        stop_xvfb(server.process)
