@@ -1,0 +1,458 @@
+"""The benchmark cases. Each builds its work once, then hands the collector a callable.
+
+A case is a generator function ``case(env) -> Iterator[Workload]``: it prepares
+one workload (buffers, palettes, a renderer), yields it to be timed, and frees
+it when resumed, so a 2M-triangle scale point is gone before the next one is
+built. ``gpuskin bench`` times every workload through the shared
+:class:`~engine.benchmarks.collector.Collector`; ``pytest bench/`` times the
+same workloads with pytest-benchmark.
+
+All cases run on one scene (the ~80k-triangle demo unless the caller passes
+another), posed at one fixed moment so that GPU, CPU and peer skin the same
+palettes.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import tempfile
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from engine.benchmarks import peer
+
+log = logging.getLogger(__name__)
+
+#: Offscreen size of the frame cases.
+FRAME_SIZE = (1280, 720)
+#: Triangle counts of the scale case (full run) and of ``--quick``.
+SCALE_POINTS = (10_000, 80_000, 320_000, 1_200_000, 2_000_000)
+SCALE_POINTS_QUICK = (10_000, 80_000, 320_000)
+#: The simulated frame step of the animated cases (60 Hz).
+FRAME_DT = 1.0 / 60.0
+
+
+@dataclass
+class Workload:
+    """One thing to time.
+
+    Attributes:
+        name: the result's name (``"gpu_skin"``, ``"scale.cpu_skin.320k"``...).
+        fn: one call of the work, everything it needs already built.
+        per: the call's time is divided by this (characters, for ``pose``).
+        extra: facts stored with the result (vertex counts, peer names).
+    """
+
+    name: str
+    fn: Callable[[], object]
+    per: float = 1.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class BenchEnv:
+    """What the cases share: the scene, the GL context, the options.
+
+    Args:
+        scene_factory: builds the scene the cases run on (default: the demo).
+        quick: smaller inputs (loader files, scale points) for ``--quick``.
+        size: (width, height) of the frame cases.
+        scale_points: triangle counts of the scale case (default by ``quick``).
+        workgroup_size: the compute pass's workgroup size (None: the engine's default).
+    """
+
+    def __init__(
+        self,
+        scene_factory: Callable[[], Any] | None = None,
+        *,
+        quick: bool = False,
+        size: tuple[int, int] = FRAME_SIZE,
+        scale_points: tuple[int, ...] | None = None,
+        workgroup_size: int | None = None,
+    ) -> None:
+        self.scene_factory = scene_factory or _demo_scene
+        self.quick = quick
+        self.size = (int(size[0]), int(size[1]))
+        self.scale_points = tuple(
+            scale_points if scale_points is not None
+            else (SCALE_POINTS_QUICK if quick else SCALE_POINTS)
+        )
+        self.workgroup_size = workgroup_size
+        self._scene: Any = None
+        self._ctx: Any = None
+        self._tmp: tempfile.TemporaryDirectory | None = None
+
+    @property
+    def scene(self) -> Any:
+        """The scene, built on first use and posed one step past the start."""
+        if self._scene is None:
+            self._scene = self.scene_factory()
+            self._scene.advance(FRAME_DT)
+        return self._scene
+
+    @property
+    def has_context(self) -> bool:
+        return self._ctx is not None
+
+    @property
+    def ctx(self) -> Any:
+        """The headless GL context, created on first use."""
+        if self._ctx is None:
+            from engine.gpu.context import create_headless
+
+            self._ctx = create_headless()
+        return self._ctx
+
+    def gl_info(self) -> dict[str, str] | None:
+        if self._ctx is None:
+            return None
+        from engine.gpu.context import describe
+
+        return describe(self._ctx)
+
+    def tmpdir(self) -> Path:
+        if self._tmp is None:
+            self._tmp = tempfile.TemporaryDirectory(prefix="gpuskin-bench-")
+        return Path(self._tmp.name)
+
+    def skin_pass_kwargs(self) -> dict[str, Any]:
+        return {} if self.workgroup_size is None else {"workgroup_size": self.workgroup_size}
+
+    def close(self) -> None:
+        if self._ctx is not None:
+            self._ctx.release()
+            self._ctx = None
+        if self._tmp is not None:
+            self._tmp.cleanup()
+            self._tmp = None
+
+
+def _demo_scene() -> Any:
+    from engine.demo import build_demo_scene
+
+    return build_demo_scene()
+
+
+# -- scene facts ----------------------------------------------------------------------
+
+
+def skinned_vertices(scene: Any) -> int:
+    """Vertices the skin pass writes: every character's layout vertices."""
+    return sum(b.layout.num_vertices * b.num_instances for b in scene.batches())
+
+
+def scene_facts(scene: Any) -> dict[str, int]:
+    return {
+        "triangles": int(scene.num_triangles),
+        "vertices": int(scene.num_vertices),
+        "skinned_vertices": skinned_vertices(scene),
+        "skinned_triangles": sum(b.layout.num_triangles * b.num_instances
+                                 for b in scene.batches()),
+        "characters": len(scene.characters),
+        "batches": len(scene.batches()),
+    }
+
+
+def instanced_scene(base: Any, min_triangles: int) -> Any:
+    """A scene of the characters of ``base``, repeated round-robin until their skinned
+    triangles reach ``min_triangles`` (statics dropped: only skinning is measured).
+
+    Instances share their model, binding and layout with the base's characters, so
+    they fall into the same batches, as a crowd would.
+    """
+    from engine.scene import Placement, Scene
+
+    chars = list(base.characters)
+    if not chars:
+        raise ValueError("base: the scene has no animated character to instance")
+    scene = Scene()
+    tris = 0
+    i = 0
+    per_char = max(1, chars[0].layout.num_triangles)
+    side = max(1, math.ceil(math.sqrt(max(1, min_triangles // per_char))))
+    while tris < min_triangles or i == 0:
+        src = chars[i % len(chars)]
+        row, col = divmod(i, side)
+        pl = Placement(position=(2.0 * col, 0.0, 2.0 * row), rotation=(0.0, 17.0 * i, 0.0))
+        scene.add_character(src.model, src.motions, pl, phase=(0.137 * i) % 1.0,
+                            binding=src.binding, unit_scale=src.unit_scale)
+        tris += src.layout.num_triangles
+        i += 1
+    scene.advance(FRAME_DT)
+    return scene
+
+
+def _palettes(scene: Any) -> list[np.ndarray]:
+    """Per batch, the (N, S, 4, 4) float32 absolute palettes of the scene's current pose."""
+    return [b.palettes("absolute") for b in scene.batches()]
+
+
+def _label(n: int) -> str:
+    if n >= 1_000_000 and n % 100_000 == 0:
+        return f"{n / 1e6:g}M"
+    if n >= 1000 and n % 1000 == 0:
+        return f"{n // 1000}k"
+    return str(n)
+
+
+# -- the cases ------------------------------------------------------------------------
+
+
+def case_floor(env: BenchEnv, scene: Any | None = None, name: str = "floor"
+               ) -> Iterator[Workload]:
+    """numpy copying once the 48 bytes a vertex the skin pass must move."""
+    scene = env.scene if scene is None else scene
+    nv = skinned_vertices(scene)
+    arrays = peer.floor_arrays(nv)
+    yield Workload(name, lambda: peer.copy_floor(*arrays),
+                   extra={"vertices": nv, "bytes": 48 * nv})
+
+
+def _gpu_skin_workload(env: BenchEnv, scene: Any, name: str) -> Iterator[Workload]:
+    from engine.gpu.skin import SkinPass
+
+    batches = scene.batches()
+    ctx = env.ctx
+    sp = SkinPass(ctx, [b.layout for b in batches], [b.num_instances for b in batches],
+                  **env.skin_pass_kwargs())
+    for view, pal in zip(sp.palette_views(), _palettes(scene), strict=True):
+        view[...] = pal
+
+    def run() -> None:
+        sp.upload_palettes()
+        sp.dispatch("absolute")
+        ctx.finish()
+
+    try:
+        yield Workload(name, run, extra={"vertices": sp.num_vertices,
+                                         "workgroup_size": sp.workgroup_size})
+    finally:
+        sp.release()
+
+
+def case_gpu_skin(env: BenchEnv) -> Iterator[Workload]:
+    """Palette upload + compute dispatch + barrier + finish (the pose is ready)."""
+    yield from _gpu_skin_workload(env, env.scene, "gpu_skin")
+
+
+def _cpu_skin_workload(scene: Any, name: str) -> Iterator[Workload]:
+    from engine.skinning.cpu import CpuSkinner
+
+    batches = scene.batches()
+    skinners = [CpuSkinner(b.layout, b.num_instances) for b in batches]
+    pals = _palettes(scene)
+
+    def run() -> None:
+        for sk, pal in zip(skinners, pals, strict=True):
+            sk.absolute(pal)
+
+    yield Workload(name, run, extra={"vertices": skinned_vertices(scene)})
+
+
+def case_cpu_skin(env: BenchEnv) -> Iterator[Workload]:
+    """The numpy path's deformation alone, into its preallocated outputs."""
+    yield from _cpu_skin_workload(env.scene, "cpu_skin")
+
+
+def case_cpu_skin_upload(env: BenchEnv) -> Iterator[Workload]:
+    """The numpy deformation plus writing the result into the VBO the raster pass draws."""
+    from engine.gpu.skin import SkinPass
+    from engine.skinning.cpu import CpuSkinner
+
+    scene = env.scene
+    batches = scene.batches()
+    ctx = env.ctx
+    sp = SkinPass(ctx, [b.layout for b in batches], [b.num_instances for b in batches],
+                  **env.skin_pass_kwargs())
+    skinners = [CpuSkinner(b.layout, b.num_instances) for b in batches]
+    pals = _palettes(scene)
+
+    def run() -> None:
+        for i, (sk, pal) in enumerate(zip(skinners, pals, strict=True)):
+            sk.absolute(pal)
+            sp.write_vertices(i, sk.positions, sk.normals)
+        ctx.finish()
+
+    try:
+        yield Workload("cpu_skin_upload", run, extra={"vertices": sp.num_vertices})
+    finally:
+        sp.release()
+
+
+def _renderer(env: BenchEnv) -> Any:
+    from engine.gpu.render import SceneRenderer
+
+    scene = env.scene
+    r = SceneRenderer(env.ctx, scene, env.size)
+    r.camera.frame_bounds(*scene.bounds())
+    return r
+
+
+def _frame_workload(env: BenchEnv, name: str, skinning: str | None) -> Iterator[Workload]:
+    scene = env.scene
+    ctx = env.ctx
+    r = _renderer(env)
+    if skinning is not None:
+        r.skinning = skinning
+    r.update()
+
+    if skinning is None:
+        def run() -> None:
+            r.draw()
+            ctx.finish()
+    else:
+        def run() -> None:
+            scene.advance(FRAME_DT)
+            r.update()
+            r.draw()
+            ctx.finish()
+
+    try:
+        yield Workload(name, run, extra={"size": list(env.size),
+                                         "triangles": int(scene.num_triangles)})
+    finally:
+        r.release()
+
+
+def case_frame_gpu(env: BenchEnv) -> Iterator[Workload]:
+    """A whole animated frame offscreen: clock, pose, GPU skin, draw, finish."""
+    yield from _frame_workload(env, "frame_gpu", "gpu")
+
+
+def case_frame_cpu(env: BenchEnv) -> Iterator[Workload]:
+    """A whole animated frame offscreen with the numpy path: clock, pose, CPU skin +
+    upload, draw, finish."""
+    yield from _frame_workload(env, "frame_cpu", "cpu")
+
+
+def case_frame_static(env: BenchEnv) -> Iterator[Workload]:
+    """The same geometry drawn without animation: what drawing alone costs."""
+    yield from _frame_workload(env, "frame_static", None)
+
+
+def case_pose(env: BenchEnv) -> Iterator[Workload]:
+    """Pose lookup + palette build, per character per frame (clock advance included)."""
+    scene = env.scene
+    batches = scene.batches()
+    outs = [np.empty((b.num_instances, b.layout.num_slots, 4, 4), np.float32) for b in batches]
+    n = max(1, len(scene.characters))
+
+    def run() -> None:
+        scene.advance(FRAME_DT)
+        for b, out in zip(batches, outs, strict=True):
+            b.palettes("absolute", out=out)
+
+    yield Workload("pose", run, per=n, extra={"characters": n})
+
+
+def case_peer_lbs(env: BenchEnv) -> Iterator[Workload]:
+    """smplx-style LBS (dense one-hot weights, gathered 4x4 per vertex, batched matmul)
+    on the same vertices and palettes: numpy, and torch when installed."""
+    scene = env.scene
+    batches = scene.batches()
+    pals = _palettes(scene)
+    weights = [peer.one_hot_weights(b.layout.bone_index, b.layout.num_slots) for b in batches]
+    rest = [(b.layout.rest_positions, b.layout.rest_normals) for b in batches]
+    nv = skinned_vertices(scene)
+
+    def run_np() -> None:
+        for w, (rp, rn), pal in zip(weights, rest, pals, strict=True):
+            peer.lbs_numpy(w, rp, rn, pal)
+
+    yield Workload("peer_lbs", run_np, extra={"vertices": nv, "impl": "numpy"})
+    del run_np
+    if not peer.torch_available():
+        return
+    import torch
+
+    t_w = [torch.from_numpy(w) for w in weights]
+    t_rest = [(torch.from_numpy(rp), torch.from_numpy(rn)) for rp, rn in rest]
+    t_pals = [torch.from_numpy(p) for p in pals]
+
+    def run_torch() -> None:
+        for w, (rp, rn), pal in zip(t_w, t_rest, t_pals, strict=True):
+            peer.lbs_torch(w, rp, rn, pal)
+
+    yield Workload("peer_lbs_torch", run_torch,
+                   extra={"vertices": nv, "impl": "torch", "torch": torch.__version__,
+                          "torch_threads": torch.get_num_threads()})
+
+
+def case_scale(env: BenchEnv) -> Iterator[Workload]:
+    """gpu_skin and cpu_skin on crowds of the demo characters, 10k to 2M triangles."""
+    base = env.scene
+    for target in env.scale_points:
+        scene = instanced_scene(base, target)
+        facts = scene_facts(scene)
+        label = _label(target)
+        for w in case_floor(env, scene, f"scale.floor.{label}"):
+            w.extra.update(facts, target_triangles=target)
+            yield w
+        for w in _gpu_skin_workload(env, scene, f"scale.gpu_skin.{label}"):
+            w.extra.update(facts, target_triangles=target)
+            yield w
+        for w in _cpu_skin_workload(scene, f"scale.cpu_skin.{label}"):
+            w.extra.update(facts, target_triangles=target)
+            yield w
+        del scene
+
+
+def case_load_obj(env: BenchEnv) -> Iterator[Workload]:
+    """``engine.load_obj`` on a generated OBJ (~10 MB; ~2.5 MB quick), peers beside it."""
+    from engine.benchmarks.loaders import obj_loaders, write_big_obj
+
+    path = env.tmpdir() / "big.obj"
+    counts = write_big_obj(path, patches=10 if env.quick else 40)
+    facts = {**counts, "file_mb": path.stat().st_size / 1e6}
+    for name, fn in obj_loaders(path).items():
+        yield Workload("load_obj" if name == "gpuskin" else f"load_obj.{name}", fn,
+                       extra={**facts, "loader": name})
+
+
+def case_load_bvh(env: BenchEnv) -> Iterator[Workload]:
+    """``engine.load_bvh`` on a generated CMU-like BVH (4000 frames; 1000 quick), and peers."""
+    from engine.benchmarks.loaders import bvh_loaders, write_big_bvh
+
+    path = env.tmpdir() / "big.bvh"
+    counts = write_big_bvh(path, frames=1000 if env.quick else 4000)
+    facts = {**counts, "file_mb": path.stat().st_size / 1e6}
+    for name, fn in bvh_loaders(path).items():
+        yield Workload("load_bvh" if name == "gpuskin" else f"load_bvh.{name}", fn,
+                       extra={**facts, "loader": name})
+
+
+@dataclass(frozen=True)
+class Case:
+    """A named case: its generator, whether it needs a GL context and the scene."""
+
+    name: str
+    run: Callable[[BenchEnv], Iterator[Workload]]
+    gl: bool
+    scene: bool = True
+
+    @property
+    def description(self) -> str:
+        return (self.run.__doc__ or "").strip().splitlines()[0]
+
+
+CASES: dict[str, Case] = {
+    c.name: c
+    for c in (
+        Case("floor", case_floor, False),
+        Case("gpu_skin", case_gpu_skin, True),
+        Case("cpu_skin", case_cpu_skin, False),
+        Case("cpu_skin_upload", case_cpu_skin_upload, True),
+        Case("frame_gpu", case_frame_gpu, True),
+        Case("frame_cpu", case_frame_cpu, True),
+        Case("frame_static", case_frame_static, True),
+        Case("pose", case_pose, False),
+        Case("peer_lbs", case_peer_lbs, False),
+        Case("scale", case_scale, True),
+        Case("load_bvh", case_load_bvh, False, scene=False),
+        Case("load_obj", case_load_obj, False, scene=False),
+    )
+}

@@ -1,0 +1,249 @@
+"""Running the cases through the collector, and what comes out: JSON, ratios, a table."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from engine.benchmarks.cases import CASES, BenchEnv, scene_facts
+from engine.benchmarks.collector import Collector, Result, machine_info, ratio
+
+log = logging.getLogger(__name__)
+
+#: The ratios reported, numerator / denominator, each from this run's medians.
+RATIOS: tuple[tuple[str, str], ...] = (
+    ("gpu_skin", "floor"),
+    ("cpu_skin", "floor"),
+    ("cpu_skin_upload", "floor"),
+    ("cpu_skin_upload", "gpu_skin"),
+    ("cpu_skin", "gpu_skin"),
+    ("frame_gpu", "frame_static"),
+    ("frame_cpu", "frame_static"),
+    ("frame_cpu", "frame_gpu"),
+    ("peer_lbs", "gpu_skin"),
+    ("peer_lbs", "cpu_skin"),
+    ("peer_lbs_torch", "gpu_skin"),
+    ("peer_lbs_torch", "cpu_skin"),
+    ("load_obj.tinyobjloader", "load_obj"),
+    ("load_obj.trimesh", "load_obj"),
+    ("load_bvh.bvhio", "load_bvh"),
+    ("load_bvh.pybvh", "load_bvh"),
+)
+
+#: The issue's targets: key -> (comparison, bound). Ratio keys, plus ``pose_us``
+#: (microseconds per character per frame) and ``scale.<case>.r2`` (linearity).
+TARGETS: dict[str, tuple[str, float]] = {
+    "gpu_skin/floor": ("<=", 1.5),
+    "cpu_skin_upload/floor": ("<=", 2.5),
+    "frame_gpu/frame_static": ("<=", 1.15),
+    "peer_lbs/gpu_skin": (">=", 5.0),
+    "cpu_skin_upload/gpu_skin": (">", 1.0),
+    "pose_us": ("<=", 20.0),
+    "scale.gpu_skin.r2": (">=", 0.99),
+    "scale.cpu_skin.r2": (">=", 0.99),
+}
+
+DEFAULT_ORDER = tuple(CASES)
+
+
+def collector_for(quick: bool) -> Collector:
+    """The collector settings of ``gpuskin bench`` (``--quick``: fewer, shorter samples)."""
+    if quick:
+        return Collector(warmup=1, repeat=7, min_repeat=3, budget_s=0.4)
+    return Collector(warmup=3, repeat=25, min_repeat=7, budget_s=2.5)
+
+
+def _compare(value: float, op: str, bound: float) -> bool:
+    return {"<=": value <= bound, ">=": value >= bound, ">": value > bound,
+            "<": value < bound}[op]
+
+
+def linear_fit(x: Sequence[float], y: Sequence[float]) -> dict[str, float]:
+    """Least-squares ``y = intercept + slope * x``, its R², and the largest relative
+    residual |y - fit| / y over the points."""
+    xa = np.asarray(x, dtype=np.float64)
+    ya = np.asarray(y, dtype=np.float64)
+    if xa.size < 2 or np.ptp(xa) == 0:
+        raise ValueError("x: need at least two distinct points")
+    slope, intercept = np.polyfit(xa, ya, 1)
+    fit = intercept + slope * xa
+    ss_res = float(np.sum((ya - fit) ** 2))
+    ss_tot = float(np.sum((ya - ya.mean()) ** 2))
+    r2 = 1.0 - ss_res / ss_tot if ss_tot > 0 else 1.0
+    rel = float(np.max(np.abs(ya - fit) / np.maximum(np.abs(ya), 1e-12)))
+    return {"slope": float(slope), "intercept": float(intercept), "r2": r2,
+            "max_rel_residual": rel}
+
+
+def scale_summary(results: dict[str, Result]) -> dict[str, Any]:
+    """Per skinning path: the points (vertices, ms), the slope in ms per million
+    vertices, the intercept, R² and the worst relative residual of the linear fit."""
+    out: dict[str, Any] = {}
+    for path in ("gpu_skin", "cpu_skin", "floor"):
+        pts = []
+        for name, r in results.items():
+            if name.startswith(f"scale.{path}."):
+                pts.append({
+                    "label": name.rsplit(".", 1)[1],
+                    "triangles": r.extra.get("skinned_triangles"),
+                    "vertices": r.extra.get("skinned_vertices", r.extra.get("vertices")),
+                    "median_ms": r.median_ms,
+                    "min_ms": r.min_ms,
+                    "max_ms": r.max_ms,
+                })
+        if not pts:
+            continue
+        pts.sort(key=lambda p: p["vertices"])
+        entry: dict[str, Any] = {"points": pts}
+        for p in pts:
+            p["ms_per_mvert"] = p["median_ms"] / (p["vertices"] / 1e6)
+        if len({p["vertices"] for p in pts}) >= 2:
+            fit = linear_fit([p["vertices"] / 1e6 for p in pts], [p["median_ms"] for p in pts])
+            entry.update(slope_ms_per_mvert=fit["slope"], intercept_ms=fit["intercept"],
+                         r2=fit["r2"], max_rel_residual=fit["max_rel_residual"])
+        out[path] = entry
+    return out
+
+
+def compute_ratios(results: dict[str, Result]) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for num, den in RATIOS:
+        r = ratio(results, num, den)
+        if r is not None:
+            out[f"{num}/{den}"] = r
+    return out
+
+
+def check_targets(ratios: dict[str, float], results: dict[str, Result],
+                  scale: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    values: dict[str, float] = dict(ratios)
+    if "pose" in results:
+        values["pose_us"] = 1000.0 * results["pose"].median_ms
+    for path in ("gpu_skin", "cpu_skin"):
+        if "r2" in scale.get(path, {}):
+            values[f"scale.{path}.r2"] = scale[path]["r2"]
+    out = {}
+    for key, (op, bound) in TARGETS.items():
+        if key in values:
+            v = values[key]
+            out[key] = {"value": v, "target": f"{op} {bound:g}", "met": _compare(v, op, bound)}
+    return out
+
+
+def _gl_info(env: BenchEnv) -> dict[str, str] | None:
+    from engine.formats.errors import GpuskinError
+
+    try:
+        env.ctx  # noqa: B018 - creates the context
+    except GpuskinError as exc:
+        log.warning("no GL context for the machine description: %s", exc)
+        return None
+    return env.gl_info()
+
+
+def run(
+    env: BenchEnv,
+    cases: Sequence[str] | None = None,
+    collector: Collector | None = None,
+) -> dict[str, Any]:
+    """Run ``cases`` (default: all, in :data:`CASES` order) and return the report object:
+
+    ``{"machine", "triangles", "vertices", "scene", "results", "ratios", "scale",
+    "targets", "quick", "elapsed_s"}``.
+    """
+    names = list(cases) if cases else list(DEFAULT_ORDER)
+    unknown = [n for n in names if n not in CASES]
+    if unknown:
+        raise ValueError(f"cases: unknown {', '.join(unknown)} (known: {', '.join(CASES)})")
+    col = collector or collector_for(env.quick)
+    t0 = time.perf_counter()
+    uses_scene = any(CASES[n].scene for n in names)
+    facts: dict[str, Any] = scene_facts(env.scene) if uses_scene else {}
+    for name in names:
+        case = CASES[name]
+        log.info("case %s", name)
+        for w in case.run(env):
+            col.measure(w.name, w.fn, per=w.per, extra=w.extra)
+    scale = scale_summary(col.results)
+    ratios = compute_ratios(col.results)
+    report: dict[str, Any] = {
+        # The renderer string belongs in every report, GL case or not.
+        "machine": machine_info(env.gl_info() or _gl_info(env)),
+        "triangles": facts.get("triangles"),
+        "vertices": facts.get("vertices"),
+        "scene": facts,
+        "quick": env.quick,
+        "results": col.to_json(),
+        "ratios": ratios,
+    }
+    if "pose" in col.results:
+        report["results"]["pose"]["median_us"] = 1000.0 * col.results["pose"].median_ms
+    if scale:
+        report["scale"] = scale
+    report["targets"] = check_targets(ratios, col.results, scale)
+    report["elapsed_s"] = time.perf_counter() - t0
+    return report
+
+
+# -- the table ------------------------------------------------------------------------
+
+
+def _ms(x: float) -> str:
+    if x >= 100:
+        return f"{x:.0f}"
+    if x >= 10:
+        return f"{x:.1f}"
+    if x >= 0.1:
+        return f"{x:.2f}"
+    return f"{x:.4f}"
+
+
+def format_table(report: dict[str, Any]) -> str:
+    """The human-readable form of :func:`run`'s report."""
+    m = report["machine"]
+    sc = report.get("scene") or {}
+    title = f"gpuskin bench{' --quick' if report.get('quick') else ''}"
+    if sc:
+        title += (f": {sc['triangles']} triangles, {sc['vertices']} vertices "
+                  f"({sc['skinned_vertices']} skinned, {sc['characters']} characters)")
+    lines = [
+        title,
+        f"machine: {m.get('cpu')}, {m.get('cores')} cores; {m.get('renderer', 'no GL context')}"
+        + (f", Mesa {m['mesa']}" if m.get("mesa") else "")
+        + f"; numpy {m.get('numpy')}; LP_NUM_THREADS={m.get('LP_NUM_THREADS') or 'unset'}",
+        "",
+        f"{'case':<34}{'median ms':>11}{'min':>10}{'max':>10}{'spread':>8}{'n':>5}",
+    ]
+    for name, r in report["results"].items():
+        note = ""
+        if name == "pose":
+            note = f"  ({r['median_us']:.1f} us per character)"
+        lines.append(
+            f"{name:<34}{_ms(r['median_ms']):>11}{_ms(r['min_ms']):>10}{_ms(r['max_ms']):>10}"
+            f"{100 * r['spread']:>7.0f}%{r['repeats']:>5}{note}"
+        )
+    if report.get("scale"):
+        lines += ["", f"{'scale (linear fit)':<34}{'ms / M vertices':>16}{'R^2':>8}"
+                      f"{'worst residual':>16}"]
+        for path, s in report["scale"].items():
+            if "slope_ms_per_mvert" in s:
+                lines.append(f"{path:<34}{s['slope_ms_per_mvert']:>16.2f}{s['r2']:>8.4f}"
+                             f"{100 * s['max_rel_residual']:>15.1f}%")
+    if report["ratios"]:
+        lines += ["", f"{'ratio (medians, same run)':<34}{'value':>9}{'target':>10}"]
+        targets = report.get("targets", {})
+        for key, v in report["ratios"].items():
+            t = targets.get(key)
+            mark = "" if t is None else f"{t['target']:>10}  {'met' if t['met'] else 'MISSED'}"
+            lines.append(f"{key:<34}{v:>9.2f}{mark}")
+        for key in ("pose_us", "scale.gpu_skin.r2", "scale.cpu_skin.r2"):
+            t = targets.get(key)
+            if t:
+                lines.append(f"{key:<34}{t['value']:>9.3f}{t['target']:>10}  "
+                             f"{'met' if t['met'] else 'MISSED'}")
+    lines.append(f"\n{report['elapsed_s']:.1f} s")
+    return "\n".join(lines)

@@ -1,0 +1,137 @@
+"""``gpuskin bench``: time the engine's cases on the demo scene (or your files).
+
+Prints a table and the ratios (``--json``: one JSON object instead). Every
+case warms up, repeats and reports the median and the spread; every ratio is
+between two medians of the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from engine.formats.errors import GpuskinError
+
+
+def _parse_points(text: str) -> tuple[int, ...]:
+    out = []
+    for word in text.split(","):
+        w = word.strip().lower()
+        mult = 1
+        if w.endswith("k"):
+            mult, w = 1_000, w[:-1]
+        elif w.endswith("m"):
+            mult, w = 1_000_000, w[:-1]
+        try:
+            n = int(float(w) * mult)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a triangle count: {word!r}") from None
+        if n <= 0:
+            raise argparse.ArgumentTypeError(f"triangle counts must be > 0: {word!r}")
+        out.append(n)
+    return tuple(out)
+
+
+def _parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
+    if w <= 0 or h <= 0:
+        raise argparse.ArgumentTypeError(f"size must be positive, got {text!r}")
+    return w, h
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from engine.benchmarks.cases import CASES
+
+    p = sub.add_parser(
+        "bench",
+        help="benchmark GPU and CPU skinning against the memory floor and peers",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="cases: " + ", ".join(CASES),
+    )
+    p.add_argument("files", nargs="*", metavar="FILE",
+                   help="a scene file (.toml) or OBJ and BVH files (default: the demo scene)")
+    p.add_argument("--json", action="store_true", help="print one JSON object, no table")
+    p.add_argument("--quick", action="store_true",
+                   help="fewer samples, smaller loader inputs, scale up to 320k triangles")
+    p.add_argument("--cases", nargs="+", metavar="CASE",
+                   help="run only these cases (comma- or space-separated)")
+    p.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON to FILE")
+    p.add_argument("--scale", type=_parse_points, metavar="N,N,...",
+                   help="triangle counts of the scale case, e.g. 10k,80k,1.2M")
+    p.add_argument("--size", type=_parse_size, default=None, metavar="WxH",
+                   help="offscreen size of the frame cases (default 1280x720)")
+    p.add_argument("--workgroup-size", type=int, metavar="N",
+                   help="compute workgroup size (default: the engine's)")
+    p.set_defaults(func=run)
+
+
+def _scene_factory(files: list[str]):
+    if not files:
+        return None
+    tomls = [f for f in files if f.lower().endswith(".toml")]
+    if tomls:
+        if len(files) != 1:
+            raise GpuskinError("bench: give one scene file, or OBJ and BVH files, not both")
+
+        def from_toml():
+            from engine.scenefile import load_scene
+
+            return load_scene(tomls[0])
+
+        return from_toml
+    objs = [f for f in files if f.lower().endswith(".obj")]
+    bvhs = [f for f in files if f.lower().endswith(".bvh")]
+    other = [f for f in files if f not in objs and f not in bvhs]
+    if other:
+        raise GpuskinError(f"{other[0]}: not a .toml, .obj or .bvh file")
+    if not objs or not bvhs:
+        raise GpuskinError("bench: needs at least one OBJ and one BVH (an animated character)")
+
+    def from_files():
+        from engine.scene import Scene
+
+        return Scene.from_files(objs, bvhs)
+
+    return from_files
+
+
+def run(args: argparse.Namespace) -> int:
+    from engine.benchmarks import suite
+    from engine.benchmarks.cases import CASES, FRAME_SIZE, BenchEnv
+
+    cases = None
+    if args.cases:
+        cases = [c for word in args.cases for c in word.split(",") if c]
+        unknown = [c for c in cases if c not in CASES]
+        if unknown:
+            raise GpuskinError(f"bench: unknown case {unknown[0]!r} (known: {', '.join(CASES)})")
+    if args.workgroup_size is not None and not 1 <= args.workgroup_size <= 1024:
+        raise GpuskinError(f"bench: --workgroup-size must be 1..1024, got {args.workgroup_size}")
+    env = BenchEnv(
+        _scene_factory(args.files),
+        quick=args.quick,
+        size=args.size or FRAME_SIZE,
+        scale_points=args.scale,
+        workgroup_size=args.workgroup_size,
+    )
+    try:
+        report = suite.run(env, cases)
+    finally:
+        env.close()
+    text = json.dumps(report, indent=2)
+    if args.out:
+        args.out.write_text(text + "\n")
+    if args.json:
+        print(text)
+    else:
+        print(suite.format_table(report))
+        if args.out:
+            print(f"wrote {args.out}")
+    sys.stdout.flush()
+    return 0
