@@ -20,8 +20,8 @@ Decisions where the format is silent (see the tests for each):
 - ``Frames:`` that disagrees with the data rows present: the rows present are
   used, with a :class:`LoadWarning`. A ``Frames:`` value larger than the data
   could possibly hold (each value needs at least one digit and one separator)
-  is a corrupt header and a :class:`ParseError`; nothing is ever allocated
-  from the header's count.
+  that would also need more than 64 MiB is a corrupt header and a
+  :class:`ParseError`; nothing is ever allocated from the header's count.
 - ``Frame Time:`` must be a positive number. Zero is accepted only for a file
   of at most one frame (exporters write it for a single pose), with a warning,
   and read as 1/30 s.
@@ -62,6 +62,10 @@ _NUMERIC_BYTES = b"0123456789.eE+- \t\n\r\x0b\x0c"
 #: Bytes of a text file; the rest (NUL, other C0 controls) mean binary data.
 _TEXT_BYTES = bytes(range(0x20, 0x100)) + b"\t\n\r\x0b\x0c"
 _DEFAULT_FRAME_TIME = 1.0 / 30.0
+#: A ``Frames:`` count claiming more than this many bytes of frames that the
+#: file cannot hold is refused (a real take of an hour at 120 fps is ~330 MiB,
+#: but then its rows are there).
+_ABSURD_BYTES = 64 << 20
 
 
 # --------------------------------------------------------------------------- reading
@@ -427,17 +431,20 @@ def _read_motion(tz: _Tokens, motion_line: int, num_channels: int) -> tuple[floa
 
     block = tz.text[tz.pos :]
     first_line = time_line + 1
-    # Each value takes at least one digit and one separator, so a count that
-    # cannot fit in the bytes present is a corrupt header (checked before any
-    # allocation, which is only ever sized by the data present).
+    # Each value takes at least one digit and one separator. A count that the
+    # bytes present cannot hold and that claims a big array is a corrupt header;
+    # a small mismatch is a truncated or trimmed file (a warning below). Arrays
+    # are only ever sized by the data present, never by this count.
     per_row = max(2 * num_channels, 1)
     can_hold = (len(block) + 1) // per_row
-    if declared > can_hold:
+    if declared > can_hold and declared * max(num_channels, 1) * 8 > _ABSURD_BYTES:
         raise tz.error(frames_line, f"Frames: {declared} is more than the file holds "
                                     f"(room for at most {can_hold} frames)")
     if num_channels == 0:
-        rows = _rows_careful(tz, block, first_line, 0)  # any value at all is an error
-        rows = np.zeros((declared, 0))
+        _rows_careful(tz, block, first_line, 0)  # any value at all is an error
+        # Frames of no values have no rows to count: trust the header, which
+        # the check above bounds by the lines present.
+        rows = np.zeros((min(declared, block.count("\n") + 1), 0))
     else:
         rows = _rows_fast(block, num_channels)
         if rows is None:
