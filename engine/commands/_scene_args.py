@@ -1,0 +1,79 @@
+"""Scene arguments shared by ``render``, ``check``, ``view`` and ``bench``.
+
+``SCENE_OR_FILES`` is one scene file (``.toml``, read by
+:func:`engine.scenefile.load_scene`) or OBJ and BVH files: every OBJ becomes a
+character playing every BVH (side by side), an OBJ with no BVH a static model,
+and a BVH with no OBJ plays on a generated bone mesh.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from engine.formats.errors import GpuskinError
+
+
+def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``SCENE_OR_FILES`` and the options that shape a scene built from files."""
+    parser.add_argument("files", nargs="+", metavar="SCENE_OR_FILES",
+                        help="a scene .toml, or .obj and .bvh files")
+    parser.add_argument("--unit-scale", default="auto", metavar="S|auto",
+                        help="scale of BVH units to the scene's (default auto: 0.01 for "
+                             "centimetre skeletons); files only")
+    parser.add_argument("--spacing", type=float, default=None, metavar="D",
+                        help="distance between characters built from files (default: 1.2 "
+                             "times the widest model)")
+
+
+def _unit_scale(text: str) -> float | str:
+    if text == "auto":
+        return "auto"
+    try:
+        value = float(text)
+    except ValueError:
+        raise GpuskinError(f"--unit-scale: expected a number or 'auto', got {text!r}") from None
+    if not value > 0:
+        raise GpuskinError(f"--unit-scale: must be > 0, got {text!r}")
+    return value
+
+
+def scene_from_args(args: argparse.Namespace):
+    """The :class:`engine.scene.Scene` the arguments name (loading every file)."""
+    files = [str(f) for f in args.files]
+    for f in files:
+        if not Path(f).exists():
+            raise GpuskinError(f"{f}: no such file")
+    tomls = [f for f in files if f.lower().endswith(".toml")]
+    if tomls:
+        if len(files) != 1:
+            raise GpuskinError(f"{tomls[0]}: give one scene file, or OBJ and BVH files, not both")
+        from engine.scenefile import load_scene
+
+        return load_scene(tomls[0])
+    objs = [f for f in files if f.lower().endswith(".obj")]
+    bvhs = [f for f in files if f.lower().endswith(".bvh")]
+    other = [f for f in files if f not in objs and f not in bvhs]
+    if other:
+        raise GpuskinError(f"{other[0]}: not a .toml, .obj or .bvh file")
+    unit_scale = _unit_scale(getattr(args, "unit_scale", "auto"))
+    spacing = getattr(args, "spacing", None)
+    from engine.scene import Scene
+
+    if objs:
+        return Scene.from_files(objs, bvhs, spacing=spacing, unit_scale=unit_scale)
+    return _bone_mesh_scene(bvhs, unit_scale)
+
+
+def _bone_mesh_scene(bvhs: list[str], unit_scale: float | str):
+    from engine.formats import load_bvh
+
+    try:
+        from engine.demo.bones import bone_mesh_scene
+    except ImportError:
+        bone_mesh_scene = None
+    motions = [load_bvh(p) for p in bvhs]
+    if bone_mesh_scene is not None:
+        return bone_mesh_scene(motions, unit_scale=unit_scale)
+    raise GpuskinError(f"{bvhs[0]}: a BVH without an OBJ needs the bone-mesh generator "
+                       f"(engine.demo.bones), which this build lacks; give an OBJ too")

@@ -1,0 +1,75 @@
+"""``gpuskin check``: the GPU and CPU skinning paths side by side."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def register(subparsers) -> None:
+    from engine.commands._scene_args import add_scene_arguments
+
+    p = subparsers.add_parser(
+        "check",
+        help="compare GPU and CPU skinning frame by frame (exit 1 if they disagree)",
+        description=(
+            "Skin the scene with the compute pass and with numpy over N frames, in both "
+            "forms, read the GPU buffers back and print the largest difference relative to "
+            "the scene's extent, and the incremental form's drift against the absolute one. "
+            "Exit status 1 when positions differ by more than 1e-5 of the extent (or "
+            "absolute-form normals by more than 1e-5)."
+        ),
+    )
+    add_scene_arguments(p)
+    p.add_argument("--frames", type=int, default=None, metavar="N",
+                   help="frames per form (default: all frames of the longest animation)")
+    p.add_argument("--form", choices=("absolute", "incremental", "both"), default="both",
+                   help="which forms to compare (default both)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON on stdout")
+    p.add_argument("--workgroup-size", type=int, default=None, metavar="N",
+                   help="compute workgroup size (default: the engine's)")
+    p.add_argument("--packed-normals", action="store_true",
+                   help="check the snorm 10:10:10:2 normal layout")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from engine.commands._scene_args import scene_from_args
+    from engine.commands.render import Progress
+    from engine.formats.errors import GpuskinError
+    from engine.gpu.context import create_headless, describe
+    from engine.gpu.verify import compare, default_frames
+
+    if args.frames is not None and args.frames < 1:
+        raise GpuskinError(f"--frames: must be >= 1, got {args.frames}")
+    scene = scene_from_args(args)
+    forms = ("absolute", "incremental") if args.form == "both" else (args.form,)
+    options = {"packed_normals": args.packed_normals}
+    if args.workgroup_size is not None:
+        options["workgroup_size"] = args.workgroup_size
+    frames = args.frames or default_frames(scene)
+    ctx = create_headless()
+    try:
+        progress = None if args.json else Progress(frames * len(forms), "check")
+        report = compare(ctx, scene, frames, forms, progress=progress, **options)
+        device = describe(ctx)
+    finally:
+        ctx.release()
+    if args.json:
+        data = report.as_dict()
+        data["device"] = device
+        json.dump(data, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        print(f"{device['renderer']}: {report.instances} instances, {report.vertices} vertices, "
+              f"extent {report.extent:.4g}")
+        for r in report.results:
+            line = (f"{r.form:<12} {r.frames} frames  positions {r.position_error:.3e} of extent"
+                    f" (worst at frame {r.worst_frame})  normals {r.normal_error:.3e}")
+            if r.drift is not None:
+                line += f"  drift vs absolute {r.drift:.3e} (normals {r.drift_normals:.3e})"
+            print(line + ("" if r.ok else "  DISAGREE"))
+        print("ok: GPU and CPU agree" if report.ok else
+              f"FAIL: GPU and CPU differ by more than {report.tolerance:g} of the extent")
+    return 0 if report.ok else 1

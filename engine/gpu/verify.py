@@ -1,0 +1,175 @@
+"""GPU against CPU: skin a scene both ways frame by frame and measure the difference.
+
+Behind ``gpuskin check`` and the read-back tests. For each form the scene is
+rewound and stepped frame by frame; each frame's palettes are computed once and
+fed to both the compute pass and :class:`engine.skinning.cpu.CpuSkinner`, the
+GPU buffer is read back and compared. Errors are reported relative to the
+scene's extent (the diagonal of its bounds) for positions, absolute for normals
+(unit vectors). For the incremental form the drift against the absolute form at
+the same pose is measured too (GPU incremental vs CPU absolute).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+
+import moderngl
+import numpy as np
+
+from engine.gpu.skin import FORMS, SkinPass
+
+log = logging.getLogger(__name__)
+
+#: GPU and CPU positions must agree to this fraction of the scene's extent.
+POSITION_TOLERANCE = 1e-5
+#: ... and, in the absolute form, normals (unit vectors) to this much. The seed's
+#: incremental normal rule (N = v + n, n* = N* - v*) loses |v| * 2^-24 a frame in
+#: float32, differently on each path, so incremental normals are reported, not judged.
+NORMAL_TOLERANCE = 1e-5
+
+
+@dataclass
+class FormResult:
+    """Worst differences over every frame and vertex of one form.
+
+    Attributes:
+        form: "absolute" or "incremental".
+        frames: frames compared.
+        position_error: max |GPU - CPU| / extent.
+        normal_error: max |GPU - CPU| of the normals.
+        worst_frame: the frame where ``position_error`` was reached.
+        drift: incremental only: max |GPU incremental - CPU absolute| / extent.
+        drift_normals: incremental only: the same for normals.
+    """
+
+    form: str
+    frames: int
+    position_error: float = 0.0
+    normal_error: float = 0.0
+    worst_frame: int = 0
+    drift: float | None = None
+    drift_normals: float | None = None
+
+    @property
+    def ok(self) -> bool:
+        if self.position_error > POSITION_TOLERANCE:
+            return False
+        return self.form != "absolute" or self.normal_error <= NORMAL_TOLERANCE
+
+
+@dataclass
+class CheckReport:
+    """What ``gpuskin check`` prints."""
+
+    extent: float
+    vertices: int
+    instances: int
+    results: list[FormResult] = field(default_factory=list)
+    tolerance: float = POSITION_TOLERANCE
+    normal_tolerance: float = NORMAL_TOLERANCE
+
+    @property
+    def ok(self) -> bool:
+        return all(r.ok for r in self.results)
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["ok"] = self.ok
+        for r, out in zip(self.results, d["results"], strict=True):
+            out["ok"] = r.ok
+        return d
+
+
+def default_frames(scene) -> int:
+    """The longest current animation of any character, in frames (at least 1)."""
+    counts = [ch.player.motion.num_frames if hasattr(ch.player, "motion")
+              else ch.motions[0].num_frames for ch in scene.characters]
+    return max([1, *counts])
+
+
+def compare(
+    ctx: moderngl.Context,
+    scene,
+    frames: int | None = None,
+    forms: Sequence[str] = FORMS,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+    **skin_options,
+) -> CheckReport:
+    """Skin ``frames`` frames of ``scene`` on the GPU and the CPU for each of ``forms``.
+
+    ``skin_options`` go to :class:`SkinPass` (``workgroup_size``, ``packed_normals``).
+    The scene is left rewound. ``progress(done, total)`` is called once a frame.
+    """
+    from engine.skinning.cpu import CpuSkinner
+
+    batches = scene.batches()
+    frames = default_frames(scene) if frames is None else int(frames)
+    if frames < 1:
+        raise ValueError(f"frames: must be >= 1, got {frames}")
+    for form in forms:
+        if form not in FORMS:
+            raise ValueError(f"forms: expected a subset of {FORMS}, got {form!r}")
+    extent = scene.extent() or 1.0
+    report = CheckReport(extent=extent,
+                         vertices=sum(b.layout.num_vertices * b.num_instances for b in batches),
+                         instances=sum(b.num_instances for b in batches))
+    if not batches:
+        report.results = [FormResult(form, 0) for form in forms]
+        return report
+    skin = SkinPass(ctx, [b.layout for b in batches], [b.num_instances for b in batches],
+                    **skin_options)
+    cpu = [CpuSkinner(b.layout, b.num_instances) for b in batches]
+    reference = [CpuSkinner(b.layout, b.num_instances) for b in batches]
+    absolute = [np.empty_like(v) for v in skin.palette_views()]
+    views = skin.palette_views()
+    total, done = frames * len(forms), 0
+    try:
+        for form in forms:
+            result = FormResult(form, frames)
+            scene.rewind()
+            if form == "incremental":
+                result.drift = result.drift_normals = 0.0
+                for batch, sk, view in zip(batches, cpu, views, strict=True):
+                    batch.reset_incremental()
+                    batch.palettes("rest", out=view)
+                    sk.absolute(view)
+                skin.run(form="absolute")
+            for frame in range(frames):
+                if frame:
+                    scene.next_frame()
+                for b, batch in enumerate(batches):
+                    batch.palettes(form, out=views[b])
+                    if form == "incremental":
+                        cpu[b].incremental(views[b])
+                        batch.palettes("absolute", out=absolute[b])
+                        reference[b].absolute(absolute[b])
+                    else:
+                        cpu[b].absolute(views[b])
+                skin.run(form=form)
+                for b in range(len(batches)):
+                    gp, gn = skin.read_positions(b), skin.read_normals(b)
+                    err = float(np.abs(gp - cpu[b].positions).max(initial=0.0)) / extent
+                    nerr = float(np.abs(gn - cpu[b].normals).max(initial=0.0))
+                    if err > result.position_error:
+                        result.position_error, result.worst_frame = err, frame
+                    result.normal_error = max(result.normal_error, nerr)
+                    if form == "incremental":
+                        drift = float(np.abs(gp - reference[b].positions).max(initial=0.0))
+                        result.drift = max(result.drift, drift / extent)
+                        dn = float(np.abs(gn - reference[b].normals).max(initial=0.0))
+                        result.drift_normals = max(result.drift_normals, dn)
+                done += 1
+                if progress is not None:
+                    progress(done, total)
+            report.results.append(result)
+            log.info("%s: %d frames, max error %.3g of extent", form, frames,
+                     result.position_error)
+    finally:
+        skin.release()
+        scene.rewind()
+        for batch in batches:
+            batch.reset_incremental()
+    return report
