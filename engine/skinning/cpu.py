@@ -1,9 +1,10 @@
 """The numpy CPU skinning path, on the shared :class:`~engine.skinning.layout.SkinLayout`.
 
 Each slot's vertices are contiguous, so a frame is, per occupied slot, one
-small matrix product over that slot's vertices *for every instance at once*
-(``(n, 3) @ (N, 3, 3) -> (N, n, 3)``), written straight into preallocated
-``(N, V, 3)`` float32 outputs: no allocation proportional to the mesh per frame.
+small matrix product over that slot's vertices for every instance
+(``(n, 7) @ (N, 7, 6) -> (N, n, 6)``), written straight into a preallocated
+interleaved ``(N, V, 6)`` float32 output: no allocation proportional to the
+mesh per frame.
 
 * absolute: ``p' = R p + t`` and ``n' = R n / cbrt(det R)`` from the rest pose
   (see :func:`~engine.skinning.palette.normal_matrices`);
@@ -28,10 +29,18 @@ def _check(name: str, a: np.ndarray, shape: tuple[int, ...]) -> None:
 class CpuSkinner:
     """Skins ``num_instances`` copies of one layout, each with its own palette.
 
+    The output is one interleaved ``vertices`` (N, V, 6) float32 buffer,
+    ``[px py pz nx ny nz]`` per vertex: the GPU path's "3f 3f" vertex format,
+    so it uploads as it is. The rest pose is kept as homogeneous rows
+    ``[p, n, 1]`` (V, 7), so each slot range of every instance is a single
+    ``(n, 7) @ (7, 6)`` product: rotation, translation and normal matrix at once,
+    which runs close to the speed of a plain copy.
+
     Attributes:
         layout: the shared vertex layout.
-        positions: (N, V, 3) float32 skinned positions (world space).
-        normals: (N, V, 3) float32 skinned unit normals.
+        vertices: (N, V, 6) float32 interleaved skinned positions and normals (world space).
+        positions: (N, V, 3) float32 view of ``vertices[..., :3]``.
+        normals: (N, V, 3) float32 view of ``vertices[..., 3:]`` (unit length).
     """
 
     def __init__(self, layout: SkinLayout, num_instances: int = 1) -> None:
@@ -39,56 +48,61 @@ class CpuSkinner:
             raise ValueError(f"num_instances: must be >= 1, got {num_instances}")
         self.layout = layout
         self.num_instances = int(num_instances)
-        nv = layout.num_vertices
-        self.positions = np.zeros((num_instances, nv, 3), np.float32)
-        self.normals = np.zeros((num_instances, nv, 3), np.float32)
+        nv, ns = layout.num_vertices, layout.num_slots
+        self.vertices = np.zeros((num_instances, nv, 6), np.float32)
+        self.positions = self.vertices[..., :3]
+        self.normals = self.vertices[..., 3:]
+        self._rest = np.empty((nv, 7), np.float32)
+        self._rest[:, :3] = layout.rest_positions
+        self._rest[:, 3:6] = layout.rest_normals
+        self._rest[:, 6] = 1.0
         self._ranges = [
             (int(s), int(layout.bone_ranges[s, 0]), int(layout.bone_ranges[s, 1]))
             for s in layout.occupied_slots()
         ]
-        self._rt = np.empty((num_instances, layout.num_slots, 3, 3), np.float32)
-        self._nt = np.empty((num_instances, layout.num_slots, 3, 3), np.float32)
-        self._t = np.empty((num_instances, layout.num_slots, 1, 3), np.float32)
+        # Per instance and slot, the (7, 6) matrix of the row-vector form
+        # [p', n'] = [p, n, 1] @ M: rows 0-2 carry R^T (positions), rows 3-5 the
+        # normal matrix, row 6 the translation. The zero blocks are written once.
+        self._m = np.zeros((num_instances, ns, 7, 6), np.float32)
+        self._inc = np.zeros((num_instances, ns, 7, 6), np.float32)
         longest = max((b - a for _, a, b in self._ranges), default=0)
-        self._scratch = np.empty((num_instances, longest, 3), np.float32)
-        self._scratch2 = np.empty((num_instances, longest, 3), np.float32)
+        self._state = np.empty((num_instances, longest, 7), np.float32)
+        self._state[..., 6] = 1.0
 
-    def _split(self, palettes: np.ndarray, normals: bool) -> None:
-        _check("palettes", palettes, (self.num_instances, self.layout.num_slots, 4, 4))
-        # Row-vector form: p'^T = p^T R^T + t^T, so each range is (n, 3) @ (3, 3).
-        self._rt[...] = np.swapaxes(palettes[..., :3, :3], -1, -2)
-        self._t[...] = palettes[..., None, :3, 3]
-        if normals:
-            self._nt[...] = np.swapaxes(normal_matrices(palettes), -1, -2)
+    def _palettes(self, palettes: np.ndarray) -> np.ndarray:
+        pal = np.asarray(palettes)
+        _check("palettes", pal, (self.num_instances, self.layout.num_slots, 4, 4))
+        return pal
 
     def absolute(self, palettes: np.ndarray) -> None:
-        """Skin the rest pose with absolute palettes (N, S, 4, 4) float32 into
-        ``positions`` / ``normals``."""
-        self._split(palettes, normals=True)
-        rp, rn = self.layout.rest_positions, self.layout.rest_normals
-        pos, nrm, rt, nt, t = self.positions, self.normals, self._rt, self._nt, self._t
+        """Skin the rest pose with absolute palettes (N, S, 4, 4) float32 into ``vertices``."""
+        pal = self._palettes(palettes)
+        m = self._m
+        m[..., :3, :3] = np.swapaxes(pal[..., :3, :3], -1, -2)
+        m[..., 3:6, 3:6] = np.swapaxes(normal_matrices(pal), -1, -2)
+        m[..., 6, :3] = pal[..., :3, 3]
+        rest, out = self._rest, self.vertices
         for s, a, b in self._ranges:
-            out = pos[:, a:b]
-            np.matmul(rp[a:b], rt[:, s], out=out)
-            out += t[:, s]
-            np.matmul(rn[a:b], nt[:, s], out=nrm[:, a:b])
+            np.matmul(rest[a:b], m[:, s], out=out[:, a:b])
 
     def incremental(self, increments: np.ndarray) -> None:
-        """Apply the seed's per-frame increments (N, S, 4, 4) float32 to ``positions``
-        and ``normals`` in place (normals through ``N = v + n``)."""
-        self._split(increments, normals=False)
-        pos, nrm, rt, t = self.positions, self.normals, self._rt, self._t
+        """Apply the seed's per-frame increments M_G (N, S, 4, 4) float32 to ``vertices``
+        in place: ``v* = M_G v``; ``N = v + n, N* = M_G N, n* = N* - v*``."""
+        pal = self._palettes(increments)
+        m = self._inc
+        rt = np.swapaxes(pal[..., :3, :3], -1, -2)
+        m[..., :3, :3] = rt
+        m[..., 3:6, 3:6] = rt
+        m[..., 6, :3] = pal[..., :3, 3]
+        m[..., 6, 3:] = pal[..., :3, 3]
+        out = self.vertices
         for s, a, b in self._ranges:
-            n = b - a
-            v_new = self._scratch[:, :n]
-            tip = self._scratch2[:, :n]
-            np.matmul(pos[:, a:b], rt[:, s], out=v_new)
-            v_new += t[:, s]  # v* = M_G v
-            np.add(pos[:, a:b], nrm[:, a:b], out=tip)  # N = v + n
-            np.matmul(tip, rt[:, s], out=nrm[:, a:b])
-            nrm[:, a:b] += t[:, s]  # N* = M_G N
-            nrm[:, a:b] -= v_new  # n* = N* - v*
-            pos[:, a:b] = v_new
+            st = self._state[:, : b - a]
+            cur = out[:, a:b]
+            st[..., :3] = cur[..., :3]  # v
+            np.add(cur[..., :3], cur[..., 3:], out=st[..., 3:6])  # N = v + n
+            np.matmul(st, m[:, s], out=cur)  # [v*, N*] = M_G [v, N]
+            cur[..., 3:] -= cur[..., :3]  # n* = N* - v*
 
     def reset(self, palettes: np.ndarray) -> None:
         """Start incremental playback from the absolute pose of ``palettes``."""
