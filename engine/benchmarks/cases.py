@@ -191,7 +191,7 @@ def _palettes(scene: Any) -> list[np.ndarray]:
     return [b.palettes("absolute") for b in scene.batches()]
 
 
-def _label(n: int) -> str:
+def label(n: int) -> str:
     if n >= 1_000_000 and n % 100_000 == 0:
         return f"{n / 1e6:g}M"
     if n >= 1000 and n % 1000 == 0:
@@ -212,7 +212,7 @@ def case_floor(env: BenchEnv, scene: Any | None = None, name: str = "floor"
                    extra={"vertices": nv, "bytes": 48 * nv})
 
 
-def _gpu_skin_workload(env: BenchEnv, scene: Any, name: str) -> Iterator[Workload]:
+def gpu_skin_workload(env: BenchEnv, scene: Any, name: str) -> Iterator[Workload]:
     from engine.gpu.skin import SkinPass
 
     batches = scene.batches()
@@ -236,10 +236,10 @@ def _gpu_skin_workload(env: BenchEnv, scene: Any, name: str) -> Iterator[Workloa
 
 def case_gpu_skin(env: BenchEnv) -> Iterator[Workload]:
     """Palette upload + compute dispatch + barrier + finish (the pose is ready)."""
-    yield from _gpu_skin_workload(env, env.scene, "gpu_skin")
+    yield from gpu_skin_workload(env, env.scene, "gpu_skin")
 
 
-def _cpu_skin_workload(scene: Any, name: str) -> Iterator[Workload]:
+def cpu_skin_workload(scene: Any, name: str) -> Iterator[Workload]:
     from engine.skinning.cpu import CpuSkinner
 
     batches = scene.batches()
@@ -255,7 +255,7 @@ def _cpu_skin_workload(scene: Any, name: str) -> Iterator[Workload]:
 
 def case_cpu_skin(env: BenchEnv) -> Iterator[Workload]:
     """The numpy path's deformation alone, into its preallocated outputs."""
-    yield from _cpu_skin_workload(env.scene, "cpu_skin")
+    yield from cpu_skin_workload(env.scene, "cpu_skin")
 
 
 def case_cpu_skin_upload(env: BenchEnv) -> Iterator[Workload]:
@@ -388,14 +388,14 @@ def case_scale(env: BenchEnv) -> Iterator[Workload]:
     for target in env.scale_points:
         scene = instanced_scene(base, target)
         facts = scene_facts(scene)
-        label = _label(target)
-        for w in case_floor(env, scene, f"scale.floor.{label}"):
+        tag = label(target)
+        for w in case_floor(env, scene, f"scale.floor.{tag}"):
             w.extra.update(facts, target_triangles=target)
             yield w
-        for w in _gpu_skin_workload(env, scene, f"scale.gpu_skin.{label}"):
+        for w in gpu_skin_workload(env, scene, f"scale.gpu_skin.{tag}"):
             w.extra.update(facts, target_triangles=target)
             yield w
-        for w in _cpu_skin_workload(scene, f"scale.cpu_skin.{label}"):
+        for w in cpu_skin_workload(scene, f"scale.cpu_skin.{tag}"):
             w.extra.update(facts, target_triangles=target)
             yield w
         del scene
