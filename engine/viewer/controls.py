@@ -249,6 +249,11 @@ class Controls:
             self._drag = None
 
     @property
+    def cursor(self) -> tuple[float, float] | None:
+        """The last cursor position seen, or None before the first."""
+        return self._cursor
+
+    @property
     def dragging(self) -> str | None:
         """What the current drag does, or None."""
         return self._drag

@@ -31,6 +31,7 @@ from engine.viewer.controls import (
     ViewerState,
     help_text,
 )
+from engine.viewer.diagnostics import live_gl_objects, resident_memory
 from engine.viewer.timing import FpsMeter, FrameLimiter
 
 log = logging.getLogger(__name__)
@@ -139,6 +140,8 @@ class Viewer:
         self.screenshot_dir = Path(screenshot_dir)
         self.out = out
         self.frames = 0
+        self._rss_start = resident_memory()
+        self._started = clock()
         self.screenshots: list[Path] = []
         self._clock = clock
         self._limiter = FrameLimiter(clock, sleep)
@@ -153,6 +156,7 @@ class Viewer:
         self._overlay = None
         self._status = ""
         self._status_shown = ""
+        self.leftover_gl_objects: dict[str, int] = {}
         try:
             self._open(size, visible)
         except BaseException:
@@ -175,8 +179,8 @@ class Viewer:
     # -- setup and teardown -------------------------------------------------------
 
     def _open(self, size: tuple[int, int], visible: bool) -> None:
-        from engine.gpu import SceneRenderer
         from engine.gpu.context import wrap_current
+        from engine.gpu.render import SceneRenderer
 
         if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
             raise ViewerError(no_display_message())
@@ -211,16 +215,22 @@ class Viewer:
     def close(self) -> None:
         """Release the renderer, the GL context and the window, and terminate glfw.
 
-        Safe to call twice."""
+        Safe to call twice. What the renderer and the HUD left alive in the
+        context just before it went is kept in :attr:`leftover_gl_objects`
+        (all zeros when nothing leaked)."""
         if self._overlay is not None:
             self._overlay.release()
             self._overlay = None
         if self.renderer is not None:
-            release = getattr(self.renderer, "release", None)
-            if release is not None:
-                release()
+            self.renderer.release()
             self.renderer = None
         if self.ctx is not None:
+            try:
+                self.leftover_gl_objects = self.gl_objects()
+            except Exception as exc:  # diagnostics must never block a clean close
+                log.debug("cannot count GL objects at close: %s", exc)
+            if any(self.leftover_gl_objects.values()):
+                log.warning("GL objects left alive at close: %s", self.leftover_gl_objects)
             self.ctx.release()
             self.ctx = None
         if self._window is not None:
@@ -250,7 +260,8 @@ class Viewer:
             if button not in BUTTON_NAMES:
                 return
             if action == glfw.PRESS:
-                c.move(*glfw.get_cursor_pos(w))  # the drag starts where the press was
+                if c.cursor is None:  # no motion seen yet: the drag starts here
+                    c.move(*glfw.get_cursor_pos(w))
                 c.press(BUTTON_NAMES[button], mods)
             elif action == glfw.RELEASE:
                 c.release(BUTTON_NAMES[button])
@@ -411,9 +422,17 @@ class Viewer:
         self._overlay.draw(self.ctx.screen, self.state.size)
 
     def read_pixels(self) -> np.ndarray:
-        """The framebuffer as (H, W, 3) uint8, top row first."""
+        """The window's back buffer as (H, W, 3) uint8, top row first."""
         w, h = self.state.size
-        raw = self.ctx.screen.read(viewport=(0, 0, w, h), components=3, alignment=1)
+        # Reading the default framebuffer directly makes moderngl select
+        # GL_COLOR_ATTACHMENT0 as its read buffer, an error there: blit it into
+        # an offscreen target and read that instead.
+        target = self.ctx.simple_framebuffer((w, h), components=4)
+        try:
+            self.ctx.copy_framebuffer(target, self.ctx.screen)
+            raw = target.read(components=3, alignment=1)
+        finally:
+            target.release()
         return np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 3)[::-1].copy()
 
     def screenshot(self, path: str | os.PathLike | None = None) -> Path:
@@ -432,18 +451,41 @@ class Viewer:
             print(f"gpuskin view: wrote {path}", file=self.out, flush=True)
         return path
 
+    # -- hygiene ---------------------------------------------------------------------
+
+    def gl_objects(self) -> dict[str, int]:
+        """Live GL objects in the window's context, by kind (see :mod:`.diagnostics`)."""
+        return live_gl_objects(self.ctx, glfw.get_proc_address)
+
+    def report(self) -> dict:
+        """Frames run, seconds open (on the viewer's clock), resident memory (bytes)
+        at start and now, live GL objects, the pending GL error."""
+        return {
+            "frames": self.frames,
+            "seconds": self._clock() - self._started,
+            "rss_start": self._rss_start,
+            "rss_now": resident_memory(),
+            "gl_objects": self.gl_objects(),
+            "gl_error": self.ctx.error,
+        }
+
     # -- the loop ------------------------------------------------------------------
 
     def run(self, max_frames: int | None = None,
-            event_script: Iterable[tuple[int, Event]] | None = None) -> int:
-        """Play until the user quits or ``max_frames`` frames were drawn.
+            event_script: Iterable[tuple[int, Event]] | None = None,
+            max_seconds: float | None = None) -> int:
+        """Play until the user quits, ``max_frames`` frames were drawn or
+        ``max_seconds`` passed on the viewer's clock.
 
         ``event_script`` is (frame, event) pairs: each event is injected just
         before that frame (0-based). Returns the number of frames run.
         """
         script = sorted(event_script or (), key=lambda fe: fe[0])
         i = 0
+        end = None if max_seconds is None else self._clock() + max_seconds
         while max_frames is None or self.frames < max_frames:
+            if end is not None and self._clock() >= end:
+                break
             while i < len(script) and script[i][0] <= self.frames:
                 self.inject(script[i][1])
                 i += 1

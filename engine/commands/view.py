@@ -1,0 +1,71 @@
+"""``gpuskin view``: play a scene in a window."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from engine.viewer.controls import help_text
+
+
+def register(subparsers) -> None:
+    from engine.commands._scene_args import add_scene_arguments
+
+    p = subparsers.add_parser(
+        "view",
+        help="play a scene (or OBJ and BVH files) in a window",
+        description=(
+            "Open a window (OpenGL 4.3 core) and play the scene with GPU skinning. "
+            "A BVH on its own plays on a generated bone mesh; an OBJ on its own is "
+            "shown as a static model."
+        ),
+        epilog="keys and mouse:\n" + help_text(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_scene_arguments(p)
+    p.add_argument("--size", default="1280x720", type=_size, metavar="WxH",
+                   help="window size (default 1280x720)")
+    p.add_argument("--fps-limit", type=int, default=None, metavar="N",
+                   help="starting frame-rate limit, 0 for none (default 60)")
+    p.add_argument("--screenshot-dir", default=".", metavar="DIR",
+                   help="where S / F12 write PNGs (default: the current directory)")
+    p.add_argument("--frames", type=int, default=None, metavar="N",
+                   help="close the window after N frames (default: when the user quits)")
+    p.add_argument("--seconds", type=float, default=None, metavar="S",
+                   help="close the window after S seconds")
+    p.add_argument("--report", action="store_true",
+                   help="at the end print JSON: frames, resident memory at start and end, "
+                        "live GL objects, GL error (for long-run checks)")
+    p.set_defaults(func=run)
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH, e.g. 1280x720, got {text!r}") from None
+    if w <= 0 or h <= 0:
+        raise argparse.ArgumentTypeError(f"width and height must be > 0, got {text!r}")
+    return w, h
+
+
+def run(args: argparse.Namespace) -> int:
+    from engine.commands._scene_args import scene_from_args
+    from engine.viewer.window import Viewer, ViewerError, display_available, no_display_message
+
+    # Before loading: no point parsing a large scene only to fail on the window.
+    if not display_available():
+        raise ViewerError(no_display_message())
+    scene = scene_from_args(args)
+    print("gpuskin view: H lists the keys", file=sys.stderr)
+    with Viewer(scene, size=args.size, title="gpuskin view", fps_limit=args.fps_limit,
+                screenshot_dir=args.screenshot_dir, out=sys.stdout) as viewer:
+        viewer.run(args.frames, max_seconds=args.seconds)
+        report = viewer.report()
+    if args.report:
+        report["gl_objects_left_at_close"] = viewer.leftover_gl_objects
+        print(json.dumps(report, indent=2))
+    seconds = report["seconds"]
+    print(f"gpuskin view: {report['frames']} frames in {seconds:.1f} s", file=sys.stderr)
+    return 0
