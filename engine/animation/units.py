@@ -20,8 +20,9 @@ import numpy as np
 from engine.animation import pose
 from engine.formats.motion import Motion
 
-#: Rest heights above this many units are taken to be centimetres.
-CENTIMETRE_THRESHOLD = 20.0
+#: Rest heights above this many units are taken to be centimetres (CMU files, at about
+#: 25 units, and metre files stay as they are).
+CENTIMETRE_THRESHOLD = 100.0
 
 
 def rest_joint_positions(motion: Motion) -> np.ndarray:

@@ -1,0 +1,213 @@
+"""The runtime scene: placements, characters, batches, playback, bounds, CPU skinning."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from anim_helpers import arm_model, arm_motion, make_motion, segmented_model
+
+from engine.animation.units import (
+    detect_unit_scale,
+    rest_height,
+    scale_motion,
+    without_root_motion,
+)
+from engine.scene import (
+    CpuSceneSkinner,
+    Placement,
+    Scene,
+    StaticInstance,
+    euler_xyz,
+    skin_scene_cpu,
+)
+
+FT = 0.1
+
+
+@pytest.fixture
+def walk():
+    return arm_motion([[10 * f, -10 * f] for f in range(4)], FT)
+
+
+@pytest.fixture
+def wave():
+    return arm_motion([[0, 90], [45, 45]], FT)
+
+
+def test_placement_matrix():
+    g = Placement(position=(1, 2, 3), rotation=(0, 0, 90), scale=2.0).matrix()
+    assert g.shape == (4, 4) and g.dtype == np.float64
+    np.testing.assert_allclose(g @ [1, 0, 0, 1], [1, 4, 3, 1], atol=1e-12)
+    r = euler_xyz((30, 40, 50))
+    c, s = math.cos, math.sin
+    a, b, z = map(math.radians, (30, 40, 50))
+    rx = np.array([[1, 0, 0], [0, c(a), -s(a)], [0, s(a), c(a)]])
+    ry = np.array([[c(b), 0, s(b)], [0, 1, 0], [-s(b), 0, c(b)]])
+    rz = np.array([[c(z), -s(z), 0], [s(z), c(z), 0], [0, 0, 1]])
+    np.testing.assert_allclose(r, rx @ ry @ rz, atol=1e-15)
+    with pytest.raises(ValueError, match="scale"):
+        Placement(scale=0)
+    with pytest.raises(ValueError, match="position"):
+        Placement(position=(1, 2))
+
+
+def test_characters_sharing_model_share_a_batch(walk, wave):
+    arm, other = arm_model(), arm_model()
+    scene = Scene()
+    a = scene.add_character(arm, [walk, wave])
+    b = scene.add_character(arm, [walk], Placement((3, 0, 0)), speed=2.0)
+    c = scene.add_character(other, walk)
+    scene.add_static(segmented_model([(("floor",), [[[0, 0, 0], [4, 0, 0], [0, 0, 4]]])]))
+    batches = scene.batches()
+    assert [bt.characters for bt in batches] == [[a, b], [c]]
+    assert batches[0].layout is a.layout is b.layout
+    assert batches[0].materials is arm.materials
+    assert scene.batches() is batches  # cached
+    d = scene.add_character(arm, [walk])
+    assert scene.batches() is not batches and scene.batches()[0].characters == [a, b, d]
+    assert len(scene.statics) == 1 and isinstance(scene.statics[0], StaticInstance)
+    assert scene.num_triangles == 4 * 2 + 1
+    assert scene.num_vertices == 4 * 6 + 3
+
+
+def test_palettes_absolute_and_rest(walk):
+    scene = Scene()
+    pl = Placement((1, 0, 0), (0, 90, 0))
+    ch = scene.add_character(arm_model(), [walk], pl)
+    scene.add_character(arm_model(), [walk])
+    scene.advance(FT)
+    (batch, _) = scene.batches()
+    pal = batch.palettes()
+    assert pal.shape == (1, 3, 4, 4) and pal.dtype == np.float32
+    w = walk.world_matrices()[1]
+    rest_inv = np.linalg.inv(ch.player.rest_world)
+    np.testing.assert_allclose(pal[0, :2], pl.matrix() @ w @ rest_inv, atol=1e-6)
+    np.testing.assert_allclose(pal[0, 2], pl.matrix(), atol=1e-7)
+    out = np.zeros_like(pal)
+    assert batch.palettes("rest", out=out) is out
+    np.testing.assert_allclose(out[0], np.broadcast_to(pl.matrix(), (3, 4, 4)), atol=1e-7)
+    with pytest.raises(ValueError, match="out"):
+        batch.palettes(out=np.zeros((2, 3, 4, 4), np.float32))
+    with pytest.raises(ValueError, match="form"):
+        batch.palettes("relative")
+
+
+def test_incremental_palettes_chain_to_absolute(walk):
+    scene = Scene()
+    ch = scene.add_character(arm_model(), [walk], Placement((0, 0, 2), (0, 0, 30)))
+    (batch,) = scene.batches()
+    acc = batch.palettes("rest")[0].astype(np.float64)
+    for _ in range(5):
+        scene.advance(FT)
+        acc = batch.palettes("incremental")[0].astype(np.float64) @ acc
+        np.testing.assert_allclose(acc, ch.palette("absolute"), atol=1e-5)
+    batch.reset_incremental()  # the vertices are back at G · rest
+    np.testing.assert_allclose(batch.palettes("incremental")[0] @ ch.G, ch.palette("absolute"),
+                               atol=1e-5)
+
+
+def test_scene_playback_controls(walk, wave):
+    scene = Scene()
+    a = scene.add_character(arm_model(), [walk, wave])
+    b = scene.add_character(arm_model(), [walk, wave], speed=0.5)
+    scene.speed = 2.0
+    scene.advance(FT)
+    assert a.player.frame == 2 and b.player.frame == 1
+    scene.rest_pose()
+    np.testing.assert_array_equal(a.world_matrices(), a.player.rest_world)
+    scene.rewind()
+    assert a.player.frame == 0 and not a.player.at_rest
+    scene.next_animation()
+    assert a.player.index == 1 and a.player.at_rest
+    scene.advance(FT)
+    np.testing.assert_array_equal(a.world_matrices(), wave.world_matrices()[0])
+    scene.next_animation(crossfade=FT)
+    assert a.player.fading and a.player.index == 0
+
+
+def test_bounds_and_extent(walk):
+    scene = Scene()
+    assert scene.extent() == 0.0
+    scene.add_character(arm_model(), [walk], Placement((10, 0, 0), scale=2.0))
+    scene.add_static(segmented_model([(("box",), [[[-1, -1, -1], [0, 0, 0], [0, 1, 0]]])]))
+    lo, hi = scene.bounds()
+    np.testing.assert_allclose(lo, [-1, -1, -1])
+    np.testing.assert_allclose(hi, [10 + 2 * 1.8, 1, 0])  # y: the static's top
+    assert scene.extent() == pytest.approx(np.linalg.norm(hi - lo))
+
+
+def test_cpu_scene_skinner_follows_the_scene(walk):
+    scene = Scene()
+    pl = Placement((0, 5, 0))
+    scene.add_character(arm_model(), [walk], pl)
+    sk = CpuSceneSkinner(scene)
+    (pos, nrm), = sk.skin()
+    assert pos.shape == (1, 6, 3) and pos.dtype == np.float32
+    rest = scene.batches()[0].layout.rest_positions
+    np.testing.assert_allclose(pos[0], rest + [0, 5, 0], atol=1e-6)
+    scene.add_character(arm_model(), [walk])
+    outs = sk.skin()  # rebuilt for the new batch
+    assert len(outs) == 2
+    np.testing.assert_allclose(outs[1][0][0], scene.batches()[1].layout.rest_positions)
+    one_shot = skin_scene_cpu(scene)
+    for (p1, n1), (p2, n2) in zip(one_shot, outs, strict=True):
+        np.testing.assert_array_equal(p1, p2)
+        np.testing.assert_array_equal(n1, n2)
+    with pytest.raises(ValueError, match="form"):
+        skin_scene_cpu(scene, "incremental")
+
+
+def test_explicit_binding_and_mapping(walk):
+    from engine.animation.binding import Binding
+
+    scene = Scene()
+    model = arm_model()
+    b = Binding.from_triangle_slot(np.array([1, 1]), 2, how="nearest bone")
+    ch = scene.add_character(model, [walk], binding=b)
+    assert ch.binding is b
+    np.testing.assert_array_equal(ch.layout.bone_index, [1] * 6)
+    ch2 = scene.add_character(model, [walk], mapping={"Upper": "Lower"})
+    assert ch2.binding.how["Upper"] == "mapping"
+    with pytest.raises(ValueError, match="binding"):
+        scene.add_character(model, [walk], binding=Binding.from_triangle_slot([0, 0], 5))
+
+
+# -- units and root motion ------------------------------------------------------------
+
+
+def tall(height):
+    return make_motion(["hips", "head"], [-1, 0], [[0, 0, 0], [0, height, 0]],
+                       [("Xposition", "Yposition", "Zposition"), ("Xrotation",)],
+                       [[3, height / 2, 4, 10]])
+
+
+def test_unit_detection_and_scaling(data_dir):
+    from engine import load_bvh
+
+    assert detect_unit_scale(tall(170)) == 0.01
+    assert detect_unit_scale(tall(1.8)) == 1.0
+    cmu = load_bvh(data_dir / "bvh" / "cmu_01_01.bvh")
+    mixamo = load_bvh(data_dir / "bvh" / "mixamo_freebvh.bvh")
+    assert 20 < rest_height(cmu) < 30 and detect_unit_scale(cmu) == 1.0
+    assert rest_height(mixamo) > 100 and detect_unit_scale(mixamo) == 0.01
+    m = tall(170)
+    s = scale_motion(m, 0.01)
+    np.testing.assert_allclose(s.offsets[1], [0, 1.7, 0])
+    np.testing.assert_allclose(s.frames[0], [0.03, 0.85, 0.04, 10])  # rotations unchanged
+    np.testing.assert_allclose(s.world_matrices()[0, :, :3, 3], m.world_matrices()[0, :, :3, 3]
+                               * 0.01)
+    assert m.offsets[1, 1] == 170  # the original is untouched
+    scene = Scene()
+    model = segmented_model([(("head",), [[[0, 160, 0], [10, 170, 0], [0, 170, 10]]])])
+    ch = scene.add_character(model, [m], unit_scale="auto")
+    assert ch.unit_scale == 0.01
+    assert scene.bounds()[1][1] == pytest.approx(1.7)
+
+
+def test_without_root_motion():
+    m = tall(2)
+    fixed = without_root_motion(m)
+    np.testing.assert_allclose(fixed.world_matrices()[0, 0, :3, 3], [0, 1, 0])
+    np.testing.assert_allclose(m.world_matrices()[0, 0, :3, 3], [3, 1, 4])
