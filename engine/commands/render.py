@@ -120,7 +120,6 @@ def run(args: argparse.Namespace) -> int:
         try:
             renderer.show_axes = args.axes
             renderer.show_skeleton = args.skeleton
-            renderer.camera.frame_bounds(*scene.bounds())
             if args.frames is None:
                 _render_still(scene, renderer, args, out)
             else:
@@ -144,6 +143,7 @@ def _render_still(scene, renderer, args, out: Path) -> None:
     else:
         _step_to(scene, args.frame)
         renderer.update("absolute")
+    renderer.camera.frame_bounds(*renderer.current_bounds())
     out.parent.mkdir(parents=True, exist_ok=True)
     Image.fromarray(renderer.render_image()).save(out)
     print(f"wrote {out} (frame {args.frame}, {renderer.size[0]}x{renderer.size[1]})",
@@ -152,6 +152,7 @@ def _render_still(scene, renderer, args, out: Path) -> None:
 
 def _render_video(scene, renderer, args, out: Path) -> None:
     import imageio.v2 as imageio
+    import numpy as np
 
     a, b = args.frames
     fps = args.fps or 1.0 / _frame_time(scene)
@@ -174,6 +175,11 @@ def _render_video(scene, renderer, args, out: Path) -> None:
                 renderer.update("incremental")
         else:
             _step_to(scene, a)
+            renderer.update("absolute")
+        # Frame the first frame's pose together with the rest pose's extent.
+        lo, hi = renderer.current_bounds()
+        rlo, rhi = scene.bounds()
+        renderer.camera.frame_bounds(np.minimum(lo, rlo), np.maximum(hi, rhi))
         for i in range(a, b):
             if i > a:
                 scene.next_frame()

@@ -35,6 +35,7 @@ API (attributes are plain values the caller may set any time):
 * ``render_image() -> (H, W, 3) uint8``: draw into the offscreen target (4x MSAA
   where the driver allows), resolve, read back;
 * ``read_positions(batch) / read_normals(batch) -> (N, V, 3) float32``: the GPU output;
+  ``current_bounds()``: bounds of what the VBOs hold now (frame a posed scene);
 * ``release()``: frees every GL object the renderer created. It owns them all;
   Model, Motion and Scene hold no GL handles.
 
@@ -280,6 +281,11 @@ class SceneRenderer:
         self._release_targets()
 
     def _release_targets(self) -> None:
+        # moderngl rebinds its "current" framebuffer after creating one; leave it on
+        # the default framebuffer, not on one about to be deleted.
+        if self._target is not None and self.ctx.fbo in (self._target, self._resolve):
+            screen = self.ctx.screen or self.ctx.detect_framebuffer(0)
+            screen.use()
         fbos = [self._target]
         if self._resolve is not self._target:
             fbos.append(self._resolve)
@@ -352,6 +358,21 @@ class SceneRenderer:
                 sk.absolute(view)
             self.skin.write_vertices(b, sk.positions, sk.normals)
         self._cpu_current = True
+
+    def current_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(min (3,), max (3,)) float64 of the skinned vertices as they are in the VBO
+        now (read back) and the static models: for framing a posed scene."""
+        boxes = [s.bounds() for s in getattr(self.scene, "statics", [])]
+        if self.skin is not None:
+            for b in range(len(self.batches)):
+                p = self.skin.read_positions(b).reshape(-1, 3)
+                if len(p):
+                    boxes.append((p.min(axis=0), p.max(axis=0)))
+        if not boxes:
+            return np.zeros(3), np.zeros(3)
+        lo = np.min([b[0] for b in boxes], axis=0).astype(np.float64)
+        hi = np.max([b[1] for b in boxes], axis=0).astype(np.float64)
+        return lo, hi
 
     def read_positions(self, batch: int = 0) -> np.ndarray:
         """(N, V, 3) float32 skinned positions of batch ``batch``, read from the GPU."""
