@@ -316,11 +316,10 @@ def wave() -> tuple[np.ndarray, np.ndarray, float]:
     up = _smooth(t / 0.7) * (1.0 - _smooth((t - 2.9) / 0.7))
     wag = np.sin(2.0 * math.pi * (t - 0.7) / 0.72) * _smooth((t - 0.5) / 0.3) * (
         1.0 - _smooth((t - 2.8) / 0.3))
-    _arm(pose, "Right", 80.0 * (1 - up) - 20.0 * up, 3.0 + 15.0 * up, 12.0 * (1 - up),
-         twist=0.0)
-    sx = -1.0
-    pose.set("RightForeArm", rz(-sx * (-95.0 * up + 28.0 * wag * up)) @ ry(-sx * 12.0 * (1 - up)))
-    pose.set("RightHand", rz(-sx * 10.0 * wag * up))
+    _arm(pose, "Right", 80.0 * (1 - up) + 5.0 * up, 3.0 + 12.0 * up, 12.0 * (1 - up))
+    # Forearm up and tilted out, wagging about the forward axis.
+    pose.set("RightForeArm", rz(-75.0 * up + 25.0 * wag * up) @ ry(-12.0 * (1 - up)))
+    pose.set("RightHand", rz(10.0 * wag * up))
     pose.set("Head", ry(-12.0 * up) @ rz(4.0 * up))
     pos = np.zeros((nf, 3))
     pos[:, 1] = _ground_height(_with_root(pose, root))
@@ -347,7 +346,7 @@ def jump() -> tuple[np.ndarray, np.ndarray, float]:
         _leg(pose, side, hip, knee, point, abduct=s * 3.0, toe=-0.8 * point)
     swing_up = _smooth((t - 0.62) / 0.15) * (1.0 - _smooth((t - 1.25) / 0.4))
     for side in ("Left", "Right"):
-        _arm(pose, side, 78.0 - 90.0 * swing_up, -45.0 * crouch + 150.0 * swing_up,
+        _arm(pose, side, 78.0 - 8.0 * swing_up, -40.0 * crouch + 140.0 * swing_up,
              15.0 + 20.0 * crouch)
     pose.set("Spine", rx(22.0 * bend))
     pose.set("Spine1", rx(12.0 * bend))
