@@ -271,10 +271,14 @@ def case_cpu_skin_upload(env: BenchEnv) -> Iterator[Workload]:
     skinners = [CpuSkinner(b.layout, b.num_instances) for b in batches]
     pals = _palettes(scene)
 
+    # The numpy path writes the GPU's "3f 3f" interleaved layout, so its output goes
+    # into the VBO as one contiguous write per batch, no repacking.
+    offsets = [first * 4 * sp.stride_words for first in sp.batch_offsets]
+
     def run() -> None:
-        for i, (sk, pal) in enumerate(zip(skinners, pals, strict=True)):
+        for sk, pal, offset in zip(skinners, pals, offsets, strict=True):
             sk.absolute(pal)
-            sp.write_vertices(i, sk.positions, sk.normals)
+            sp.output.write(sk.vertices, offset=offset)
         ctx.finish()
 
     try:
@@ -335,7 +339,11 @@ def case_frame_static(env: BenchEnv) -> Iterator[Workload]:
 
 
 def case_pose(env: BenchEnv) -> Iterator[Workload]:
-    """Pose lookup + palette build, per character per frame (clock advance included)."""
+    """Pose lookup + palette build, per character per frame (clock advance included).
+
+    ``pose`` is the engine's default playback (slerp between frames); ``pose_table``
+    reads the precomputed frame table instead (``interpolate=False``).
+    """
     scene = env.scene
     batches = scene.batches()
     outs = [np.empty((b.num_instances, b.layout.num_slots, 4, 4), np.float32) for b in batches]
@@ -346,7 +354,18 @@ def case_pose(env: BenchEnv) -> Iterator[Workload]:
         for b, out in zip(batches, outs, strict=True):
             b.palettes("absolute", out=out)
 
-    yield Workload("pose", run, per=n, extra={"characters": n})
+    yield Workload("pose", run, per=n, extra={"characters": n, "interpolate": True})
+    # The same with frame-table lookups (no slerp: each frame's matrices were built at
+    # load), the seed's way of stepping frames.
+    players = [ch.player for ch in scene.characters]
+    saved = [p.interpolate for p in players]
+    for p in players:
+        p.interpolate = False
+    try:
+        yield Workload("pose_table", run, per=n, extra={"characters": n, "interpolate": False})
+    finally:
+        for p, was in zip(players, saved, strict=True):
+            p.interpolate = was
 
 
 def case_peer_lbs(env: BenchEnv) -> Iterator[Workload]:

@@ -109,12 +109,21 @@ def scale_summary(results: dict[str, Result]) -> dict[str, Any]:
     return out
 
 
-def compute_ratios(results: dict[str, Result]) -> dict[str, float]:
+def compute_ratios(results: dict[str, Result], scale: dict[str, Any] | None = None
+                   ) -> dict[str, float]:
+    """Every :data:`RATIOS` entry both of whose medians were measured; with ``scale``,
+    also the ratios of the per-vertex slopes (``slope:gpu_skin/floor``...), which
+    leave out the fixed per-frame cost that dominates small scenes."""
     out: dict[str, float] = {}
     for num, den in RATIOS:
         r = ratio(results, num, den)
         if r is not None:
             out[f"{num}/{den}"] = r
+    slopes = {k: v["slope_ms_per_mvert"] for k, v in (scale or {}).items()
+              if "slope_ms_per_mvert" in v}
+    for num, den in (("gpu_skin", "floor"), ("cpu_skin", "floor"), ("cpu_skin", "gpu_skin")):
+        if num in slopes and den in slopes and slopes[den] > 0:
+            out[f"slope:{num}/{den}"] = slopes[num] / slopes[den]
     return out
 
 
@@ -169,7 +178,7 @@ def run(
         for w in case.run(env):
             col.measure(w.name, w.fn, per=w.per, extra=w.extra)
     scale = scale_summary(col.results)
-    ratios = compute_ratios(col.results)
+    ratios = compute_ratios(col.results, scale)
     report: dict[str, Any] = {
         # The renderer string belongs in every report, GL case or not.
         "machine": machine_info(env.gl_info() or _gl_info(env)),
@@ -180,8 +189,9 @@ def run(
         "results": col.to_json(),
         "ratios": ratios,
     }
-    if "pose" in col.results:
-        report["results"]["pose"]["median_us"] = 1000.0 * col.results["pose"].median_ms
+    for name in ("pose", "pose_table"):
+        if name in col.results:
+            report["results"][name]["median_us"] = 1000.0 * col.results[name].median_ms
     if scale:
         report["scale"] = scale
     report["targets"] = check_targets(ratios, col.results, scale)
@@ -220,7 +230,7 @@ def format_table(report: dict[str, Any]) -> str:
     ]
     for name, r in report["results"].items():
         note = ""
-        if name == "pose":
+        if name in ("pose", "pose_table"):
             note = f"  ({r['median_us']:.1f} us per character)"
         lines.append(
             f"{name:<34}{_ms(r['median_ms']):>11}{_ms(r['min_ms']):>10}{_ms(r['max_ms']):>10}"
