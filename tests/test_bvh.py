@@ -343,6 +343,16 @@ def test_absurd_frames_header_is_refused_without_allocating():
         "Frames: 1000000000000 is more than the file holds (room for at most 2 frames)")
 
 
+def test_counts_with_thousands_of_digits_are_parse_errors():
+    digits = "9" * 5000
+    err = parse_error(SMALL.replace("Frames: 2", f"Frames: {digits}"))
+    assert err.line == 26
+    assert err.message == (f"Frames: {'9' * 32}... is more than the file holds "
+                           "(room for at most 2 frames)")
+    err = parse_error(SMALL.replace("CHANNELS 3", f"CHANNELS {digits}", 1))
+    assert (err.line, err.message) == (9, f"CHANNELS count must be 0 to 6, got {'9' * 32}...")
+
+
 def test_parse_accepts_bytes_like_load():
     assert parse(SMALL.encode()).joint_names == ["Hips", "Spine", "Leg"]
 

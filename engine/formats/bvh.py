@@ -125,11 +125,13 @@ def decode_text(data: bytes, source: str) -> str:
         return data.decode("latin-1")
 
 
+def _cut(token: str) -> str:
+    return token if len(token) <= 32 else token[:32] + "..."
+
+
 def _show(token: str) -> str:
     """A token quoted for a one-line message, cut when long."""
-    if len(token) > 32:
-        token = token[:32] + "..."
-    return repr(token)
+    return repr(_cut(token))
 
 
 class _Tokens:
@@ -251,9 +253,11 @@ def _read_channels(tz: _Tokens) -> tuple[str, ...]:
         raise tz.error(None, "expected the CHANNELS count, got end of file")
     if not _COUNT.fullmatch(tok):
         raise tz.error(tok_line, f"expected the CHANNELS count, got {_show(tok)}")
-    count = int(tok)
+    # Length first: int() of a huge digit string is slow, or refused past 4300 digits.
+    count = int(tok) if len(tok) <= 3 else _MAX_CHANNELS + 1
     if count > _MAX_CHANNELS:
-        raise tz.error(tok_line, f"CHANNELS count must be 0 to {_MAX_CHANNELS}, got {count}")
+        raise tz.error(tok_line, f"CHANNELS count must be 0 to {_MAX_CHANNELS}, got "
+                                 f"{_cut(tok)}")
     names: list[str] = []
     while len(names) < count:
         tok, tok_line = tz.peek()
@@ -412,10 +416,12 @@ def _read_motion(tz: _Tokens, motion_line: int, num_channels: int) -> tuple[floa
     if m is None:
         got = "end of file" if raw is None else _show(raw)
         raise tz.error(frames_line, f"expected 'Frames:', got {got}")
-    value = m.group(1).strip()
-    if not _COUNT.fullmatch(value):
-        raise tz.error(frames_line, f"bad frame count {_show(value)} (expected a whole number)")
-    declared = int(value)
+    count_text = m.group(1).strip()
+    if not _COUNT.fullmatch(count_text):
+        raise tz.error(frames_line, f"bad frame count {_show(count_text)} "
+                                    "(expected a whole number)")
+    # A count past 18 digits is absurd whatever follows (and int() refuses 4300+ digits).
+    declared = int(count_text) if len(count_text) <= 18 else 10**18
 
     raw, time_line = tz.next_line()
     m = None if raw is None else _FRAME_TIME.fullmatch(raw)
@@ -438,7 +444,7 @@ def _read_motion(tz: _Tokens, motion_line: int, num_channels: int) -> tuple[floa
     per_row = max(2 * num_channels, 1)
     can_hold = (len(block) + 1) // per_row
     if declared > can_hold and declared * max(num_channels, 1) * 8 > _ABSURD_BYTES:
-        raise tz.error(frames_line, f"Frames: {declared} is more than the file holds "
+        raise tz.error(frames_line, f"Frames: {_cut(count_text)} is more than the file holds "
                                     f"(room for at most {can_hold} frames)")
     if num_channels == 0:
         _rows_careful(tz, block, first_line, 0)  # any value at all is an error
