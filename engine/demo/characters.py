@@ -102,12 +102,12 @@ def build_character(style: Style, detail: float = 1.0) -> mk.MeshBuilder:
     # Head with hair, nose and eyes so the viewer can tell where it faces.
     head = p["Head"] + (0, 9.0, 0.8)
     blob("Head", "skin", head, (8.8, 9.6, 11.2), n=28, rings=18)
-    blob("Head", "hair", head + (0, 1.8, -1.2), (9.3, 10.0, 10.2), n=28, rings=16,
+    blob("Head", "hair", head + (0, 2.6, -1.7), (9.3, 10.0, 10.2), n=28, rings=16,
          axis=(0.0, 0.55, -1.0), hint=(1.0, 0.0, 0.0))
     blob("Head", "skin", head + (0, -1.2, 9.2), (1.4, 1.4, 2.8), n=10, rings=6,
          axis=(0.0, -0.4, 1.0), hint=(1.0, 0.0, 0.0))
     for sx in (-1.0, 1.0):
-        blob("Head", "eyes", head + (3.2 * sx, 1.6, 8.6), (1.15, 1.15, 1.15), n=10, rings=6)
+        blob("Head", "eyes", head + (3.2 * sx, 0.6, 8.9), (1.1, 1.1, 1.1), n=10, rings=6)
         blob("Head", "skin", head + (8.6 * sx, 0.0, 0.0), (1.4, 2.6, 1.8), n=10, rings=6)
 
     for side, sx in (("Left", 1.0), ("Right", -1.0)):

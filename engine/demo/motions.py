@@ -284,10 +284,10 @@ def walk() -> tuple[np.ndarray, np.ndarray, float]:
 
 def run() -> tuple[np.ndarray, np.ndarray, float]:
     pos, rot = _cyclic_gait(
-        "run", 0.72, 24, hip_amp=34.0, hip_bias=12.0, knee_swing=100.0, knee_stance=32.0,
+        "run", 0.72, 16, hip_amp=34.0, hip_bias=12.0, knee_swing=100.0, knee_stance=32.0,
         push=30.0, arm_swing=32.0, elbow=85.0, lean=12.0, bounce=5.0, pelvis_turn=8.0,
     )
-    return pos, rot, 0.72 * 24 / len(pos)
+    return pos, rot, 0.72 * 16 / len(pos)
 
 
 def _standing(t: np.ndarray, sway_period: float) -> tuple[_Pose, np.ndarray]:

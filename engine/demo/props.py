@@ -31,7 +31,7 @@ def build_ground() -> mk.MeshBuilder:
         b.add("plaza", mat, cell)
     # The lawn is a frame of four quads around the plaza, slightly lower so it
     # never fights the tiles for depth.
-    far, y = 80.0, -0.005
+    far, y = 30.0, -0.005
     for x0, z0, x1, z1 in ((-far, -far, far, -PLAZA_HALF), (-far, PLAZA_HALF, far, far),
                            (-far, -PLAZA_HALF, -PLAZA_HALF, PLAZA_HALF),
                            (PLAZA_HALF, -PLAZA_HALF, far, PLAZA_HALF)):

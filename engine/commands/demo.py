@@ -1,0 +1,158 @@
+"""``gpuskin demo``: the ~80k-triangle demo scene, generated in code.
+
+With a display it opens the viewer; without one (or with ``--headless``) it
+renders a short clip and a still offscreen and says where it wrote them.
+``--export DIR`` writes the scene's OBJ, MTL and BVH files and ``scene.toml``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from engine.formats.errors import GpuskinError
+
+CLIP = "gpuskin-demo.mp4"
+STILL = "gpuskin-demo.png"
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "demo",
+        help="play the built-in ~80k-triangle demo scene (window, or headless video)",
+        description=(
+            "Build the demo scene in code (six characters on procedural BVH motions, a "
+            "plaza with props, about 80,000 triangles) and play it in a window; with no "
+            "display, render a clip and a still instead."
+        ),
+    )
+    p.add_argument("--headless", action="store_true",
+                   help="render offscreen even when a display is available")
+    p.add_argument("--frames", type=int, default=90, metavar="N",
+                   help="frames of the headless clip, at 30 fps (default 90; 1 = a still only)")
+    p.add_argument("--size", type=_size, default=None, metavar="WxH",
+                   help="image size (default 640x360 headless, 1280x720 in a window)")
+    p.add_argument("--output", default=".", metavar="DIR",
+                   help=f"where the headless clip and still go (default: here; "
+                        f"{CLIP} and {STILL})")
+    p.add_argument("--export", default=None, metavar="DIR",
+                   help="write the demo's OBJ/MTL/BVH files and scene.toml to DIR and exit")
+    p.add_argument("--detail", type=float, default=1.0, metavar="F",
+                   help="tessellation factor (default 1.0: about 80k triangles)")
+    p.set_defaults(func=run)
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH, e.g. 640x360, got {text!r}") from None
+    if not (0 < w <= 16384 and 0 < h <= 16384):
+        raise argparse.ArgumentTypeError(f"width and height must be 1..16384, got {text!r}")
+    return w, h
+
+
+def run(args: argparse.Namespace) -> int:
+    from engine.demo import build_demo, export_demo
+
+    if args.frames < 1:
+        raise GpuskinError(f"--frames: must be >= 1, got {args.frames}")
+    if not 0.1 <= args.detail <= 4.0:
+        raise GpuskinError(f"--detail: must be between 0.1 and 4, got {args.detail:g}")
+    demo = build_demo(detail=args.detail)
+    if args.export is not None:
+        path = export_demo(args.export, demo)
+        files = sorted(p.name for p in Path(args.export).iterdir())
+        print(f"wrote {path} and {len(files) - 1} files beside it ({', '.join(files)})")
+        print(f"open it with: gpuskin view {path}")
+        return 0
+    scene = demo.scene()
+    print(f"demo: {scene.num_triangles} triangles, {len(scene.characters)} characters, "
+          f"{len(scene.statics)} static models", file=sys.stderr)
+    if not args.headless:
+        from engine.viewer import ViewerError, display_available
+
+        if display_available():
+            try:
+                return _view(scene, demo, args.size or (1280, 720))
+            except ViewerError as exc:
+                print(f"demo: {exc}; rendering headless instead", file=sys.stderr)
+        else:
+            print("demo: no display; rendering headless instead", file=sys.stderr)
+    _headless(scene, demo, args.size or (640, 360), args.frames, Path(args.output))
+    return 0
+
+
+def _aim(renderer, demo) -> None:
+    from engine.demo import SKY
+
+    renderer.background = SKY
+    camera = renderer.camera
+    cam = demo.spec.camera
+    camera.look_at(cam.eye, cam.target, (0.0, 1.0, 0.0))
+    camera.fov_y = cam.fov
+    camera.near, camera.far = 0.1, 150.0
+
+
+def _view(scene, demo, size) -> int:
+    from engine.viewer import Viewer
+
+    with Viewer(scene, size=size, title="gpuskin demo", out=sys.stdout) as viewer:
+        _aim(viewer.renderer, demo)
+        viewer.state.light = [float(v) for v in demo.spec.light]
+        viewer._push_state()
+        viewer.run()
+    return 0
+
+
+def _headless(scene, demo, size, frames: int, out_dir: Path) -> None:
+    import numpy as np
+    from PIL import Image
+
+    from engine.gpu.context import create_headless
+    from engine.gpu.render import SceneRenderer
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    still_path = out_dir / STILL
+    clip_path = out_dir / CLIP
+    dt = 1.0 / 30.0
+    start = time.perf_counter()
+    ctx = create_headless()
+    try:
+        renderer = SceneRenderer(ctx, scene, size)
+        try:
+            _aim(renderer, demo)
+            renderer.light_position = np.asarray(demo.spec.light, dtype=np.float64)
+            writer = None
+            if frames > 1:
+                import imageio.v2 as imageio
+
+                writer = imageio.get_writer(clip_path, fps=30, codec="libx264", quality=8,
+                                            macro_block_size=1, pixelformat="yuv420p")
+            try:
+                still_at = frames // 2
+                for i in range(frames):
+                    if i:
+                        scene.advance(dt)
+                    renderer.update()
+                    image = renderer.render_image()
+                    if i == still_at:
+                        Image.fromarray(image).save(still_path)
+                    if writer is not None:  # yuv420p needs even sizes
+                        writer.append_data(image[: image.shape[0] // 2 * 2,
+                                                 : image.shape[1] // 2 * 2])
+            finally:
+                if writer is not None:
+                    writer.close()
+        finally:
+            renderer.release()
+    finally:
+        ctx.release()
+    took = time.perf_counter() - start
+    if frames > 1:
+        print(f"wrote {clip_path} ({frames} frames, {size[0]}x{size[1]}, 30 fps) and "
+              f"{still_path} in {took:.1f} s")
+    else:
+        print(f"wrote {still_path} ({size[0]}x{size[1]}) in {took:.1f} s")
