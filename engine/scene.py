@@ -137,15 +137,30 @@ class Character:
         self.placement = placement
         self.unit_scale = float(unit_scale)
         self.name = name
+        self._g_key: tuple | None = None
         self.reset_incremental()
 
     @property
     def G(self) -> np.ndarray:
-        """(4, 4) float64 world matrix: placement times the unit scale."""
-        g = self.placement.matrix()
-        if self.unit_scale != 1.0:
-            g[:3, :3] *= self.unit_scale
-        return g
+        """(4, 4) float64 world matrix: placement times the unit scale (read-only; cached
+        until the placement or unit scale changes)."""
+        pl = self.placement
+        key = (tuple(pl.position), tuple(pl.rotation), float(pl.scale), self.unit_scale)
+        if key != self._g_key:
+            g = pl.matrix()
+            if self.unit_scale != 1.0:
+                g[:3, :3] *= self.unit_scale
+            g_inv = np.linalg.inv(g)
+            g.flags.writeable = False
+            g_inv.flags.writeable = False
+            self._g_key, self._g, self._g_inv = key, g, g_inv
+        return self._g
+
+    @property
+    def G_inverse(self) -> np.ndarray:
+        """(4, 4) float64 inverse of :attr:`G`."""
+        _ = self.G  # refreshes the cache
+        return self._g_inv
 
     @property
     def num_joints(self) -> int:
@@ -171,14 +186,14 @@ class Character:
             out = incremental_palette(g, world, self._prev_inverse, out, self._prev_G)
             # Rigid inverse: exact to rounding and cheaper than a general inverse.
             self._prev_inverse = _rigid_inverse(world)
-            self._prev_G = g
+            self._prev_G, self._prev_G_inv = g, self.G_inverse
             return out
         raise ValueError(f"form: expected one of {FORMS}, got {form!r}")
 
     def reset_incremental(self) -> None:
         """Incremental palettes restart from the rest pose at the current placement."""
         self._prev_inverse = self.player.track.rest_inverse.copy()
-        self._prev_G = self.G
+        self._prev_G, self._prev_G_inv = self.G, self.G_inverse
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """World bounds of the rest-posed model."""
@@ -228,8 +243,47 @@ class SkinBatch:
             raise ValueError(f"out: expected {shape} float32, got {out.shape} {out.dtype}")
         if form not in FORMS:
             raise ValueError(f"form: expected one of {FORMS}, got {form!r}")
+        if form == "rest":
+            for i, ch in enumerate(self.characters):
+                ch.palette(form, out[i])
+            return out
+        # Characters that are a plain sample of a shared track are posed together,
+        # one vectorised call per track (lookups and slerps for all of them at once);
+        # the rest (at rest, crossfading) one by one.
+        groups: dict[tuple, tuple[list[int], list[float]]] = {}
+        singles: list[int] = []
         for i, ch in enumerate(self.characters):
-            ch.palette(form, out[i])
+            p = ch.player
+            pos = p.sample_position()
+            if pos is None:
+                singles.append(i)
+                continue
+            key = (id(p.track), p.root_motion, p.mode == "loop")
+            idx, positions = groups.setdefault(key, ([], []))
+            idx.append(i)
+            positions.append(pos)
+        nj = self.layout.num_joints
+        for (_, root_motion, loop), (idx, positions) in groups.items():
+            chars = [self.characters[i] for i in idx]
+            track = chars[0].player.track
+            g = np.stack([c.G for c in chars])
+            sel = slice(idx[0], idx[-1] + 1) if idx[-1] - idx[0] + 1 == len(idx) else idx
+            if form == "absolute":
+                skin = track.poses_at(np.asarray(positions), root_motion, loop, skin=True)
+                out[sel, :nj] = g[:, None] @ skin
+                out[sel, nj] = g
+            else:
+                world = track.poses_at(np.asarray(positions), root_motion, loop, skin=False)
+                prev_inv = np.stack([c._prev_inverse for c in chars])
+                g_prev_inv = np.stack([c._prev_G_inv for c in chars])
+                out[sel, :nj] = g[:, None] @ (world @ prev_inv) @ g_prev_inv[:, None]
+                out[sel, nj] = g @ g_prev_inv
+                inv = _rigid_inverse(world)
+                for k, c in enumerate(chars):
+                    c._prev_inverse = inv[k]
+                    c._prev_G, c._prev_G_inv = c.G, c.G_inverse
+        for i in singles:
+            self.characters[i].palette(form, out[i])
         return out
 
     def reset_incremental(self) -> None:

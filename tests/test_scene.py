@@ -211,3 +211,33 @@ def test_without_root_motion():
     fixed = without_root_motion(m)
     np.testing.assert_allclose(fixed.world_matrices()[0, 0, :3, 3], [0, 1, 0])
     np.testing.assert_allclose(m.world_matrices()[0, 0, :3, 3], [3, 1, 4])
+
+
+def test_batched_palettes_equal_per_character(walk, wave):
+    scene = Scene()
+    model = arm_model()
+    chars = [
+        scene.add_character(model, [walk, wave], Placement((i, 0, 0), (0, 10 * i, 0)),
+                            speed=s, phase=ph)
+        for i, (s, ph) in enumerate([(1, 0), (0.5, 0.3), (-1, 0.6), (1.7, 0.9), (1, 0.1)])
+    ]
+    chars[1].player.rest_pose()
+    chars[2].player.root_motion = False
+    chars[3].player.interpolate = False
+    (batch,) = scene.batches()
+    for step in range(6):
+        if step == 2:
+            chars[4].player.switch(1, crossfade=0.25)
+        scene.advance(0.37 * FT)
+        pal = batch.palettes("absolute")
+        for i, ch in enumerate(chars):
+            np.testing.assert_allclose(pal[i], ch.palette("absolute"), atol=1e-6,
+                                       err_msg=f"character {i}, step {step}")
+    # Incremental: the batch's products chain to each character's absolute palette.
+    batch.reset_incremental()
+    acc = np.broadcast_to(batch.palettes("rest").astype(np.float64), (5, 3, 4, 4)).copy()
+    for _ in range(4):
+        scene.advance(0.29 * FT)
+        acc = batch.palettes("incremental").astype(np.float64) @ acc
+        for i, ch in enumerate(chars):
+            np.testing.assert_allclose(acc[i], ch.palette("absolute"), atol=1e-5)

@@ -278,6 +278,16 @@ class Player:
         f = int(pos)
         return f if f == pos and f < self.track.num_frames else None
 
+    def sample_position(self) -> float | None:
+        """The frame position to sample the current track at, when the pose is a plain
+        sample of it (not at rest, not fading); else None. Lets a batch of players
+        that share a track be posed in one vectorised call
+        (:meth:`Track.poses_at <engine.animation.track.Track.poses_at>`)."""
+        if self.at_rest or self._fade is not None or self.track.num_frames == 0:
+            return None
+        pos = self.frame
+        return float(math.floor(pos)) if not self.interpolate else pos
+
     def blend_weight(self) -> float:
         """Weight of the new animation in a crossfade (1 when not fading)."""
         if self._fade is None:

@@ -82,23 +82,33 @@ def axis_rotations(axis: np.ndarray, degrees: np.ndarray) -> np.ndarray:
     """(..., 3, 3) rotation matrices about the coordinate axes.
 
     Args:
-        axis: int array, 0 = X, 1 = Y, 2 = Z, broadcast against ``degrees``.
+        axis: int array, 0 = X, 1 = Y, 2 = Z, broadcast against the trailing
+            dimensions of ``degrees``.
         degrees: float array of angles (right-handed, column vectors).
     """
-    theta = np.radians(degrees)
-    c, s = np.cos(theta), np.sin(theta)
-    axis = np.broadcast_to(axis, theta.shape)
-    out = np.zeros(theta.shape + (3, 3))
+    theta = np.radians(np.asarray(degrees, dtype=np.float64))
+    axis = np.asarray(axis, dtype=np.int64)
+    if axis.ndim > theta.ndim:
+        theta = np.broadcast_to(theta, axis.shape)
+    lead = theta.ndim - axis.ndim
+    # The axis varies over the trailing dims only (per joint and channel, not per
+    # frame): select the entries of each axis once and fill all frames at once.
+    ax = np.broadcast_to(axis, theta.shape[lead:]).reshape(-1)
+    th = theta.reshape(theta.shape[:lead] + (ax.shape[0],))
+    c, s = np.cos(th), np.sin(th)
+    out = np.zeros(th.shape + (3, 3))
     for a in range(3):
+        idx = np.flatnonzero(ax == a)
+        if idx.size == 0:
+            continue
         i, k = (a + 1) % 3, (a + 2) % 3
-        m = axis == a
-        # Entries of R_a written where the axis is a: one vectorised pass per axis.
-        out[..., a, a] += m
-        out[..., i, i] += np.where(m, c, 0.0)
-        out[..., k, k] += np.where(m, c, 0.0)
-        out[..., i, k] -= np.where(m, s, 0.0)
-        out[..., k, i] += np.where(m, s, 0.0)
-    return out
+        ca, sa = c[..., idx], s[..., idx]
+        out[..., idx, a, a] = 1.0
+        out[..., idx, i, i] = ca
+        out[..., idx, k, k] = ca
+        out[..., idx, i, k] = -sa
+        out[..., idx, k, i] = sa
+    return out.reshape(theta.shape + (3, 3))
 
 
 def local_rotations(motion: Motion, frames=None) -> np.ndarray:
@@ -106,7 +116,7 @@ def local_rotations(motion: Motion, frames=None) -> np.ndarray:
     values = _frame_values(motion, frames)
     rot_col, rot_axis, _ = _channel_tables(motion)
     angles = _gather(values, rot_col)  # (F, J, 3); absent channels rotate by 0
-    r = axis_rotations(rot_axis[None], angles)  # (F, J, 3, 3, 3)
+    r = axis_rotations(rot_axis, angles)  # (F, J, 3, 3, 3)
     return r[:, :, 0] @ r[:, :, 1] @ r[:, :, 2]
 
 

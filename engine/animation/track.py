@@ -63,7 +63,7 @@ class Track:
         if hit is not None and hit[0]() is motion:
             return hit[1]
         track = cls(motion, rest_frame)
-        _CACHE[key] = (weakref.ref(motion, lambda _r, k=key: _CACHE.pop(k, None)), track)
+        _CACHE[key] = (weakref.ref(motion, lambda _r, k=key, c=_CACHE: c.pop(k, None)), track)
         return track
 
     @property
@@ -138,3 +138,36 @@ class Track:
             else:
                 world[..., lv, :, :] = world[..., par, :, :] @ local[..., lv, :, :]
         return world
+
+    def _positions(self, positions: np.ndarray, loop: bool):
+        nf = self.num_frames
+        pos = np.asarray(positions, dtype=np.float64)
+        f0 = np.clip(np.floor(pos).astype(np.int64), 0, nf - 1)
+        a = pos - f0
+        f1 = (f0 + 1) % nf if loop else np.minimum(f0 + 1, nf - 1)
+        between = (a > 0.0) & (f1 != f0)
+        return f0, f1, a, between
+
+    def poses_at(
+        self, positions: np.ndarray, root_motion: bool = True, loop: bool = True,
+        skin: bool = True,
+    ) -> np.ndarray:
+        """(n, J, 4, 4) float64 poses at fractional frames ``positions`` (n,) at once:
+        ``W · W_rest^-1`` when ``skin`` else W.
+
+        Whole frames are table lookups; the others are slerped between frames
+        and composed down the tree for all of them together (one matmul per level).
+        """
+        f0, f1, a, between = self._positions(positions, loop)
+        table = self.skin(root_motion) if skin else self.world(root_motion)
+        out = table[f0]  # fancy indexing copies: the caller may keep it
+        if between.any():
+            i = np.flatnonzero(between)
+            trans = self.trans(root_motion)
+            q = quat.slerp(self.quats[f0[i]], self.quats[f1[i]], a[i, None])
+            t0 = trans[f0[i]]
+            t = t0 + a[i, None, None] * (trans[f1[i]] - t0)
+            w = self.world_from_local(q, t)
+            out[i] = w @ self.rest_inverse if skin else w
+        return out
+
