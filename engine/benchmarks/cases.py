@@ -291,7 +291,7 @@ def _renderer(env: BenchEnv) -> Any:
     from engine.gpu.render import SceneRenderer
 
     scene = env.scene
-    r = SceneRenderer(env.ctx, scene, env.size)
+    r = SceneRenderer(env.ctx, scene, env.size, **env.skin_pass_kwargs())
     r.camera.frame_bounds(*scene.bounds())
     return r
 

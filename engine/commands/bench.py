@@ -50,12 +50,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "bench",
         help="benchmark GPU and CPU skinning against the memory floor and peers",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Time the engine's cases on the demo scene (or your scene) and print a "
+                    "table and the ratios. Every case warms up, repeats and reports the median "
+                    "and the spread; every ratio is between two medians of the same run.",
         epilog="cases: " + ", ".join(CASES),
     )
-    p.add_argument("files", nargs="*", metavar="FILE",
-                   help="a scene file (.toml) or OBJ and BVH files (default: the demo scene)")
+    p.add_argument("files", nargs="*", metavar="SCENE_OR_FILES",
+                   help="a scene .toml, or .obj and .bvh files (default: the demo scene)")
+    p.add_argument("--unit-scale", default="auto", metavar="S|auto",
+                   help="scale of BVH units to the scene's (files only; default auto)")
+    p.add_argument("--spacing", type=float, default=None, metavar="D",
+                   help="distance between characters built from files")
     p.add_argument("--json", action="store_true", help="print one JSON object, no table")
     p.add_argument("--quick", action="store_true",
                    help="fewer samples, smaller loader inputs, scale up to 320k triangles")
@@ -71,34 +76,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _scene_factory(files: list[str]):
-    if not files:
+def _scene_factory(args: argparse.Namespace):
+    """None (the demo) without files; else the scene the files name, as ``render`` reads it."""
+    if not args.files:
         return None
-    tomls = [f for f in files if f.lower().endswith(".toml")]
-    if tomls:
-        if len(files) != 1:
-            raise GpuskinError("bench: give one scene file, or OBJ and BVH files, not both")
+    from engine.commands._scene_args import scene_from_args
 
-        def from_toml():
-            from engine.scenefile import load_scene
+    def build():
+        return scene_from_args(args)
 
-            return load_scene(tomls[0])
-
-        return from_toml
-    objs = [f for f in files if f.lower().endswith(".obj")]
-    bvhs = [f for f in files if f.lower().endswith(".bvh")]
-    other = [f for f in files if f not in objs and f not in bvhs]
-    if other:
-        raise GpuskinError(f"{other[0]}: not a .toml, .obj or .bvh file")
-    if not objs or not bvhs:
-        raise GpuskinError("bench: needs at least one OBJ and one BVH (an animated character)")
-
-    def from_files():
-        from engine.scene import Scene
-
-        return Scene.from_files(objs, bvhs)
-
-    return from_files
+    return build
 
 
 def run(args: argparse.Namespace) -> int:
@@ -114,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     if args.workgroup_size is not None and not 1 <= args.workgroup_size <= 1024:
         raise GpuskinError(f"bench: --workgroup-size must be 1..1024, got {args.workgroup_size}")
     env = BenchEnv(
-        _scene_factory(args.files),
+        _scene_factory(args),
         quick=args.quick,
         size=args.size or FRAME_SIZE,
         scale_points=args.scale,

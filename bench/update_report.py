@@ -1,0 +1,124 @@
+"""Rewrite the generated tables of bench/README.md from a ``gpuskin bench --json`` report.
+
+    gpuskin bench --json --out bench/results/llvmpipe.json
+    python bench/plot_scale.py bench/results/llvmpipe.json
+    python bench/update_report.py bench/results/llvmpipe.json
+
+Only the text between ``<!-- results:begin -->`` and ``<!-- results:end -->`` is
+replaced; the prose around it (what each case measures, the analysis of the
+targets) is written by hand.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
+
+MAIN_CASES = ("floor", "gpu_skin", "cpu_skin", "cpu_skin_upload", "frame_gpu", "frame_cpu",
+              "frame_static", "pose", "pose_table", "peer_lbs", "peer_lbs_torch")
+
+
+def _ms(x: float) -> str:
+    if x >= 100:
+        return f"{x:.0f}"
+    if x >= 10:
+        return f"{x:.1f}"
+    if x >= 1:
+        return f"{x:.2f}"
+    return f"{x:.3f}"
+
+
+def markdown(report: dict, name: str) -> str:
+    m = report["machine"]
+    sc = report.get("scene", {})
+    res = report["results"]
+    out = [
+        f"Measured with `{name}`: {m.get('cpu')}, {m.get('cores')} cores; "
+        f"renderer `{m.get('renderer')}`, GL `{m.get('gl_version')}`; "
+        f"numpy {m.get('numpy')}" + (f", torch {m['torch']}" if m.get("torch") else "")
+        + f"; Python {m.get('python')}; LP_NUM_THREADS "
+        f"{m.get('LP_NUM_THREADS') or 'unset (llvmpipe uses every core)'}.",
+        "",
+        f"Scene: the demo, {sc.get('triangles')} triangles, {sc.get('vertices')} vertices, "
+        f"{sc.get('characters')} characters in {sc.get('batches')} batches, "
+        f"{sc.get('skinned_vertices')} skinned vertices ({sc.get('skinned_triangles')} skinned "
+        f"triangles). The whole run took {report.get('elapsed_s', 0):.0f} s.",
+        "",
+        "| case | median ms | min | max | spread | n |",
+        "| --- | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for case in MAIN_CASES:
+        r = res.get(case)
+        if r is None:
+            continue
+        label = case
+        if "median_us" in r:
+            label += f" (per character: {r['median_us']:.1f} us)"
+        out.append(f"| {label} | {_ms(r['median_ms'])} | {_ms(r['min_ms'])} | "
+                   f"{_ms(r['max_ms'])} | {100 * r['spread']:.0f}% | {r['repeats']} |")
+    loaders = [k for k in res if k.startswith(("load_obj", "load_bvh"))]
+    if loaders:
+        out += ["", "| loader | median ms | min | max | input |",
+                "| --- | ---: | ---: | ---: | --- |"]
+        for k in loaders:
+            r = res[k]
+            what = (f"{r.get('file_mb', 0):.1f} MB, {r.get('triangles', r.get('frames'))} "
+                    + ("triangles" if k.startswith("load_obj") else "frames"))
+            out.append(f"| {k} | {_ms(r['median_ms'])} | {_ms(r['min_ms'])} | "
+                       f"{_ms(r['max_ms'])} | {what} |")
+    if report.get("scale"):
+        out += ["", "| scale point | skinned vertices | floor ms | gpu_skin ms | cpu_skin ms |",
+                "| --- | ---: | ---: | ---: | ---: |"]
+        s = report["scale"]
+        pts = {p["label"]: p for p in s.get("gpu_skin", {}).get("points", [])}
+        for lab, p in pts.items():
+            row = [lab, str(p["vertices"])]
+            for path in ("floor", "gpu_skin", "cpu_skin"):
+                q = {x["label"]: x for x in s.get(path, {}).get("points", [])}.get(lab)
+                row.append(_ms(q["median_ms"]) if q else "")
+            out.append("| " + " | ".join(row) + " |")
+        out += ["", "| linear fit | ms per million vertices | intercept ms | R² | worst residual |",
+                "| --- | ---: | ---: | ---: | ---: |"]
+        for path, v in s.items():
+            if "slope_ms_per_mvert" in v:
+                out.append(f"| {path} | {v['slope_ms_per_mvert']:.2f} | {v['intercept_ms']:.3f} | "
+                           f"{v['r2']:.4f} | {100 * v['max_rel_residual']:.0f}% |")
+    out += ["", "| ratio (medians of this run) | value | target |", "| --- | ---: | --- |"]
+    targets = report.get("targets", {})
+    for k, v in report["ratios"].items():
+        t = targets.get(k)
+        mark = f"{t['target']}: **{'met' if t['met'] else 'missed'}**" if t else ""
+        out.append(f"| {k} | {v:.2f} | {mark} |")
+    for k in ("pose_us", "scale.gpu_skin.r2", "scale.cpu_skin.r2"):
+        t = targets.get(k)
+        if t:
+            out.append(f"| {k} | {t['value']:.3f} | {t['target']}: "
+                       f"**{'met' if t['met'] else 'missed'}** |")
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("report", type=Path, nargs="?", default=HERE / "results" / "llvmpipe.json")
+    ap.add_argument("--readme", type=Path, default=HERE / "README.md")
+    args = ap.parse_args(argv)
+    report = json.loads(args.report.read_text())
+    text = args.readme.read_text()
+    if BEGIN not in text or END not in text:
+        raise SystemExit(f"{args.readme}: no {BEGIN} ... {END} section")
+    head, rest = text.split(BEGIN, 1)
+    _, tail = rest.split(END, 1)
+    name = "gpuskin bench --quick" if report.get("quick") else "gpuskin bench"
+    body = markdown(report, name)
+    args.readme.write_text(f"{head}{BEGIN}\n{body}\n{END}{tail}")
+    print(f"updated {args.readme}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
