@@ -348,22 +348,24 @@ class MeshBuilder:
             out.extend(f"# {line}" if line else "#" for line in header.splitlines())
         if mtllib:
             out.append(f"mtllib {mtllib}")
-        base = 1
+        base = 1  # v and vn are written together; vt only for pieces that have uvs
+        vt_base = 1
         for chunk in self.chunks:
             p = chunk.piece
             n = p.normals if p.normals is not None else smooth_normals(p.positions, p.triangles)
-            uv = p.uvs if p.uvs is not None else None
             out.append(f"g {chunk.group}")
             out.append(f"usemtl {chunk.material}")
             out.extend(_rows("v", p.positions, "%.5f"))
-            if uv is not None:
-                out.extend(_rows("vt", uv, "%.5f"))
             out.extend(_rows("vn", _unit(n), "%.5f"))
-            t = p.triangles + base
-            if uv is not None:
-                out.extend(f"f {a}/{a}/{a} {b}/{b}/{b} {c}/{c}/{c}" for a, b, c in t.tolist())
+            t = (p.triangles + base).tolist()
+            if p.uvs is not None:
+                out.extend(_rows("vt", p.uvs, "%.5f"))
+                u = (p.triangles + vt_base).tolist()
+                out.extend(f"f {a}/{ua}/{a} {b}/{ub}/{b} {c}/{uc}/{c}"
+                           for (a, b, c), (ua, ub, uc) in zip(t, u, strict=True))
+                vt_base += len(p.uvs)
             else:
-                out.extend(f"f {a}//{a} {b}//{b} {c}//{c}" for a, b, c in t.tolist())
+                out.extend(f"f {a}//{a} {b}//{b} {c}//{c}" for a, b, c in t)
             base += len(p.positions)
         return "\n".join(out) + "\n"
 
