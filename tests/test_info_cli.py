@@ -193,3 +193,12 @@ def test_console_script(data_dir: Path):
     fail = subprocess.run([exe, "info", str(bad)], capture_output=True, text=True, timeout=60)
     assert (fail.returncode, fail.stdout) == (2, "")
     assert fail.stderr == f"{bad}:22: OFFSET has 2 numbers, expected 3\n"
+
+
+def test_warnings_are_one_line_each_and_the_summary_still_prints(tmp_path: Path, capsys):
+    path = tmp_path / "walk.bvh"
+    path.write_text(SKELETON.replace("Frames: 3", "Frames: 5"))
+    status, out, err = run_info(capsys, str(path), "--json")
+    assert status == 0 and json.loads(out)["frames"] == 3
+    assert err == (f"warning: {path}:25: Frames: says 5 but the file has 3 data rows; "
+                   "using 3\n")

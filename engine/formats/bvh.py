@@ -61,6 +61,7 @@ _FRAME_TIME = re.compile(r"\s*frame\s*time\s*:(.*)", re.IGNORECASE)
 _NUMERIC_BYTES = b"0123456789.eE+- \t\n\r\x0b\x0c"
 #: Bytes of a text file; the rest (NUL, other C0 controls) mean binary data.
 _TEXT_BYTES = bytes(range(0x20, 0x100)) + b"\t\n\r\x0b\x0c"
+_CONTROL_BYTE = re.compile(rb"[\x00-\x08\x0e-\x1f]")
 _DEFAULT_FRAME_TIME = 1.0 / 30.0
 #: A ``Frames:`` count claiming more than this many bytes of frames that the
 #: file cannot hold is refused (a real take of an hour at 120 fps is ~330 MiB,
@@ -109,7 +110,7 @@ def decode_text(data: bytes, source: str) -> str:
                 source, 1, "the file looks like UTF-16 text without a byte-order mark; "
                 "save it as UTF-8 or ASCII"
             )
-        bad = next(i for i, b in enumerate(data) if b < 0x20 and b not in b"\t\n\r\x0b\x0c")
+        bad = _CONTROL_BYTE.search(data).start()
         raise ParseError(
             source, 1, f"binary data, not a text file (byte 0x{data[bad]:02x} at offset {bad})"
         )
