@@ -217,7 +217,8 @@ class Viewer:
 
         Safe to call twice. What the renderer and the HUD left alive in the
         context just before it went is kept in :attr:`leftover_gl_objects`
-        (all zeros when nothing leaked)."""
+        (zeros when nothing leaked, except up to two ``programs`` that Mesa
+        still references from context state)."""
         if self._overlay is not None:
             self._overlay.release()
             self._overlay = None
@@ -229,8 +230,12 @@ class Viewer:
                 self.leftover_gl_objects = self.gl_objects()
             except Exception as exc:  # diagnostics must never block a clean close
                 log.debug("cannot count GL objects at close: %s", exc)
-            if any(self.leftover_gl_objects.values()):
-                log.warning("GL objects left alive at close: %s", self.leftover_gl_objects)
+            # Programs are left out: Mesa keeps the current program and the last
+            # one drawn with referenced by context state after glDeleteProgram
+            # (they go with the context); every other kind must be gone.
+            leaked = {k: n for k, n in self.leftover_gl_objects.items() if n and k != "programs"}
+            if leaked:
+                log.warning("GL objects left alive at close: %s", leaked)
             self.ctx.release()
             self.ctx = None
         if self._window is not None:
@@ -333,7 +338,7 @@ class Viewer:
         glfw.poll_events()
         if self.should_close():
             return False
-        self._carry_out_requests()
+        posed = self._carry_out_requests()
         self._push_state()
         now = self._clock()
         if self.fixed_dt is not None:
@@ -342,7 +347,9 @@ class Viewer:
             dt = 0.0 if self._last_time is None else now - self._last_time
         self._last_time = now
         self.scene.speed = self.state.speed
-        if not self.state.paused and dt > 0:
+        # A frame that set the pose (rewind, step, rest, switch) shows that pose
+        # as set: advancing first would skip the first frame or the rest pose.
+        if not self.state.paused and not posed and dt > 0:
             self.scene.advance(dt)
         w, h = self.state.size
         if w > 0 and h > 0:  # minimised: keep playing, draw nothing
@@ -359,8 +366,11 @@ class Viewer:
         self._limiter.wait(self.state.fps_limit)
         return True
 
-    def _carry_out_requests(self) -> None:
+    def _carry_out_requests(self) -> bool:
+        """Do what the keys asked; True when the pose was set directly."""
+        posing = (Request.STEP, Request.REWIND, Request.REST_POSE, Request.NEXT_ANIMATION)
         q = self.state.requests
+        posed = any(r in posing for r in q)
         while q:
             r = q.popleft()
             if r is Request.HELP:
@@ -384,6 +394,7 @@ class Viewer:
                 self.renderer.camera.frame_bounds(lo, hi)
             elif r is Request.SCREENSHOT:
                 self._pending_after_draw.append(r)  # after the scene is drawn, before the HUD
+        return posed
 
     def _push_state(self) -> None:
         s, r = self.state, self.renderer
@@ -427,12 +438,14 @@ class Viewer:
         # Reading the default framebuffer directly makes moderngl select
         # GL_COLOR_ATTACHMENT0 as its read buffer, an error there: blit it into
         # an offscreen target and read that instead.
-        target = self.ctx.simple_framebuffer((w, h), components=4)
+        color = self.ctx.renderbuffer((w, h), 4)
+        target = self.ctx.framebuffer([color])
         try:
             self.ctx.copy_framebuffer(target, self.ctx.screen)
             raw = target.read(components=3, alignment=1)
         finally:
-            target.release()
+            target.release()  # a framebuffer's release leaves its attachments alive
+            color.release()
         return np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 3)[::-1].copy()
 
     def screenshot(self, path: str | os.PathLike | None = None) -> Path:
