@@ -200,5 +200,5 @@ def test_warnings_are_one_line_each_and_the_summary_still_prints(tmp_path: Path,
     path.write_text(SKELETON.replace("Frames: 3", "Frames: 5"))
     status, out, err = run_info(capsys, str(path), "--json")
     assert status == 0 and json.loads(out)["frames"] == 3
-    assert err == (f"warning: {path}:25: Frames: says 5 but the file has 3 data rows; "
+    assert err == (f"warning: {path}:26: Frames: says 5 but the file has 3 data rows; "
                    "using 3\n")
