@@ -52,8 +52,8 @@ renderer's; metres by convention). A complete example (every key shown; only
     scale = 1.0
 
 Bad scene files raise :class:`engine.ParseError` with the scene's path and the
-line of the offending key or table (``scene.toml:14: [[instance]] 'modle' is
-not a key here; did you mean 'model'?``); a problem inside a referenced OBJ or
+line of the offending key or table (``scene.toml:14: [[instance]] 'postion'
+is not a key here; did you mean 'position'?``); a problem inside a referenced OBJ or
 BVH keeps that file's own ``path:line``.
 
 Python API: :func:`load_scene` (file -> :class:`engine.scene.Scene`),
