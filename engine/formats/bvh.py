@@ -373,7 +373,7 @@ def _rows_fast(block: str, num_channels: int) -> np.ndarray | None:
     data = block.encode("ascii")
     if data.translate(None, _NUMERIC_BYTES):
         return None  # letters, nan/inf, commas...: let the careful reader name them
-    if not data.strip():
+    if not data or data.isspace():
         return np.zeros((0, num_channels))
     try:
         # loadtxt's C reader checks every row has as many columns as the first.
