@@ -119,7 +119,7 @@ def render(ctx, name: str) -> np.ndarray:
         if name == "axes":
             renderer.show_axes = True
             renderer.axes_length = 1.0
-            renderer.camera.frame_bounds([-1, -1, -1], [1, 1, 1])
+            renderer.camera.frame_bounds([-1, -1, -1], [1, 1, 1], direction=(1.0, 0.7, 0.9))
         if name == "skinned":
             renderer.show_skeleton = True
         return renderer.render_image()
@@ -131,12 +131,5 @@ SCENES = {
     "transparent": transparent_scene,
     "axes": axes_scene,
     "skinned": skinned_scene,
+    "spider": spider_scene,
 }
-#: Scenes that need engine.load_obj; added to SCENES once the OBJ loader is in.
-try:
-    from engine.formats import load_obj as _load_obj
-    _load_obj(DATA / "obj" / "spider" / "spider.obj")
-except NotImplementedError:
-    pass
-else:
-    SCENES["spider"] = spider_scene

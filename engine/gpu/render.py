@@ -124,7 +124,7 @@ class SceneRenderer:
         self.camera.frame_bounds(lo, hi)
         self.light_position = (lo + hi) / 2 + np.array([0.6, 1.2, 0.9]) * extent
         self.light_color = np.array([1.0, 1.0, 1.0])
-        self.ambient_light = np.array([0.25, 0.25, 0.25])
+        self.ambient_light = np.array([0.12, 0.12, 0.12])
         self.background = (0.16, 0.17, 0.2)
         self.show_axes = False
         self.axes_length = 0.5 * extent

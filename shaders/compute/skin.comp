@@ -51,13 +51,19 @@ layout(std430, binding = BINDING_SSBO_PALETTE) readonly restrict buffer Palette 
 };
 
 // The skinned vertices, bound as the raster pass's VBO: per vertex position xyz then
-// normal xyz (float bits), or position xyz then one packed normal word.
+// normal xyz as float bits (24 bytes: three uvec2, so a vertex is three stores), or
+// position xyz then one packed normal word (16 bytes: one uvec4 store).
+#if PACKED_NORMALS
 layout(std430, binding = BINDING_SSBO_OUT) restrict buffer Skinned {
-    uint skinned[];
+    uvec4 skinned[];
 };
+#else
+layout(std430, binding = BINDING_SSBO_OUT) restrict buffer Skinned {
+    uvec2 skinned[];
+};
+#endif
 
 #if PACKED_NORMALS
-#define OUT_STRIDE 4u
 vec3 unpack_normal(uint w) {
     ivec3 q = ivec3(bitfieldExtract(int(w), 0, 10), bitfieldExtract(int(w), 10, 10),
                     bitfieldExtract(int(w), 20, 10));
@@ -68,11 +74,29 @@ uint pack_normal(vec3 n) {
     return uint(q.x & 0x3ff) | (uint(q.y & 0x3ff) << 10) | (uint(q.z & 0x3ff) << 20);
 }
 vec3 load_rest_normal(uint v) { return unpack_normal(rest_normal[v]); }
+void load_vertex(uint i, out vec3 p, out vec3 n) {
+    uvec4 w = skinned[i];
+    p = uintBitsToFloat(w.xyz);
+    n = unpack_normal(w.w);
+}
+void store_vertex(uint i, vec3 p, vec3 n) {
+    skinned[i] = uvec4(floatBitsToUint(p), pack_normal(n));
+}
 #else
-#define OUT_STRIDE 6u
 vec3 load_rest_normal(uint v) {
     return uintBitsToFloat(uvec3(rest_normal[3u * v], rest_normal[3u * v + 1u],
                                  rest_normal[3u * v + 2u]));
+}
+void load_vertex(uint i, out vec3 p, out vec3 n) {
+    uvec2 a = skinned[3u * i], b = skinned[3u * i + 1u], c = skinned[3u * i + 2u];
+    p = uintBitsToFloat(uvec3(a, b.x));
+    n = uintBitsToFloat(uvec3(b.y, c));
+}
+void store_vertex(uint i, vec3 p, vec3 n) {
+    uvec3 pw = floatBitsToUint(p), nw = floatBitsToUint(n);
+    skinned[3u * i] = pw.xy;
+    skinned[3u * i + 1u] = uvec2(pw.z, nw.x);
+    skinned[3u * i + 2u] = nw.yz;
 }
 #endif
 
@@ -88,19 +112,15 @@ void main() {
         return;
     }
     uint src = inst.x + local;
-    uint dst = (inst.z + local) * OUT_STRIDE;
+    uint dst = inst.z + local;
     uvec4 r = rest[src];
     mat4 m = palette[inst.w + r.w];
 
 #if INCREMENTAL
-    vec4 v = vec4(uintBitsToFloat(uvec3(skinned[dst], skinned[dst + 1u], skinned[dst + 2u])), 1.0);
-#if PACKED_NORMALS
-    vec3 n = unpack_normal(skinned[dst + 3u]);
-#else
-    vec3 n = uintBitsToFloat(uvec3(skinned[dst + 3u], skinned[dst + 4u], skinned[dst + 5u]));
-#endif
-    vec3 p = vec3(dot(m[0], v), dot(m[1], v), dot(m[2], v));
-    vec4 tip = vec4(v.xyz + n, 1.0);
+    vec3 v, n;
+    load_vertex(dst, v, n);
+    vec3 p = vec3(dot(m[0], vec4(v, 1.0)), dot(m[1], vec4(v, 1.0)), dot(m[2], vec4(v, 1.0)));
+    vec4 tip = vec4(v + n, 1.0);
     vec3 nn = vec3(dot(m[0], tip), dot(m[1], tip), dot(m[2], tip)) - p;
 #else
     vec4 v = vec4(uintBitsToFloat(r.xyz), 1.0);
@@ -109,15 +129,5 @@ void main() {
     vec3 nn = vec3(dot(m[0].xyz, n), dot(m[1].xyz, n), dot(m[2].xyz, n));
     nn *= inversesqrt(max(dot(nn, nn), 1e-30));
 #endif
-
-    skinned[dst] = floatBitsToUint(p.x);
-    skinned[dst + 1u] = floatBitsToUint(p.y);
-    skinned[dst + 2u] = floatBitsToUint(p.z);
-#if PACKED_NORMALS
-    skinned[dst + 3u] = pack_normal(nn);
-#else
-    skinned[dst + 3u] = floatBitsToUint(nn.x);
-    skinned[dst + 4u] = floatBitsToUint(nn.y);
-    skinned[dst + 5u] = floatBitsToUint(nn.z);
-#endif
+    store_vertex(dst, p, nn);
 }

@@ -17,7 +17,7 @@ uniform sampler2D diffuse_map;  // sRGB texture, white when the material has non
 uniform vec3 eye;
 uniform vec3 light_position;
 uniform vec3 light_color;
-uniform vec3 ambient_light;     // multiplies Ka, and a weak fill on Kd so shadows aren't black
+uniform vec3 ambient_light;     // multiplies Ka + Kd: a fill so the unlit side is not black
 
 out vec4 frag_color;
 
@@ -36,7 +36,7 @@ void main() {
     vec3 albedo = kd * tex.rgb;
     float lambert = max(dot(n, l), 0.0);
     float spec = lambert > 0.0 ? pow(max(dot(n, h), 0.0), max(ns, 1.0)) : 0.0;
-    vec3 color = ke + ambient_light * (ka + 0.25 * albedo)
+    vec3 color = ke + ambient_light * (ka + albedo)
                + light_color * (albedo * lambert + ks * spec);
     frag_color = vec4(linear_to_srgb(color), opacity * tex.a);
 }
