@@ -174,6 +174,18 @@ def test_explicit_binding_and_mapping(walk):
         scene.add_character(model, [walk], binding=Binding.from_triangle_slot([0, 0], 5))
 
 
+def test_from_files(data_dir, tmp_path):
+    motion = data_dir / "bvh" / "cmu_01_01.bvh"
+    obj = tmp_path / "hips.obj"
+    obj.write_text("g Hips\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\ng LeftUpLeg\nf 1 3 2\n")
+    scene = Scene.from_files([str(obj), str(obj)], [str(motion)])
+    assert len(scene.characters) == 2 and len(scene.batches()) == 2
+    assert scene.characters[1].placement.position[0] > 0
+    assert scene.characters[0].binding.unbound == []
+    statics = Scene.from_files([str(obj)])
+    assert len(statics.statics) == 1 and not statics.characters
+
+
 # -- units and root motion ------------------------------------------------------------
 
 
