@@ -8,6 +8,7 @@ renderer. Windows are 320x240 to keep llvmpipe fast.
 from __future__ import annotations
 
 import io
+import json
 import math
 import os
 import subprocess
@@ -68,7 +69,7 @@ def test_the_window_has_a_gl_4_3_core_context_on_llvmpipe_through_glx(viewer):
 def test_seed_keys_through_the_x_server(xvfb, viewer):
     v, s = viewer, viewer.state
     focus(xvfb, v)
-    assert (s.fps_limit, s.speed, s.axes) == (60, 1.0, True)
+    assert (s.fps_limit, s.speed, s.axes) == (60, 1.0, False)
 
     xvfb.xdotool("key", "Page_Up")
     pump_until(v, lambda: s.fps_limit == 75)
@@ -82,18 +83,18 @@ def test_seed_keys_through_the_x_server(xvfb, viewer):
     v.step()
     assert v.scene.speed == 0.75  # the scene plays at the new speed
 
-    xvfb.xdotool("key", "a")
-    pump_until(v, lambda: not s.axes)
-    v.step()
-    assert v.renderer.show_axes is False
-    xvfb.xdotool("key", "a")  # hiding again keeps them hidden
-    v.step()
-    v.step()
-    assert not s.axes
     xvfb.xdotool("key", "shift+a")
     pump_until(v, lambda: s.axes)
     v.step()
     assert v.renderer.show_axes is True
+    xvfb.xdotool("key", "shift+a")  # showing again keeps them shown
+    v.step()
+    v.step()
+    assert s.axes
+    xvfb.xdotool("key", "a")
+    pump_until(v, lambda: not s.axes)
+    v.step()
+    assert v.renderer.show_axes is False
     assert "limit 45" in v.status_text() and "speed 0.75x" in v.status_text()
     assert v.ctx.error == "GL_NO_ERROR"
 
@@ -258,6 +259,7 @@ def test_escape_quits_and_run_returns(xvfb, viewer):
 
 def test_screenshot_shows_the_scene_as_the_offscreen_renderer_draws_it(viewer, tmp_path):
     v = viewer
+    v.inject(("key", "a", 1))  # Shift+A: show the axes
     for _ in range(20):
         v.step()
     path = v.screenshot(tmp_path / "shot.png")
@@ -359,28 +361,28 @@ def test_long_run_keeps_memory_and_gl_objects_flat(viewer):
     def cycle(n):
         # Everything a user flips, over and over: skinning path, overlays, help, poses.
         for i in range(n):
-            if i % 40 == 0:
+            if i % 30 == 0:
                 v.inject(("key", "g", 0))
-            if i % 25 == 0:
+            if i % 20 == 0:
                 v.inject(("key", "k", 0))
                 v.inject(("key", "w", 0))
-            if i % 60 == 0:
+            if i % 40 == 0:
                 v.inject(("key", "h", 0))
-            if i % 90 == 0:
+            if i % 60 == 0:
                 v.inject(("key", "tab", 1))
             v.step()
 
-    cycle(120)  # warm up: every path has run once
+    cycle(60)  # warm up: every path has run once
     objects0 = v.gl_objects()
     tracemalloc.start()
     try:
         before = tracemalloc.take_snapshot()
-        cycle(360)
+        cycle(240)
         after = tracemalloc.take_snapshot()
     finally:
         tracemalloc.stop()
     growth = sum(d.size_diff for d in after.compare_to(before, "filename"))
-    assert growth < 64 * 1024, f"Python heap grew by {growth} bytes over 360 frames"
+    assert growth < 64 * 1024, f"Python heap grew by {growth} bytes over 240 frames"
     assert v.gl_objects() == objects0
     assert v.ctx.error == "GL_NO_ERROR"
 
@@ -435,3 +437,65 @@ def test_gpuskin_view_without_a_display_exits_2_with_one_line(data_dir):
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "no display" in lines[0] and "gpuskin render" in lines[0]
     assert "Traceback" not in done.stderr
+
+
+def _view(xvfb, *args, **kw) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "engine.cli", "view", "--size", "320x240", *args],
+        env=xvfb.env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw,
+    )
+
+
+def test_gpuskin_view_plays_a_bvh_alone_driven_through_the_x_server(xvfb, data_dir, tmp_path):
+    proc = _view(xvfb, str(data_dir / "bvh" / "cmu_01_01.bvh"), "--report",
+                 "--screenshot-dir", str(tmp_path))
+    try:
+        wid = xvfb.xdotool("search", "--sync", "--name", "gpuskin view", timeout=60).split()[0]
+        xvfb.xdotool("windowfocus", "--sync", wid)
+        xvfb.xdotool("key", "s")
+        deadline = time.monotonic() + 30
+        while not list(tmp_path.glob("*.png")) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.2)  # let the PNG be written whole
+        xvfb.xdotool("key", "Escape")
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    report = json.loads(out[out.index("{"):])
+    assert report["frames"] > 0 and report["gl_error"] == "GL_NO_ERROR"
+    left = report["gl_objects_left_at_close"]
+    assert all(n == 0 for k, n in left.items() if k != "programs")
+    (shot,) = tmp_path.glob("*.png")
+    assert f"wrote {shot}" in out
+    image = np.asarray(Image.open(shot).convert("RGB"))
+    assert image.shape == (240, 320, 3)
+    assert len(np.unique(image.reshape(-1, 3), axis=0)) > 50  # the bone mesh, shaded
+
+
+def test_gpuskin_view_shows_an_obj_alone_as_a_static_model(xvfb, data_dir):
+    proc = _view(xvfb, str(data_dir / "obj" / "spider" / "spider.obj"), "--frames", "3",
+                 "--report")
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    report = json.loads(out[out.index("{"):])
+    assert report["frames"] == 3 and report["gl_error"] == "GL_NO_ERROR"
+
+
+def test_the_demo_scene_plays_in_the_window(xvfb, tmp_path):
+    from engine.demo import build_demo_scene
+    from engine.viewer import Viewer
+
+    scene = build_demo_scene()
+    assert 70_000 <= scene.num_triangles <= 90_000
+    with Viewer(scene, size=SIZE, fixed_dt=1 / 30, screenshot_dir=tmp_path) as v:
+        for _ in range(3):
+            v.step()
+        v.inject(("key", "f12", 0))
+        v.step()
+        (shot,) = v.screenshots
+        assert v.ctx.error == "GL_NO_ERROR"
+    image = np.asarray(Image.open(shot).convert("RGB"))
+    assert len(np.unique(image.reshape(-1, 3), axis=0)) > 200

@@ -172,19 +172,20 @@ def test_home_insert_raise_and_lower_the_speed():
 
 def test_shift_a_shows_and_a_hides_the_axes_idempotently():
     c, s, _ = make()
-    c.key("a")
-    assert s.axes is False
-    c.key("a")
-    assert s.axes is False
+    assert s.axes is False  # hidden at start
     c.key("a", MOD_SHIFT)
     assert s.axes is True
     c.key("a", MOD_SHIFT)
     assert s.axes is True
+    c.key("a")
+    assert s.axes is False
+    c.key("a")
+    assert s.axes is False
     # Caps Lock types "A" without Shift, and "a" with it.
-    c.key("a", MOD_CAPS_LOCK | MOD_SHIFT)
-    assert s.axes is False
     c.key("a", MOD_CAPS_LOCK)
     assert s.axes is True
+    c.key("a", MOD_CAPS_LOCK | MOD_SHIFT)
+    assert s.axes is False
 
 
 # -- the rest of the keys -------------------------------------------------------------------

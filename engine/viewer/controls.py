@@ -140,7 +140,7 @@ class ViewerState:
     size: tuple[int, int] = (1280, 720)
     fps_limit: int = DEFAULT_FPS_LIMIT
     speed: float = 1.0
-    axes: bool = True
+    axes: bool = False
     paused: bool = False
     wireframe: bool = False
     skeleton: bool = False
