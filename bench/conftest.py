@@ -34,8 +34,10 @@ def run_case(benchmark, bench_env):
     def run(case: str, workload: str | None = None, rounds: int = 15, warmup: int = 3):
         gen = CASES[case].run(bench_env)
         try:
-            for w in gen:
-                if workload is None or w.name == workload:
+            for batch in gen:  # leaving the loop keeps this batch alive
+                found = [w for w in batch if workload in (None, w.name)]
+                if found:
+                    w = found[0]
                     break
             else:
                 pytest.fail(f"case {case!r} has no workload {workload!r}")

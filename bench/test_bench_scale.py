@@ -7,8 +7,8 @@ import pytest
 from engine.benchmarks.cases import (
     SCALE_POINTS,
     BenchEnv,
-    case_floor,
     cpu_skin_workload,
+    floor_workload,
     gpu_skin_workload,
     instanced_scene,
     label,
@@ -34,7 +34,8 @@ def _time(benchmark, gen, group):
 
 def test_scale_floor(benchmark, bench_env, crowd):
     n, scene = crowd
-    _time(benchmark, case_floor(bench_env, scene, f"scale.floor.{label(n)}"), "scale.floor")
+    _time(benchmark, floor_workload(bench_env, scene, f"scale.floor.{label(n)}"),
+          "scale.floor")
 
 
 def test_scale_gpu_skin(benchmark, bench_env, crowd):

@@ -102,6 +102,20 @@ def test_collector_warms_up_then_repeats():
     assert col.results["x"] is res
 
 
+def test_interleaved_sampling_alternates_workloads():
+    order = []
+    col = Collector(warmup=2, repeat=4, min_repeat=1, budget_s=None, min_sample_s=0)
+    res = col.measure_interleaved([
+        ("a", lambda: order.append("a"), 1.0, {}),
+        ("b", lambda: order.append("b"), 2.0, {"k": 1}),
+    ])
+    assert order[:4] == ["a", "a", "b", "b"]  # warm-up, workload by workload
+    assert order[4:] == ["a", "b"] * 4  # then one sample of each in turn
+    assert [r.name for r in res] == ["a", "b"] and res[1].per == 2.0
+    assert res[1].to_json()["k"] == 1 and res[0].to_json()["interleaved"] is True
+    assert set(col.results) == {"a", "b"}
+
+
 def test_collector_stats_of_known_samples():
     r = Result("x", [4.0, 1.0, 3.0, 2.0, 10.0], warmup=1)
     assert r.median_ms == 3.0

@@ -1,9 +1,10 @@
 """The benchmark cases. Each builds its work once, then hands the collector a callable.
 
-A case is a generator function ``case(env) -> Iterator[Workload]``: it prepares
-one workload (buffers, palettes, a renderer), yields it to be timed, and frees
-it when resumed, so a 2M-triangle scale point is gone before the next one is
-built. ``gpuskin bench`` times every workload through the shared
+A case is a generator function ``case(env) -> Iterator[list[Workload]]``: it
+prepares a set of workloads that live together (buffers, palettes, a renderer),
+yields the list to be timed, and frees it when resumed or closed, so a
+2M-triangle scale point is gone before the next one is built. ``gpuskin bench``
+times every workload through the shared
 :class:`~engine.benchmarks.collector.Collector`; ``pytest bench/`` times the
 same workloads with pytest-benchmark.
 
@@ -201,15 +202,30 @@ def label(n: int) -> str:
 
 # -- the cases ------------------------------------------------------------------------
 
+Batches = Iterator[list[Workload]]
 
-def case_floor(env: BenchEnv, scene: Any | None = None, name: str = "floor"
-               ) -> Iterator[Workload]:
+
+def _single(gen: Iterator[Workload]) -> Batches:
+    """A one-workload generator as a case: one list, freed when the case is resumed."""
+    try:
+        yield [next(gen)]
+    finally:
+        close = getattr(gen, "close", None)
+        if close is not None:
+            close()
+
+
+def floor_workload(env: BenchEnv, scene: Any, name: str) -> Iterator[Workload]:
     """numpy copying once the 48 bytes a vertex the skin pass must move."""
-    scene = env.scene if scene is None else scene
     nv = skinned_vertices(scene)
     arrays = peer.floor_arrays(nv)
     yield Workload(name, lambda: peer.copy_floor(*arrays),
                    extra={"vertices": nv, "bytes": 48 * nv})
+
+
+def case_floor(env: BenchEnv) -> Batches:
+    """numpy copying once the 48 bytes a vertex the skin pass must move (the floor)."""
+    yield from _single(floor_workload(env, env.scene, "floor"))
 
 
 def gpu_skin_workload(env: BenchEnv, scene: Any, name: str) -> Iterator[Workload]:
@@ -234,9 +250,9 @@ def gpu_skin_workload(env: BenchEnv, scene: Any, name: str) -> Iterator[Workload
         sp.release()
 
 
-def case_gpu_skin(env: BenchEnv) -> Iterator[Workload]:
+def case_gpu_skin(env: BenchEnv) -> Batches:
     """Palette upload + compute dispatch + barrier + finish (the pose is ready)."""
-    yield from gpu_skin_workload(env, env.scene, "gpu_skin")
+    yield from _single(gpu_skin_workload(env, env.scene, "gpu_skin"))
 
 
 def cpu_skin_workload(scene: Any, name: str) -> Iterator[Workload]:
@@ -253,12 +269,12 @@ def cpu_skin_workload(scene: Any, name: str) -> Iterator[Workload]:
     yield Workload(name, run, extra={"vertices": skinned_vertices(scene)})
 
 
-def case_cpu_skin(env: BenchEnv) -> Iterator[Workload]:
+def case_cpu_skin(env: BenchEnv) -> Batches:
     """The numpy path's deformation alone, into its preallocated outputs."""
-    yield from cpu_skin_workload(env.scene, "cpu_skin")
+    yield from _single(cpu_skin_workload(env.scene, "cpu_skin"))
 
 
-def case_cpu_skin_upload(env: BenchEnv) -> Iterator[Workload]:
+def case_cpu_skin_upload(env: BenchEnv) -> Batches:
     """The numpy deformation plus writing the result into the VBO the raster pass draws."""
     from engine.gpu.skin import SkinPass
     from engine.skinning.cpu import CpuSkinner
@@ -282,7 +298,7 @@ def case_cpu_skin_upload(env: BenchEnv) -> Iterator[Workload]:
         ctx.finish()
 
     try:
-        yield Workload("cpu_skin_upload", run, extra={"vertices": sp.num_vertices})
+        yield [Workload("cpu_skin_upload", run, extra={"vertices": sp.num_vertices})]
     finally:
         sp.release()
 
@@ -322,23 +338,23 @@ def _frame_workload(env: BenchEnv, name: str, skinning: str | None) -> Iterator[
         r.release()
 
 
-def case_frame_gpu(env: BenchEnv) -> Iterator[Workload]:
+def case_frame_gpu(env: BenchEnv) -> Batches:
     """A whole animated frame offscreen: clock, pose, GPU skin, draw, finish."""
-    yield from _frame_workload(env, "frame_gpu", "gpu")
+    yield from _single(_frame_workload(env, "frame_gpu", "gpu"))
 
 
-def case_frame_cpu(env: BenchEnv) -> Iterator[Workload]:
+def case_frame_cpu(env: BenchEnv) -> Batches:
     """A whole animated frame offscreen with the numpy path: clock, pose, CPU skin +
     upload, draw, finish."""
-    yield from _frame_workload(env, "frame_cpu", "cpu")
+    yield from _single(_frame_workload(env, "frame_cpu", "cpu"))
 
 
-def case_frame_static(env: BenchEnv) -> Iterator[Workload]:
+def case_frame_static(env: BenchEnv) -> Batches:
     """The same geometry drawn without animation: what drawing alone costs."""
-    yield from _frame_workload(env, "frame_static", None)
+    yield from _single(_frame_workload(env, "frame_static", None))
 
 
-def case_pose(env: BenchEnv) -> Iterator[Workload]:
+def case_pose(env: BenchEnv) -> Batches:
     """Pose lookup + palette build, per character per frame (clock advance included).
 
     ``pose`` is the engine's default playback (slerp between frames); ``pose_table``
@@ -354,21 +370,27 @@ def case_pose(env: BenchEnv) -> Iterator[Workload]:
         for b, out in zip(batches, outs, strict=True):
             b.palettes("absolute", out=out)
 
-    yield Workload("pose", run, per=n, extra={"characters": n, "interpolate": True})
+    slerped = Workload("pose", run, per=n, extra={"characters": n, "interpolate": True})
     # The same with frame-table lookups (no slerp: each frame's matrices were built at
-    # load), the seed's way of stepping frames.
+    # load), the seed's way of stepping frames. The switch is inside the call, so that
+    # ``pose`` keeps slerping when the two are sampled in alternation.
     players = [ch.player for ch in scene.characters]
-    saved = [p.interpolate for p in players]
-    for p in players:
-        p.interpolate = False
-    try:
-        yield Workload("pose_table", run, per=n, extra={"characters": n, "interpolate": False})
-    finally:
-        for p, was in zip(players, saved, strict=True):
-            p.interpolate = was
+
+    def run_table() -> None:
+        saved = [p.interpolate for p in players]
+        for p in players:
+            p.interpolate = False
+        try:
+            run()
+        finally:
+            for p, was in zip(players, saved, strict=True):
+                p.interpolate = was
+
+    yield [slerped, Workload("pose_table", run_table, per=n,
+                             extra={"characters": n, "interpolate": False})]
 
 
-def case_peer_lbs(env: BenchEnv) -> Iterator[Workload]:
+def case_peer_lbs(env: BenchEnv) -> Batches:
     """smplx-style LBS (dense one-hot weights, gathered 4x4 per vertex, batched matmul)
     on the same vertices and palettes: numpy, and torch when installed."""
     scene = env.scene
@@ -382,9 +404,9 @@ def case_peer_lbs(env: BenchEnv) -> Iterator[Workload]:
         for w, (rp, rn), pal in zip(weights, rest, pals, strict=True):
             peer.lbs_numpy(w, rp, rn, pal)
 
-    yield Workload("peer_lbs", run_np, extra={"vertices": nv, "impl": "numpy"})
-    del run_np
+    out = [Workload("peer_lbs", run_np, extra={"vertices": nv, "impl": "numpy"})]
     if not peer.torch_available():
+        yield out
         return
     import torch
 
@@ -396,52 +418,59 @@ def case_peer_lbs(env: BenchEnv) -> Iterator[Workload]:
         for w, (rp, rn), pal in zip(t_w, t_rest, t_pals, strict=True):
             peer.lbs_torch(w, rp, rn, pal)
 
-    yield Workload("peer_lbs_torch", run_torch,
-                   extra={"vertices": nv, "impl": "torch", "torch": torch.__version__,
-                          "torch_threads": torch.get_num_threads()})
+    out.append(Workload("peer_lbs_torch", run_torch,
+                        extra={"vertices": nv, "impl": "torch", "torch": torch.__version__,
+                               "torch_threads": torch.get_num_threads()}))
+    yield out
 
 
-def case_scale(env: BenchEnv) -> Iterator[Workload]:
-    """gpu_skin and cpu_skin on crowds of the demo characters, 10k to 2M triangles."""
+def case_scale(env: BenchEnv) -> Batches:
+    """gpu_skin and cpu_skin on crowds of the demo characters, 10k to 2M triangles.
+
+    Each point's floor, GPU and CPU workloads live together (and are sampled in
+    alternation by ``gpuskin bench``); the point is freed before the next is built.
+    """
     base = env.scene
     for target in env.scale_points:
         scene = instanced_scene(base, target)
-        facts = scene_facts(scene)
+        facts = {**scene_facts(scene), "target_triangles": target}
         tag = label(target)
-        for w in case_floor(env, scene, f"scale.floor.{tag}"):
-            w.extra.update(facts, target_triangles=target)
-            yield w
-        for w in gpu_skin_workload(env, scene, f"scale.gpu_skin.{tag}"):
-            w.extra.update(facts, target_triangles=target)
-            yield w
-        for w in cpu_skin_workload(scene, f"scale.cpu_skin.{tag}"):
-            w.extra.update(facts, target_triangles=target)
-            yield w
+        gens = [floor_workload(env, scene, f"scale.floor.{tag}"),
+                gpu_skin_workload(env, scene, f"scale.gpu_skin.{tag}"),
+                cpu_skin_workload(scene, f"scale.cpu_skin.{tag}")]
+        try:
+            batch = [next(g) for g in gens]
+            for w in batch:
+                w.extra.update(facts)
+            yield batch
+        finally:
+            for g in gens:
+                g.close()
         del scene
 
 
-def case_load_obj(env: BenchEnv) -> Iterator[Workload]:
+def case_load_obj(env: BenchEnv) -> Batches:
     """``engine.load_obj`` on a generated OBJ (~10 MB; ~2.5 MB quick), peers beside it."""
     from engine.benchmarks.loaders import obj_loaders, write_big_obj
 
     path = env.tmpdir() / "big.obj"
     counts = write_big_obj(path, patches=10 if env.quick else 40)
     facts = {**counts, "file_mb": path.stat().st_size / 1e6}
-    for name, fn in obj_loaders(path).items():
-        yield Workload("load_obj" if name == "gpuskin" else f"load_obj.{name}", fn,
-                       extra={**facts, "loader": name})
+    yield [Workload("load_obj" if name == "gpuskin" else f"load_obj.{name}", fn,
+                    extra={**facts, "loader": name})
+           for name, fn in obj_loaders(path).items()]
 
 
-def case_load_bvh(env: BenchEnv) -> Iterator[Workload]:
+def case_load_bvh(env: BenchEnv) -> Batches:
     """``engine.load_bvh`` on a generated CMU-like BVH (4000 frames; 1000 quick), and peers."""
     from engine.benchmarks.loaders import bvh_loaders, write_big_bvh
 
     path = env.tmpdir() / "big.bvh"
     counts = write_big_bvh(path, frames=1000 if env.quick else 4000)
     facts = {**counts, "file_mb": path.stat().st_size / 1e6}
-    for name, fn in bvh_loaders(path).items():
-        yield Workload("load_bvh" if name == "gpuskin" else f"load_bvh.{name}", fn,
-                       extra={**facts, "loader": name})
+    yield [Workload("load_bvh" if name == "gpuskin" else f"load_bvh.{name}", fn,
+                    extra={**facts, "loader": name})
+           for name, fn in bvh_loaders(path).items()]
 
 
 @dataclass(frozen=True)
@@ -449,9 +478,12 @@ class Case:
     """A named case: its generator, whether it needs a GL context and the scene."""
 
     name: str
-    run: Callable[[BenchEnv], Iterator[Workload]]
+    run: Callable[[BenchEnv], Batches]
     gl: bool
     scene: bool = True
+    #: sampled in alternation with the other interleaved cases (their workloads all
+    #: stay alive at once, so only the demo-sized ones are interleaved)
+    interleave: bool = True
 
     @property
     def description(self) -> str:
@@ -470,8 +502,8 @@ CASES: dict[str, Case] = {
         Case("frame_static", case_frame_static, True),
         Case("pose", case_pose, False),
         Case("peer_lbs", case_peer_lbs, False),
-        Case("scale", case_scale, True),
-        Case("load_bvh", case_load_bvh, False, scene=False),
-        Case("load_obj", case_load_obj, False, scene=False),
+        Case("scale", case_scale, True, interleave=False),
+        Case("load_bvh", case_load_bvh, False, scene=False, interleave=False),
+        Case("load_obj", case_load_obj, False, scene=False, interleave=False),
     )
 }

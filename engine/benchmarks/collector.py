@@ -21,7 +21,7 @@ import platform
 import statistics
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -199,6 +199,65 @@ class Collector:
         log.info("%s: median %.4f ms (min %.4f, max %.4f, n=%d x %d)", name,
                  res.median_ms, res.min_ms, res.max_ms, res.repeats, inner)
         return res
+
+    def measure_interleaved(
+        self,
+        items: Sequence[tuple[str, Callable[[], object], float, dict[str, Any]]],
+        *,
+        rounds: int | None = None,
+    ) -> list[Result]:
+        """Time several workloads in alternation: round after round, every workload takes
+        one sample in turn.
+
+        A ratio of two medians is then immune to slow drifts of the machine (another
+        process starting, frequency scaling): both numbers saw the same conditions.
+
+        Args:
+            items: ``(name, fn, per, extra)`` for each workload.
+            rounds: samples per workload (default: the collector's repeat count, cut
+                so the whole set fits ``budget_s`` times the number of workloads).
+        """
+        gc_was = gc.isenabled()
+        gc.collect()
+        gc.disable()
+        try:
+            inner: list[int] = []
+            cost = 0.0
+            for _, fn, _, _ in items:
+                t_warm = math.inf
+                for _ in range(self.warmup):
+                    t0 = time.perf_counter()
+                    fn()
+                    t_warm = min(t_warm, time.perf_counter() - t0)
+                k = 1
+                if t_warm < self.min_sample_s:
+                    k = max(1, math.ceil(self.min_sample_s / max(t_warm, 1e-7)))
+                inner.append(k)
+                cost += t_warm * k
+            n = self.repeat if rounds is None else rounds
+            if rounds is None and self.budget_s is not None:
+                fit = int(self.budget_s * len(items) / max(cost, 1e-9))
+                n = max(self.min_repeat, min(n, fit))
+            times: list[list[float]] = [[] for _ in items]
+            for _ in range(n):
+                for i, (_, fn, per, _) in enumerate(items):
+                    k = inner[i]
+                    t0 = time.perf_counter()
+                    for _ in range(k):
+                        fn()
+                    times[i].append(1000.0 * (time.perf_counter() - t0) / (k * per))
+        finally:
+            if gc_was:
+                gc.enable()
+        out = []
+        for i, (name, _, per, extra) in enumerate(items):
+            res = Result(name, times[i], self.warmup, inner[i], float(per),
+                         {**extra, "interleaved": True})
+            self.results[name] = res
+            out.append(res)
+            log.info("%s: median %.4f ms (interleaved, n=%d x %d)", name, res.median_ms,
+                     res.repeats, inner[i])
+        return out
 
     def to_json(self) -> dict[str, dict[str, Any]]:
         return {name: r.to_json() for name, r in self.results.items()}

@@ -158,6 +158,8 @@ def run(
     env: BenchEnv,
     cases: Sequence[str] | None = None,
     collector: Collector | None = None,
+    *,
+    interleave: bool = True,
 ) -> dict[str, Any]:
     """Run ``cases`` (default: all, in :data:`CASES` order) and return the report object:
 
@@ -172,11 +174,32 @@ def run(
     t0 = time.perf_counter()
     uses_scene = any(CASES[n].scene for n in names)
     facts: dict[str, Any] = scene_facts(env.scene) if uses_scene else {}
+    # The cases whose ratios matter most live together and are sampled in alternation,
+    # so a change in the machine's load between cases cannot skew a ratio.
+    together = [n for n in names if CASES[n].interleave] if interleave else []
+    gens = []
+    try:
+        items = []
+        for name in together:
+            log.info("case %s", name)
+            gen = CASES[name].run(env)
+            gens.append(gen)
+            items += [(w.name, w.fn, w.per, w.extra) for w in next(gen)]
+        if items:
+            col.measure_interleaved(items)
+    finally:
+        for gen in gens:
+            gen.close()
     for name in names:
-        case = CASES[name]
+        if name in together:
+            continue
         log.info("case %s", name)
-        for w in case.run(env):
-            col.measure(w.name, w.fn, per=w.per, extra=w.extra)
+        for batch in CASES[name].run(env):
+            if interleave and len(batch) > 1:
+                col.measure_interleaved([(w.name, w.fn, w.per, w.extra) for w in batch])
+            else:
+                for w in batch:
+                    col.measure(w.name, w.fn, per=w.per, extra=w.extra)
     scale = scale_summary(col.results)
     ratios = compute_ratios(col.results, scale)
     report: dict[str, Any] = {
