@@ -87,11 +87,17 @@ class CpuSkinner:
 
     def incremental(self, increments: np.ndarray) -> None:
         """Apply the seed's per-frame increments M_G (N, S, 4, 4) float32 to ``vertices``
-        in place: ``v* = M_G v``; ``N = v + n, N* = M_G N, n* = N* - v*``."""
+        in place: ``v* = M_G v``; ``N = v + n, N* = M_G N, n* = N* - v*``.
+
+        ``[v*, N*] = [v, n, 1] @ M`` is one product per slot range (``N = v + n``
+        summed inside it), then ``n* = N* - v*``; ``vertices`` is the state, so a
+        caller may overwrite it (e.g. with GPU results) between frames.
+        """
         pal = self._palettes(increments)
         m = self._inc
         rt = np.swapaxes(pal[..., :3, :3], -1, -2)
         m[..., :3, :3] = rt
+        m[..., :3, 3:6] = rt
         m[..., 3:6, 3:6] = rt
         m[..., 6, :3] = pal[..., :3, 3]
         m[..., 6, 3:] = pal[..., :3, 3]
@@ -99,10 +105,9 @@ class CpuSkinner:
         for s, a, b in self._ranges:
             st = self._state[:, : b - a]
             cur = out[:, a:b]
-            st[..., :3] = cur[..., :3]  # v
-            np.add(cur[..., :3], cur[..., 3:], out=st[..., 3:6])  # N = v + n
-            np.matmul(st, m[:, s], out=cur)  # [v*, N*] = M_G [v, N]
-            cur[..., 3:] -= cur[..., :3]  # n* = N* - v*
+            st[..., :6] = cur  # [v, n, 1]
+            np.matmul(st, m[:, s], out=cur)  # [v*, N*] = [M_G v, M_G (v + n)]
+            np.subtract(cur[..., 3:], cur[..., :3], out=cur[..., 3:])  # n* = N* - v*
 
     def reset(self, palettes: np.ndarray) -> None:
         """Start incremental playback from the absolute pose of ``palettes``."""

@@ -86,11 +86,15 @@ def normal_matrices(palette: np.ndarray, out: np.ndarray | None = None) -> np.nd
     cube root of its determinant is the rotation itself and normals stay unit
     length without a per-vertex renormalisation.
     """
-    r = np.asarray(palette[..., :3, :3], dtype=np.float64)
-    det = np.linalg.det(r)
+    r = np.asarray(palette[..., :3, :3])
+    # det by the triple product (elementwise: much cheaper than LU on small batches)
+    det = (
+        r[..., 0, 0] * (r[..., 1, 1] * r[..., 2, 2] - r[..., 1, 2] * r[..., 2, 1])
+        - r[..., 0, 1] * (r[..., 1, 0] * r[..., 2, 2] - r[..., 1, 2] * r[..., 2, 0])
+        + r[..., 0, 2] * (r[..., 1, 0] * r[..., 2, 1] - r[..., 1, 1] * r[..., 2, 0])
+    )
     scale = np.cbrt(np.where(det == 0, 1.0, det))
-    n = r / scale[..., None, None]
     if out is None:
-        return n.astype(np.float32)
-    out[...] = n
+        out = np.empty(r.shape, np.float32)
+    np.divide(r, scale[..., None, None], out=out, casting="unsafe")
     return out
