@@ -6,9 +6,14 @@ Buffers (all SSBOs, bindings in :mod:`engine.gpu.bindings`):
   + palette slot, and ``rest_normals`` (V, 3) float32 (or one snorm 10:10:10:2
   word per vertex with ``packed_normals=True``);
 * ``instances``: per instance ``(rest_base, count, out_base, palette_base)``;
-* ``groups``: per workgroup ``(instance, first vertex)``: a workgroup never
-  straddles two instances;
-* ``palette``: (instances * slots, 4, 4) float32, row-major, the only upload per frame;
+* ``groups``: per workgroup ``(instance, first vertex, end vertex, matrix)``: a
+  workgroup never straddles two instances; with ``slot_groups=True`` it never
+  straddles two palette slots either, so its matrix is one uniform load
+  (``matrix``) instead of a per-vertex gather, at the cost of idle threads at the
+  end of each slot's range;
+* ``palette``: the top three rows of (instances * slots) 4x4 float32 matrices,
+  row-major (48 bytes a matrix: the last row of a rigid-times-scale matrix is
+  (0, 0, 0, 1)), the only upload per frame;
 * ``output``: the skinned vertices, which the raster pass binds as its VBO with
   :attr:`SkinPass.vertex_format` (``"3f 3f"``: position, normal; or ``"3f u4"``).
 
@@ -75,6 +80,7 @@ class SkinPass:
         counts: instances of each batch (>= 1).
         workgroup_size: threads per workgroup (``WORKGROUP_SIZE`` define).
         packed_normals: store normals as snorm 10:10:10:2 (fewer bytes, ~1e-3 error).
+        slot_groups: workgroups split at slot boundaries (see the module docstring).
     """
 
     def __init__(
@@ -85,6 +91,7 @@ class SkinPass:
         *,
         workgroup_size: int = DEFAULT_WORKGROUP_SIZE,
         packed_normals: bool = False,
+        slot_groups: bool = False,
     ) -> None:
         if len(layouts) != len(counts):
             raise ValueError(f"counts: expected {len(layouts)} entries, got {len(counts)}")
@@ -97,6 +104,7 @@ class SkinPass:
         self.counts = [int(c) for c in counts]
         self.workgroup_size = int(workgroup_size)
         self.packed_normals = bool(packed_normals)
+        self.slot_groups = bool(slot_groups)
         self.stride_words = 4 if packed_normals else 6
         self.vertex_format = "3f u4" if packed_normals else "3f 3f"
 
@@ -120,7 +128,15 @@ class SkinPass:
                     self.batch_offsets[b] + i * lay.num_vertices,
                     palette_base[b] + i * lay.num_slots,
                 ))
-                groups.extend((index, start) for start in range(0, lay.num_vertices, wg))
+                if slot_groups:
+                    for slot in lay.occupied_slots():
+                        a, b_ = (int(x) for x in lay.bone_ranges[slot])
+                        matrix = int(palette_base[b]) + i * lay.num_slots + int(slot)
+                        groups.extend((index, start, min(start + wg, b_), matrix)
+                                      for start in range(a, b_, wg))
+                else:
+                    groups.extend((index, start, min(start + wg, lay.num_vertices), 0)
+                                  for start in range(0, lay.num_vertices, wg))
         self.num_groups = len(groups)
 
         rest = np.zeros((int(rest_base[-1]), 4), dtype=np.uint32)
@@ -145,8 +161,9 @@ class SkinPass:
         self.rest = buffer(rest)
         self.rest_normals = buffer(normal_words)
         self.instances = buffer(np.asarray(instances, np.uint32).reshape(-1, 4))
-        self.groups = buffer(np.asarray(groups, np.uint32).reshape(-1, 2))
-        self.palette = buffer(reserve=self.num_matrices * 64)
+        self.groups = buffer(np.asarray(groups, np.uint32).reshape(-1, 4))
+        self.palette = buffer(reserve=self.num_matrices * 48)
+        self._rows = np.zeros((self.num_matrices, 3, 4), np.float32)
         self.output = buffer(reserve=self.num_vertices * self.stride_words * 4)
         #: (num_matrices, 4, 4) float32 staging array; :meth:`palette_views` slices it.
         self.palette_staging = np.zeros((self.num_matrices, 4, 4), np.float32)
@@ -155,7 +172,8 @@ class SkinPass:
                 n, lay.num_slots, 4, 4)
             for b, (lay, n) in enumerate(zip(self.layouts, self.counts, strict=True))
         ]
-        defines = {"WORKGROUP_SIZE": wg, "PACKED_NORMALS": int(packed_normals)}
+        defines = {"WORKGROUP_SIZE": wg, "PACKED_NORMALS": int(packed_normals),
+                   "SLOT_GROUPS": int(slot_groups)}
         self._programs = {
             form: compute_shader(ctx, "compute/skin.comp",
                                  {**defines, "INCREMENTAL": int(form == "incremental")})
@@ -186,7 +204,8 @@ class SkinPass:
                                      f"{pal.shape}")
                 view[...] = pal
         if self.num_matrices:
-            self.palette.write(self.palette_staging)
+            np.copyto(self._rows, self.palette_staging[:, :3])
+            self.palette.write(self._rows)
 
     def dispatch(self, form: str = "absolute") -> None:
         """Run the compute pass on the uploaded palette, then the barrier."""

@@ -17,6 +17,9 @@
 #ifndef PACKED_NORMALS
 #define PACKED_NORMALS 0
 #endif
+#ifndef SLOT_GROUPS
+#define SLOT_GROUPS 0
+#endif
 
 layout(local_size_x = WORKGROUP_SIZE) in;
 
@@ -38,17 +41,24 @@ layout(std430, binding = BINDING_SSBO_INSTANCES) readonly restrict buffer Instan
     uvec4 instances[];
 };
 
-// Per workgroup: x = instance, y = the instance's vertex this group starts at, so a
-// group never straddles two instances and no thread searches for its instance.
+// Per workgroup: x = instance, y = the instance's vertex this group starts at,
+// z = the vertex it stops before, w = with SLOT_GROUPS its one palette matrix. A group
+// never straddles two instances (nor, with SLOT_GROUPS, two slots), so no thread
+// searches for its instance, and the matrix load is uniform across the group.
 layout(std430, binding = BINDING_SSBO_GROUPS) readonly restrict buffer Groups {
-    uvec2 groups[];
+    uvec4 groups[];
 };
 
-// The frame's matrices, instances * slots of them, written by numpy row-major:
-// palette[k][i] is row i of the matrix that acts on column vectors.
+// The frame's matrices, instances * slots of them, as their top three rows (numpy
+// row-major, acting on column vectors): palette[3k + i] is row i of matrix k. The
+// fourth row is (0, 0, 0, 1) for every rigid-times-scale matrix, so it is not sent.
 layout(std430, binding = BINDING_SSBO_PALETTE) readonly restrict buffer Palette {
-    mat4 palette[];
+    vec4 palette[];
 };
+
+mat3x4 load_matrix(uint k) {
+    return mat3x4(palette[3u * k], palette[3u * k + 1u], palette[3u * k + 2u]);
+}
 
 // The skinned vertices, bound as the raster pass's VBO: per vertex position xyz then
 // normal xyz as float bits (24 bytes: three uvec2, so a vertex is three stores), or
@@ -105,16 +115,20 @@ void main() {
     if (group >= uint(groups.length())) {
         return;
     }
-    uvec2 g = groups[group];
+    uvec4 g = groups[group];
     uvec4 inst = instances[g.x];
     uint local = g.y + gl_LocalInvocationID.x;
-    if (local >= inst.y) {
+    if (local >= g.z) {
         return;
     }
     uint src = inst.x + local;
     uint dst = inst.z + local;
     uvec4 r = rest[src];
-    mat4 m = palette[inst.w + r.w];
+#if SLOT_GROUPS
+    mat3x4 m = load_matrix(g.w);
+#else
+    mat3x4 m = load_matrix(inst.w + r.w);
+#endif
 
 #if INCREMENTAL
     vec3 v, n;
