@@ -165,10 +165,11 @@ def _ground_height(rot: np.ndarray) -> np.ndarray:
     return -np.min(ys, axis=0)
 
 
-def _contact_z(rot: np.ndarray) -> np.ndarray:
-    """(F, 2) forward (Z) position of each ankle relative to the root, root yaw excluded."""
-    _, wp = forward_kinematics(np.zeros((rot.shape[0], 3)), rot)
-    return wp[:, [_INDEX["LeftFoot"], _INDEX["RightFoot"]], 2]
+def _contacts_relative(rot: np.ndarray) -> np.ndarray:
+    """(F, C, 3) contact points relative to the root (root yaw as in ``rot``)."""
+    wr, wp = forward_kinematics(np.zeros((rot.shape[0], 3)), rot)
+    return np.stack([wp[:, _INDEX[n]] + wr[:, _INDEX[n]] @ np.asarray(o) for n, o in _CONTACTS],
+                    axis=1)
 
 
 # ---------------------------------------------------------------------- curves
@@ -249,34 +250,45 @@ def _with_root(pose: _Pose, root: np.ndarray) -> np.ndarray:
     return r
 
 
-def _circling(t, duration, laps_strides, stride_speed):
-    """Root path around a circle: start at the origin facing +Z, turning left."""
-    circumference = stride_speed * duration
-    radius = circumference / (2.0 * math.pi)
-    psi = 2.0 * math.pi * t / duration
-    pos = np.stack([radius * (1.0 - np.cos(psi)), np.zeros_like(psi), radius * np.sin(psi)], -1)
-    return pos, np.degrees(psi), radius
+def _cyclic_gait(cycle: float, strides: int, **kw) -> tuple[np.ndarray, np.ndarray]:
+    """A gait on a circle whose steps do not slide.
 
-
-def _cyclic_gait(name: str, cycle: float, strides: int, **kw) -> tuple[np.ndarray, np.ndarray]:
+    Each frame the body moves forward by as much as the planted contact point
+    (the lowest of heel, ball and toe) moves back relative to the hips, so that
+    point stays put on the ground; in flight it keeps the mean stance speed.
+    The circle's circumference is the distance so covered in the whole loop,
+    so the path closes on itself.
+    """
     duration = cycle * strides
     nf = round(duration * FPS)
     t = np.arange(nf) * (duration / nf)
     pose, height, root = _gait(t, cycle, **kw)
-    # The stance foot moves back relative to the hips at the speed the body
-    # must move forward for it to stay planted: measure it from the pose.
-    z = _contact_z(_with_root(pose, root))
-    speed = float(np.mean(np.abs(np.gradient(z[:, 0], t)))) * 1.0
-    pos, yaw, _ = _circling(t, duration, strides, speed)
-    pos[:, 1] = height
+    rel = _contacts_relative(_with_root(pose, root))  # (F, C, 3)
+    low = np.argmin(rel[..., 1], axis=1)
+    k = np.arange(nf)
+    ahead = np.roll(rel, -1, axis=0)  # frame k + 1 (the loop wraps)
+    ds = np.maximum(rel[k, low, 2] - ahead[k, low, 2], 0.0)
+    touching = rel[k, low, 1] + height < 0.5
+    ds = np.where(touching, ds, ds[touching].mean())
+    s = np.concatenate([[0.0], np.cumsum(ds)[:-1]])
+    radius = float(ds.sum()) / (2.0 * math.pi)
+    psi = s / radius
+    # Sideways, the hips sway over the planted foot: follow its lateral drift
+    # too, made periodic so the loop still closes.
+    dx = np.where(touching, rel[k, low, 0] - ahead[k, low, 0], 0.0)
+    side = np.concatenate([[0.0], np.cumsum(dx)[:-1]])
+    side -= np.arange(nf) * (dx.sum() / nf)
+    side -= side.mean()
+    pos = np.stack([radius * (1.0 - np.cos(psi)) + side * np.cos(psi), height,
+                    radius * np.sin(psi) - side * np.sin(psi)], axis=-1)
     rot = pose.rot
-    rot[:, 0] = ry(yaw) @ root
+    rot[:, 0] = ry(np.degrees(psi)) @ root
     return pos, rot
 
 
 def walk() -> tuple[np.ndarray, np.ndarray, float]:
     pos, rot = _cyclic_gait(
-        "walk", 1.1, 13, hip_amp=21.0, hip_bias=4.0, knee_swing=58.0, knee_stance=12.0,
+        1.1, 13, hip_amp=21.0, hip_bias=4.0, knee_swing=58.0, knee_stance=12.0,
         push=22.0, arm_swing=17.0, elbow=14.0, lean=2.0, bounce=0.0, pelvis_turn=5.0,
     )
     return pos, rot, 1.1 * 13 / len(pos)
@@ -284,7 +296,7 @@ def walk() -> tuple[np.ndarray, np.ndarray, float]:
 
 def run() -> tuple[np.ndarray, np.ndarray, float]:
     pos, rot = _cyclic_gait(
-        "run", 0.72, 16, hip_amp=34.0, hip_bias=12.0, knee_swing=100.0, knee_stance=32.0,
+        0.72, 16, hip_amp=34.0, hip_bias=12.0, knee_swing=100.0, knee_stance=32.0,
         push=30.0, arm_swing=32.0, elbow=85.0, lean=12.0, bounce=5.0, pelvis_turn=8.0,
     )
     return pos, rot, 0.72 * 16 / len(pos)
