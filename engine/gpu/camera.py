@@ -94,11 +94,12 @@ class Camera:
             self.up = np.asarray(up, np.float64).copy()
 
     def orbit(self, yaw: float, pitch: float) -> None:
-        """Turn the eye around the target: ``yaw`` about ``up``, ``pitch`` about the
-        camera's right axis (radians), stopping short of the poles."""
+        """Turn the eye around the target: ``yaw`` about ``up``, ``pitch`` (radians)
+        raising the eye towards ``up`` (negative: lowering it), stopping short of the poles."""
         offset = self.eye - self.target
         offset = _rotate(offset, self.up, yaw)
-        right = _unit(np.cross(offset * -1, self.up))
+        # rotating about (offset x up) takes the offset towards up
+        right = _unit(np.cross(offset, self.up))
         current = math.acos(np.clip(np.dot(_unit(offset), _unit(self.up)), -1.0, 1.0))
         limit = 1e-3
         pitch = float(np.clip(pitch, -(math.pi - limit - current), current - limit))
