@@ -187,7 +187,10 @@ def main(argv: list[str] | None = None) -> int:
     for key, value in res.items():
         if key == "file" or "diff" in key:
             continue
-        shown = "not installed" if value is None else f"{value:10.1f}"
+        if value is None:
+            shown = "skipped" if key.startswith("bvhio") and args.no_bvhio else "not installed"
+        else:
+            shown = f"{value:10.1f}"
         print(f"{key:<24} {shown:>10}")
     for key in ("pybvh max |diff|", "bvhio max |diff|"):
         if res.get(key) is not None:
