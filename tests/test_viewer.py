@@ -95,7 +95,11 @@ def test_seed_keys_through_the_x_server(xvfb, viewer):
     pump_until(v, lambda: not s.axes)
     v.step()
     assert v.renderer.show_axes is False
-    assert "limit 45" in v.status_text() and "speed 0.75x" in v.status_text()
+    # The window title shows it all (read back from the X server).
+    title = xvfb.xdotool("getwindowname", str(v.x11_window_id)).strip()
+    assert title.startswith("gpuskin-test - ")
+    for part in (" fps | frame ", "| speed 0.75x |", "| limit 45 |", "| GPU skinning"):
+        assert part in title
     assert v.ctx.error == "GL_NO_ERROR"
 
 
@@ -499,3 +503,15 @@ def test_the_demo_scene_plays_in_the_window(xvfb, tmp_path):
         assert v.ctx.error == "GL_NO_ERROR"
     image = np.asarray(Image.open(shot).convert("RGB"))
     assert len(np.unique(image.reshape(-1, 3), axis=0)) > 200
+
+
+def test_a_missing_xvfb_skips_here_but_fails_under_ci(monkeypatch):
+    import xvfb as fixture_module
+
+    monkeypatch.setattr(fixture_module.shutil, "which", lambda name: None)
+    monkeypatch.delenv("CI", raising=False)
+    with pytest.raises(pytest.skip.Exception, match="Xvfb is not installed"):
+        fixture_module.need("Xvfb")
+    monkeypatch.setenv("CI", "true")
+    with pytest.raises(pytest.fail.Exception, match="CI must run the viewer tests"):
+        fixture_module.need("Xvfb")

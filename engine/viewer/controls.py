@@ -131,7 +131,8 @@ class ViewerState:
         scale: the scene's extent in world units; dolly and light drags move
             by ``scale`` per window height so every scene feels the same
             (a pan keeps the point looked at under the cursor instead).
-        size: the window's framebuffer size (width, height) in pixels.
+        size: the window's size (width, height) in screen coordinates, the
+            units of cursor positions (the framebuffer may be larger on HiDPI).
     """
 
     camera: Camera
@@ -292,5 +293,5 @@ class Controls:
         self.state.camera.dolly(dy * self.state.scale * 0.1)
 
     def resize(self, width: int, height: int) -> None:
-        """The framebuffer is now ``width`` x ``height`` pixels (0 when minimised)."""
+        """The window is now ``width`` x ``height`` screen units (0 when minimised)."""
         self.state.size = (int(width), int(height))

@@ -52,6 +52,9 @@ KEY_NAMES: dict[int, str] = {
     **{getattr(glfw, f"KEY_{c}"): c.lower() for c in "AFGHKNPQRSW"},
 }
 
+#: Keys that act again while held (auto-repeat); toggles act once per press.
+REPEATING = frozenset({"page_up", "page_down", "home", "insert", "right", "n"})
+
 BUTTON_NAMES: dict[int, str] = {
     glfw.MOUSE_BUTTON_LEFT: "left",
     glfw.MOUSE_BUTTON_RIGHT: "right",
@@ -151,11 +154,13 @@ class Viewer:
         self._pending_after_draw: list[Request] = []
         self._glfw_up = False
         self._window = None
+        self._fb_size = (0, 0)
         self.ctx = None
         self.renderer = None
         self._overlay = None
         self._status = ""
         self._status_shown = ""
+        self._status_key: tuple | None = None
         self.leftover_gl_objects: dict[str, int] = {}
         try:
             self._open(size, visible)
@@ -166,7 +171,7 @@ class Viewer:
             camera=self.renderer.camera,
             light=[float(v) for v in self.renderer.light_position],
             scale=float(scene.extent()),
-            size=self.framebuffer_size,
+            size=self.window_size,
         )
         if fps_limit is not None:
             state.fps_limit = int(fps_limit)
@@ -205,7 +210,7 @@ class Viewer:
         self.ctx = wrap_current()
         info = self.ctx.info
         log.info("window context: %s, %s", info["GL_RENDERER"], info["GL_VERSION"])
-        fb = self.framebuffer_size
+        fb = self._fb_size = self.framebuffer_size
         self.ctx.screen.viewport = (0, 0, *fb)
         self.renderer = SceneRenderer(self.ctx, self.scene, fb)
         from engine.viewer.overlay import TextOverlay
@@ -258,8 +263,11 @@ class Viewer:
         c = self.controls
 
         def on_key(_w, key, _scancode, action, mods):
-            if action in (glfw.PRESS, glfw.REPEAT) and key in KEY_NAMES:
-                c.key(KEY_NAMES[key], mods)
+            name = KEY_NAMES.get(key)
+            if name is None:
+                return
+            if action == glfw.PRESS or (action == glfw.REPEAT and name in REPEATING):
+                c.key(name, mods)
 
         def on_button(_w, button, action, mods):
             if button not in BUTTON_NAMES:
@@ -279,6 +287,7 @@ class Viewer:
 
         def on_resize(_w, width, height):
             self._resize(width, height)
+            c.resize(*glfw.get_window_size(w))  # the cursor's units (differ on HiDPI)
 
         def on_close(_w):
             self.state.quit = True
@@ -295,8 +304,9 @@ class Viewer:
     def inject(self, event: Event) -> None:
         """Feed one abstract event (see :data:`Event`) to the controls, as glfw would."""
         kind, *args = event
-        if kind == "resize":
+        if kind == "resize":  # framebuffer and window alike (no HiDPI scaling)
             self._resize(*args)
+            self.controls.resize(*args)
         elif kind in ("key", "press", "release", "move", "scroll"):
             getattr(self.controls, kind)(*args)
         else:
@@ -304,7 +314,8 @@ class Viewer:
                              f"got {kind!r}")
 
     def _resize(self, width: int, height: int) -> None:
-        self.controls.resize(width, height)
+        """The framebuffer is now ``width`` x ``height`` pixels (0 x 0 when minimised)."""
+        self._fb_size = (int(width), int(height))
         if width > 0 and height > 0:
             self.ctx.screen.viewport = (0, 0, width, height)
             self.renderer.resize(width, height)
@@ -315,6 +326,12 @@ class Viewer:
     def framebuffer_size(self) -> tuple[int, int]:
         """(width, height) of the window's framebuffer in pixels."""
         w, h = glfw.get_framebuffer_size(self._window)
+        return int(w), int(h)
+
+    @property
+    def window_size(self) -> tuple[int, int]:
+        """(width, height) of the window in screen coordinates (the cursor's units)."""
+        w, h = glfw.get_window_size(self._window)
         return int(w), int(h)
 
     @property
@@ -351,7 +368,7 @@ class Viewer:
         # as set: advancing first would skip the first frame or the rest pose.
         if not self.state.paused and not posed and dt > 0:
             self.scene.advance(dt)
-        w, h = self.state.size
+        w, h = self._fb_size
         if w > 0 and h > 0:  # minimised: keep playing, draw nothing
             self.renderer.update()
             self.renderer.draw(self.ctx.screen)
@@ -361,7 +378,13 @@ class Viewer:
             self._draw_hud()
             glfw.swap_buffers(self._window)
         self.frames += 1
-        if self._meter.tick() or not self._status:
+        s = self.state
+        # The title follows every change the user makes at once, and the
+        # FPS and frame twice a second (not every frame: each is a round trip
+        # to the window system).
+        key = (s.fps_limit, s.speed, s.paused, s.skinning)
+        if self._meter.tick() or key != self._status_key:
+            self._status_key = key
             self._update_status()
         self._limiter.wait(self.state.fps_limit)
         return True
@@ -430,11 +453,11 @@ class Viewer:
     def _draw_hud(self) -> None:
         text = f"{self._status}\n\n{help_text()}" if self._show_help else ""
         self._overlay.set_text(text)
-        self._overlay.draw(self.ctx.screen, self.state.size)
+        self._overlay.draw(self.ctx.screen, self._fb_size)
 
     def read_pixels(self) -> np.ndarray:
         """The window's back buffer as (H, W, 3) uint8, top row first."""
-        w, h = self.state.size
+        w, h = self._fb_size
         # Reading the default framebuffer directly makes moderngl select
         # GL_COLOR_ATTACHMENT0 as its read buffer, an error there: blit it into
         # an offscreen target and read that instead.
