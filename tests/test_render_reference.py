@@ -98,3 +98,38 @@ def test_missing_texture_warns_and_draws_white(ctx, tmp_path):
         assert image.max() > 200  # lit white, not black
     finally:
         renderer.release()
+
+
+@pytest.mark.parametrize("name", ["axes", "skinned"])
+def test_wireframe_and_skeleton_overlays(ctx, name):
+    from engine.gpu.render import SceneRenderer
+
+    scene = SCENES[name]()
+    renderer = SceneRenderer(ctx, scene, (160, 120), samples=0)
+    try:
+        renderer.update()
+        renderer.camera.frame_bounds(*renderer.current_bounds())
+        background = np.array([round(255 * c) for c in renderer.background])
+
+        def covered(image):
+            return float((np.abs(image.astype(int) - background).max(axis=2) > 12).mean())
+
+        def yellow(image):
+            im = image.astype(int)
+            return int(((im[..., 0] > 200) & (im[..., 1] > 160) & (im[..., 2] < 90)).sum())
+
+        solid = renderer.render_image()
+        renderer.wireframe = True
+        wire = renderer.render_image()
+        renderer.wireframe = False
+        renderer.show_skeleton = True
+        bones = renderer.render_image()
+        assert yellow(solid) == 0
+        if name == "axes":  # one big cube: its edges cover less than its faces
+            assert 0 < covered(wire) < 0.5 * covered(solid)
+            assert yellow(bones) == 0  # no characters, no skeleton
+        else:
+            assert covered(wire) > 0 and not np.array_equal(wire, solid)
+            assert yellow(bones) > 20
+    finally:
+        renderer.release()
