@@ -100,6 +100,12 @@ def _frame_time(scene) -> float:
     return min(times) if times else 1 / 30
 
 
+def _framing(scene, renderer):
+    """What the camera frames: the characters as posed now (ground planes and props
+    would make them specks), or everything in a scene with no characters."""
+    return renderer.current_bounds(statics=not scene.characters)
+
+
 def run(args: argparse.Namespace) -> int:
     from engine.commands._scene_args import scene_from_args
     from engine.gpu.context import create_headless
@@ -143,7 +149,7 @@ def _render_still(scene, renderer, args, out: Path) -> None:
     else:
         _step_to(scene, args.frame)
         renderer.update("absolute")
-    renderer.camera.frame_bounds(*renderer.current_bounds())
+    renderer.camera.frame_bounds(*_framing(scene, renderer))
     out.parent.mkdir(parents=True, exist_ok=True)
     Image.fromarray(renderer.render_image()).save(out)
     print(f"wrote {out} (frame {args.frame}, {renderer.size[0]}x{renderer.size[1]})",
@@ -152,7 +158,6 @@ def _render_still(scene, renderer, args, out: Path) -> None:
 
 def _render_video(scene, renderer, args, out: Path) -> None:
     import imageio.v2 as imageio
-    import numpy as np
 
     a, b = args.frames
     fps = args.fps or 1.0 / _frame_time(scene)
@@ -176,10 +181,7 @@ def _render_video(scene, renderer, args, out: Path) -> None:
         else:
             _step_to(scene, a)
             renderer.update("absolute")
-        # Frame the first frame's pose together with the rest pose's extent.
-        lo, hi = renderer.current_bounds()
-        rlo, rhi = scene.bounds()
-        renderer.camera.frame_bounds(np.minimum(lo, rlo), np.maximum(hi, rhi))
+        renderer.camera.frame_bounds(*_framing(scene, renderer))
         for i in range(a, b):
             if i > a:
                 scene.next_frame()

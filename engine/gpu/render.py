@@ -359,10 +359,11 @@ class SceneRenderer:
             self.skin.write_vertices(b, sk.positions, sk.normals)
         self._cpu_current = True
 
-    def current_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+    def current_bounds(self, statics: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(min (3,), max (3,)) float64 of the skinned vertices as they are in the VBO
-        now (read back) and the static models: for framing a posed scene."""
-        boxes = [s.bounds() for s in getattr(self.scene, "statics", [])]
+        now (read back), and of the static models unless ``statics=False``: for
+        framing a posed scene."""
+        boxes = [s.bounds() for s in getattr(self.scene, "statics", [])] if statics else []
         if self.skin is not None:
             for b in range(len(self.batches)):
                 p = self.skin.read_positions(b).reshape(-1, 3)
