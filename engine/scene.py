@@ -269,8 +269,8 @@ class SkinBatch:
             g = np.stack([c.G for c in chars])
             sel = slice(idx[0], idx[-1] + 1) if idx[-1] - idx[0] + 1 == len(idx) else idx
             if form == "absolute":
-                skin = track.poses_at(np.asarray(positions), root_motion, loop, skin=True)
-                out[sel, :nj] = g[:, None] @ skin
+                out[sel, :nj] = track.poses_at(np.asarray(positions), root_motion, loop,
+                                               skin=True, G=g)
                 out[sel, nj] = g
             else:
                 world = track.poses_at(np.asarray(positions), root_motion, loop, skin=False)

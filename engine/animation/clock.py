@@ -323,4 +323,4 @@ class Player:
         f = self._table_frame()
         if f is not None:
             return self.track.skin(self.root_motion)[f]
-        return self.track.world_from_local(*self.local_pose()) @ self.track.rest_inverse
+        return self.track.skin_from_world(self.track.world_from_local(*self.local_pose()))

@@ -52,6 +52,8 @@ class Track:
             self.rest_quats[:] = self.quats[rest_frame]
         self.rest_trans = self.rest_local[:, :3, 3].copy()
         self.rest_skin = np.broadcast_to(np.eye(4), (motion.num_joints, 4, 4))
+        # True for the BVH rest pose (no rotation): W_rest^-1 is then a translation.
+        self._rest_is_translation = bool(np.all(self.rest_world[:, :3, :3] == np.eye(3)))
         self._world: dict[bool, np.ndarray] = {}
         self._skin: dict[bool, np.ndarray] = {}
 
@@ -127,18 +129,6 @@ class Track:
         t = trans[f0] + a * (trans[f1] - trans[f0])
         return q, t
 
-    def world_from_local(self, quats: np.ndarray, trans: np.ndarray) -> np.ndarray:
-        """(..., J, 4, 4) world matrices from local (..., J, 4) quaternions and (..., J, 3)
-        translations: one matmul per tree level, not per joint."""
-        local = pose.compose(quat.to_matrices(quats), trans)
-        world = np.empty_like(local)
-        for lv, par in zip(self.levels, self.level_parents, strict=True):
-            if par[0] < 0:  # depth 0: roots
-                world[..., lv, :, :] = local[..., lv, :, :]
-            else:
-                world[..., lv, :, :] = world[..., par, :, :] @ local[..., lv, :, :]
-        return world
-
     def _positions(self, positions: np.ndarray, loop: bool):
         nf = self.num_frames
         pos = np.asarray(positions, dtype=np.float64)
@@ -149,25 +139,59 @@ class Track:
         return f0, f1, a, between
 
     def poses_at(
-        self, positions: np.ndarray, root_motion: bool = True, loop: bool = True,
+        self,
+        positions: np.ndarray,
+        root_motion: bool = True,
+        loop: bool = True,
         skin: bool = True,
+        G: np.ndarray | None = None,
     ) -> np.ndarray:
         """(n, J, 4, 4) float64 poses at fractional frames ``positions`` (n,) at once:
-        ``W · W_rest^-1`` when ``skin`` else W.
+        ``G · W · W_rest^-1`` when ``skin`` else ``G · W`` (``G``: optional (n, 4, 4)
+        placements, identity by default).
 
         Whole frames are table lookups; the others are slerped between frames
-        and composed down the tree for all of them together (one matmul per level).
+        and composed down the tree for all of them together (one matmul per
+        level), with G folded into the roots so it costs no extra product.
         """
         f0, f1, a, between = self._positions(positions, loop)
         table = self.skin(root_motion) if skin else self.world(root_motion)
-        out = table[f0]  # fancy indexing copies: the caller may keep it
-        if between.any():
+        out = np.empty((f0.shape[0], self.num_joints, 4, 4))
+        whole = np.flatnonzero(~between)
+        if whole.size:
+            out[whole] = table[f0[whole]] if G is None else G[whole, None] @ table[f0[whole]]
+        if whole.size < f0.shape[0]:
             i = np.flatnonzero(between)
             trans = self.trans(root_motion)
             q = quat.slerp(self.quats[f0[i]], self.quats[f1[i]], a[i, None])
             t0 = trans[f0[i]]
             t = t0 + a[i, None, None] * (trans[f1[i]] - t0)
-            w = self.world_from_local(q, t)
-            out[i] = w @ self.rest_inverse if skin else w
+            w = self.world_from_local(q, t, None if G is None else G[i])
+            out[i] = self.skin_from_world(w) if skin else w
         return out
 
+    def skin_from_world(self, world: np.ndarray) -> np.ndarray:
+        """(..., J, 4, 4) ``W · W_rest^-1`` from world matrices (..., J, 4, 4)."""
+        if not self._rest_is_translation:
+            return world @ self.rest_inverse
+        # The BVH rest pose has no rotation, W_rest^-1 = T(-p): W · T(-p) = [R, t - R p].
+        out = world.copy()
+        out[..., :3, 3:] -= world[..., :3, :3] @ self.rest_world[:, :3, 3:]
+        return out
+
+    def world_from_local(
+        self, quats: np.ndarray, trans: np.ndarray, G: np.ndarray | None = None
+    ) -> np.ndarray:
+        """(..., J, 4, 4) world matrices from local (..., J, 4) quaternions and (..., J, 3)
+        translations: one matmul per tree level, not per joint. ``G`` (..., 4, 4), if
+        given, is applied to the roots (so to every joint)."""
+        local = pose.compose(quat.to_matrices(quats), trans)
+        if G is not None:
+            local[..., self.roots, :, :] = G[..., None, :, :] @ local[..., self.roots, :, :]
+        world = np.empty_like(local)
+        for lv, par in zip(self.levels, self.level_parents, strict=True):
+            if par[0] < 0:  # depth 0: roots
+                world[..., lv, :, :] = local[..., lv, :, :]
+            else:
+                world[..., lv, :, :] = world[..., par, :, :] @ local[..., lv, :, :]
+        return world
