@@ -14,6 +14,9 @@ from engine.animation.pose import axis_rotations, world_matrices
 from engine.demo import build_demo, export_demo, motions
 from engine.demo.motions import _CONTACTS, euler_from_matrix, forward_kinematics
 
+# The ``xvfb`` fixture (a session X server) for the one test that opens a window.
+pytest_plugins = ("xvfb",)
+
 
 @pytest.fixture(scope="module")
 def demo():
@@ -181,6 +184,23 @@ def test_cli_demo_headless_writes_clip_and_still(tmp_path, capsys, monkeypatch):
     # A scene, not a blank: sky above, ground below, many colours.
     assert len(np.unique(image.reshape(-1, 3), axis=0)) > 50
     assert image[:5].mean(axis=(0, 1))[2] > image[-5:].mean(axis=(0, 1))[2]
+
+
+@pytest.mark.viewer
+def test_cli_demo_opens_the_viewer_when_there_is_a_display(xvfb, tmp_path):
+    import subprocess
+    import sys
+
+    # A process of its own, as a user runs it (and apart from this process's
+    # headless EGL contexts).
+    done = subprocess.run(
+        [sys.executable, "-m", "engine.cli", "demo", "--frames", "3", "--size", "320x180",
+         "--detail", "0.3"],
+        cwd=tmp_path, env=xvfb.env(), capture_output=True, text=True, timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "demo: 3 frames drawn" in done.stderr and "headless" not in done.stderr
+    assert list(tmp_path.iterdir()) == []  # nothing rendered to files
 
 
 def test_cli_demo_rejects_bad_options(capsys):

@@ -30,8 +30,9 @@ def register(subparsers) -> None:
     )
     p.add_argument("--headless", action="store_true",
                    help="render offscreen even when a display is available")
-    p.add_argument("--frames", type=int, default=90, metavar="N",
-                   help="frames of the headless clip, at 30 fps (default 90; 1 = a still only)")
+    p.add_argument("--frames", type=int, default=None, metavar="N",
+                   help="frames of the headless clip at 30 fps (default 90; 1 = a still only); "
+                        "in a window, close it after N frames (default: when you quit)")
     p.add_argument("--size", type=_size, default=None, metavar="WxH",
                    help="image size (default 640x360 headless, 1280x720 in a window)")
     p.add_argument("--output", default=".", metavar="DIR",
@@ -57,7 +58,7 @@ def _size(text: str) -> tuple[int, int]:
 def run(args: argparse.Namespace) -> int:
     from engine.demo import build_demo, export_demo
 
-    if args.frames < 1:
+    if args.frames is not None and args.frames < 1:
         raise GpuskinError(f"--frames: must be >= 1, got {args.frames}")
     if not 0.1 <= args.detail <= 4.0:
         raise GpuskinError(f"--detail: must be between 0.1 and 4, got {args.detail:g}")
@@ -76,12 +77,12 @@ def run(args: argparse.Namespace) -> int:
 
         if display_available():
             try:
-                return _view(scene, demo, args.size or (1280, 720))
+                return _view(scene, demo, args.size or (1280, 720), args.frames)
             except ViewerError as exc:
                 print(f"demo: {exc}; rendering headless instead", file=sys.stderr)
         else:
             print("demo: no display; rendering headless instead", file=sys.stderr)
-    _headless(scene, demo, args.size or (640, 360), args.frames, Path(args.output))
+    _headless(scene, demo, args.size or (640, 360), args.frames or 90, Path(args.output))
     return 0
 
 
@@ -96,14 +97,15 @@ def _aim(renderer, demo) -> None:
     camera.near, camera.far = 0.1, 150.0
 
 
-def _view(scene, demo, size) -> int:
+def _view(scene, demo, size, frames: int | None) -> int:
     from engine.viewer import Viewer
 
     with Viewer(scene, size=size, title="gpuskin demo", out=sys.stdout) as viewer:
         _aim(viewer.renderer, demo)
         viewer.state.light = [float(v) for v in demo.spec.light]
-        viewer._push_state()
-        viewer.run()
+        viewer._push_state()  # the light lives in the viewer's state; push it to the renderer
+        drawn = viewer.run(frames)
+    print(f"demo: {drawn} frames drawn", file=sys.stderr)
     return 0
 
 
