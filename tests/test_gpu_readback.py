@@ -7,6 +7,7 @@ import pytest
 from anim_helpers import random_mesh_for, random_motion
 from gpu_scenes import joint_boxes_model, placements
 
+from engine import LoadWarning
 from engine.formats import load_bvh
 from engine.gpu.render import SceneRenderer
 from engine.gpu.verify import POSITION_TOLERANCE, compare
@@ -43,7 +44,10 @@ def synthetic_scene(seed=7):
     model = random_mesh_for(motion, rng, tris_per_joint=20)
     other = random_mesh_for(motion, rng, tris_per_joint=5, extra_groups=())
     scene = Scene()
-    for pl in placements(3, 8.0):
+    # the "props" group binds to no joint: it rides the static slot (G alone)
+    with pytest.warns(LoadWarning, match="props"):
+        scene.add_character(model, motion, placements(3, 8.0)[0])
+    for pl in placements(3, 8.0)[1:]:
         scene.add_character(model, motion, pl)
     scene.add_character(other, motion, placements(2, 5.0)[1])
     return scene
