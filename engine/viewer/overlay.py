@@ -53,7 +53,12 @@ class TextOverlay:
         self._scope_fbo: moderngl.Framebuffer | None = None
 
     def set_text(self, text: str) -> None:
-        """The text to show (newlines separate lines); "" shows nothing."""
+        """The text to show; "" shows nothing.
+
+        Lines are separated by newlines, and columns within a line by tabs:
+        each column starts where the widest cell of the one before it ends
+        (the font is proportional, so spaces cannot line things up).
+        """
         if text == self._text:
             return
         self._text = text
@@ -62,12 +67,26 @@ class TextOverlay:
             self._texture = None
         if not text:
             return
+        rows = [line.split("\t") for line in text.split("\n")]
         probe = ImageDraw.Draw(Image.new("L", (1, 1)))
-        left, top, right, bottom = probe.multiline_textbbox((0, 0), text, font=self._font)
-        w, h = int(right) + 2 * _PAD, int(bottom) + 2 * _PAD
+        ncols = max(len(r) for r in rows)
+        gap = probe.textlength("    ", font=self._font)
+        # A line with one cell spans the columns: it does not widen the first.
+        multi = [r for r in rows if len(r) > 1] or rows
+        widths = [max((probe.textlength(r[c], font=self._font) for r in multi if len(r) > c),
+                      default=0.0) for c in range(ncols)]
+        starts = [_PAD + sum(widths[:c]) + gap * c for c in range(ncols)]
+        spans = [probe.textlength(r[0], font=self._font) for r in rows if len(r) == 1]
+        ascent, descent = self._font.getmetrics()
+        line_h = ascent + descent + 2
+        w = int(max(starts[-1] + widths[-1], _PAD + max(spans, default=0.0))) + _PAD
+        h = line_h * len(rows) + 2 * _PAD
         image = Image.new("RGBA", (w, h), (0, 0, 0, 160))
-        ImageDraw.Draw(image).multiline_text((_PAD, _PAD), text, font=self._font,
-                                             fill=(255, 255, 255, 255))
+        draw = ImageDraw.Draw(image)
+        for i, row in enumerate(rows):
+            for c, cell in enumerate(row):
+                draw.text((starts[c], _PAD + i * line_h), cell, font=self._font,
+                          fill=(255, 255, 255, 255))
         # Pillow's rows run top-down, GL's bottom-up: the quad's uv flips them.
         self._texture = self.ctx.texture((w, h), 4, np.asarray(image).tobytes())
         self._texture.filter = (moderngl.NEAREST, moderngl.NEAREST)

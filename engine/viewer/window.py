@@ -26,6 +26,7 @@ import numpy as np
 from engine.formats.errors import GpuskinError
 from engine.viewer.controls import (
     CROSSFADE_SECONDS,
+    HELP,
     Controls,
     Request,
     ViewerState,
@@ -451,7 +452,10 @@ class Viewer:
             self._status_shown = title
 
     def _draw_hud(self) -> None:
-        text = f"{self._status}\n\n{help_text()}" if self._show_help else ""
+        if self._show_help:
+            text = "\n".join([self._status, "", *(f"{k}\t{what}" for k, what in HELP)])
+        else:
+            text = ""
         self._overlay.set_text(text)
         self._overlay.draw(self.ctx.screen, self._fb_size)
 
