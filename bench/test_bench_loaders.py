@@ -30,7 +30,8 @@ def test_load_obj(benchmark, big_obj, loader):
     benchmark.pedantic(loaders[loader], rounds=5, warmup_rounds=1, iterations=1)
 
 
-@pytest.mark.parametrize("loader", ["gpuskin", "gpuskin+pose", "bvhio", "pybvh"])
+@pytest.mark.parametrize(
+    "loader", ["gpuskin", "gpuskin+world", "bvhio", "pybvh", "pybvh+positions"])
 def test_load_bvh(benchmark, big_bvh, loader):
     loaders = bvh_loaders(big_bvh)
     if loader not in loaders:

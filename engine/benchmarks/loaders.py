@@ -184,21 +184,23 @@ def obj_loaders(path: str | os.PathLike) -> dict[str, Callable[[], object]]:
 def bvh_loaders(path: str | os.PathLike) -> dict[str, Callable[[], object]]:
     """Loader name -> a call that loads ``path`` once; peers only when importable.
 
-    ``gpuskin`` is the parse alone; ``gpuskin+pose`` adds the all-frame world
-    matrices (what the engine does at load), the fair match for bvhio, which
-    builds every frame's transforms while reading.
+    Pairs that do the same work (after ``bench/loaders_bvh.py``):
+
+    * ``gpuskin`` / ``bvhio`` / ``pybvh``: parse the file into the library's own data;
+    * ``gpuskin+world`` / ``pybvh+positions``: and compute every frame's joint world
+      transforms (the engine's (F, J, 4, 4) matrices at load; pybvh's (F, J, 3)
+      positions). bvhio's per-frame ``loadPose`` takes seconds here, so it is not run.
     """
     import engine
 
     path = str(path)
 
-    def gpuskin_pose() -> object:
-        motion = engine.load_bvh(path)
-        return motion.world_matrices()
+    def gpuskin_world() -> object:
+        return engine.load_bvh(path).world_matrices()
 
     out: dict[str, Callable[[], object]] = {
         "gpuskin": lambda: engine.load_bvh(path),
-        "gpuskin+pose": gpuskin_pose,
+        "gpuskin+world": gpuskin_world,
     }
     try:
         import bvhio
@@ -211,5 +213,16 @@ def bvh_loaders(path: str | os.PathLike) -> dict[str, Callable[[], object]]:
     except ImportError:
         pybvh = None
     if pybvh is not None:
-        out["pybvh"] = lambda: pybvh.read_bvh_file(path)
+        def pybvh_read() -> object:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                return pybvh.read_bvh_file(path, world_up="+y")
+
+        def pybvh_positions() -> object:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                return pybvh.read_bvh_file(path, world_up="+y").joint_positions()
+
+        out["pybvh"] = pybvh_read
+        out["pybvh+positions"] = pybvh_positions
     return out

@@ -32,6 +32,7 @@ RATIOS: tuple[tuple[str, str], ...] = (
     ("load_obj.trimesh", "load_obj"),
     ("load_bvh.bvhio", "load_bvh"),
     ("load_bvh.pybvh", "load_bvh"),
+    ("load_bvh.pybvh+positions", "load_bvh.gpuskin+world"),
 )
 
 #: The issue's targets: key -> (comparison, bound). Ratio keys, plus ``pose_us``
@@ -163,8 +164,9 @@ def run(
 ) -> dict[str, Any]:
     """Run ``cases`` (default: all, in :data:`CASES` order) and return the report object:
 
-    ``{"machine", "triangles", "vertices", "scene", "results", "ratios", "scale",
-    "targets", "quick", "elapsed_s"}``.
+    ``{"machine", "triangles", "vertices", "scene", "results", "ratios", "ratios_min",
+    "scale", "targets", "quick", "elapsed_s"}``. ``ratios`` divide medians, the figures
+    the targets are checked on; ``ratios_min`` divide the fastest samples.
     """
     names = list(cases) if cases else list(DEFAULT_ORDER)
     unknown = [n for n in names if n not in CASES]
@@ -217,6 +219,13 @@ def run(
             report["results"][name]["median_us"] = 1000.0 * col.results[name].median_ms
     if scale:
         report["scale"] = scale
+    # The same ratios from the fastest samples: on a busy machine the minimum is the
+    # estimate least touched by other processes (timeit's advice); compare the two.
+    report["ratios_min"] = {
+        f"{num}/{den}": col.results[num].min_ms / col.results[den].min_ms
+        for num, den in RATIOS
+        if num in col.results and den in col.results and col.results[den].min_ms > 0
+    }
     report["targets"] = check_targets(ratios, col.results, scale)
     report["elapsed_s"] = time.perf_counter() - t0
     return report
@@ -243,40 +252,44 @@ def format_table(report: dict[str, Any]) -> str:
     if sc:
         title += (f": {sc['triangles']} triangles, {sc['vertices']} vertices "
                   f"({sc['skinned_vertices']} skinned, {sc['characters']} characters)")
+    width = max([34] + [len(k) + 2 for k in report["results"]] +
+                [len(k) + 2 for k in report.get("ratios", {})])
     lines = [
         title,
         f"machine: {m.get('cpu')}, {m.get('cores')} cores; {m.get('renderer', 'no GL context')}"
         + (f", Mesa {m['mesa']}" if m.get("mesa") else "")
         + f"; numpy {m.get('numpy')}; LP_NUM_THREADS={m.get('LP_NUM_THREADS') or 'unset'}",
         "",
-        f"{'case':<34}{'median ms':>11}{'min':>10}{'max':>10}{'spread':>8}{'n':>5}",
+        f"{'case':<{width}}{'median ms':>11}{'min':>10}{'max':>10}{'spread':>8}{'n':>5}",
     ]
     for name, r in report["results"].items():
         note = ""
         if name in ("pose", "pose_table"):
             note = f"  ({r['median_us']:.1f} us per character)"
         lines.append(
-            f"{name:<34}{_ms(r['median_ms']):>11}{_ms(r['min_ms']):>10}{_ms(r['max_ms']):>10}"
+            f"{name:<{width}}{_ms(r['median_ms']):>11}{_ms(r['min_ms']):>10}{_ms(r['max_ms']):>10}"
             f"{100 * r['spread']:>7.0f}%{r['repeats']:>5}{note}"
         )
     if report.get("scale"):
-        lines += ["", f"{'scale (linear fit)':<34}{'ms / M vertices':>16}{'R^2':>8}"
+        lines += ["", f"{'scale (linear fit)':<{width}}{'ms / M vertices':>16}{'R^2':>8}"
                       f"{'worst residual':>16}"]
         for path, s in report["scale"].items():
             if "slope_ms_per_mvert" in s:
-                lines.append(f"{path:<34}{s['slope_ms_per_mvert']:>16.2f}{s['r2']:>8.4f}"
+                lines.append(f"{path:<{width}}{s['slope_ms_per_mvert']:>16.2f}{s['r2']:>8.4f}"
                              f"{100 * s['max_rel_residual']:>15.1f}%")
     if report["ratios"]:
-        lines += ["", f"{'ratio (medians, same run)':<34}{'value':>9}{'target':>10}"]
+        lines += ["", f"{'ratio (same run)':<{width}}{'medians':>9}{'mins':>9}{'target':>10}"]
         targets = report.get("targets", {})
+        mins = report.get("ratios_min", {})
         for key, v in report["ratios"].items():
             t = targets.get(key)
             mark = "" if t is None else f"{t['target']:>10}  {'met' if t['met'] else 'MISSED'}"
-            lines.append(f"{key:<34}{v:>9.2f}{mark}")
+            m = f"{mins[key]:>9.2f}" if key in mins else " " * 9
+            lines.append(f"{key:<{width}}{v:>9.2f}{m}{mark}")
         for key in ("pose_us", "scale.gpu_skin.r2", "scale.cpu_skin.r2"):
             t = targets.get(key)
             if t:
-                lines.append(f"{key:<34}{t['value']:>9.3f}{t['target']:>10}  "
+                lines.append(f"{key:<{width}}{t['value']:>9.3f}{'':>9}{t['target']:>10}  "
                              f"{'met' if t['met'] else 'MISSED'}")
     lines.append(f"\n{report['elapsed_s']:.1f} s")
     return "\n".join(lines)
