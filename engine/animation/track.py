@@ -23,6 +23,9 @@ import numpy as np
 from engine.animation import pose, quat
 from engine.formats.motion import Motion
 
+#: Characters posed together per vectorised pass in :meth:`Track.poses_at`.
+_CHUNK = 128
+
 _CACHE: dict[tuple[int, int | None], tuple[weakref.ref, Track]] = {}
 
 
@@ -160,9 +163,11 @@ class Track:
         whole = np.flatnonzero(~between)
         if whole.size:
             out[whole] = table[f0[whole]] if G is None else G[whole, None] @ table[f0[whole]]
-        if whole.size < f0.shape[0]:
-            i = np.flatnonzero(between)
-            trans = self.trans(root_motion)
+        trans = self.trans(root_motion)
+        between_idx = np.flatnonzero(between)
+        # Chunks keep the temporaries of a big crowd in cache.
+        for c in range(0, between_idx.size, _CHUNK):
+            i = between_idx[c : c + _CHUNK]
             q = quat.slerp(self.quats[f0[i]], self.quats[f1[i]], a[i, None])
             t0 = trans[f0[i]]
             t = t0 + a[i, None, None] * (trans[f1[i]] - t0)
