@@ -71,11 +71,10 @@ def _channel_tables(motion: Motion):
 
 
 def _gather(values: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """values[:, cols] with -1 columns read as 0. (F, *cols.shape)."""
-    out = values[:, np.maximum(cols, 0)] if values.shape[1] else np.zeros(
-        (values.shape[0],) + cols.shape
-    )
-    return np.where(cols >= 0, out, 0.0)
+    """``values[:, cols]`` (F, *cols.shape), with the -1 ("no such channel") columns read as 0."""
+    if values.shape[1] == 0:
+        return np.zeros((values.shape[0],) + cols.shape)
+    return np.where(cols >= 0, values[:, np.maximum(cols, 0)], 0.0)
 
 
 def axis_rotations(axis: np.ndarray, degrees: np.ndarray) -> np.ndarray:

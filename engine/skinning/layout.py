@@ -17,6 +17,10 @@ slot (``num_joints``) is the *static* slot, the identity-from-rest transform
 
 Palettes are ``(..., num_slots, 4, 4)`` float32 matrices that act on column
 vectors (``p' = M @ [p, 1]``), row-major in numpy.
+
+The CPU path (:class:`engine.skinning.cpu.CpuSkinner`) writes one interleaved
+``(N, V, 6)`` float32 array per layout, ``[px py pz nx ny nz]``: the GPU's
+"3f 3f" vertex format, instance after instance.
 """
 
 from __future__ import annotations
@@ -85,6 +89,8 @@ def build_layout(model: Model, triangle_slot: np.ndarray, num_joints: int) -> Sk
             index in ``[0, num_joints)``, or ``num_joints`` (or -1) for static.
         num_joints: J, the motion's joint count.
     """
+    if num_joints < 0:
+        raise ValueError(f"num_joints: must be >= 0, got {num_joints}")
     tri = np.asarray(model.triangles)
     slot = np.asarray(triangle_slot, dtype=np.int64).copy()
     if slot.shape != (tri.shape[0],):
