@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from engine.benchmarks.cases import (
     SCALE_POINTS,
+    SCALE_POINTS_QUICK,
     BenchEnv,
     cpu_skin_workload,
     floor_workload,
@@ -16,8 +19,11 @@ from engine.benchmarks.cases import (
 
 pytestmark = pytest.mark.gl
 
+POINTS = SCALE_POINTS_QUICK if os.environ.get("GPUSKIN_BENCH_QUICK", "") not in ("", "0") \
+    else SCALE_POINTS
 
-@pytest.fixture(scope="module", params=SCALE_POINTS, ids=label)
+
+@pytest.fixture(scope="module", params=POINTS, ids=label)
 def crowd(request, bench_env: BenchEnv):
     return request.param, instanced_scene(bench_env.scene, request.param)
 

@@ -64,6 +64,7 @@ class BenchEnv:
         size: (width, height) of the frame cases.
         scale_points: triangle counts of the scale case (default by ``quick``).
         workgroup_size: the compute pass's workgroup size (None: the engine's default).
+        packed_normals: the GPU path's snorm 10:10:10:2 normals (fewer bytes moved).
     """
 
     def __init__(
@@ -74,6 +75,7 @@ class BenchEnv:
         size: tuple[int, int] = FRAME_SIZE,
         scale_points: tuple[int, ...] | None = None,
         workgroup_size: int | None = None,
+        packed_normals: bool = False,
     ) -> None:
         self.scene_factory = scene_factory or _demo_scene
         self.quick = quick
@@ -83,6 +85,7 @@ class BenchEnv:
             else (SCALE_POINTS_QUICK if quick else SCALE_POINTS)
         )
         self.workgroup_size = workgroup_size
+        self.packed_normals = bool(packed_normals)
         self._scene: Any = None
         self._ctx: Any = None
         self._tmp: tempfile.TemporaryDirectory | None = None
@@ -120,8 +123,15 @@ class BenchEnv:
             self._tmp = tempfile.TemporaryDirectory(prefix="gpuskin-bench-")
         return Path(self._tmp.name)
 
-    def skin_pass_kwargs(self) -> dict[str, Any]:
-        return {} if self.workgroup_size is None else {"workgroup_size": self.workgroup_size}
+    def skin_pass_kwargs(self, *, packed: bool = True) -> dict[str, Any]:
+        """Options of the GPU path's SkinPass / SceneRenderer (``packed=False``: leave the
+        normals unpacked, as the numpy path's output needs)."""
+        kw: dict[str, Any] = {}
+        if self.workgroup_size is not None:
+            kw["workgroup_size"] = self.workgroup_size
+        if packed and self.packed_normals:
+            kw["packed_normals"] = True
+        return kw
 
     def close(self) -> None:
         if self._ctx is not None:
@@ -245,7 +255,8 @@ def gpu_skin_workload(env: BenchEnv, scene: Any, name: str) -> Iterator[Workload
 
     try:
         yield Workload(name, run, extra={"vertices": sp.num_vertices,
-                                         "workgroup_size": sp.workgroup_size})
+                                         "workgroup_size": sp.workgroup_size,
+                                         "packed_normals": sp.packed_normals})
     finally:
         sp.release()
 
@@ -283,7 +294,7 @@ def case_cpu_skin_upload(env: BenchEnv) -> Batches:
     batches = scene.batches()
     ctx = env.ctx
     sp = SkinPass(ctx, [b.layout for b in batches], [b.num_instances for b in batches],
-                  **env.skin_pass_kwargs())
+                  **env.skin_pass_kwargs(packed=False))
     skinners = [CpuSkinner(b.layout, b.num_instances) for b in batches]
     pals = _palettes(scene)
 

@@ -73,6 +73,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="offscreen size of the frame cases (default 1280x720)")
     p.add_argument("--workgroup-size", type=int, metavar="N",
                    help="compute workgroup size (default: the engine's)")
+    p.add_argument("--packed-normals", action="store_true",
+                   help="GPU path with snorm 10:10:10:2 normals (36 bytes a vertex, not 48)")
     p.set_defaults(func=run)
 
 
@@ -106,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
         size=args.size or FRAME_SIZE,
         scale_points=args.scale,
         workgroup_size=args.workgroup_size,
+        packed_normals=args.packed_normals,
     )
     try:
         report = suite.run(env, cases)
