@@ -377,11 +377,16 @@ class SceneRenderer:
 
     def read_positions(self, batch: int = 0) -> np.ndarray:
         """(N, V, 3) float32 skinned positions of batch ``batch``, read from the GPU."""
-        return self.skin.read_positions(batch)
+        return self._skin_or_raise().read_positions(batch)
 
     def read_normals(self, batch: int = 0) -> np.ndarray:
         """(N, V, 3) float32 skinned normals of batch ``batch``, read from the GPU."""
-        return self.skin.read_normals(batch)
+        return self._skin_or_raise().read_normals(batch)
+
+    def _skin_or_raise(self) -> SkinPass:
+        if self.skin is None:
+            raise ValueError("batch: the scene has no animated characters")
+        return self.skin
 
     def _aspect(self, fbo: moderngl.Framebuffer) -> float:
         w, h = fbo.viewport[2:] if fbo.viewport else fbo.size
