@@ -120,3 +120,24 @@ def test_binding_from_triangle_slot_and_layout():
         Binding.from_triangle_slot(np.array([3]), 2)
     with pytest.raises(ValueError, match="model"):
         Binding.from_triangle_slot(np.array([0]), 2).layout(model)
+
+
+def test_real_obj_binds_by_normalised_names(data_dir):
+    from engine import load_obj
+
+    model = load_obj(data_dir / "obj" / "spider" / "spider.obj")
+    legs = ["Bein1Li", "Bein1Re", "Bein2Li", "Bein2Re", "Bein3Li", "Bein3Re", "Bein4Li",
+            "Bein4Re"]
+    # Joints spelled as another tool would: prefixed, lower case, with separators.
+    motion = skeleton(["rig:HLeib01", "brust"] + [f"rig:{n[:5].lower()}_{n[5:]}" for n in legs])
+    with pytest.warns(LoadWarning, match="Kopf"):
+        b = bind(model, motion)
+    assert b.group_to_joint["HLeib01"] == "rig:HLeib01" and b.how["HLeib01"] == "normalised"
+    assert b.group_to_joint["Brust"] == "brust"
+    assert b.group_to_joint["Bein3Re"] == "rig:bein3_Re"
+    assert "Kopf" in b.unbound and "Auge" in b.unbound
+    assert len(b.group_to_joint) == motion.num_joints
+    counts = b.triangles_per_slot()
+    for group, joint in b.group_to_joint.items():
+        assert counts[motion.joint_index(joint)] == len(model.groups[group]), group
+    assert counts[-1] == sum(len(model.groups[g]) for g in b.unbound)
