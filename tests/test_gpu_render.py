@@ -52,6 +52,10 @@ def test_bad_update_arguments_name_themselves(ctx):
         renderer.skinning = "tpu"
         with pytest.raises(ValueError, match="skinning"):
             renderer.update()
+        renderer.skinning = "gpu"
+        renderer.scene.add_static(transparent_scene().statics[0].model)
+        with pytest.raises(ValueError, match="new SceneRenderer"):
+            renderer.update()
     finally:
         renderer.release()
 

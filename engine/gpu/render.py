@@ -134,6 +134,7 @@ class SceneRenderer:
         self._objects: list[Any] = []
 
         self.batches = list(scene.batches())
+        self._scene_version = getattr(scene, "version", None)
         self.skin = SkinPass(
             ctx,
             [b.layout for b in self.batches],
@@ -323,6 +324,9 @@ class SceneRenderer:
         if self.skinning not in SKINNING_PATHS:
             raise ValueError(f"skinning: expected one of {SKINNING_PATHS}, got "
                              f"{self.skinning!r}")
+        if getattr(self.scene, "version", None) != self._scene_version:
+            raise ValueError("scene: characters or statics were added after this renderer "
+                             "was built; build a new SceneRenderer")
         if self.skin is None:
             return
         views = self.skin.palette_views()
