@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -164,21 +165,35 @@ def test_cli_export(tmp_path, capsys):
     assert "scene.toml" in capsys.readouterr().out
 
 
+def _gpuskin(*args: str, cwd, env=None):
+    import os
+    import subprocess
+    import sys
+
+    # A process of its own, as a user runs it. (Opening a glfw window in a
+    # process that has made an EGL context fails with BadAccess from GLX, so
+    # the headless and window runs stay out of the test process.)
+    return subprocess.run([sys.executable, "-m", "engine.cli", *args], cwd=cwd,
+                          env=env or dict(os.environ), capture_output=True, text=True,
+                          timeout=120)
+
+
 @pytest.mark.gl
-def test_cli_demo_headless_writes_clip_and_still(tmp_path, capsys, monkeypatch):
+def test_cli_demo_headless_writes_clip_and_still(tmp_path):
+    import os
+
     from PIL import Image
 
-    from engine.cli import main
-
     # No display: plain `gpuskin demo` must fall back to rendering headless.
-    monkeypatch.delenv("DISPLAY", raising=False)
-    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    assert main(["demo", "--frames", "4", "--size", "96x54", "--output", str(tmp_path),
-                 "--detail", "0.3"]) == 0
-    out = capsys.readouterr()
-    clip, still = tmp_path / "gpuskin-demo.mp4", tmp_path / "gpuskin-demo.png"
-    assert clip.stat().st_size > 0 and str(clip) in out.out and str(still) in out.out
-    assert "no display" in out.err
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    done = _gpuskin("demo", "--frames", "4", "--size", "96x54", "--output", "out",
+                    "--detail", "0.3", cwd=tmp_path, env=env)
+    assert done.returncode == 0, done.stderr
+    clip, still = tmp_path / "out" / "gpuskin-demo.mp4", tmp_path / "out" / "gpuskin-demo.png"
+    assert clip.stat().st_size > 0
+    assert f"wrote {Path('out') / clip.name}" in done.stdout and str(Path("out") / still.name) \
+        in done.stdout
+    assert "no display" in done.stderr
     image = np.asarray(Image.open(still))
     assert image.shape == (54, 96, 3)
     # A scene, not a blank: sky above, ground below, many colours.
@@ -188,16 +203,8 @@ def test_cli_demo_headless_writes_clip_and_still(tmp_path, capsys, monkeypatch):
 
 @pytest.mark.viewer
 def test_cli_demo_opens_the_viewer_when_there_is_a_display(xvfb, tmp_path):
-    import subprocess
-    import sys
-
-    # A process of its own, as a user runs it (and apart from this process's
-    # headless EGL contexts).
-    done = subprocess.run(
-        [sys.executable, "-m", "engine.cli", "demo", "--frames", "3", "--size", "320x180",
-         "--detail", "0.3"],
-        cwd=tmp_path, env=xvfb.env(), capture_output=True, text=True, timeout=120,
-    )
+    done = _gpuskin("demo", "--frames", "3", "--size", "320x180", "--detail", "0.3",
+                    cwd=tmp_path, env=xvfb.env())
     assert done.returncode == 0, done.stderr
     assert "demo: 3 frames drawn" in done.stderr and "headless" not in done.stderr
     assert list(tmp_path.iterdir()) == []  # nothing rendered to files
