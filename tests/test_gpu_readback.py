@@ -130,3 +130,15 @@ def test_renderer_incremental_follows_absolute_and_survives_a_path_flip(ctx, cmu
         renderer.release()
         cmu_scene.rewind()
         cmu_scene.batches()[0].reset_incremental()
+
+
+@pytest.mark.parametrize("options", [{"slot_groups": True, "workgroup_size": 16},
+                                     {"packed_normals": True, "workgroup_size": 128}])
+def test_the_other_layouts_agree_with_the_cpu_too(ctx, cmu_scene, options):
+    report = compare(ctx, cmu_scene, 60, **options)
+    for result in report.results:
+        assert result.position_error <= POSITION_TOLERANCE
+    if options.get("packed_normals"):
+        assert report.results[0].normal_error <= 2.5e-3  # 10-bit normals
+    else:
+        assert report.ok

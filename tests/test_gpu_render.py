@@ -79,3 +79,17 @@ def test_release_frees_every_gl_object(ctx):
     # Mesa keeps the last-used program alive through context state; everything else goes.
     assert {k: v for k, v in after.items() if k != "programs"} == {
         k: v for k, v in before.items() if k != "programs"}
+
+
+def test_packed_normal_layout_draws_the_same_picture(ctx):
+    images = []
+    for packed in (False, True):
+        renderer = SceneRenderer(ctx, skinned_scene(), (96, 72), packed_normals=packed)
+        try:
+            renderer.update()
+            renderer.camera.frame_bounds(*renderer.current_bounds())
+            images.append(renderer.render_image().astype(int))
+        finally:
+            renderer.release()
+    assert len(np.unique(images[0].reshape(-1, 3), axis=0)) > 20
+    assert np.abs(images[0] - images[1]).mean() < 0.5

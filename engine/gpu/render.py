@@ -35,7 +35,9 @@ API (attributes are plain values the caller may set any time):
 * ``render_image() -> (H, W, 3) uint8``: draw into the offscreen target (4x MSAA
   where the driver allows), resolve, read back;
 * ``read_positions(batch) / read_normals(batch) -> (N, V, 3) float32``: the GPU output;
-  ``current_bounds()``: bounds of what the VBOs hold now (frame a posed scene);
+  ``current_bounds(statics=True)``: bounds of what the VBOs hold now (frame a posed scene);
+* the scene's batches are read once, at construction: a scene that gains
+  characters or statics later needs a new renderer (``update`` says so);
 * ``release()``: frees every GL object the renderer created. It owns them all;
   Model, Motion and Scene hold no GL handles.
 
@@ -102,6 +104,7 @@ class SceneRenderer:
         samples: MSAA samples of the offscreen target (clamped to what the driver allows).
         workgroup_size: the compute pass's ``WORKGROUP_SIZE``.
         packed_normals: snorm 10:10:10:2 normals in the skinned VBO.
+        slot_groups: workgroups aligned to palette slots (see :mod:`engine.gpu.skin`).
     """
 
     def __init__(
@@ -113,6 +116,7 @@ class SceneRenderer:
         samples: int = DEFAULT_SAMPLES,
         workgroup_size: int = DEFAULT_WORKGROUP_SIZE,
         packed_normals: bool = False,
+        slot_groups: bool = False,
     ) -> None:
         self.ctx = ctx
         self.scene = scene
@@ -141,6 +145,7 @@ class SceneRenderer:
             [len(b.characters) for b in self.batches],
             workgroup_size=workgroup_size,
             packed_normals=packed_normals,
+            slot_groups=slot_groups,
         ) if self.batches else None
         self.packed_normals = packed_normals
         self.textures = TextureCache(ctx)
