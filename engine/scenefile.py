@@ -40,7 +40,9 @@ renderer's; metres by convention). A complete example (every key shown; only
     mode = "loop"                   # "loop", "once" or "pingpong"
     root_motion = true              # false walks on the spot
     bind = "names"                  # "names": OBJ groups drive the joints of the same name
-                                    # "auto": each triangle follows the nearest bone
+                                    # (a model none of whose groups match is bound as "auto",
+                                    # with a warning); "auto": each triangle follows the
+                                    # nearest bone of the rest pose
     [instance.mapping]              # optional: explicit OBJ group -> joint names;
     "Bip01 L Thigh" = "LeftUpLeg"   # a group mapped to "" stays rigid with the model
 
@@ -211,6 +213,7 @@ class SceneSpec:
         Args:
             models, motions: the loaded files by name (default: :meth:`load` them).
         """
+        from engine.animation.autobind import autobind, bind_or_autobind
         from engine.scene import Placement, Scene
 
         if models is None or motions is None:
@@ -219,6 +222,7 @@ class SceneSpec:
             motions = loaded_motions if motions is None else motions
         scene = Scene()
         bone_meshes: dict[str, Model] = {}
+        bindings: dict[tuple, Any] = {}  # one binding per model, skeleton and mapping
         for k, inst in enumerate(self.instances):
             mots = [motions[m] for m in inst.motions]
             if inst.model is None:
@@ -230,16 +234,22 @@ class SceneSpec:
                 model = bone_meshes[key]
             else:
                 model = models[inst.model]
-            binding = None
-            if inst.bind == "auto":
-                from engine.animation.autobind import autobind
-
-                binding = autobind(model, mots[0])
+            bkey = (id(model), inst.motions[0], inst.bind,
+                    tuple(sorted((inst.mapping or {}).items(), key=str)))
+            binding = bindings.get(bkey)
+            if binding is None:
+                try:
+                    binding = (autobind(model, mots[0]) if inst.bind == "auto"
+                               else bind_or_autobind(model, mots[0], inst.mapping))
+                except ValueError as exc:
+                    raise self._error(("instance", k, "mapping"),
+                                      f"[[instance]] {exc}") from None
+                bindings[bkey] = binding
             placement = Placement(inst.position, inst.rotation, inst.scale)
             try:
                 scene.add_character(
                     model, mots, placement, speed=inst.speed, phase=inst.phase,
-                    mapping=inst.mapping, binding=binding, mode=inst.mode,
+                    binding=binding, mode=inst.mode,
                     root_motion=inst.root_motion, unit_scale=inst.unit_scale,
                     name=inst.name or inst.model or inst.motions[0],
                 )

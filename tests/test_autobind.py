@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 import engine
-from engine.animation.autobind import NOTE, autobind, bone_segments, nearest_segment
+from engine.animation.autobind import (
+    NOTE,
+    autobind,
+    bind_or_autobind,
+    bone_segments,
+    nearest_segment,
+)
 from engine.animation.binding import bind
 from engine.formats.model import Material, Model, Part
 
@@ -145,3 +151,22 @@ def test_demo_character_merged_into_one_group_binds_like_its_groups():
     assert far.sum() > 0.1 * len(c)
     agree = np.mean(auto.triangle_slot[far] == named.triangle_slot[far])
     assert agree > 0.95
+
+
+def test_bind_or_autobind_falls_back_only_when_no_group_matches(arm_model):
+    motion = engine.parse_bvh(ARM, source="arm.bvh")
+    with pytest.warns(engine.LoadWarning, match="no group matches a joint") as caught:
+        fallback = bind_or_autobind(arm_model, motion)
+    assert len(caught) == 1  # the name binding's own warning is not passed on
+    assert fallback.note == NOTE and fallback.triangle_slot.tolist() == [0] * 12 + [1] * 12
+    # An explicit mapping is the user's choice: no fallback.
+    with pytest.warns(engine.LoadWarning, match="stay rigid"):
+        mapped = bind_or_autobind(arm_model, motion, {"sleeve": None})
+    assert mapped.note == "by group name" and mapped.unbound == ["sleeve"]
+    # A segmented model binds by name, quietly.
+    from engine.demo.bonemesh import bone_mesh
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        named = bind_or_autobind(bone_mesh(motion), motion)
+    assert named.note == "by group name" and named.unbound == []

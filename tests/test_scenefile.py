@@ -157,6 +157,22 @@ def test_good_scene_builds_characters_and_statics(files):
     assert scene.light_hint == (0.0, 10.0, 0.0)
 
 
+def test_a_model_with_no_matching_group_is_bound_to_the_nearest_bones(files):
+    path = write(files, """\
+        [models]
+        blob = "sub/blob.obj"
+        [motions]
+        bend = "rig.bvh"
+        [[instance]]
+        model = "blob"
+        motions = ["bend"]
+        """)
+    with pytest.warns(LoadWarning, match="no group matches a joint"):
+        scene = load_scene(path)
+    binding = scene.characters[0].binding
+    assert binding.note.startswith("nearest bone") and binding.triangles_per_slot()[-1] == 0
+
+
 @pytest.mark.filterwarnings("ignore:.*stay rigid:engine.LoadWarning")
 def test_models_load_once_and_paths_are_relative_to_the_scene(files, monkeypatch):
     import engine.formats.obj as obj

@@ -13,14 +13,17 @@ take a few tens of milliseconds).
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
-from engine.animation.binding import Binding
+from engine.animation.binding import Binding, bind
 from engine.animation.pose import rest_world_matrices
+from engine.formats.errors import LoadWarning
 from engine.formats.model import Model
 from engine.formats.motion import Motion
 
-__all__ = ["NOTE", "autobind", "bone_segments", "nearest_segment"]
+__all__ = ["NOTE", "autobind", "bind_or_autobind", "bone_segments", "nearest_segment"]
 
 NOTE = "nearest bone (rest pose, triangle centroids)"
 
@@ -100,4 +103,29 @@ def autobind(model: Model, motion: Motion, *, rest_frame: int | None = None) -> 
             top = int(np.bincount(slot[idx], minlength=motion.num_joints).argmax())
             binding.group_to_joint[group] = names[top]
             binding.how[group] = "nearest bone"
+    return binding
+
+
+def bind_or_autobind(model: Model, motion: Motion,
+                     mapping: dict[str, str | None] | None = None) -> Binding:
+    """Bind by group name; when no group matches any joint (and no ``mapping``
+    is given), bind each triangle to the nearest bone instead, with a
+    :class:`~engine.LoadWarning` that says so.
+
+    This is what a user opening an unsegmented OBJ with a BVH expects: the mesh
+    moves with the skeleton rather than standing rigid.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", LoadWarning)
+        binding = bind(model, motion, mapping)
+    bound = int(binding.triangles_per_slot()[:-1].sum())
+    if bound == 0 and not mapping and model.num_triangles:
+        warnings.warn(
+            f"{model.source}: no group matches a joint of {motion.source}; each triangle "
+            f"follows the nearest bone of the rest pose instead",
+            LoadWarning, stacklevel=2,
+        )
+        return autobind(model, motion)
+    for w in caught:  # the name binding's own warnings, passed on unchanged
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     return binding
