@@ -158,3 +158,12 @@ def test_cmu_world_positions_match_reference(data_dir):
     w_stack, inv = pose.world_matrices_stack(m, 1234)
     np.testing.assert_allclose(w_stack, w[1234], atol=1e-12)
     assert np.abs(w_stack @ inv - np.eye(4)).max() < 1e-12
+
+
+def test_stack_increments_telescope(rnd_motion):
+    # v_3 = M_L(2->3) M_L(1->2) M_L(0->1) v_0 is W_3 W_0^-1 v_0: the product telescopes.
+    acc = np.eye(4)
+    for f in range(1, 4):
+        acc = pose.stack_increments(rnd_motion, f - 1, f) @ acc
+    w = rnd_motion.world_matrices()
+    np.testing.assert_allclose(acc, w[3] @ np.linalg.inv(w[0]), atol=1e-11)

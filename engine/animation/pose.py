@@ -20,7 +20,8 @@ segmented OBJ is modelled in. A user may name a frame instead
 Two implementations of the world matrices: :func:`world_matrices` (the one
 the engine uses: one pass over joints, every frame at once) and
 :func:`world_matrices_stack` (the seed's stack traversal, kept line for line
-as the seed describes it, for one frame).
+as the seed describes it, for one frame; :func:`stack_increments` builds the
+seed's per-frame ``M_L`` from it).
 """
 
 from __future__ import annotations
@@ -254,6 +255,15 @@ def world_matrices_stack(motion: Motion, frame: int) -> tuple[np.ndarray, np.nda
             world[j], inverse[j] = b, i
             stack.append((b, i, list(children[j])))  # going down: P = B, P^-1 = I
     return world, inverse
+
+
+def stack_increments(motion: Motion, previous: int, frame: int) -> np.ndarray:
+    """(J, 4, 4) float64 the seed's per-bone increments ``M_L = P · B · B_{j-1}^-1 · P_{j-1}^-1``
+    from frame ``previous`` to ``frame``, by the stack traversal: the bone's new
+    matrix times the stored inverse of its previous one (``B = B · I``)."""
+    _, stored_inverse = world_matrices_stack(motion, previous)
+    world, _ = world_matrices_stack(motion, frame)
+    return world @ stored_inverse
 
 
 def hierarchy_levels(parents: np.ndarray) -> list[np.ndarray]:
