@@ -218,3 +218,31 @@ def test_phase_and_skeleton_check(walk):
         Player([walk, other])
     with pytest.raises(ValueError, match="index"):
         Player([walk]).switch(3)
+
+
+@pytest.mark.parametrize("mode", ["loop", "once", "pingpong"])
+def test_degenerate_motions(mode):
+    skeleton_only = make_motion(["a", "b"], [-1, 0], [[0, 0, 0], [0, 1, 0]],
+                                [("Zrotation",), ("Zrotation",)], np.zeros((0, 2)))
+    p = Player([skeleton_only], mode=mode)
+    p.advance(FT)
+    p.next_frame()
+    np.testing.assert_array_equal(p.world_matrices(), rest_world_matrices(skeleton_only))
+    single = arm_motion([[30, 0]], FT)
+    q = Player([single], mode=mode)
+    for _ in range(3):
+        q.advance(0.7 * FT)
+        assert 0 <= q.frame < 1
+        np.testing.assert_allclose(q.world_matrices(), frame_world(single, 0), atol=1e-12)
+
+
+def test_rest_frame_option(walk):
+    p = Player([walk], rest_frame=2)
+    np.testing.assert_allclose(p.rest_world, frame_world(walk, 2), atol=1e-12)
+    p.advance(2 * FT)
+    np.testing.assert_allclose(p.skin_matrices(), np.broadcast_to(np.eye(4), (2, 4, 4)),
+                               atol=1e-12)
+    p.advance(0.5 * FT)  # between frames, through slerp
+    w = p.world_matrices()
+    np.testing.assert_allclose(p.skin_matrices(), w @ np.linalg.inv(frame_world(walk, 2)),
+                               atol=1e-12)
