@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from engine import LoadWarning, ParseError
 from engine.scenefile import (
@@ -398,6 +400,27 @@ ERRORS = {
         [models]
         body = "sub/body.obj"
         """, 1, "the scene places nothing"),
+    "after_multiline_string_and_comments": ("""\
+        [motions]   # [[instance]] in a comment
+        bend = "rig.bvh"
+        [[instance]]
+        name = \"\"\"
+        model = "nothing"
+        [[instance]]
+        \"\"\"
+        motions = ["bend"]
+        mode = 'sometimes'
+        """, 9, "mode must be one of"),
+    "inline_mapping_unknown_joint": ("""\
+        [models]
+        body = "sub/body.obj"
+        [motions]
+        bend = "rig.bvh"
+        [[instance]]
+        model = "body"
+        motions = ["bend"]
+        mapping = { Hips = "Hips", Chest = "Pelvis" }
+        """, 8, "the motion has no joint 'Pelvis'"),
     "quoted_dotted_key": ("""\
         [models]
         "my.body" = "sub/body.obj"
@@ -460,3 +483,28 @@ def test_cli_reports_scene_errors_as_one_line(files, capsys):
     assert main(["render", str(path), "-o", str(files / "x.png")]) == 2
     err = capsys.readouterr().err.strip()
     assert err == f"{path}:7: no model named 'bodie'; did you mean 'body'?"
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.data())
+def test_mutated_scene_text_gives_a_spec_or_a_parse_error(data):
+    text = GOOD
+    for _ in range(data.draw(st.integers(1, 4))):
+        i = data.draw(st.integers(0, len(text)))
+        op = data.draw(st.sampled_from(["delete", "insert", "duplicate_line"]))
+        if op == "delete":
+            text = text[:i] + text[i + data.draw(st.integers(1, 12)):]
+        elif op == "insert":
+            text = text[:i] + data.draw(st.sampled_from(
+                ['"', "'", "[", "]", "{", "}", "=", ",", "\n", "#", '"""', "x", "1.5", "."])) + \
+                text[i:]
+        else:
+            lines = text.splitlines(keepends=True)
+            k = i % max(len(lines), 1)
+            text = "".join(lines[:k + 1] + lines[k:])
+    try:
+        spec = parse_spec(text, source="fuzz.toml", base_dir="/nonexistent")
+    except ParseError as exc:
+        assert exc.source == "fuzz.toml" and 1 <= exc.line <= text.count("\n") + 1
+    else:
+        assert isinstance(spec, SceneSpec)
