@@ -142,3 +142,23 @@ def test_the_other_layouts_agree_with_the_cpu_too(ctx, cmu_scene, options):
         assert report.results[0].normal_error <= 2.5e-3  # 10-bit normals
     else:
         assert report.ok
+
+
+def test_default_plan_covers_every_animation_through_the_rest_pose(ctx):
+    from engine.gpu.verify import default_frames
+
+    rng = np.random.default_rng(11)
+    walk = random_motion(rng, num_joints=6, num_frames=30)
+    wave = random_motion(rng, num_joints=6, num_frames=20)
+    wave.parents, wave.offsets, wave.channels = walk.parents, walk.offsets, walk.channels
+    wave.channel_start, wave.joint_names = walk.channel_start, walk.joint_names
+    wave.frames = rng.uniform(-40, 40, (20, walk.num_channels))
+    walk.frames = rng.uniform(-40, 40, (30, walk.num_channels))
+    scene = Scene()
+    model = random_mesh_for(walk, rng, extra_groups=())
+    for pl in placements(2, 6.0):
+        scene.add_character(model, [walk, wave], pl)
+    assert default_frames(scene) == 30 + 20  # the switch frame stands for the new frame 0
+    report = compare(ctx, scene)
+    assert report.ok and all(r.frames == 50 for r in report.results)
+    assert all(ch.player.index == 0 and ch.player.frame == 0 for ch in scene.characters)

@@ -23,7 +23,8 @@ def register(subparsers) -> None:
     )
     add_scene_arguments(p)
     p.add_argument("--frames", type=int, default=None, metavar="N",
-                   help="frames per form (default: all frames of the longest animation)")
+                   help="frames per form (default: every frame of every animation, "
+                        "switching through the rest pose)")
     p.add_argument("--form", choices=("absolute", "incremental", "both"), default="both",
                    help="which forms to compare (default both)")
     p.add_argument("--json", action="store_true", help="print the report as JSON on stdout")
@@ -48,11 +49,11 @@ def run(args: argparse.Namespace) -> int:
     options = {"packed_normals": args.packed_normals}
     if args.workgroup_size is not None:
         options["workgroup_size"] = args.workgroup_size
-    frames = args.frames or default_frames(scene)
+    total = args.frames or default_frames(scene)
     ctx = create_headless()
     try:
-        progress = None if args.json else Progress(frames * len(forms), "check")
-        report = compare(ctx, scene, frames, forms, progress=progress, **options)
+        progress = None if args.json else Progress(total * len(forms), "check")
+        report = compare(ctx, scene, args.frames, forms, progress=progress, **options)
         device = describe(ctx)
     finally:
         ctx.release()

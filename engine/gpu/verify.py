@@ -83,10 +83,23 @@ class CheckReport:
 
 
 def default_frames(scene) -> int:
-    """The longest current animation of any character, in frames (at least 1)."""
-    counts = [ch.player.motion.num_frames if hasattr(ch.player, "motion")
-              else ch.motions[0].num_frames for ch in scene.characters]
-    return max([1, *counts])
+    """Frames :func:`compare` steps through by default: every frame of every
+    animation (the longest character's, animation by animation) plus one rest-pose
+    frame at each switch between animations."""
+    return len(_plan(scene, None))
+
+
+def _plan(scene, frames: int | None) -> list[str]:
+    """Per compared frame, how to get there: "first", "next" or "switch"."""
+    if frames is not None:
+        return ["first"] + ["next"] * (int(frames) - 1)
+    chars = scene.characters
+    animations = max([1, *(len(ch.motions) for ch in chars)])
+    steps: list[str] = []
+    for k in range(animations):
+        longest = max([1, *(ch.motions[k % len(ch.motions)].num_frames for ch in chars)])
+        steps += (["first"] if k == 0 else ["switch"]) + ["next"] * (longest - 1)
+    return steps
 
 
 def compare(
@@ -101,14 +114,18 @@ def compare(
     """Skin ``frames`` frames of ``scene`` on the GPU and the CPU for each of ``forms``.
 
     ``skin_options`` go to :class:`SkinPass` (``workgroup_size``, ``packed_normals``).
-    The scene is left rewound. ``progress(done, total)`` is called once a frame.
+    ``frames=None`` compares every frame of every animation (:func:`default_frames`),
+    switching animations the seed's way, through the rest pose. The scene is left
+    rewound. ``progress(done, total)`` is called once a frame.
     """
     from engine.skinning.cpu import CpuSkinner
 
     batches = scene.batches()
-    frames = default_frames(scene) if frames is None else int(frames)
-    if frames < 1:
+    if frames is not None and int(frames) < 1:
         raise ValueError(f"frames: must be >= 1, got {frames}")
+    steps = _plan(scene, frames)
+    frames = len(steps)
+    start_animation = [ch.player.index for ch in scene.characters]
     for form in forms:
         if form not in FORMS:
             raise ValueError(f"forms: expected a subset of {FORMS}, got {form!r}")
@@ -129,7 +146,7 @@ def compare(
     try:
         for form in forms:
             result = FormResult(form, frames)
-            scene.rewind()
+            _restart(scene, start_animation)
             if form == "incremental":
                 result.drift = result.drift_normals = 0.0
                 for batch, sk, view in zip(batches, cpu, views, strict=True):
@@ -137,9 +154,11 @@ def compare(
                     batch.palettes("rest", out=view)
                     sk.absolute(view)
                 skin.run(form="absolute")
-            for frame in range(frames):
-                if frame:
+            for frame, step in enumerate(steps):
+                if step == "next":
                     scene.next_frame()
+                elif step == "switch":  # the seed's way: through the rest pose
+                    scene.next_animation()
                 for b, batch in enumerate(batches):
                     batch.palettes(form, out=views[b])
                     if form == "incremental":
@@ -169,7 +188,15 @@ def compare(
                      result.position_error)
     finally:
         skin.release()
-        scene.rewind()
+        _restart(scene, start_animation)
         for batch in batches:
             batch.reset_incremental()
     return report
+
+
+def _restart(scene, animations: list[int]) -> None:
+    """Back to each character's first animation's first frame."""
+    for ch, index in zip(scene.characters, animations, strict=True):
+        if ch.player.index != index:
+            ch.player.switch(index)
+        ch.player.rewind()
