@@ -112,3 +112,24 @@ def test_the_shipped_shaders_compile(ctx):
         program(ctx, "raster/mesh.vert", "raster/mesh.frag", {"PACKED_NORMALS": packed}).release()
     program(ctx, "raster/lines.vert", "raster/lines.frag").release()
     assert LINE_BASE > 10000
+
+
+@pytest.mark.parametrize("log", [
+    "0:4(7): error: `nope' undeclared",                       # Mesa
+    "0(4) : error C1008: undefined variable \"nope\"",        # NVIDIA
+    "ERROR: 0:4: 'nope' : undeclared identifier",             # AMD / Intel (Windows)
+])
+def test_driver_log_formats_map_to_file_and_line(root, log):
+    from engine.gpu.shaders import _parse_log
+
+    write(root, "compute/m.comp", '#version 430\n#include "inc.glsl"\nvoid main() {}\n')
+    write(root, "compute/inc.glsl", "// a\n// b\n// c\nfloat f() { return nope; }\n")
+    source = load_source("compute/m.comp", root=root)
+    # the included file is source string 1, its lines based at LINE_BASE
+    text, file, line = _parse_log(log.replace("0:4", f"1:{LINE_BASE + 4}")
+                                  .replace("0(4)", f"1({LINE_BASE + 4})"), source)
+    assert (file, line) == ("shaders/compute/inc.glsl", 4)
+    assert text.startswith("shaders/compute/inc.glsl:4: error:")
+    assert "4 | float f() { return nope; }" in text
+    text, file, line = _parse_log(log, source)
+    assert (file, line) == ("shaders/compute/m.comp", 4)
