@@ -88,16 +88,19 @@ def markdown(report: dict, name: str) -> str:
             if "slope_ms_per_mvert" in v:
                 out.append(f"| {path} | {v['slope_ms_per_mvert']:.2f} | {v['intercept_ms']:.3f} | "
                            f"{v['r2']:.4f} | {100 * v['max_rel_residual']:.0f}% |")
-    out += ["", "| ratio (medians of this run) | value | target |", "| --- | ---: | --- |"]
+    out += ["", "| ratio (this run) | of medians | of minima | target |",
+            "| --- | ---: | ---: | --- |"]
     targets = report.get("targets", {})
+    mins = report.get("ratios_min", {})
     for k, v in report["ratios"].items():
         t = targets.get(k)
         mark = f"{t['target']}: **{'met' if t['met'] else 'missed'}**" if t else ""
-        out.append(f"| {k} | {v:.2f} | {mark} |")
+        m = f"{mins[k]:.2f}" if k in mins else ""
+        out.append(f"| {k} | {v:.2f} | {m} | {mark} |")
     for k in ("pose_us", "scale.gpu_skin.r2", "scale.cpu_skin.r2"):
         t = targets.get(k)
         if t:
-            out.append(f"| {k} | {t['value']:.3f} | {t['target']}: "
+            out.append(f"| {k} | {t['value']:.3f} | | {t['target']}: "
                        f"**{'met' if t['met'] else 'missed'}** |")
     return "\n".join(out)
 

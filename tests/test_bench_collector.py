@@ -15,7 +15,13 @@ import pytest
 from engine.benchmarks import peer
 from engine.benchmarks.cases import CASES, BenchEnv, instanced_scene
 from engine.benchmarks.collector import Collector, Result, _mesa_version, machine_info, ratio
-from engine.benchmarks.suite import TARGETS, check_targets, format_table, linear_fit
+from engine.benchmarks.suite import (
+    TARGETS,
+    check_targets,
+    format_table,
+    linear_fit,
+    scale_summary,
+)
 from engine.benchmarks.suite import run as run_suite
 
 # -- a tiny scene: two boxes, one per joint of a two-joint skeleton ----------------------
@@ -188,6 +194,17 @@ def test_linear_fit_recovers_a_line_and_flags_a_curve():
     assert curve["r2"] < 0.9 and curve["max_rel_residual"] > 0.1
     with pytest.raises(ValueError, match="x"):
         linear_fit([1, 1], [2, 3])
+
+
+def test_scale_summary_keeps_every_point_and_fits_the_slope():
+    res = {}
+    for tag, nv in (("10k", 5_000), ("1.2M", 600_000), ("2M", 1_000_000)):
+        res[f"scale.gpu_skin.{tag}"] = Result("g", [2.0 * nv / 1e6 + 0.1], 1,
+                                              extra={"skinned_vertices": nv})
+    s = scale_summary(res)["gpu_skin"]
+    assert [p["label"] for p in s["points"]] == ["10k", "1.2M", "2M"]
+    assert math.isclose(s["slope_ms_per_mvert"], 2.0) and math.isclose(s["intercept_ms"], 0.1)
+    assert "cpu_skin" not in scale_summary(res)
 
 
 def test_targets_compare_with_the_issue_bounds():

@@ -65,7 +65,8 @@ def _compare(value: float, op: str, bound: float) -> bool:
 
 def linear_fit(x: Sequence[float], y: Sequence[float]) -> dict[str, float]:
     """Least-squares ``y = intercept + slope * x``, its R², and the largest relative
-    residual |y - fit| / y over the points."""
+    residual |y - fit| / y over the points with at least a tenth of the largest x
+    (below that a fixed per-call cost of microseconds dominates any relative measure)."""
     xa = np.asarray(x, dtype=np.float64)
     ya = np.asarray(y, dtype=np.float64)
     if xa.size < 2 or np.ptp(xa) == 0:
@@ -75,7 +76,8 @@ def linear_fit(x: Sequence[float], y: Sequence[float]) -> dict[str, float]:
     ss_res = float(np.sum((ya - fit) ** 2))
     ss_tot = float(np.sum((ya - ya.mean()) ** 2))
     r2 = 1.0 - ss_res / ss_tot if ss_tot > 0 else 1.0
-    rel = float(np.max(np.abs(ya - fit) / np.maximum(np.abs(ya), 1e-12)))
+    big = xa >= 0.1 * xa.max()
+    rel = float(np.max(np.abs(ya - fit)[big] / np.maximum(np.abs(ya[big]), 1e-12)))
     return {"slope": float(slope), "intercept": float(intercept), "r2": r2,
             "max_rel_residual": rel}
 
@@ -87,9 +89,10 @@ def scale_summary(results: dict[str, Result]) -> dict[str, Any]:
     for path in ("gpu_skin", "cpu_skin", "floor"):
         pts = []
         for name, r in results.items():
-            if name.startswith(f"scale.{path}."):
+            prefix = f"scale.{path}."
+            if name.startswith(prefix):
                 pts.append({
-                    "label": name.rsplit(".", 1)[1],
+                    "label": name[len(prefix):],
                     "triangles": r.extra.get("skinned_triangles"),
                     "vertices": r.extra.get("skinned_vertices", r.extra.get("vertices")),
                     "median_ms": r.median_ms,
