@@ -113,11 +113,12 @@ def generated_obj(draw) -> str:
     nt = draw(st.integers(0, 4))
     nn = draw(st.integers(0, 3))
     coord = st.floats(-1e3, 1e3, allow_nan=False, width=32)
-    sep = draw(st.sampled_from([" ", "  ", "\t", " \t"]))
+    sep = draw(st.sampled_from([" ", " ", "  ", "\t", " \t"]))
+    fmt = draw(st.sampled_from(["{!r}", "{:.6f}", "{:.6f}", "{:.3f}", "{:.3e}", "{:.0f}"]))
     out = []
     for _ in range(nv):
         xyz = [draw(coord) for _ in range(draw(st.sampled_from([3, 3, 4, 6])))]
-        out.append("v" + sep + sep.join(repr(float(c)) for c in xyz))
+        out.append("v" + sep + sep.join(fmt.format(float(c)) for c in xyz))
     for _ in range(nt):
         out.append("vt " + " ".join(f"{draw(st.floats(0, 1)):.4f}" for _ in range(2)))
     for _ in range(nn):

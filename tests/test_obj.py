@@ -88,6 +88,9 @@ def test_v_with_w_and_colours_keeps_xyz():
     ("vt 0.5 x", "vt: 'x' is not a number"),
     ("vn 0 1", "vn needs 3 numbers (x y z), got 2"),
     ("vn 0 1 0 0", "vn needs 3 numbers (x y z), got 4"),
+    ("v 1.2.3456 5 6", "v: '1.2.3456' is not a number"),
+    ("v 1.000000 2.000000 1.00-000", "v: '1.00-000' is not a number"),
+    ("v 1.000000 2.000000 3.000000.5", "v: '3.000000.5' is not a number"),
 ])
 def test_bad_vertex_statements(line, msg):
     err = error(f"# header\n{line}\n")
@@ -490,12 +493,19 @@ EQUIV_TEXTS = [
     SQUARE + "vt 0.5\nvt 1 1 1\nf 1/2 2/1 3/2 4/1\ng a b\nf 4 3 2 1\n",
     "v 1 2 3 4\nv 1 2 3 1 0 0\nv 0 1 0 0.5 0.5 0.5 1\nf 1 2 3\n",
     SQUARE + "f 1 2 3 4 1 2 3\n",
+    # fixed decimals (read as integers / 10**6): signs, zeros, no integer part
+    "v 1.000000 -0.000000 .500000\nv -.250000 0.000000 -12.125000\nv 3.000000 2.000000 "
+    "-0.000001\nvt 0.500000 -0.000000\nvn 0.000000 -0.000000 1.000000\nf 1/1/1 2/1/1 3/1/1\n",
+    # decimals that differ from line to line, and exponents: the general conversion
+    "v 1.5 -0.25 3.125\nv 1.000000 2.00 3\nv 1e-3 -2.5E+2 0.000000\nf 1 2 3\n",
 ]
 
 
 @pytest.mark.parametrize("text", EQUIV_TEXTS)
 def test_bulk_path_matches_reference_path(text, monkeypatch):
     fast = parse(text)
+    zeros = fast.positions[fast.positions == 0]
+    assert np.signbit(zeros).any() == ("-0.000000 " in text)  # -0.0 survives the bulk path
     monkeypatch.setattr(objmod, "_FAST", False)
     slow = parse(text)
     assert_same_model(fast, slow)

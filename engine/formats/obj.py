@@ -118,6 +118,7 @@ _FLOAT_CHARS = b"0123456789.-+eE \t\n"
 _FACE_CHARS = b"0123456789-/ \t\n"
 _SLASH_TO_SPACE = bytes.maketrans(b"/", b" ")
 _F_SLASH_TO_SPACE = bytes.maketrans(b"f/", b"  ")
+_DIGITS_TO_ZERO = bytes.maketrans(b"123456789", b"000000000")
 _KINDS = {_V: "v", _VT: "vt", _VN: "vn"}
 #: (fewest, most) numbers per statement.
 _ARITY = {_V: (3, 7), _VT: (1, 3), _VN: (3, 3)}
@@ -276,18 +277,18 @@ def _fast_floats(block: bytearray, offsets: np.ndarray, kw: bytes, lo: int, hi: 
     if data.translate(None, _FLOAT_CHARS + kw):
         return None
     a = np.frombuffer(block, np.uint8)
-    if b"\t" not in data and b"  " not in data and b" \n" not in data:
-        # One space before each number: the count is the number of spaces.
-        skel = data.translate(None, b"0123456789.-+eE")
-        c = skel.find(b"\n") - len(kw)
-        if c >= 0 and skel == (kw + b" " * c + b"\n") * n:
-            counts = None
-        elif all(skel.count(ch) == n for ch in set(kw)):
-            nl = np.flatnonzero(np.frombuffer(skel, np.uint8) == 10)
-            counts = np.diff(nl, prepend=-1) - 1 - len(kw)
-        else:
+    vals = None
+    counts = _canonical_counts(data, kw, n)
+    if counts is not None:
+        if counts.min() < lo or counts.max() > hi:
             return None
-    else:
+        total = int(counts.sum())
+        vals = _fixed_point(data, kw, total)
+        if vals is None:
+            vals = _fromstring_floats(block, a, offsets, len(kw))
+        if vals is None or vals.size != total:
+            vals = None  # spaces miscounted (two in a row, a trailing one): count tokens
+    if vals is None:
         for k in range(len(kw)):
             a[offsets + k] = 32
         if bytes(block).translate(None, _FLOAT_CHARS):
@@ -295,22 +296,15 @@ def _fast_floats(block: bytearray, offsets: np.ndarray, kw: bytes, lo: int, hi: 
         ws = a <= 32
         ts = (np.flatnonzero(ws[1:] != ws[:-1]) + 1)[0::2]
         counts = np.diff(np.searchsorted(ts, np.append(offsets, a.size)))
-    if counts is not None:
-        if counts.size and (counts.min() < lo or counts.max() > hi):
+        if counts.min() < lo or counts.max() > hi:
             return None
-        c = int(counts[0]) if counts.size and (counts == counts[0]).all() else -1
-    elif c < lo or c > hi:
-        return None
-    for k in range(len(kw)):
-        a[offsets + k] = 32
-    try:
-        vals = np.fromstring(bytes(block), dtype=np.float64, sep=" ")
-    except ValueError:
-        return None
-    expected = n * c if c >= 0 else int(counts.sum())
-    if vals.size != expected or not (np.abs(vals) <= _F32_MAX).all():
+        vals = _fromstring_floats(block, a, offsets, 0)
+        if vals is None or vals.size != ts.size:
+            return None
+    if not (np.abs(vals) <= _F32_MAX).all():
         return None  # also NaN / inf
-    if c >= 0:
+    c = int(counts[0])
+    if (counts == c).all():
         out = vals.reshape(n, c)
         return out if c >= need else np.pad(out, ((0, 0), (0, need - c)))
     width = max(int(counts.max()), need)
@@ -320,6 +314,66 @@ def _fast_floats(block: bytearray, offsets: np.ndarray, kw: bytes, lo: int, hi: 
         rows = np.flatnonzero(counts > k)
         out[rows, k] = vals[first[rows] + k]
     return out
+
+
+def _canonical_counts(data: bytes, kw: bytes, n: int) -> np.ndarray | None:
+    """Numbers per statement when each one follows one space (an upper bound when
+    spaces repeat, so the caller checks the total); None if the shape is other."""
+    if b"\t" in data:
+        return None
+    skel = data.translate(None, b"0123456789.-+eE")
+    c = skel.find(b"\n") - len(kw)
+    if c >= 0 and skel == (kw + b" " * c + b"\n") * n:
+        return np.full(n, c, np.int64)
+    if any(skel.count(ch) != n for ch in set(kw)):
+        return None
+    nl = np.flatnonzero(np.frombuffer(skel, np.uint8) == 10)
+    return np.diff(nl, prepend=-1) - 1 - len(kw)
+
+
+def _fromstring_floats(block: bytearray, a: np.ndarray, offsets: np.ndarray,
+                       kwlen: int) -> np.ndarray | None:
+    for k in range(kwlen):
+        a[offsets + k] = 32
+    try:
+        return np.fromstring(bytes(block), dtype=np.float64, sep=" ")
+    except ValueError:
+        return None
+
+
+def _fixed_point(data: bytes, kw: bytes, total: int) -> np.ndarray | None:
+    """Numbers written with one fixed count of decimals (``%.6f``), exactly as
+    ``float()`` reads them, or None: each token's digits are read as one integer
+    and divided by 10**F (both exact in float64, so the quotient is correctly
+    rounded)."""
+    if b"e" in data or b"E" in data or b"+" in data:
+        return None
+    a = np.frombuffer(data, np.uint8)
+    dots = np.flatnonzero(a == 46)
+    if dots.size != total or not total:
+        return None
+    tail = data[dots[0] + 1 : dots[0] + 20]
+    f = len(tail) - len(tail.lstrip(b"0123456789"))
+    # Each '.' must be followed by f characters and a blank, before the next '.',
+    # so each token has one; the integer count below then proves those are
+    # digits (a '-' would split a token in two).
+    if not 0 < f <= 15 or dots[-1] + f + 1 >= a.size or not (a[dots + f + 1] <= 32).all():
+        return None
+    if not (dots[1:] > dots[:-1] + f + 1).all():
+        return None
+    try:
+        ints = np.fromstring(data.translate(None, b"." + kw), dtype=np.int64, sep=" ")
+    except ValueError:
+        return None
+    if ints.size != total or int(np.abs(ints).max(initial=0)) >= 2**53:
+        return None
+    vals = ints / 10.0**f
+    zero = np.flatnonzero(ints == 0)
+    if zero.size and b"-" in data:  # "-0.000000" is -0.0
+        sk = np.frombuffer(data.translate(None, b"0123456789"), np.uint8)
+        neg = sk[np.flatnonzero(sk == 46) - 1] == 45
+        vals[zero[neg[zero]]] = -0.0
+    return vals
 
 
 def _slow_floats(text: _Text, idx: np.ndarray, kind: int) -> tuple[np.ndarray, np.ndarray]:
@@ -590,22 +644,37 @@ def _read_faces(text: _Text) -> tuple[np.ndarray, _Corners, _Error | None]:
     return idx[: corners.counts.size], corners, err
 
 
-def _resolve(raw: np.ndarray, before: np.ndarray, total: int, kind: str,
-             face_of: np.ndarray, idx_f: np.ndarray) -> tuple[np.ndarray, _Error | None]:
-    """Raw indices -> 0-based (-1 where absent); the first out-of-range one as _Error."""
-    res = np.where(raw > 0, raw - 1, before + raw)
-    res[raw == 0] = -1
-    bad = (raw != 0) & ((res < 0) | (res >= total))
-    if not bad.any():
-        return res, None
+def _resolve(raw: np.ndarray, idx_kind: np.ndarray, kind: str, counts: np.ndarray,
+             idx_f: np.ndarray) -> tuple[np.ndarray, _Error | None]:
+    """Raw indices -> 0-based (-1 where absent); the first out-of-range one as _Error.
+
+    ``idx_kind``: the statement indices of this kind (for the running totals
+    that negative indices count back from)."""
+    total = idx_kind.size
+    lo = int(raw.min(initial=1))
+    if lo > 0:  # the common case: positive indices only, every field present
+        res = raw - 1
+        if int(res.max(initial=-1)) < total:
+            return res, None
+        bad = res >= total
+        before = None
+    else:
+        face_of = np.repeat(np.arange(counts.size), counts)
+        before = np.searchsorted(idx_kind, idx_f)[face_of] if lo < 0 else 0
+        res = np.where(raw > 0, raw - 1, before + raw)
+        res[raw == 0] = -1
+        bad = (raw != 0) & ((res < 0) | (res >= total))
+        if not bad.any():
+            return res, None
     c = int(np.argmax(bad))
     r = int(raw[c])
+    face = int(np.searchsorted(np.cumsum(counts), c, side="right"))
     if r > 0:
         msg = f"f: {kind} index {r} is out of range: the file has {total} {kind}"
     else:
-        msg = (f"f: {kind} index {r} is out of range: there are {int(before[c])} {kind} "
-               "before this line")
-    return res, _Error(int(idx_f[face_of[c]]), msg)
+        n_before = int(np.searchsorted(idx_kind, idx_f[face]))
+        msg = f"f: {kind} index {r} is out of range: there are {n_before} {kind} before this line"
+    return res, _Error(int(idx_f[face]), msg)
 
 
 # -------------------------------------------------------------- triangulation
@@ -814,7 +883,14 @@ def _unique_rows(cols: list[np.ndarray], sizes: list[int]) -> tuple[np.ndarray, 
         key = np.zeros(cols[0].size, np.int64)
         for c, s in zip(cols, sizes, strict=True):
             key = key * (s + 1) + (c + 1)
-        ukey, inverse = np.unique(key, return_inverse=True)
+        perm = np.argsort(key)
+        sk = key[perm]
+        new = np.empty(sk.size, bool)
+        new[:1] = True
+        np.not_equal(sk[1:], sk[:-1], out=new[1:])
+        ukey = sk[new]
+        inverse = np.empty(sk.size, np.int64)
+        inverse[perm] = np.cumsum(new) - 1
         out = np.empty((ukey.size, len(cols)), np.int64)
         for j in range(len(cols) - 1, -1, -1):
             ukey, r = np.divmod(ukey, sizes[j] + 1)
@@ -823,6 +899,14 @@ def _unique_rows(cols: list[np.ndarray], sizes: list[int]) -> tuple[np.ndarray, 
     stacked = np.stack(cols, axis=1)
     uniq, inverse = np.unique(stacked, axis=0, return_inverse=True)
     return uniq, inverse.reshape(-1)
+
+
+def _first_use(ids: np.ndarray) -> np.ndarray:
+    """The distinct values of ``ids`` in order of first appearance."""
+    if ids.size == 0:
+        return ids
+    runs = ids[np.flatnonzero(np.diff(ids, prepend=ids[0] - 1))]
+    return np.array(list(dict.fromkeys(runs.tolist())), np.int64)
 
 
 def _normalise(vec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -848,13 +932,9 @@ def _build(text: _Text, base_dir: str | None, load_materials: bool,
     errors += [err] if err else []
 
     counts = corners.counts
-    face_of = np.repeat(np.arange(counts.size), counts)
-    before = {}
-    for name, idx in (("v", idx_v), ("vt", idx_t), ("vn", idx_n)):
-        before[name] = np.searchsorted(idx, idx_f)[face_of]
-    cv, e1 = _resolve(corners.v, before["v"], idx_v.size, "v", face_of, idx_f)
-    ct, e2 = _resolve(corners.t, before["vt"], idx_t.size, "vt", face_of, idx_f)
-    cn, e3 = _resolve(corners.n, before["vn"], idx_n.size, "vn", face_of, idx_f)
+    cv, e1 = _resolve(corners.v, idx_v, "v", counts, idx_f)
+    ct, e2 = _resolve(corners.t, idx_t, "vt", counts, idx_f)
+    cn, e3 = _resolve(corners.n, idx_n, "vn", counts, idx_f)
     errors += [e for e in (e1, e2, e3) if e]
     st = _read_statements(text)
     errors += [st.error] if st.error else []
@@ -903,8 +983,7 @@ def _build(text: _Text, base_dir: str | None, load_materials: bool,
     tri_mat = np.repeat(face_mat, ntri)
 
     # Compact group sets to those used, in order of first use.
-    used, first_at = np.unique(face_set, return_index=True)
-    order = used[np.argsort(first_at)]
+    order = _first_use(face_set)
     remap = np.zeros(len(set_ids), np.int64)
     remap[order] = np.arange(order.size)
     set_names = list(set_ids)
@@ -930,8 +1009,7 @@ def _build(text: _Text, base_dir: str | None, load_materials: bool,
         normals[~ok] = _smooth_normals(positions, triangles, uniq)[~ok]
 
     # Stable sort by material, materials in order of first use.
-    used_m, first_m = np.unique(tri_mat, return_index=True)
-    morder = used_m[np.argsort(first_m)]
+    morder = _first_use(face_mat)
     mrank = np.zeros(len(id_to_name), np.int64)
     mrank[morder] = np.arange(morder.size)
     key = mrank[tri_mat]
