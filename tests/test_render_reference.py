@@ -25,15 +25,16 @@ PIXEL_LEVELS = 24
 PIXEL_FRACTION = 0.005
 
 
-def compare_with_reference(name: str, image: np.ndarray) -> tuple[float, float]:
-    """(mean abs diff, fraction of pixels off by > PIXEL_LEVELS); saves diffs on failure."""
+def compare_with_reference(name: str, image: np.ndarray,
+                           failure: Path = HERE / "failure") -> tuple[float, float]:
+    """(mean abs diff, fraction of pixels off by > PIXEL_LEVELS); on failure saves
+    ``failure/<name>_actual.png`` and ``failure/<name>_diff.png``."""
     reference = np.asarray(Image.open(HERE / "reference" / f"{name}.png").convert("RGB"))
     assert reference.shape == image.shape, f"{name}: size {image.shape} != {reference.shape}"
     diff = np.abs(image.astype(np.int16) - reference.astype(np.int16))
     mean = float(diff.mean())
     fraction = float((diff.max(axis=2) > PIXEL_LEVELS).mean())
     if mean > MEAN_TOLERANCE or fraction > PIXEL_FRACTION:
-        failure = HERE / "failure"
         failure.mkdir(exist_ok=True)
         Image.fromarray(image).save(failure / f"{name}_actual.png")
         Image.fromarray(np.clip(diff * 4, 0, 255).astype(np.uint8)).save(
@@ -51,12 +52,13 @@ def test_matches_reference(ctx, name):
         f"than {PIXEL_LEVELS}; see tests/failure/{name}_diff.png")
 
 
-def test_tolerance_catches_a_changed_image(ctx):
+def test_tolerance_catches_a_changed_image(ctx, tmp_path):
     image = render(ctx, "transparent")
     shifted = np.roll(image, 6, axis=1)
-    mean, fraction = compare_with_reference("transparent", shifted)
+    mean, fraction = compare_with_reference("transparent", shifted, tmp_path)
     assert fraction > PIXEL_FRACTION
-    assert (HERE / "failure" / "transparent_diff.png").is_file()
+    assert (tmp_path / "transparent_diff.png").is_file()
+    assert (tmp_path / "transparent_actual.png").is_file()
 
 
 def test_axes_are_red_green_blue(ctx):
