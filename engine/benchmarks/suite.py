@@ -55,7 +55,7 @@ def collector_for(quick: bool) -> Collector:
     """The collector settings of ``gpuskin bench`` (``--quick``: fewer, shorter samples)."""
     if quick:
         return Collector(warmup=1, repeat=7, min_repeat=3, budget_s=0.4)
-    return Collector(warmup=3, repeat=25, min_repeat=7, budget_s=2.5)
+    return Collector(warmup=3, repeat=41, min_repeat=11, budget_s=3.0)
 
 
 def _compare(value: float, op: str, bound: float) -> bool:
