@@ -111,22 +111,27 @@ def axis_rotations(axis: np.ndarray, degrees: np.ndarray) -> np.ndarray:
     return out.reshape(theta.shape + (3, 3))
 
 
-def local_rotations(motion: Motion, frames=None) -> np.ndarray:
-    """(F, J, 3, 3) float64 rotation part M_Rot of every joint's local matrix."""
-    values = _frame_values(motion, frames)
-    rot_col, rot_axis, _ = _channel_tables(motion)
+def _rotations(values: np.ndarray, rot_col: np.ndarray, rot_axis: np.ndarray) -> np.ndarray:
     angles = _gather(values, rot_col)  # (F, J, 3); absent channels rotate by 0
     r = axis_rotations(rot_axis, angles)  # (F, J, 3, 3, 3)
     return r[:, :, 0] @ r[:, :, 1] @ r[:, :, 2]
 
 
+def _translations(values: np.ndarray, pos_col: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    return np.where(pos_col[None] >= 0, _gather(values, pos_col), offsets[None])
+
+
+def local_rotations(motion: Motion, frames=None) -> np.ndarray:
+    """(F, J, 3, 3) float64 rotation part M_Rot of every joint's local matrix."""
+    rot_col, rot_axis, _ = _channel_tables(motion)
+    return _rotations(_frame_values(motion, frames), rot_col, rot_axis)
+
+
 def local_translations(motion: Motion, frames=None) -> np.ndarray:
     """(F, J, 3) float64 translation of every joint's local matrix (OFFSET or position channels)."""
-    values = _frame_values(motion, frames)
     _, _, pos_col = _channel_tables(motion)
-    pos = _gather(values, pos_col)
     offsets = np.asarray(motion.offsets, dtype=np.float64)
-    return np.where(pos_col[None] >= 0, pos, offsets[None])
+    return _translations(_frame_values(motion, frames), pos_col, offsets)
 
 
 def compose(rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
@@ -169,9 +174,25 @@ def hierarchy(parents: np.ndarray, local: np.ndarray, out: np.ndarray | None = N
     return out
 
 
+#: Frames posed per pass in :func:`world_matrices`: the temporaries stay in cache
+#: and are reused, instead of fresh tens-of-megabytes arrays page-faulted in.
+FRAME_CHUNK = 128
+
+
 def world_matrices(motion: Motion, frames=None) -> np.ndarray:
-    """(F, J, 4, 4) float64 world matrices ``W = P · B``, every joint and frame (file units)."""
-    return hierarchy(motion.parents, local_matrices(motion, frames))
+    """(F, J, 4, 4) float64 world matrices ``W = P · B``, every joint and frame (file units).
+
+    Vectorised over frames (in chunks of :data:`FRAME_CHUNK`), one pass over joints.
+    """
+    values = _frame_values(motion, frames)
+    rot_col, rot_axis, pos_col = _channel_tables(motion)
+    offsets = np.asarray(motion.offsets, dtype=np.float64)
+    out = np.empty((values.shape[0], motion.num_joints, 4, 4))
+    for a in range(0, values.shape[0], FRAME_CHUNK):
+        v = values[a : a + FRAME_CHUNK]
+        local = compose(_rotations(v, rot_col, rot_axis), _translations(v, pos_col, offsets))
+        hierarchy(motion.parents, local, out=out[a : a + FRAME_CHUNK])
+    return out
 
 
 def rest_local_matrices(motion: Motion, frame: int | None = None) -> np.ndarray:

@@ -107,7 +107,7 @@ class Track:
     def skin(self, root_motion: bool = True) -> np.ndarray:
         """(F, J, 4, 4) ``W · W_rest^-1`` of every frame."""
         if root_motion not in self._skin:
-            self._skin[root_motion] = self.world(root_motion) @ self.rest_inverse
+            self._skin[root_motion] = self.skin_from_world(self.world(root_motion))
         return self._skin[root_motion]
 
     def sample_local(
