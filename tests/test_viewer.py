@@ -450,6 +450,22 @@ def _view(xvfb, *args, **kw) -> subprocess.Popen:
     )
 
 
+def _read_line_with(proc: subprocess.Popen, text: str, timeout: float) -> str:
+    """Read ``proc``'s stdout up to and including the first line containing ``text``."""
+    import selectors
+
+    seen = ""
+    deadline = time.monotonic() + timeout
+    with selectors.DefaultSelector() as sel:
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        while text not in seen:
+            if time.monotonic() > deadline or proc.poll() is not None:
+                raise AssertionError(f"no {text!r} from gpuskin view; stdout so far: {seen!r}")
+            if sel.select(timeout=0.1):
+                seen += proc.stdout.readline()
+    return seen
+
+
 def test_gpuskin_view_plays_a_bvh_alone_driven_through_the_x_server(xvfb, data_dir, tmp_path):
     proc = _view(xvfb, str(data_dir / "bvh" / "cmu_01_01.bvh"), "--report",
                  "--screenshot-dir", str(tmp_path))
@@ -457,12 +473,10 @@ def test_gpuskin_view_plays_a_bvh_alone_driven_through_the_x_server(xvfb, data_d
         wid = xvfb.xdotool("search", "--sync", "--name", "gpuskin view", timeout=60).split()[0]
         xvfb.xdotool("windowfocus", "--sync", wid)
         xvfb.xdotool("key", "s")
-        deadline = time.monotonic() + 30
-        while not list(tmp_path.glob("*.png")) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        time.sleep(0.2)  # let the PNG be written whole
+        wrote = _read_line_with(proc, "wrote ", timeout=60)  # printed once the PNG is saved
         xvfb.xdotool("key", "Escape")
         out, err = proc.communicate(timeout=60)
+        out = wrote + out
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -33,6 +33,7 @@ from engine.viewer.controls import (
     help_text,
 )
 from engine.viewer.diagnostics import live_gl_objects, resident_memory
+from engine.viewer.egl_current import SuspendedEGL
 from engine.viewer.timing import FpsMeter, FrameLimiter
 
 log = logging.getLogger(__name__)
@@ -154,6 +155,7 @@ class Viewer:
         self._show_help = False
         self._pending_after_draw: list[Request] = []
         self._glfw_up = False
+        self._egl: SuspendedEGL | None = None
         self._window = None
         self._fb_size = (0, 0)
         self.ctx = None
@@ -193,6 +195,7 @@ class Viewer:
         if not _init_glfw():
             raise ViewerError(no_display_message())
         self._glfw_up = True
+        self._egl = SuspendedEGL()  # else glXMakeCurrent fails (see egl_current)
         glfw.default_window_hints()
         glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 4)
         glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
@@ -250,6 +253,9 @@ class Viewer:
         if self._glfw_up:
             glfw.terminate()
             self._glfw_up = False
+        if self._egl is not None:
+            self._egl.restore()
+            self._egl = None
 
     def __enter__(self) -> Viewer:
         return self
