@@ -128,6 +128,11 @@ _DEFAULT_SET = (DEFAULT_MATERIAL_NAME,)
 _F32_MAX = float(np.finfo(np.float32).max)
 
 
+def _is_blank(c: np.ndarray) -> np.ndarray:
+    """Space, tab, VT or FF (uint8 array)."""
+    return (c == 32) | ((c >= 9) & (c <= 12) & (c != 10))
+
+
 class _Error(Exception):
     """A statement's problem found on the reference path: (statement index, message)."""
 
@@ -195,11 +200,17 @@ class _Text:
         return changed
 
     def _blank_inline_comments(self) -> None:
-        arr = self.arr
-        hashes = np.flatnonzero(arr == 35)
+        arr, buf = self.arr, self.buf
+        if buf.count(b"#") < 4096:
+            hashes, h = [], buf.find(b"#")
+            while h >= 0:
+                hashes.append(h)
+                h = buf.find(b"#", h + 1)
+            hashes = np.array(hashes, np.int64)
+        else:
+            hashes = np.flatnonzero(arr == 35)
         hashes = hashes[hashes > 0]
-        prev = arr[hashes - 1]
-        inline = hashes[np.isin(prev, _BLANKS)]
+        inline = hashes[_is_blank(arr[hashes - 1])]
         done = -1
         for h in inline.tolist():
             if h < done:
@@ -211,12 +222,12 @@ class _Text:
     def _skip_blanks(self, starts: np.ndarray) -> np.ndarray:
         arr, ends = self.arr, self.ends
         s = starts.copy()
-        active = np.flatnonzero(np.isin(arr[s], _BLANKS) & (s < ends))
+        active = np.flatnonzero(_is_blank(arr[s]) & (s < ends))
         for _ in range(16):
             if active.size == 0:
                 return s
             s[active] += 1
-            active = active[np.isin(arr[s[active]], _BLANKS) & (s[active] < ends[active])]
+            active = active[_is_blank(arr[s[active]]) & (s[active] < ends[active])]
         for i in active.tolist():  # deep indentation: finish in Python
             while s[i] < ends[i] and arr[s[i]] in _BLANKS:
                 s[i] += 1
@@ -228,8 +239,8 @@ class _Text:
         c0 = arr[s]
         c1 = arr[np.minimum(s + 1, last)]
         c2 = arr[np.minimum(s + 2, last)]
-        term1 = np.isin(c1, (32, 9, 11, 12, 10))
-        term2 = np.isin(c2, (32, 9, 11, 12, 10))
+        term1 = _is_blank(c1) | (c1 == 10)
+        term2 = _is_blank(c2) | (c2 == 10)
         codes = np.full(s.size, _OTHER, np.int8)
         codes[(c0 == 118) & term1] = _V  # v
         two = (c0 == 118) & (s + 1 < ends) & term2
@@ -529,11 +540,7 @@ def _canonical_faces(data: bytes, n: int) -> _Corners | None:
     (``v``, ``v/vt``, ``v//vn`` or ``v/vt/vn``). The shape of the text without
     its digits gives the corner counts (no per-byte positions); an empty field
     shows as a missing value, since every non-empty field is one integer."""
-    if data.translate(None, b"0123456789/ \nf"):
-        return None
-    skel = data.translate(None, b"0123456789")
-    if skel.count(b"f") != n:
-        return None
+    skel = data.translate(None, b"0123456789")  # shape checked below, every byte
     end = skel.find(b" ", 2)
     nl = skel.find(b"\n")
     k = (nl if end < 0 or end > nl else end) - 2
@@ -883,7 +890,10 @@ def _unique_rows(cols: list[np.ndarray], sizes: list[int]) -> tuple[np.ndarray, 
         key = np.zeros(cols[0].size, np.int64)
         for c, s in zip(cols, sizes, strict=True):
             key = key * (s + 1) + (c + 1)
-        perm = np.argsort(key)
+        # Keys mostly rise through a file (faces use vertices in order): timsort
+        # is then several times faster than quicksort; random orders get quicksort.
+        descents = np.count_nonzero(key[1:] < key[:-1])
+        perm = np.argsort(key, kind="stable" if descents * 5 < key.size * 2 else "quicksort")
         sk = key[perm]
         new = np.empty(sk.size, bool)
         new[:1] = True
@@ -1002,8 +1012,10 @@ def _build(text: _Text, base_dir: str | None, load_materials: bool,
     normals = np.zeros((uniq.shape[0], 3))
     has_n = kn >= 0
     ok = np.zeros(uniq.shape[0], bool)
-    if has_n.any():
-        normals[has_n], ok[has_n] = _normalise(vals_n[kn[has_n]])
+    if has_n.all():
+        normals, ok = _normalise(vals_n[kn, :3])
+    elif has_n.any():
+        normals[has_n], ok[has_n] = _normalise(vals_n[kn[has_n], :3])
     triangles = inverse[tri_corner]
     if not ok.all():
         normals[~ok] = _smooth_normals(positions, triangles, uniq)[~ok]
