@@ -67,6 +67,23 @@ def unpack_normals(words: np.ndarray) -> np.ndarray:
     return np.maximum(out, -1.0)
 
 
+def _interleaved_base(positions: np.ndarray, normals: np.ndarray) -> np.ndarray | None:
+    """The C-contiguous (N, V, 6) float32 array whose ``[..., :3]`` is ``positions`` and
+    ``[..., 3:]`` is ``normals`` (as :class:`~engine.skinning.cpu.CpuSkinner` lays them
+    out), or None when they are not two such views of one array."""
+    base = getattr(positions, "base", None)
+    if (not isinstance(base, np.ndarray) or getattr(normals, "base", None) is not base
+            or base.dtype != np.float32 or not base.flags.c_contiguous
+            or base.shape != positions.shape[:-1] + (6,)):
+        return None
+    start = base.__array_interface__["data"][0]
+    if (positions.__array_interface__["data"][0] != start
+            or normals.__array_interface__["data"][0] != start + 12
+            or positions.strides != base.strides or normals.strides != base.strides):
+        return None
+    return base
+
+
 class SkinPass:
     """GPU skinning of ``counts[b]`` instances of each ``layouts[b]``, one dispatch.
 
@@ -249,6 +266,12 @@ class SkinPass:
         for name, arr in (("positions", positions), ("normals", normals)):
             if np.shape(arr) != (n, v, 3):
                 raise ValueError(f"{name}: expected shape {(n, v, 3)}, got {np.shape(arr)}")
+        interleaved = None if self.packed_normals else _interleaved_base(positions, normals)
+        if interleaved is not None:
+            # CpuSkinner's output is already this buffer's "3f 3f" layout: write it as
+            # is (repacking cost as much as the skinning itself on the demo scene).
+            self.output.write(interleaved, offset=first * self.stride_words * 4)
+            return
         words = np.empty((n * v, self.stride_words), np.uint32)
         words[:, :3] = np.asarray(positions, np.float32).reshape(-1, 3).view(np.uint32)
         if self.packed_normals:
