@@ -286,7 +286,8 @@ def case_cpu_skin(env: BenchEnv) -> Batches:
 
 
 def case_cpu_skin_upload(env: BenchEnv) -> Batches:
-    """The numpy deformation plus writing the result into the VBO the raster pass draws."""
+    """The numpy deformation plus writing the result into the VBO the raster pass draws
+    (through ``SkinPass.write_vertices``, as the renderer's CPU path does)."""
     from engine.gpu.skin import SkinPass
     from engine.skinning.cpu import CpuSkinner
 
@@ -298,14 +299,12 @@ def case_cpu_skin_upload(env: BenchEnv) -> Batches:
     skinners = [CpuSkinner(b.layout, b.num_instances) for b in batches]
     pals = _palettes(scene)
 
-    # The numpy path writes the GPU's "3f 3f" interleaved layout, so its output goes
-    # into the VBO as one contiguous write per batch, no repacking.
-    offsets = [first * 4 * sp.stride_words for first in sp.batch_offsets]
-
     def run() -> None:
-        for sk, pal, offset in zip(skinners, pals, offsets, strict=True):
+        # What the renderer's CPU path does (SkinPass.write_vertices: one contiguous
+        # write a batch, since the numpy path already produces the VBO's layout).
+        for i, (sk, pal) in enumerate(zip(skinners, pals, strict=True)):
             sk.absolute(pal)
-            sp.output.write(sk.vertices, offset=offset)
+            sp.write_vertices(i, sk.positions, sk.normals)
         ctx.finish()
 
     try:
