@@ -167,3 +167,33 @@ def test_stack_increments_telescope(rnd_motion):
         acc = pose.stack_increments(rnd_motion, f - 1, f) @ acc
     w = rnd_motion.world_matrices()
     np.testing.assert_allclose(acc, w[3] @ np.linalg.inv(w[0]), atol=1e-11)
+
+
+def test_local_rotations_match_per_joint_products(rnd_motion):
+    rot = pose.local_rotations(rnd_motion)
+    for f in range(rnd_motion.num_frames):
+        for j, chans in enumerate(rnd_motion.channels):
+            ref = np.eye(3)
+            for i, name in enumerate(chans):
+                if name.endswith("rotation"):
+                    v = rnd_motion.frames[f, rnd_motion.channel_start[j] + i]
+                    ref = ref @ _elementary(name[0], v)
+            np.testing.assert_allclose(rot[f, j], ref, atol=1e-14, err_msg=f"{f}, {j}")
+    simple = pose.axis_rotations(np.array([[0, 1, 2]]), np.array([[30.0, 40.0, 50.0]]))[0]
+    np.testing.assert_allclose(simple[0] @ simple[1] @ simple[2],
+                               _elementary("X", 30) @ _elementary("Y", 40) @ _elementary("Z", 50),
+                               atol=1e-15)
+
+
+def test_local_quaternions_are_the_local_rotations(rnd_motion):
+    from engine.animation import quat
+
+    q = pose.local_quaternions(rnd_motion)
+    np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1.0, atol=1e-14)
+    np.testing.assert_allclose(quat.to_matrices(q), pose.local_rotations(rnd_motion), atol=1e-14)
+    # and the same as the Hamilton products of the single-axis quaternions
+    rot_col, rot_axis, _ = pose._channel_tables(rnd_motion)
+    angles = pose._gather(rnd_motion.frames, rot_col)
+    qa = quat.axis_quaternions(rot_axis[None], angles)
+    ref = quat.multiply(quat.multiply(qa[:, :, 0], qa[:, :, 1]), qa[:, :, 2])
+    np.testing.assert_allclose(q, ref, atol=1e-15)

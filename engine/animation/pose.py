@@ -112,9 +112,80 @@ def axis_rotations(axis: np.ndarray, degrees: np.ndarray) -> np.ndarray:
 
 
 def _rotations(values: np.ndarray, rot_col: np.ndarray, rot_axis: np.ndarray) -> np.ndarray:
-    angles = _gather(values, rot_col)  # (F, J, 3); absent channels rotate by 0
-    r = axis_rotations(rot_axis, angles)  # (F, J, 3, 3, 3)
-    return r[:, :, 0] @ r[:, :, 1] @ r[:, :, 2]
+    """(F, J, 3, 3) ``R_first · R_second · R_third`` of each joint's rotation channels.
+
+    Joints are grouped by rotation order (files use one or two orders), and
+    within a group the product is built column by column: right-multiplying by
+    a rotation about axis b only mixes the two other columns, so the whole
+    product is a dozen elementwise operations over all frames, no 3x3 matmuls.
+    """
+    theta = np.radians(_gather(values, rot_col))  # (F, J, 3); absent channels rotate by 0
+    c, s = np.cos(theta), np.sin(theta)
+    nf, nj = theta.shape[:2]
+    out = np.empty((nf, nj, 3, 3))
+    for order, sel in _order_groups(rot_axis):
+        cs, sn = c[:, sel], s[:, sel]
+        r = np.zeros(cs.shape[:2] + (3, 3))
+        a = order[0]
+        i, k = (a + 1) % 3, (a + 2) % 3
+        r[..., a, a] = 1.0
+        r[..., i, i] = cs[..., 0]
+        r[..., k, k] = cs[..., 0]
+        r[..., i, k] = -sn[..., 0]
+        r[..., k, i] = sn[..., 0]
+        for slot in (1, 2):
+            b = order[slot]
+            i, k = (b + 1) % 3, (b + 2) % 3
+            cb, sb = cs[..., slot, None], sn[..., slot, None]
+            col_i, col_k = r[..., :, i].copy(), r[..., :, k].copy()
+            # R · R_b: column i <- c col_i + s col_k, column k <- c col_k - s col_i
+            r[..., :, i] = col_i * cb + col_k * sb
+            r[..., :, k] = col_k * cb - col_i * sb
+        out[:, sel] = r
+    return out
+
+
+def _order_groups(rot_axis: np.ndarray) -> list[tuple[tuple[int, ...], slice | np.ndarray]]:
+    """Joints grouped by rotation order: [(axes, joint selection)]."""
+    orders: dict[tuple[int, ...], list[int]] = {}
+    for j, order in enumerate(map(tuple, np.asarray(rot_axis).tolist())):
+        orders.setdefault(order, []).append(j)
+    out = []
+    for order, joints in orders.items():
+        contiguous = len(joints) == joints[-1] - joints[0] + 1
+        out.append((order, slice(joints[0], joints[-1] + 1) if contiguous else np.asarray(joints)))
+    return out
+
+
+def local_quaternions(motion: Motion, frames=None) -> np.ndarray:
+    """(F, J, 4) float64 unit quaternions ``(w, x, y, z)`` of the local rotations
+    (the same rotations as :func:`local_rotations`), for interpolation.
+
+    ``q = q_first ⊗ q_second ⊗ q_third``; right-multiplying by a rotation about
+    axis b, ``(cos, sin e_b)``, mixes the components with fixed indices, so this
+    is elementwise work per rotation order.
+    """
+    rot_col, rot_axis, _ = _channel_tables(motion)
+    half = np.radians(_gather(_frame_values(motion, frames), rot_col)) * 0.5
+    c, s = np.cos(half), np.sin(half)
+    out = np.empty(half.shape[:2] + (4,))
+    for order, sel in _order_groups(rot_axis):
+        cs, sn = c[:, sel], s[:, sel]
+        q = np.zeros(cs.shape[:2] + (4,))
+        q[..., 0] = cs[..., 0]
+        q[..., 1 + order[0]] = sn[..., 0]
+        for slot in (1, 2):
+            b = order[slot]
+            i, k = (b + 1) % 3, (b + 2) % 3
+            cb, sb = cs[..., slot], sn[..., slot]
+            w, vb, vi, vk = q[..., 0].copy(), q[..., 1 + b].copy(), q[..., 1 + i].copy(), \
+                q[..., 1 + k].copy()
+            q[..., 0] = w * cb - vb * sb
+            q[..., 1 + b] = vb * cb + w * sb
+            q[..., 1 + i] = vi * cb + vk * sb
+            q[..., 1 + k] = vk * cb - vi * sb
+        out[:, sel] = q
+    return out
 
 
 def _translations(values: np.ndarray, pos_col: np.ndarray, offsets: np.ndarray) -> np.ndarray:

@@ -39,11 +39,7 @@ class Track:
         self.levels = pose.hierarchy_levels(self.parents)
         self.level_parents = [self.parents[lv] for lv in self.levels]
         self.roots = np.flatnonzero(self.parents < 0)
-        rot_col, rot_axis, _ = pose._channel_tables(motion)
-        values = pose._frame_values(motion, None)
-        angles = pose._gather(values, rot_col)
-        q = quat.axis_quaternions(rot_axis[None], angles)  # (F, J, 3, 4)
-        self.quats = quat.multiply(quat.multiply(q[:, :, 0], q[:, :, 1]), q[:, :, 2])
+        self.quats = pose.local_quaternions(motion)
         self._trans = {True: pose.local_translations(motion)}
         self.rest_local = pose.rest_local_matrices(motion, rest_frame)
         self.rest_world = pose.hierarchy(self.parents, self.rest_local)
