@@ -222,10 +222,20 @@ def test_player_and_view_keys_through_the_x_server(xvfb, viewer, tmp_path):
     v.step()
     assert v.renderer.wireframe and v.renderer.show_skeleton
 
+    xvfb.xdotool("key", "space")  # pause, so the pose framed is the one checked
+    pump_until(v, lambda: s.paused)
     v.renderer.camera.look_at((500.0, 500.0, 500.0), (400.0, 0.0, 0.0))  # looking away
-    xvfb.xdotool("key", "f")  # frame the scene
-    lo, hi = v.scene.bounds()
-    pump_until(v, lambda: np.allclose(v.renderer.camera.target, (lo + hi) / 2))
+    xvfb.xdotool("key", "f")  # frame the scene as it is posed now
+    pump_until(v, lambda: v.renderer.camera.target[0] != 400.0)
+    lo, hi = v.renderer.current_bounds()
+    np.testing.assert_allclose(v.renderer.camera.target, (lo + hi) / 2)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                        for z in (lo[2], hi[2])])
+    for corner in corners:  # all of it in view
+        px = project(v.renderer.camera, s.size, corner)
+        assert 0 <= px[0] <= SIZE[0] and 0 <= px[1] <= SIZE[1]
+    xvfb.xdotool("key", "space")
+    pump_until(v, lambda: not s.paused)
 
     xvfb.xdotool("key", "s")
     pump_until(v, lambda: len(v.screenshots) == 1)

@@ -420,7 +420,8 @@ class Viewer:
             elif r is Request.NEXT_ANIMATION_CROSSFADE:
                 self.scene.next_animation(crossfade=CROSSFADE_SECONDS)
             elif r is Request.FRAME_SCENE:
-                lo, hi = self.scene.bounds()
+                # The pose on screen now, not the rest pose: characters walk off.
+                lo, hi = self.renderer.current_bounds()
                 self.renderer.camera.frame_bounds(lo, hi)
             elif r is Request.SCREENSHOT:
                 self._pending_after_draw.append(r)  # after the scene is drawn, before the HUD
