@@ -539,3 +539,51 @@ def test_a_missing_xvfb_skips_here_but_fails_under_ci(monkeypatch):
     monkeypatch.setenv("CI", "true")
     with pytest.raises(pytest.fail.Exception, match="CI must run the viewer tests"):
         fixture_module.need("Xvfb")
+
+
+def test_glfw_key_and_button_codes_reach_the_controls(viewer):
+    import glfw
+
+    from engine.viewer.window import BUTTON_NAMES, KEY_NAMES, REPEATING
+
+    v, s = viewer, viewer.state
+    on_key = v.callbacks["key"]
+    # Every key the help lists has a glfw code.
+    for name in ("page_up", "page_down", "home", "insert", "a", "space", "right", "n", "r",
+                 "p", "0", "tab", "g", "w", "k", "f", "s", "f12", "h", "escape", "q"):
+        assert name in KEY_NAMES.values()
+    assert set(BUTTON_NAMES.values()) == {"left", "right", "middle"}
+    assert REPEATING <= set(KEY_NAMES.values())
+    # Held keys: stepping keys repeat, toggles do not.
+    on_key(v.window, glfw.KEY_PAGE_UP, 0, glfw.PRESS, 0)
+    on_key(v.window, glfw.KEY_PAGE_UP, 0, glfw.REPEAT, 0)
+    assert s.fps_limit == 90
+    on_key(v.window, glfw.KEY_SPACE, 0, glfw.PRESS, 0)
+    on_key(v.window, glfw.KEY_SPACE, 0, glfw.REPEAT, 0)
+    on_key(v.window, glfw.KEY_SPACE, 0, glfw.RELEASE, 0)
+    assert s.paused
+    on_key(v.window, glfw.KEY_A, 0, glfw.PRESS, glfw.MOD_SHIFT)
+    assert s.axes
+    on_key(v.window, glfw.KEY_A, 0, glfw.PRESS, glfw.MOD_CAPS_LOCK | glfw.MOD_SHIFT)
+    assert not s.axes
+    on_key(v.window, glfw.KEY_F1, 0, glfw.PRESS, 0)  # not ours: nothing
+    # Closing the window (the title bar's button) quits.
+    v.callbacks["close"](v.window)
+    assert v.step() is False
+
+
+def test_the_real_loop_plays_by_the_clock_and_a_stall_does_not_jump(xvfb):
+    from engine.viewer import Viewer
+    from engine.viewer.window import MAX_DT
+
+    now = [100.0]
+    with Viewer(small_scene(), size=SIZE, fps_limit=0, clock=lambda: now[0]) as v:
+        player = v.scene.characters[0].player
+        v.step()
+        t0 = player.time
+        now[0] += 0.1
+        v.step()
+        assert player.time - t0 == pytest.approx(0.1)
+        now[0] += 30.0  # the window was dragged for half a minute
+        v.step()
+        assert player.time - t0 == pytest.approx(0.1 + MAX_DT)

@@ -54,6 +54,9 @@ KEY_NAMES: dict[int, str] = {
     **{getattr(glfw, f"KEY_{c}"): c.lower() for c in "AFGHKNPQRSW"},
 }
 
+#: The most animation time one frame may advance in the real loop, seconds.
+MAX_DT = 0.25
+
 #: Keys that act again while held (auto-repeat); toggles act once per press.
 REPEATING = frozenset({"page_up", "page_down", "home", "insert", "right", "n"})
 
@@ -299,8 +302,10 @@ class Viewer:
         def on_close(_w):
             self.state.quit = True
 
-        # Keep references: glfw holds only weak ctypes pointers to them.
-        self._callbacks = (on_key, on_button, on_cursor, on_scroll, on_resize, on_close)
+        #: The glfw callbacks installed, by event (tests call them as glfw would).
+        #: Holding them also keeps them alive: glfw has only ctypes pointers.
+        self.callbacks = {"key": on_key, "button": on_button, "cursor": on_cursor,
+                          "scroll": on_scroll, "resize": on_resize, "close": on_close}
         glfw.set_key_callback(w, on_key)
         glfw.set_mouse_button_callback(w, on_button)
         glfw.set_cursor_pos_callback(w, on_cursor)
@@ -369,6 +374,9 @@ class Viewer:
             dt = self.fixed_dt
         else:
             dt = 0.0 if self._last_time is None else now - self._last_time
+            # A stall (window dragged, machine suspended) must not jump the
+            # animation: at most MAX_DT of play per frame.
+            dt = min(dt, MAX_DT)
         self._last_time = now
         self.scene.speed = self.state.speed
         # A frame that set the pose (rewind, step, rest, switch) shows that pose
