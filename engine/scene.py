@@ -29,6 +29,7 @@ import numpy as np
 
 from engine.animation.binding import Binding, bind
 from engine.animation.clock import Player
+from engine.animation.track import pose_players
 from engine.animation.units import detect_unit_scale
 from engine.formats.model import Material, Model
 from engine.formats.motion import Motion
@@ -206,6 +207,39 @@ def _rigid_inverse(m: np.ndarray) -> np.ndarray:
     return rigid_inverse(m)
 
 
+class PoseCache:
+    """Current poses of a set of characters, computed together and kept until their
+    playback state changes.
+
+    Asking for any character's pose (re)poses every stale character of the set in
+    one vectorised pass (:func:`~engine.animation.track.pose_players`): the
+    batches of a scene share one cache, so characters of different models and
+    motions are still posed together.
+
+    Args:
+        characters: returns the characters to pose together.
+    """
+
+    def __init__(self, characters) -> None:
+        self._characters = characters
+        self._keys: dict[int, tuple] = {}
+        self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def get(self, characters: Sequence[Character]) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per character, ``(W, W · W_rest^-1)`` (J, 4, 4) float64 of its current pose."""
+        keys = self._keys
+        if any(keys.get(id(c)) != c.player.state_key() for c in characters):
+            stale = [c for c in self._characters() if keys.get(id(c)) != c.player.state_key()]
+            for c, pose in zip(stale, pose_players([c.player for c in stale]), strict=True):
+                keys[id(c)] = c.player.state_key()
+                self._poses[id(c)] = pose
+        return [self._poses[id(c)] for c in characters]
+
+    def clear(self) -> None:
+        self._keys.clear()
+        self._poses.clear()
+
+
 class SkinBatch:
     """Characters sharing one model and binding, hence one layout.
 
@@ -216,11 +250,14 @@ class SkinBatch:
         characters: N characters, in the order of the palette rows.
     """
 
-    def __init__(self, model: Model, binding: Binding, layout: SkinLayout) -> None:
+    def __init__(
+        self, model: Model, binding: Binding, layout: SkinLayout, poses: PoseCache | None = None
+    ) -> None:
         self.model = model
         self.binding = binding
         self.layout = layout
         self.characters: list[Character] = []
+        self._poses = poses if poses is not None else PoseCache(lambda: self.characters)
 
     @property
     def materials(self) -> dict[str, Material]:
@@ -247,43 +284,26 @@ class SkinBatch:
             for i, ch in enumerate(self.characters):
                 ch.palette(form, out[i])
             return out
-        # Characters that are a plain sample of a shared track are posed together,
-        # one vectorised call per track (lookups and slerps for all of them at once);
-        # the rest (at rest, crossfading) one by one.
-        groups: dict[tuple, tuple[list[int], list[float]]] = {}
-        singles: list[int] = []
-        for i, ch in enumerate(self.characters):
-            p = ch.player
-            pos = p.sample_position()
-            if pos is None:
-                singles.append(i)
-                continue
-            key = (id(p.track), p.root_motion, p.mode == "loop")
-            idx, positions = groups.setdefault(key, ([], []))
-            idx.append(i)
-            positions.append(pos)
+        if not self.characters:
+            return out
         nj = self.layout.num_joints
-        for (_, root_motion, loop), (idx, positions) in groups.items():
-            chars = [self.characters[i] for i in idx]
-            track = chars[0].player.track
-            g = np.stack([c.G for c in chars])
-            sel = slice(idx[0], idx[-1] + 1) if idx[-1] - idx[0] + 1 == len(idx) else idx
-            if form == "absolute":
-                out[sel, :nj] = track.poses_at(np.asarray(positions), root_motion, loop,
-                                               skin=True, G=g)
-                out[sel, nj] = g
-            else:
-                world = track.poses_at(np.asarray(positions), root_motion, loop, skin=False)
-                prev_inv = np.stack([c._prev_inverse for c in chars])
-                g_prev_inv = np.stack([c._prev_G_inv for c in chars])
-                out[sel, :nj] = g[:, None] @ (world @ prev_inv) @ g_prev_inv[:, None]
-                out[sel, nj] = g @ g_prev_inv
-                inv = _rigid_inverse(world)
-                for k, c in enumerate(chars):
-                    c._prev_inverse = inv[k]
-                    c._prev_G, c._prev_G_inv = c.G, c.G_inverse
-        for i in singles:
-            self.characters[i].palette(form, out[i])
+        poses = self._poses.get(self.characters)
+        g = np.stack([c.G for c in self.characters])
+        if form == "absolute":
+            skin = np.stack([s for _, s in poses])
+            np.matmul(g[:, None], skin, out=skin)
+            out[:, :nj] = skin
+            out[:, nj] = g
+            return out
+        world = np.stack([w for w, _ in poses])
+        prev_inv = np.stack([c._prev_inverse for c in self.characters])
+        g_prev_inv = np.stack([c._prev_G_inv for c in self.characters])
+        out[:, :nj] = g[:, None] @ (world @ prev_inv) @ g_prev_inv[:, None]
+        out[:, nj] = g @ g_prev_inv
+        inv = _rigid_inverse(world)
+        for k, c in enumerate(self.characters):
+            c._prev_inverse = inv[k]
+            c._prev_G, c._prev_G_inv = c.G, c.G_inverse
         return out
 
     def reset_incremental(self) -> None:
@@ -308,6 +328,7 @@ class Scene:
         self._batches: list[SkinBatch] | None = None
         self._layouts: dict[tuple, SkinLayout] = {}
         self._bindings: dict[tuple, Binding] = {}
+        self._pose_cache = PoseCache(lambda: self.characters)
 
     @property
     def version(self) -> int:
@@ -407,7 +428,9 @@ class Scene:
             for ch in self.characters:
                 b = groups.get(id(ch.layout))
                 if b is None:
-                    b = groups[id(ch.layout)] = SkinBatch(ch.model, ch.binding, ch.layout)
+                    b = groups[id(ch.layout)] = SkinBatch(
+                        ch.model, ch.binding, ch.layout, self._pose_cache
+                    )
                 b.characters.append(ch)
             self._batches = list(groups.values())
         return self._batches

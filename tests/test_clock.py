@@ -246,3 +246,31 @@ def test_rest_frame_option(walk):
     w = p.world_matrices()
     np.testing.assert_allclose(p.skin_matrices(), w @ np.linalg.inv(frame_world(walk, 2)),
                                atol=1e-12)
+
+
+def test_many_players_posed_together_equal_each_alone(walk, wave):
+    from engine.animation.track import Track, pose_players
+
+    players = [Player([walk, wave], speed=s, phase=ph) for s, ph in
+               [(1, 0), (0.5, 0.3), (-1.3, 0.6), (1, 0.1), (2, 0.2), (1, 0.7)]]
+    players[1].rest_pose()
+    players[2].root_motion = False
+    players[3].switch(1, crossfade=0.3)
+    players[4].switch(1)
+    players[4].advance(0)
+    for _ in range(3):
+        for p in players:
+            p.advance(0.37 * FT)
+        for p, (w, s) in zip(players, pose_players(players), strict=True):
+            np.testing.assert_allclose(w, p.world_matrices(), atol=1e-12)
+            np.testing.assert_allclose(s, p.skin_matrices(), atol=1e-12)
+    # A crowd on one track, placements folded into the roots.
+    track = Track.of(walk)
+    pos = np.array([0.0, 1.5, 2.25, 3.5])
+    g = np.stack([np.eye(4)] * 4)
+    g[:, :3, 3] = np.arange(12).reshape(4, 3)
+    skins = track.poses_at(pos, G=g)
+    for k, f in enumerate(pos):
+        q = Player([walk])
+        q.advance(f * FT)
+        np.testing.assert_allclose(skins[k], g[k] @ q.skin_matrices(), atol=1e-12)

@@ -278,11 +278,15 @@ class Player:
         f = int(pos)
         return f if f == pos and f < self.track.num_frames else None
 
+    def state_key(self) -> tuple:
+        """Hashable playback state: equal keys mean the same pose (for pose caches)."""
+        return (self.index, self.time, self.at_rest, self._fade, self.root_motion,
+                self.interpolate, self.mode, id(self.track))
+
     def sample_position(self) -> float | None:
         """The frame position to sample the current track at, when the pose is a plain
-        sample of it (not at rest, not fading); else None. Lets a batch of players
-        that share a track be posed in one vectorised call
-        (:meth:`Track.poses_at <engine.animation.track.Track.poses_at>`)."""
+        sample of it (not at rest, not fading); else None. Lets many players be
+        posed in one vectorised call (:func:`engine.animation.track.pose_players`)."""
         if self.at_rest or self._fade is not None or self.track.num_frames == 0:
             return None
         pos = self.frame

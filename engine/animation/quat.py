@@ -32,22 +32,24 @@ def multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
+_CROSS_INDEX = np.array([[0, 3, 2], [3, 0, 1], [2, 1, 0]])
+_CROSS_SIGN = np.array([[0.0, -1.0, 1.0], [1.0, 0.0, -1.0], [-1.0, 1.0, 0.0]])
+
+
 def to_matrices(q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """(..., 3, 3) rotation matrices of unit quaternions (..., 4)."""
-    w, x, y, z = np.moveaxis(q, -1, 0)
+    """(..., 3, 3) rotation matrices of unit quaternions (..., 4).
+
+    ``R = (w² - v·v) I + 2 v vᵀ + 2 w [v]×``, a handful of whole-array operations.
+    """
+    w = q[..., 0, None, None]
+    v = q[..., 1:]
+    r = 2.0 * (v[..., :, None] * v[..., None, :])
+    r += (2.0 * w) * (v[..., (_CROSS_INDEX - 1) % 3] * _CROSS_SIGN)
+    diag = w[..., 0, 0] ** 2 - np.sum(v * v, axis=-1)
+    r[..., [0, 1, 2], [0, 1, 2]] += diag[..., None]
     if out is None:
-        out = np.empty(q.shape[:-1] + (3, 3))
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
-    out[..., 0, 0] = 1 - 2 * (yy + zz)
-    out[..., 0, 1] = 2 * (xy - wz)
-    out[..., 0, 2] = 2 * (xz + wy)
-    out[..., 1, 0] = 2 * (xy + wz)
-    out[..., 1, 1] = 1 - 2 * (xx + zz)
-    out[..., 1, 2] = 2 * (yz - wx)
-    out[..., 2, 0] = 2 * (xz - wy)
-    out[..., 2, 1] = 2 * (yz + wx)
-    out[..., 2, 2] = 1 - 2 * (xx + yy)
+        return r
+    out[...] = r
     return out
 
 

@@ -39,6 +39,8 @@ class Track:
         self.levels = pose.hierarchy_levels(self.parents)
         self.level_parents = [self.parents[lv] for lv in self.levels]
         self.roots = np.flatnonzero(self.parents < 0)
+        #: Motions with equal keys have the same tree, so can be posed in one pass.
+        self.skeleton_key = tuple(self.parents.tolist())
         self.quats = pose.local_quaternions(motion)
         self._trans = {True: pose.local_translations(motion)}
         self.rest_local = pose.rest_local_matrices(motion, rest_frame)
@@ -186,7 +188,10 @@ class Track:
         """(..., J, 4, 4) world matrices from local (..., J, 4) quaternions and (..., J, 3)
         translations: one matmul per tree level, not per joint. ``G`` (..., 4, 4), if
         given, is applied to the roots (so to every joint)."""
-        local = pose.compose(quat.to_matrices(quats), trans)
+        local = np.zeros(quats.shape[:-1] + (4, 4))
+        local[..., :3, :3] = quat.to_matrices(quats)
+        local[..., :3, 3] = trans
+        local[..., 3, 3] = 1.0
         if G is not None:
             local[..., self.roots, :, :] = G[..., None, :, :] @ local[..., self.roots, :, :]
         world = np.empty_like(local)
@@ -196,3 +201,49 @@ class Track:
             else:
                 world[..., lv, :, :] = world[..., par, :, :] @ local[..., lv, :, :]
         return world
+
+
+def pose_players(players) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Current ``(W, W · W_rest^-1)`` of many players, (J, 4, 4) float64 each.
+
+    Players on a whole frame read their track's tables (no work); players
+    between frames are slerped and composed down the tree *together*, one
+    vectorised pass for every group sharing a skeleton shape, whatever motion
+    each plays; the rare others (at rest, crossfading) are posed one by one.
+    """
+    out: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(players)
+    groups: dict[tuple, list] = {}
+    for n, p in enumerate(players):
+        pos = p.sample_position()
+        if pos is None:
+            out[n] = (p.world_matrices(), p.skin_matrices())
+            continue
+        tr = p.track
+        nf = tr.num_frames
+        f0 = min(max(int(pos), 0), nf - 1)
+        a = pos - f0
+        f1 = (f0 + 1) % nf if p.mode == "loop" else min(f0 + 1, nf - 1)
+        if a <= 0.0 or f1 == f0:
+            out[n] = (tr.world(p.root_motion)[f0], tr.skin(p.root_motion)[f0])
+            continue
+        groups.setdefault(tr.skeleton_key, []).append((n, tr, f0, f1, a, p.root_motion))
+    for items in groups.values():
+        tr0 = items[0][1]
+        q0 = np.stack([tr.quats[f0] for _, tr, f0, _, _, _ in items])
+        q1 = np.stack([tr.quats[f1] for _, tr, _, f1, _, _ in items])
+        t0 = np.stack([tr.trans(rm)[f0] for _, tr, f0, _, _, rm in items])
+        t1 = np.stack([tr.trans(rm)[f1] for _, tr, _, f1, _, rm in items])
+        a = np.array([it[4] for it in items])
+        q = quat.slerp(q0, q1, a[:, None])
+        world = tr0.world_from_local(q, t0 + a[:, None, None] * (t1 - t0))
+        if all(it[1] is tr0 for it in items):
+            skin = tr0.skin_from_world(world)
+        elif all(it[1]._rest_is_translation for it in items):
+            rest_p = np.stack([it[1].rest_world[:, :3, 3:] for it in items])
+            skin = world.copy()
+            skin[..., :3, 3:] -= world[..., :3, :3] @ rest_p
+        else:
+            skin = world @ np.stack([it[1].rest_inverse for it in items])
+        for k, it in enumerate(items):
+            out[it[0]] = (world[k], skin[k])
+    return out  # type: ignore[return-value]
