@@ -128,6 +128,15 @@ _DEFAULT_SET = (DEFAULT_MATERIAL_NAME,)
 _F32_MAX = float(np.finfo(np.float32).max)
 
 
+def _find_byte(arr: np.ndarray, value: int, chunk: int = 1 << 18) -> np.ndarray:
+    """Positions of ``value`` in a uint8 array; in chunks, so the temporary mask
+    stays in cache instead of costing a fresh allocation of the whole file."""
+    if arr.size <= chunk:
+        return np.flatnonzero(arr == value)
+    return np.concatenate([np.flatnonzero(arr[i : i + chunk] == value) + i
+                           for i in range(0, arr.size, chunk)])
+
+
 def _is_blank(c: np.ndarray) -> np.ndarray:
     """Space, tab, VT or FF (uint8 array)."""
     return (c == 32) | ((c >= 9) & (c <= 12) & (c != 10))
@@ -161,13 +170,13 @@ class _Text:
             data += b"\n"
         self.buf = bytearray(data)
         self.arr = np.frombuffer(self.buf, np.uint8)
-        self.newlines = np.flatnonzero(self.arr == 10)
+        self.newlines = _find_byte(self.arr, 10)
         changed = False
         if b"\\" in data:
             changed = self._join_continuations(data)
         if b"#" in data:
-            self._blank_inline_comments()
-        nl = np.flatnonzero(self.arr == 10) if changed else self.newlines
+            self._blank_inline_comments(data)
+        nl = _find_byte(self.arr, 10) if changed else self.newlines
         self.ends = nl
         starts = np.empty(nl.size, np.int64)
         starts[0] = 0
@@ -199,13 +208,13 @@ class _Text:
             changed = True
         return changed
 
-    def _blank_inline_comments(self) -> None:
-        arr, buf = self.arr, self.buf
-        if buf.count(b"#") < 4096:
-            hashes, h = [], buf.find(b"#")
+    def _blank_inline_comments(self, data: bytes) -> None:
+        arr = self.arr
+        if data.count(b"#") < 4096:  # (bytes, not the bytearray: many times faster)
+            hashes, h = [], data.find(b"#")
             while h >= 0:
                 hashes.append(h)
-                h = buf.find(b"#", h + 1)
+                h = data.find(b"#", h + 1)
             hashes = np.array(hashes, np.int64)
         else:
             hashes = np.flatnonzero(arr == 35)
@@ -215,7 +224,7 @@ class _Text:
         for h in inline.tolist():
             if h < done:
                 continue
-            end = self.buf.find(b"\n", h)
+            end = data.find(b"\n", h)
             self.buf[h:end] = b" " * (end - h)
             done = end
 
