@@ -460,11 +460,11 @@ def case_scale(env: BenchEnv) -> Batches:
 
 
 def case_load_obj(env: BenchEnv) -> Batches:
-    """``engine.load_obj`` on a generated OBJ (~10 MB; ~2.5 MB quick), peers beside it."""
+    """``engine.load_obj`` on a generated OBJ (~13 MB; ~3 MB quick), peers beside it."""
     from engine.benchmarks.loaders import obj_loaders, write_big_obj
 
     path = env.tmpdir() / "big.obj"
-    counts = write_big_obj(path, patches=10 if env.quick else 40)
+    counts = write_big_obj(path, patches=11 if env.quick else 44)
     facts = {**counts, "file_mb": path.stat().st_size / 1e6}
     yield [Workload("load_obj" if name == "gpuskin" else f"load_obj.{name}", fn,
                     extra={**facts, "loader": name})

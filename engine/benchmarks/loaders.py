@@ -20,14 +20,14 @@ import numpy as np
 MATERIALS = ("skin", "cloth", "metal", "leather", "eyes")
 
 
-def write_big_obj(path: str | os.PathLike, *, patches: int = 40, n: int = 40,
+def write_big_obj(path: str | os.PathLike, *, patches: int = 44, n: int = 40,
                   seed: int = 0) -> dict[str, int]:
     """Write a generated OBJ at ``path`` (and ``<stem>.mtl`` beside it).
 
-    ``patches`` grid patches of ``n`` x ``n`` cells each; even patches are
-    written as quads, odd ones as two triangles per cell, so the face list mixes
+    ``patches`` grid patches of ``n`` x ``n`` cells each; every fourth patch is
+    written as quads, the others as two triangles per cell, so the face list mixes
     corner counts. Every patch is its own ``g`` group with a ``usemtl``. With the
-    defaults the file is about 10 MB with about 64k faces (128k triangles).
+    defaults the file is about 13 MB with 123k faces (141k triangles).
 
     Returns the counts the file holds: faces, triangles, positions, groups.
     """
@@ -55,7 +55,7 @@ def write_big_obj(path: str | os.PathLike, *, patches: int = 40, n: int = 40,
         idx = np.arange(m * m).reshape(m, m) + base + 1
         a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
         c, d = idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
-        if p % 2 == 0:
+        if p % 4 == 0:
             out.append("".join(f"f {i}/{i}/{i} {j}/{j}/{j} {k}/{k}/{k} {q}/{q}/{q}\n"
                                for i, j, k, q in zip(a, b, c, d, strict=True)))
             faces += a.size
