@@ -1,13 +1,13 @@
 """A real X server for the viewer tests: Xvfb on a free display, plus xdotool.
 
-The ``xvfb`` fixture (session scope) starts ``Xvfb -screen 0 1280x1024x24`` on a
+``xvfb_server`` (session scope) starts ``Xvfb -screen 0 1280x1024x24`` on a
 display number the server picks itself (``-displayfd``, so parallel runs never
-collide), points ``DISPLAY`` at it for the tests and their subprocesses, and
-kills it at the end. It skips only where Xvfb is not installed *and* the run is
-not CI: with ``CI`` set (CI sets ``CI=true``) a missing Xvfb is a failure, so
-the viewer tests cannot silently stop running there.
+collide) and kills it at the end; ``xvfb`` points ``DISPLAY`` at it for one
+test (and the subprocesses it starts). They skip only where Xvfb is not
+installed *and* the run is not CI: with ``CI`` set (CI sets ``CI=true``) a
+missing Xvfb is a failure, so the viewer tests cannot silently stop running there.
 
-Import the fixture into a test module with ``from xvfb import xvfb``.
+Load the fixtures in a test module with ``pytest_plugins = ("xvfb",)``.
 """
 
 from __future__ import annotations
@@ -106,18 +106,19 @@ def stop_xvfb(proc: subprocess.Popen) -> None:
 
 
 @pytest.fixture(scope="session")
-def xvfb():
-    """A running Xvfb; ``DISPLAY`` points at it for the whole session's viewer tests."""
+def xvfb_server():
+    """A running Xvfb for the whole session (started on first use)."""
     server = start_xvfb()
-    saved = {k: os.environ.get(k) for k in ("DISPLAY", "WAYLAND_DISPLAY")}
-    os.environ["DISPLAY"] = server.display
-    os.environ.pop("WAYLAND_DISPLAY", None)  # glfw must pick X11, i.e. this server
     try:
         yield server
     finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
         stop_xvfb(server.process)
+
+
+@pytest.fixture
+def xvfb(xvfb_server, monkeypatch):
+    """The session's Xvfb, with ``DISPLAY`` pointing at it for this test only
+    (tests that check the no-display paths must not see it)."""
+    monkeypatch.setenv("DISPLAY", xvfb_server.display)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)  # glfw must pick X11: this server
+    return xvfb_server
