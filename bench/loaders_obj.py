@@ -1,11 +1,15 @@
 """OBJ loader benchmark: ``engine.load_obj`` against tinyobjloader (C++) and trimesh.
 
 Run ``python -m bench.loaders_obj`` (or ``python bench/loaders_obj.py``) from the
-repository root. It writes a generated ~10 MB OBJ (grid patches with ``v``/``vt``/
+repository root. It writes a generated ~13 MB OBJ (grid patches with ``v``/``vt``/
 ``vn``, quads and triangles, one ``g`` group and ``usemtl`` per patch, an MTL
 beside it) into a temporary folder and prints the median of several loads for
 each loader. The peers are optional: a loader that is not importable gets
 ``None``.
+
+Measured on the 2-core development machine (busy with other work, so medians
+vary by +-30%): gpuskin ~230 ms, tinyobjloader 2.0.0rc13 ~90 ms, trimesh 5.2.4
+~650 ms.
 """
 
 from __future__ import annotations

@@ -932,6 +932,8 @@ def _normalise(vec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(unit vectors, mask of rows that had a usable length)."""
     length = np.sqrt(np.einsum("ij,ij->i", vec, vec))
     ok = (length > 1e-30) & np.isfinite(length)
+    if ok.all():
+        return vec / length[:, None], ok
     out = np.zeros_like(vec)
     out[ok] = vec[ok] / length[ok, None]
     return out, ok
