@@ -56,17 +56,17 @@ def to_matrices(q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
 def slerp(q0: np.ndarray, q1: np.ndarray, t) -> np.ndarray:
     """(..., 4) spherical interpolation from ``q0`` (t = 0) to ``q1`` (t = 1), shortest arc.
 
-    ``t`` is a scalar or broadcasts against ``q0[..., 0]``.
+    ``q0``, ``q1`` unit quaternions; ``t`` a scalar or broadcasting against
+    ``q0[..., 0]``. The weights are computed on the (...,) angles; only the final
+    blend touches the 4-vectors.
     """
     t = np.asarray(t, dtype=np.float64)[..., None]
     d = np.sum(q0 * q1, axis=-1, keepdims=True)
-    q1 = np.where(d < 0, -q1, q1)  # q and -q are the same rotation: take the short way
-    d = np.abs(d)
-    theta = np.arccos(np.clip(d, -1.0, 1.0))
+    sign = np.where(d < 0.0, -1.0, 1.0)  # q and -q are one rotation: take the short way
+    theta = np.arccos(np.minimum(d * sign, 1.0))
     sin_theta = np.sin(theta)
-    near = sin_theta < 1e-9
-    safe = np.where(near, 1.0, sin_theta)
-    w0 = np.where(near, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
-    w1 = np.where(near, t, np.sin(t * theta) / safe)
-    q = w0 * q0 + w1 * q1
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+    near = sin_theta < 1e-9  # (nearly) equal rotations: the weights tend to 1 - t, t
+    inv = 1.0 / np.where(near, 1.0, sin_theta)
+    w0 = np.where(near, 1.0 - t, np.sin((1.0 - t) * theta) * inv)
+    w1 = np.where(near, t, np.sin(t * theta) * inv) * sign
+    return w0 * q0 + w1 * q1
