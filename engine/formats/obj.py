@@ -168,7 +168,7 @@ class _Text:
             data = data.replace(b"\r\n", b" \n").replace(b"\r", b"\n")
         if not data.endswith(b"\n"):
             data += b"\n"
-        self.buf = bytearray(data)
+        self.buf: bytes | bytearray = data  # a bytearray once something is blanked
         self.arr = np.frombuffer(self.buf, np.uint8)
         self.newlines = _find_byte(self.arr, 10)
         changed = False
@@ -183,6 +183,12 @@ class _Text:
         starts[1:] = nl[:-1] + 1
         self.starts = self._skip_blanks(starts)
         self.codes = self._classify()
+
+    def _writable(self) -> bytearray:
+        if not isinstance(self.buf, bytearray):
+            self.buf = bytearray(self.buf)
+            self.arr = np.frombuffer(self.buf, np.uint8)
+        return self.buf
 
     def line(self, offset: int) -> int:
         """1-based line number of a byte offset."""
@@ -204,7 +210,7 @@ class _Text:
             if m.end() == len(data):
                 raise ParseError(self.source, self.line(m.start()),
                                  "line continuation '\\' at the end of the file")
-            self.buf[m.start() : m.end()] = b" " * (m.end() - m.start())
+            self._writable()[m.start() : m.end()] = b" " * (m.end() - m.start())
             changed = True
         return changed
 
@@ -225,7 +231,7 @@ class _Text:
             if h < done:
                 continue
             end = data.find(b"\n", h)
-            self.buf[h:end] = b" " * (end - h)
+            self._writable()[h:end] = b" " * (end - h)
             done = end
 
     def _skip_blanks(self, starts: np.ndarray) -> np.ndarray:
@@ -261,7 +267,7 @@ class _Text:
         codes[s >= ends] = _EMPTY
         return codes
 
-    def gather(self, idx: np.ndarray) -> tuple[bytearray, np.ndarray]:
+    def gather(self, idx: np.ndarray) -> tuple[bytes, np.ndarray]:
         """The statements ``idx`` (sorted) copied into one buffer, back to back.
 
         Returns the buffer and each statement's offset in it (the statement
@@ -273,8 +279,7 @@ class _Text:
         last = np.concatenate((brk - 1, [idx.size - 1]))
         lo, hi = s[first], ends[last] + 1
         mv = memoryview(self.buf)
-        block = bytearray(b"".join([mv[a:b] for a, b in zip(lo.tolist(), hi.tolist(),
-                                                           strict=True)]))
+        block = b"".join([mv[a:b] for a, b in zip(lo.tolist(), hi.tolist(), strict=True)])
         run_at = np.concatenate(([0], np.cumsum(hi - lo)[:-1]))
         run_of = np.repeat(np.arange(first.size), np.diff(np.concatenate((first, [idx.size]))))
         offsets = run_at[run_of] + (s - lo[run_of])
@@ -284,7 +289,7 @@ class _Text:
 # ---------------------------------------------------------------------- numbers
 
 
-def _fast_floats(block: bytearray, offsets: np.ndarray, kw: bytes, lo: int, hi: int,
+def _fast_floats(data: bytes, offsets: np.ndarray, kw: bytes, lo: int, hi: int,
                  need: int) -> np.ndarray | None:
     """All numbers of ``v``/``vt``/``vn`` statements at once, or None to decline.
 
@@ -292,10 +297,10 @@ def _fast_floats(block: bytearray, offsets: np.ndarray, kw: bytes, lo: int, hi: 
     has fewer. Declines on any character outside plain decimal numbers, a count
     outside [lo, hi], or a token that is not exactly one number within float32.
     """
-    data = bytes(block)
     n = offsets.size
     if data.translate(None, _FLOAT_CHARS + kw):
         return None
+    block = bytearray(data)  # keywords get blanked in here when needed
     a = np.frombuffer(block, np.uint8)
     vals = None
     counts = _canonical_counts(data, kw, n)
@@ -460,16 +465,17 @@ class _Corners:
         self.zero_face = zero_face  # the first face with a 0 index written, or -1
 
 
-def _fast_faces(block: bytearray, offsets: np.ndarray) -> _Corners | None:
+def _fast_faces(data: bytes, offsets: np.ndarray) -> _Corners | None:
     """All face corners at once, or None to decline (then the reference path runs).
 
     Accepts only digits, ``-``, ``/`` and blanks, every corner ``v``, ``v/vt``,
     ``v//vn`` or ``v/vt/vn`` with no empty field, and exactly one integer per
     field. A 0 found here is left for the caller to report.
     """
-    got = _canonical_faces(bytes(block), offsets.size)
+    got = _canonical_faces(data, offsets.size)
     if got is not None:
         return got
+    block = bytearray(data)
     a = np.frombuffer(block, np.uint8)
     a[offsets] = 32
     if block.translate(None, _FACE_CHARS):
