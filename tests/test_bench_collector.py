@@ -114,12 +114,18 @@ def test_interleaved_sampling_alternates_workloads():
     res = col.measure_interleaved([
         ("a", lambda: order.append("a"), 1.0, {}),
         ("b", lambda: order.append("b"), 2.0, {"k": 1}),
-    ])
+    ], rewarm=0)
     assert order[:4] == ["a", "a", "b", "b"]  # warm-up, workload by workload
     assert order[4:] == ["a", "b"] * 4  # then one sample of each in turn
     assert [r.name for r in res] == ["a", "b"] and res[1].per == 2.0
     assert res[1].to_json()["k"] == 1 and res[0].to_json()["interleaved"] is True
     assert set(col.results) == {"a", "b"}
+    order.clear()
+    col.measure_interleaved([("a", lambda: order.append("a"), 1.0, {}),
+                             ("b", lambda: order.append("b"), 1.0, {})], rounds=2, rewarm=1)
+    assert order[4:] == ["a", "a", "b", "b"] * 2  # an untimed call before each sample
+    with pytest.raises(ValueError, match="rewarm"):
+        col.measure_interleaved([], rewarm=-1)
 
 
 def test_collector_stats_of_known_samples():

@@ -205,18 +205,26 @@ class Collector:
         items: Sequence[tuple[str, Callable[[], object], float, dict[str, Any]]],
         *,
         rounds: int | None = None,
+        rewarm: int = 1,
     ) -> list[Result]:
         """Time several workloads in alternation: round after round, every workload takes
         one sample in turn.
 
         A ratio of two medians is then immune to slow drifts of the machine (another
         process starting, frequency scaling): both numbers saw the same conditions.
+        Each sample is preceded by ``rewarm`` untimed calls of the same workload, so
+        that it does not pay for what the previous workload did to the caches and to
+        llvmpipe's worker threads (asleep after a stretch of numpy work): without it
+        the compute pass measured ~1.5-2x slower in alternation than alone.
 
         Args:
             items: ``(name, fn, per, extra)`` for each workload.
             rounds: samples per workload (default: the collector's repeat count, cut
                 so the whole set fits ``budget_s`` times the number of workloads).
+            rewarm: untimed calls before each sample.
         """
+        if rewarm < 0:
+            raise ValueError(f"rewarm: must be >= 0, got {rewarm}")
         gc_was = gc.isenabled()
         gc.collect()
         gc.disable()
@@ -236,12 +244,14 @@ class Collector:
                 cost += t_warm * k
             n = self.repeat if rounds is None else rounds
             if rounds is None and self.budget_s is not None:
-                fit = int(self.budget_s * len(items) / max(cost, 1e-9))
+                fit = int(self.budget_s * len(items) / max(cost * (1 + rewarm), 1e-9))
                 n = max(self.min_repeat, min(n, fit))
             times: list[list[float]] = [[] for _ in items]
             for _ in range(n):
                 for i, (_, fn, per, _) in enumerate(items):
                     k = inner[i]
+                    for _ in range(rewarm * k):
+                        fn()
                     t0 = time.perf_counter()
                     for _ in range(k):
                         fn()
