@@ -220,6 +220,10 @@ class Viewer:
         fb = self._fb_size = self.framebuffer_size
         self.ctx.screen.viewport = (0, 0, *fb)
         self.renderer = SceneRenderer(self.ctx, self.scene, fb)
+        # Aim at the pose the first frame shows (the renderer aims at the rest
+        # pose, where a BVH's root often is not: CMU files stand at y = 0 in
+        # the rest pose and walk at hip height).
+        self.renderer.camera.frame_bounds(*self.renderer.current_bounds())
         from engine.viewer.overlay import TextOverlay
 
         self._overlay = TextOverlay(self.ctx)
