@@ -7,6 +7,9 @@
   path uploads the layout once and one palette per character,
   ``palettes() -> (N, S, 4, 4) float32``.
 * :class:`Scene` owns them, steps playback and answers bounds.
+* :class:`PoseCache` (one per scene, shared by its batches) poses every
+  character whose playback state changed in one vectorised pass, whatever
+  model or motion it has, so a crowd costs a few microseconds a character.
 * :class:`CpuSceneSkinner` skins every batch with numpy.
 
 Palette forms (see :mod:`engine.skinning.palette`): ``'absolute'``
