@@ -2,6 +2,7 @@
 
     python bench/sweep.py                       # LP_NUM_THREADS 1 2 4 x workgroups 32..1024
     python bench/sweep.py --threads 2 --workgroups 64 256 --out bench/results/sweep.json
+    python bench/sweep.py --out bench/results/sweep.json -- --quick --packed-normals
 
 Each combination runs ``gpuskin bench --json`` in a fresh process (llvmpipe reads
 ``LP_NUM_THREADS`` when the context is created), on the GPU-dependent cases and
@@ -53,7 +54,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{rat.get('gpu_skin/floor', float('nan')):>11.1f}"
               f"{res.get('frame_gpu', {}).get('median_ms', float('nan')):>11.1f}"
               f"{rat.get('frame_gpu/frame_static', float('nan')):>14.3f}", flush=True)
-        rows.append({"LP_NUM_THREADS": threads, "workgroup_size": wg, "report": rep})
+        rows.append({"LP_NUM_THREADS": threads, "workgroup_size": wg, "args": args.extra,
+                     "report": rep})
     if args.out:
         args.out.write_text(json.dumps(rows, indent=1) + "\n")
     return 0

@@ -18,6 +18,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
+SWEEP_BEGIN, SWEEP_END = "<!-- sweep:begin -->", "<!-- sweep:end -->"
 
 MAIN_CASES = ("floor", "gpu_skin", "cpu_skin", "cpu_skin_upload", "frame_gpu", "frame_cpu",
               "frame_static", "pose", "pose_table", "peer_lbs", "peer_lbs_torch")
@@ -105,20 +106,49 @@ def markdown(report: dict, name: str) -> str:
     return "\n".join(out)
 
 
+def sweep_markdown(rows: list[dict]) -> str:
+    """The table of ``bench/sweep.py --out`` runs."""
+    out = ["| LP_NUM_THREADS | workgroup | options | gpu_skin median ms | min | gpu_skin/floor "
+           "| frame_gpu ms | frame_gpu/frame_static |",
+           "| ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: |"]
+    for row in rows:
+        rep = row["report"]
+        res, rat = rep["results"], rep["ratios"]
+        g = res.get("gpu_skin", {})
+        opts = " ".join(a for a in row.get("args", []) if a != "--quick") or "-"
+        out.append(
+            f"| {row['LP_NUM_THREADS']} | {row['workgroup_size']} | {opts} | "
+            f"{_ms(g.get('median_ms', float('nan')))} | {_ms(g.get('min_ms', float('nan')))} | "
+            f"{rat.get('gpu_skin/floor', float('nan')):.1f} | "
+            f"{_ms(res.get('frame_gpu', {}).get('median_ms', float('nan')))} | "
+            f"{rat.get('frame_gpu/frame_static', float('nan')):.2f} |")
+    return "\n".join(out)
+
+
+def _replace(text: str, begin: str, end: str, body: str, where: Path) -> str:
+    if begin not in text or end not in text:
+        raise SystemExit(f"{where}: no {begin} ... {end} section")
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    return f"{head}{begin}\n{body}\n{end}{tail}"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("report", type=Path, nargs="?", default=HERE / "results" / "llvmpipe.json")
     ap.add_argument("--readme", type=Path, default=HERE / "README.md")
+    ap.add_argument("--sweep", type=Path, default=HERE / "results" / "sweep.json",
+                    help="bench/sweep.py --out file, rendered where the README has a sweep "
+                         "section (skipped when the file does not exist)")
     args = ap.parse_args(argv)
     report = json.loads(args.report.read_text())
     text = args.readme.read_text()
-    if BEGIN not in text or END not in text:
-        raise SystemExit(f"{args.readme}: no {BEGIN} ... {END} section")
-    head, rest = text.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
     name = "gpuskin bench --quick" if report.get("quick") else "gpuskin bench"
-    body = markdown(report, name)
-    args.readme.write_text(f"{head}{BEGIN}\n{body}\n{END}{tail}")
+    text = _replace(text, BEGIN, END, markdown(report, name), args.readme)
+    if args.sweep.exists() and SWEEP_BEGIN in text:
+        rows = json.loads(args.sweep.read_text())
+        text = _replace(text, SWEEP_BEGIN, SWEEP_END, sweep_markdown(rows), args.readme)
+    args.readme.write_text(text)
     print(f"updated {args.readme}")
     return 0
 
