@@ -21,7 +21,8 @@ Statements
   most tools. Winding is kept.
 - ``g a b ...``: the faces that follow belong to every named group (``g``
   alone: to ``default``). Faces before any ``g`` are in ``default``. The
-  statement's name tuple is a *group set*: ``Model.group_sets`` lists them and
+  statement's name tuple is a *group set*: ``Model.group_sets`` lists those
+  that hold faces (in order of their first face) and
   ``Model.triangle_group_set`` gives each triangle's, so skinning can bind a
   face to the first name of its set that is a joint while ``Model.groups``
   lists the face under each name.
