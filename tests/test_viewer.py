@@ -494,6 +494,7 @@ def test_gpuskin_view_plays_a_bvh_alone_driven_through_the_x_server(xvfb, data_d
     assert proc.returncode == 0, err
     report = json.loads(out[out.index("{"):])
     assert report["frames"] > 0 and report["gl_error"] == "GL_NO_ERROR"
+    assert report["gl_objects"] == report["gl_objects_start"]
     left = report["gl_objects_left_at_close"]
     assert all(n == 0 for k, n in left.items() if k != "programs")
     (shot,) = tmp_path.glob("*.png")

@@ -35,8 +35,8 @@ def register(subparsers) -> None:
     p.add_argument("--seconds", type=float, default=None, metavar="S",
                    help="close the window after S seconds")
     p.add_argument("--report", action="store_true",
-                   help="at the end print JSON: frames, resident memory at start and end, "
-                        "live GL objects, GL error (for long-run checks)")
+                   help="at the end print JSON: frames, resident memory and live GL objects "
+                        "after the first frame and at the end, GL error (for long-run checks)")
     p.set_defaults(func=run)
 
 

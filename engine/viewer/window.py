@@ -149,6 +149,7 @@ class Viewer:
         self.out = out
         self.frames = 0
         self._rss_start = resident_memory()
+        self._gl_objects_start: dict[str, int] = {}
         self._started = clock()
         self.screenshots: list[Path] = []
         self._clock = clock
@@ -397,6 +398,11 @@ class Viewer:
             self._draw_hud()
             glfw.swap_buffers(self._window)
         self.frames += 1
+        if self.frames == 1:
+            # The baseline of a long run: after the first frame, when the
+            # context, the renderer and the driver's caches all exist.
+            self._rss_start = resident_memory()
+            self._gl_objects_start = self.gl_objects()
         s = self.state
         # The title follows every change the user makes at once, and the
         # FPS and frame twice a second (not every frame: each is a round trip
@@ -518,12 +524,13 @@ class Viewer:
 
     def report(self) -> dict:
         """Frames run, seconds open (on the viewer's clock), resident memory (bytes)
-        at start and now, live GL objects, the pending GL error."""
+        and live GL objects after the first frame and now, the pending GL error."""
         return {
             "frames": self.frames,
             "seconds": self._clock() - self._started,
             "rss_start": self._rss_start,
             "rss_now": resident_memory(),
+            "gl_objects_start": self._gl_objects_start,
             "gl_objects": self.gl_objects(),
             "gl_error": self.ctx.error,
         }
