@@ -32,7 +32,8 @@ def multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-_CROSS_INDEX = np.array([[0, 3, 2], [3, 0, 1], [2, 1, 0]])
+# [v]x as a gather of v's components with signs: [[0, -z, y], [z, 0, -x], [-y, x, 0]].
+_CROSS_INDEX = np.array([[0, 2, 1], [2, 0, 0], [1, 0, 0]])
 _CROSS_SIGN = np.array([[0.0, -1.0, 1.0], [1.0, 0.0, -1.0], [-1.0, 1.0, 0.0]])
 
 
@@ -44,9 +45,9 @@ def to_matrices(q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     w = q[..., 0, None, None]
     v = q[..., 1:]
     r = 2.0 * (v[..., :, None] * v[..., None, :])
-    r += (2.0 * w) * (v[..., (_CROSS_INDEX - 1) % 3] * _CROSS_SIGN)
-    diag = w[..., 0, 0] ** 2 - np.sum(v * v, axis=-1)
-    r[..., [0, 1, 2], [0, 1, 2]] += diag[..., None]
+    r += (2.0 * w) * (v[..., _CROSS_INDEX] * _CROSS_SIGN)
+    diag = r.reshape(r.shape[:-2] + (9,))[..., ::4]  # a view: r is fresh and contiguous
+    diag += (w[..., 0] ** 2 - np.sum(v * v, axis=-1, keepdims=True))
     if out is None:
         return r
     out[...] = r
