@@ -43,7 +43,9 @@ def markdown(report: dict, name: str) -> str:
         f"renderer `{m.get('renderer')}`, GL `{m.get('gl_version')}`; "
         f"numpy {m.get('numpy')}" + (f", torch {m['torch']}" if m.get("torch") else "")
         + f"; Python {m.get('python')}; LP_NUM_THREADS "
-        f"{m.get('LP_NUM_THREADS') or 'unset (llvmpipe uses every core)'}.",
+        f"{m.get('LP_NUM_THREADS') or 'unset (llvmpipe uses every core)'}; 1-minute load "
+        f"average {(m.get('load_average') or ['?'])[0]} at the start, "
+        f"{(report.get('load_average_end') or ['?'])[0]} at the end.",
         "",
         f"Scene: the demo, {sc.get('triangles')} triangles, {sc.get('vertices')} vertices, "
         f"{sc.get('characters')} characters in {sc.get('batches')} batches, "

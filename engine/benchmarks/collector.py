@@ -302,6 +302,13 @@ def _usable_cores() -> int:
         return os.cpu_count() or 1
 
 
+def _load_average() -> list[float] | None:
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except (AttributeError, OSError):
+        return None
+
+
 def _mesa_version(gl_version: str) -> str | None:
     """``"4.5 (Core Profile) Mesa 22.3.6"`` -> ``"22.3.6"``; None for non-Mesa drivers."""
     parts = gl_version.split()
@@ -327,6 +334,8 @@ def machine_info(gl: dict[str, str] | None = None) -> dict[str, Any]:
         "python": platform.python_version(),
         "numpy": np.__version__,
         "LP_NUM_THREADS": os.environ.get("LP_NUM_THREADS"),
+        # Other processes' load when the run started: how far to trust the spread.
+        "load_average": _load_average(),
     }
     try:
         import moderngl

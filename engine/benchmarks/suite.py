@@ -231,6 +231,7 @@ def run(
     }
     report["targets"] = check_targets(ratios, col.results, scale)
     report["elapsed_s"] = time.perf_counter() - t0
+    report["load_average_end"] = machine_info()["load_average"]
     return report
 
 
@@ -261,7 +262,8 @@ def format_table(report: dict[str, Any]) -> str:
         title,
         f"machine: {m.get('cpu')}, {m.get('cores')} cores; {m.get('renderer', 'no GL context')}"
         + (f", Mesa {m['mesa']}" if m.get("mesa") else "")
-        + f"; numpy {m.get('numpy')}; LP_NUM_THREADS={m.get('LP_NUM_THREADS') or 'unset'}",
+        + f"; numpy {m.get('numpy')}; LP_NUM_THREADS={m.get('LP_NUM_THREADS') or 'unset'}"
+        + (f"; load average {m['load_average'][0]:.2f}" if m.get("load_average") else ""),
         "",
         f"{'case':<{width}}{'median ms':>11}{'min':>10}{'max':>10}{'spread':>8}{'n':>5}",
     ]
