@@ -274,3 +274,19 @@ def test_many_players_posed_together_equal_each_alone(walk, wave):
         q = Player([walk])
         q.advance(f * FT)
         np.testing.assert_allclose(skins[k], g[k] @ q.skin_matrices(), atol=1e-12)
+
+
+def test_interpolated_pose_on_a_deep_tree_matches_the_joint_by_joint_hierarchy():
+    from anim_helpers import random_motion
+
+    from engine.animation import pose, quat
+
+    rng = np.random.default_rng(11)
+    m = random_motion(rng, num_joints=25, num_frames=4, frame_time=FT)
+    assert len(pose.hierarchy_levels(m.parents)) >= 5
+    p = Player([m], mode="once")
+    p.advance(1.3 * FT)
+    q0, q1 = pose.local_quaternions(m, 1)[0], pose.local_quaternions(m, 2)[0]
+    t0, t1 = pose.local_translations(m, 1)[0], pose.local_translations(m, 2)[0]
+    local = pose.compose(quat.to_matrices(quat.slerp(q0, q1, 0.3)), t0 + 0.3 * (t1 - t0))
+    np.testing.assert_allclose(p.world_matrices(), pose.hierarchy(m.parents, local), atol=1e-12)

@@ -41,6 +41,7 @@ class Track:
         self.roots = np.flatnonzero(self.parents < 0)
         #: Motions with equal keys have the same tree, so can be posed in one pass.
         self.skeleton_key = tuple(self.parents.tolist())
+        self._jumps = _pointer_jumps(self.parents)
         self.quats = pose.local_quaternions(motion)
         self._trans = {True: pose.local_translations(motion)}
         self.rest_local = pose.rest_local_matrices(motion, rest_frame)
@@ -188,19 +189,34 @@ class Track:
         """(..., J, 4, 4) world matrices from local (..., J, 4) quaternions and (..., J, 3)
         translations: one matmul per tree level, not per joint. ``G`` (..., 4, 4), if
         given, is applied to the roots (so to every joint)."""
-        local = np.zeros(quats.shape[:-1] + (4, 4))
-        local[..., :3, :3] = quat.to_matrices(quats)
-        local[..., :3, 3] = trans
-        local[..., 3, 3] = 1.0
+        nj = self.num_joints
+        # Slot J is an identity: the ancestor of the roots in the pointer jumping below.
+        acc = np.zeros(quats.shape[:-2] + (nj + 1, 4, 4))
+        acc[..., :nj, :3, :3] = quat.to_matrices(quats)
+        acc[..., :nj, :3, 3] = trans
+        acc[..., 3, 3] = 1.0
+        acc[..., nj, :3, :3] = np.eye(3)
         if G is not None:
-            local[..., self.roots, :, :] = G[..., None, :, :] @ local[..., self.roots, :, :]
-        world = np.empty_like(local)
-        for lv, par in zip(self.levels, self.level_parents, strict=True):
-            if par[0] < 0:  # depth 0: roots
-                world[..., lv, :, :] = local[..., lv, :, :]
-            else:
-                world[..., lv, :, :] = world[..., par, :, :] @ local[..., lv, :, :]
-        return world
+            acc[..., self.roots, :, :] = G[..., None, :, :] @ acc[..., self.roots, :, :]
+        # Pointer jumping: A_j <- A_anc(j) · A_j, anc <- anc(anc); after
+        # ceil(log2(depth + 1)) rounds every A_j is the whole product root..j:
+        # a few whole-array products instead of one per tree level.
+        for anc in self._jumps:
+            acc[..., :nj, :, :] = acc[..., anc, :, :] @ acc[..., :nj, :, :]
+        return acc[..., :nj, :, :]
+
+
+def _pointer_jumps(parents: np.ndarray) -> list[np.ndarray]:
+    """Ancestor index arrays for :meth:`Track.world_from_local`'s pointer jumping:
+    round k uses each joint's 2^k-th ancestor, ``J`` (an identity) past the root."""
+    nj = len(parents)
+    anc = np.where(np.asarray(parents) < 0, nj, parents).astype(np.int64)
+    jumps = []
+    while np.any(anc < nj):
+        jumps.append(anc)
+        ext = np.append(anc, nj)
+        anc = ext[anc]
+    return jumps
 
 
 def pose_players(players) -> list[tuple[np.ndarray, np.ndarray]]:
