@@ -12,6 +12,7 @@ from engine.viewer.controls import (
     DEFAULT_FPS_LIMIT,
     FPS_LIMITS,
     HELP,
+    MIN_DISTANCE,
     MOD_CAPS_LOCK,
     MOD_SHIFT,
     SPEEDS,
@@ -115,6 +116,19 @@ def test_moving_without_a_button_or_after_release_changes_nothing():
     c.press("middle")
     c.release("left")
     assert c.dragging == "light_xy"
+
+
+def test_moving_along_z_goes_through_the_point_looked_at():
+    c, s, cam = make(scale=2.0)
+    target0, fwd = cam.target.copy(), cam.basis()[2]
+    for _ in range(10):  # 10 x 1.0 forward from 5 away: well past the target
+        c.scroll(5.0)
+    assert cam.eye[2] == pytest.approx(5.0 - 10.0)
+    assert cam.distance == pytest.approx(MIN_DISTANCE * s.scale)
+    np.testing.assert_allclose(cam.basis()[2], fwd, atol=1e-12)  # same direction
+    assert cam.target[2] < target0[2]
+    c.scroll(-3.0)  # and back out
+    assert cam.eye[2] == pytest.approx(5.0 - 10.0 + 0.6)
 
 
 def test_scroll_dollies():

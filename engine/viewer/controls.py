@@ -36,6 +36,8 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Protocol
 
+import numpy as np
+
 # Modifier bits, equal to glfw's GLFW_MOD_* so the window passes them through.
 MOD_SHIFT = 0x0001
 MOD_CONTROL = 0x0002
@@ -54,6 +56,9 @@ SPEEDS: tuple[float, ...] = (
 
 #: Length of the crossfade Shift+Tab asks for, in seconds.
 CROSSFADE_SECONDS = 0.5
+
+#: Closest the camera comes to the point it looks at, as a fraction of the scene's extent.
+MIN_DISTANCE = 0.02
 
 #: Free look: radians per pixel of drag (a drag across 720 px turns ~180 degrees).
 LOOK_RADIANS_PER_PIXEL = math.pi / 720.0
@@ -80,9 +85,13 @@ class Camera(Protocol):
     """
 
     fov_y: float  # vertical field of view, degrees
+    eye: np.ndarray  # (3,) float64
+    target: np.ndarray  # (3,) float64
 
     @property
     def distance(self) -> float: ...  # eye to target
+
+    def basis(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...  # right, up, forward
 
     def pan(self, dx: float, dy: float) -> None: ...  # move in the view's XY plane
     def dolly(self, dz: float) -> None: ...  # move along the view direction (+ = forward)
@@ -281,7 +290,7 @@ class Controls:
         elif self._drag == "look":
             s.camera.look(-dx * LOOK_RADIANS_PER_PIXEL, -dy * LOOK_RADIANS_PER_PIXEL)
         elif self._drag == "dolly":
-            s.camera.dolly(-dy * unit * 2.0)  # drag up = forward
+            self._move_z(-dy * unit * 2.0)  # drag up = forward
         elif self._drag == "light_xy":
             s.light[0] += dx * unit
             s.light[1] -= dy * unit
@@ -290,7 +299,26 @@ class Controls:
 
     def scroll(self, dy: float) -> None:
         """The wheel turned by ``dy`` notches (+ = away from the user = forward)."""
-        self.state.camera.dolly(dy * self.state.scale * 0.1)
+        self._move_z(dy * self.state.scale * 0.1)
+
+    def _move_z(self, dz: float) -> None:
+        """Move the camera ``dz`` world units along its view axis (+ = forward).
+
+        It closes in on the point it looks at (so pans get finer near it), and
+        rather than stop there it carries that point along: moving along Z
+        never gets stuck.
+        """
+        cam = self.state.camera
+        room = cam.distance - MIN_DISTANCE * self.state.scale
+        if dz <= room:
+            cam.dolly(dz)
+            return
+        if room > 0:
+            cam.dolly(room)
+            dz -= room
+        forward = cam.basis()[2]
+        cam.eye = cam.eye + forward * dz
+        cam.target = cam.target + forward * dz
 
     def resize(self, width: int, height: int) -> None:
         """The window is now ``width`` x ``height`` screen units (0 when minimised)."""

@@ -6,6 +6,9 @@ One frame of :meth:`Viewer.step`::
     -> push the state into the renderer -> advance the scene by dt
     -> skin (compute pass, or numpy) -> draw -> HUD -> swap -> sleep to the FPS limit
 
+A frame whose keys set the pose directly (rewind, next frame, rest pose, next
+animation) does not advance, so that pose is what it shows.
+
 ``dt`` is wall time in the real loop; tests pass ``fixed_dt`` (and may pass
 their own ``clock``/``sleep``), so a run of N frames is reproducible.
 """
@@ -123,7 +126,6 @@ class Viewer:
         screenshot_dir: where ``S`` / ``F12`` write PNGs.
         out: where ``H`` prints the key list and screenshots their paths (the
             CLI passes stdout); None prints nothing.
-        visible: show the window (tests may keep it hidden; xdotool needs it shown).
     """
 
     def __init__(
@@ -138,7 +140,6 @@ class Viewer:
         sleep: Callable[[float], None] = time.sleep,
         screenshot_dir: str | os.PathLike = ".",
         out: TextIO | None = None,
-        visible: bool = True,
     ) -> None:
         if len(size) != 2 or min(size) <= 0:
             raise ValueError(f"size must be (width, height) > 0, got {size!r}")
@@ -170,7 +171,7 @@ class Viewer:
         self._status_key: tuple | None = None
         self.leftover_gl_objects: dict[str, int] = {}
         try:
-            self._open(size, visible)
+            self._open(size)
         except BaseException:
             self.close()
             raise
@@ -190,7 +191,7 @@ class Viewer:
 
     # -- setup and teardown -------------------------------------------------------
 
-    def _open(self, size: tuple[int, int], visible: bool) -> None:
+    def _open(self, size: tuple[int, int]) -> None:
         from engine.gpu.context import wrap_current
         from engine.gpu.render import SceneRenderer
 
@@ -206,7 +207,6 @@ class Viewer:
         glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
         glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
         glfw.window_hint(glfw.DEPTH_BITS, 24)
-        glfw.window_hint(glfw.VISIBLE, bool(visible))
         self._window = glfw.create_window(int(size[0]), int(size[1]), self.title, None, None)
         if not self._window:
             why = _last_glfw_error[0] if _last_glfw_error else "unknown reason"
