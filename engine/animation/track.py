@@ -26,6 +26,10 @@ from engine.formats.motion import Motion
 #: Characters posed together per vectorised pass in :meth:`Track.poses_at`.
 _CHUNK = 128
 
+#: Up to this many poses at once, :meth:`Track.world_from_local` composes the tree by
+#: pointer jumping (fewer numpy calls); above it, level by level (fewer products).
+_JUMP_MAX = 8
+
 _CACHE: dict[tuple[int, int | None], tuple[weakref.ref, Track]] = {}
 
 
@@ -198,12 +202,23 @@ class Track:
         acc[..., nj, :3, :3] = np.eye(3)
         if G is not None:
             acc[..., self.roots, :, :] = G[..., None, :, :] @ acc[..., self.roots, :, :]
-        # Pointer jumping: A_j <- A_anc(j) · A_j, anc <- anc(anc); after
-        # ceil(log2(depth + 1)) rounds every A_j is the whole product root..j:
-        # a few whole-array products instead of one per tree level.
-        for anc in self._jumps:
-            acc[..., :nj, :, :] = acc[..., anc, :, :] @ acc[..., :nj, :, :]
-        return acc[..., :nj, :, :]
+        count = int(np.prod(quats.shape[:-2], dtype=np.int64))
+        if count <= _JUMP_MAX:
+            # Pointer jumping: A_j <- A_anc(j) · A_j, anc <- anc(anc); after
+            # ceil(log2(depth + 1)) rounds every A_j is the whole product root..j:
+            # fewer (if larger) products than one per tree level, which is what
+            # counts for a handful of characters.
+            for anc in self._jumps:
+                acc[..., :nj, :, :] = acc[..., anc, :, :] @ acc[..., :nj, :, :]
+            return acc[..., :nj, :, :]
+        local = acc[..., :nj, :, :]
+        world = np.empty_like(local)
+        for lv, par in zip(self.levels, self.level_parents, strict=True):
+            if par[0] < 0:  # depth 0: roots
+                world[..., lv, :, :] = local[..., lv, :, :]
+            else:
+                world[..., lv, :, :] = world[..., par, :, :] @ local[..., lv, :, :]
+        return world
 
 
 def _pointer_jumps(parents: np.ndarray) -> list[np.ndarray]:
