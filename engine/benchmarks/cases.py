@@ -511,7 +511,9 @@ CASES: dict[str, Case] = {
         Case("frame_cpu", case_frame_cpu, True),
         Case("frame_static", case_frame_static, True),
         Case("pose", case_pose, False),
-        Case("peer_lbs", case_peer_lbs, False),
+        # Not in alternation: OpenBLAS's and torch's worker threads keep spinning for a
+        # while after a multi-threaded product returns, and would slow the next workload.
+        Case("peer_lbs", case_peer_lbs, False, interleave=False),
         Case("scale", case_scale, True, interleave=False),
         Case("load_bvh", case_load_bvh, False, scene=False, interleave=False),
         Case("load_obj", case_load_obj, False, scene=False, interleave=False),
