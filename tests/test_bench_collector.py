@@ -331,6 +331,13 @@ def test_bench_rejects_unknown_case(tiny_files, capsys):
         run_suite(BenchEnv(tiny_scene_factory(*tiny_files)), ["nope"])
 
 
+def test_bench_env_rejects_bad_options():
+    with pytest.raises(ValueError, match="size"):
+        BenchEnv(size=(0, 720))
+    with pytest.raises(ValueError, match="scale_points"):
+        BenchEnv(scale_points=(0,))
+
+
 def test_every_case_has_a_description():
     for case in CASES.values():
         assert case.description, case.name

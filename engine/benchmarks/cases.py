@@ -77,6 +77,10 @@ class BenchEnv:
         workgroup_size: int | None = None,
         packed_normals: bool = False,
     ) -> None:
+        if len(size) != 2 or int(size[0]) < 1 or int(size[1]) < 1:
+            raise ValueError(f"size: expected (width, height) >= 1, got {size!r}")
+        if scale_points is not None and (not scale_points or min(scale_points) < 1):
+            raise ValueError(f"scale_points: expected triangle counts >= 1, got {scale_points!r}")
         self.scene_factory = scene_factory or _demo_scene
         self.quick = quick
         self.size = (int(size[0]), int(size[1]))
