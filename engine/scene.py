@@ -231,11 +231,19 @@ class PoseCache:
     def get(self, characters: Sequence[Character]) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per character, ``(W, W · W_rest^-1)`` (J, 4, 4) float64 of its current pose."""
         keys = self._keys
-        if any(keys.get(id(c)) != c.player.state_key() for c in characters):
-            stale = [c for c in self._characters() if keys.get(id(c)) != c.player.state_key()]
-            for c, pose in zip(stale, pose_players([c.player for c in stale]), strict=True):
-                keys[id(c)] = c.player.state_key()
+        now = {id(c): c.player.state_key() for c in characters}
+        if any(keys.get(i) != k for i, k in now.items()):
+            stale = []
+            for c in self._characters():
+                k = now.get(id(c))
+                if k is None:
+                    k = c.player.state_key()
+                if keys.get(id(c)) != k:
+                    stale.append((c, k))
+            poses = pose_players([c.player for c, _ in stale])
+            for (c, k), pose in zip(stale, poses, strict=True):
                 self._poses[id(c)] = pose
+                keys[id(c)] = k
         return [self._poses[id(c)] for c in characters]
 
     def clear(self) -> None:

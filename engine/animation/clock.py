@@ -281,7 +281,7 @@ class Player:
     def state_key(self) -> tuple:
         """Hashable playback state: equal keys mean the same pose (for pose caches)."""
         return (self.index, self.time, self.at_rest, self._fade, self.root_motion,
-                self.interpolate, self.mode, id(self.track))
+                self.interpolate, self.mode)
 
     def sample_position(self) -> float | None:
         """The frame position to sample the current track at, when the pose is a plain
