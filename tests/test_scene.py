@@ -253,3 +253,22 @@ def test_batched_palettes_equal_per_character(walk, wave):
         acc = batch.palettes("incremental").astype(np.float64) @ acc
         for i, ch in enumerate(chars):
             np.testing.assert_allclose(acc[i], ch.palette("absolute"), atol=1e-5)
+
+
+def test_pose_cache_follows_players_driven_directly(walk, wave):
+    scene = Scene()
+    a = scene.add_character(arm_model(), [walk, wave])
+    b = scene.add_character(segmented_model([(("Upper",), [[[0, 0, 0], [1, 0, 0], [0, 1, 0]]])]),
+                            [walk])
+    first, second = scene.batches()
+    np.testing.assert_allclose(first.palettes()[0], a.palette(), atol=1e-7)
+    a.player.advance(0.5 * FT)  # not through the scene
+    np.testing.assert_allclose(first.palettes()[0], a.palette(), atol=1e-7)
+    b.player.root_motion = False
+    b.player.next_frame()
+    np.testing.assert_allclose(second.palettes()[0], b.palette(), atol=1e-7)
+    a.placement = Placement((3, 0, 0))
+    np.testing.assert_allclose(first.palettes()[0, 2], a.placement.matrix(), atol=1e-7)
+    a.player.switch(1, crossfade=FT)
+    a.player.advance(0.5 * FT)
+    np.testing.assert_allclose(first.palettes()[0], a.palette(), atol=1e-7)
