@@ -75,15 +75,19 @@ def markdown(report: dict, name: str) -> str:
             out.append(f"| {k} | {_ms(r['median_ms'])} | {_ms(r['min_ms'])} | "
                        f"{_ms(r['max_ms'])} | {what} |")
     if report.get("scale"):
-        out += ["", "| scale point | skinned vertices | floor ms | gpu_skin ms | cpu_skin ms |",
-                "| --- | ---: | ---: | ---: | ---: |"]
+        out += ["", "| scale point | characters | skinned vertices | floor ms | gpu_skin ms | "
+                "cpu_skin ms | pose us per character |",
+                "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
         s = report["scale"]
         pts = {p["label"]: p for p in s.get("gpu_skin", {}).get("points", [])}
         for lab, p in pts.items():
-            row = [lab, str(p["vertices"])]
+            g = res.get(f"scale.gpu_skin.{lab}", {})
+            row = [lab, str(g.get("characters", "")), str(p["vertices"])]
             for path in ("floor", "gpu_skin", "cpu_skin"):
                 q = {x["label"]: x for x in s.get(path, {}).get("points", [])}.get(lab)
                 row.append(_ms(q["median_ms"]) if q else "")
+            pose = res.get(f"scale.pose.{lab}")
+            row.append(f"{pose['median_us']:.1f}" if pose and "median_us" in pose else "")
             out.append("| " + " | ".join(row) + " |")
         out += ["", "| linear fit | ms per million vertices | intercept ms | R² | worst residual |",
                 "| --- | ---: | ---: | ---: | ---: |"]

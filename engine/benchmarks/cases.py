@@ -368,13 +368,8 @@ def case_frame_static(env: BenchEnv) -> Batches:
     yield from _single(_frame_workload(env, "frame_static", None))
 
 
-def case_pose(env: BenchEnv) -> Batches:
-    """Pose lookup + palette build, per character per frame (clock advance included).
-
-    ``pose`` is the engine's default playback (slerp between frames); ``pose_table``
-    reads the precomputed frame table instead (``interpolate=False``).
-    """
-    scene = env.scene
+def pose_workload(scene: Any, name: str) -> Workload:
+    """Clock advance + every character's pose and absolute palette, per character."""
     batches = scene.batches()
     outs = [np.empty((b.num_instances, b.layout.num_slots, 4, 4), np.float32) for b in batches]
     n = max(1, len(scene.characters))
@@ -384,7 +379,19 @@ def case_pose(env: BenchEnv) -> Batches:
         for b, out in zip(batches, outs, strict=True):
             b.palettes("absolute", out=out)
 
-    slerped = Workload("pose", run, per=n, extra={"characters": n, "interpolate": True})
+    return Workload(name, run, per=n, extra={"characters": n, "interpolate": True})
+
+
+def case_pose(env: BenchEnv) -> Batches:
+    """Pose lookup + palette build, per character per frame (clock advance included).
+
+    ``pose`` is the engine's default playback (slerp between frames); ``pose_table``
+    reads the precomputed frame table instead (``interpolate=False``).
+    """
+    scene = env.scene
+    slerped = pose_workload(scene, "pose")
+    run = slerped.fn
+    n = int(slerped.per)
     # The same with frame-table lookups (no slerp: each frame's matrices were built at
     # load), the seed's way of stepping frames. The switch is inside the call, so that
     # ``pose`` keeps slerping when the two are sampled in alternation.
@@ -441,8 +448,8 @@ def case_peer_lbs(env: BenchEnv) -> Batches:
 def case_scale(env: BenchEnv) -> Batches:
     """gpu_skin and cpu_skin on crowds of the demo characters, 10k to 2M triangles.
 
-    Each point's floor, GPU and CPU workloads live together (and are sampled in
-    alternation by ``gpuskin bench``); the point is freed before the next is built.
+    Each point's floor, GPU, CPU and pose workloads live together (and are sampled
+    in alternation by ``gpuskin bench``); the point is freed before the next is built.
     """
     base = env.scene
     for target in env.scale_points:
@@ -453,7 +460,9 @@ def case_scale(env: BenchEnv) -> Batches:
                 gpu_skin_workload(env, scene, f"scale.gpu_skin.{tag}"),
                 cpu_skin_workload(scene, f"scale.cpu_skin.{tag}")]
         try:
-            batch = [next(g) for g in gens]
+            # The crowd's pose per character: characters that share a motion are posed
+            # together, so this falls with the crowd's size where the demo's cannot.
+            batch = [next(g) for g in gens] + [pose_workload(scene, f"scale.pose.{tag}")]
             for w in batch:
                 w.extra.update(facts)
             yield batch

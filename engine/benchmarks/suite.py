@@ -217,8 +217,8 @@ def run(
         "results": col.to_json(),
         "ratios": ratios,
     }
-    for name in ("pose", "pose_table"):
-        if name in col.results:
+    for name in col.results:
+        if name in ("pose", "pose_table") or name.startswith("scale.pose."):
             report["results"][name]["median_us"] = 1000.0 * col.results[name].median_ms
     if scale:
         report["scale"] = scale
@@ -269,7 +269,7 @@ def format_table(report: dict[str, Any]) -> str:
     ]
     for name, r in report["results"].items():
         note = ""
-        if name in ("pose", "pose_table"):
+        if "median_us" in r:
             note = f"  ({r['median_us']:.1f} us per character)"
         lines.append(
             f"{name:<{width}}{_ms(r['median_ms']):>11}{_ms(r['min_ms']):>10}{_ms(r['max_ms']):>10}"
