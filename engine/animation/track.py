@@ -259,12 +259,18 @@ def pose_players(players) -> list[tuple[np.ndarray, np.ndarray]]:
             continue
         groups.setdefault(tr.skeleton_key, []).append((n, tr, f0, f1, a, p.root_motion))
     for items in groups.values():
-        tr0 = items[0][1]
-        q0 = np.stack([tr.quats[f0] for _, tr, f0, _, _, _ in items])
-        q1 = np.stack([tr.quats[f1] for _, tr, _, f1, _, _ in items])
-        t0 = np.stack([tr.trans(rm)[f0] for _, tr, f0, _, _, rm in items])
-        t1 = np.stack([tr.trans(rm)[f1] for _, tr, _, f1, _, rm in items])
+        tr0, rm0 = items[0][1], items[0][5]
         a = np.array([it[4] for it in items])
+        if all(it[1] is tr0 and it[5] == rm0 for it in items):  # a crowd on one motion
+            i0 = np.array([it[2] for it in items])
+            i1 = np.array([it[3] for it in items])
+            q0, q1 = tr0.quats[i0], tr0.quats[i1]
+            t0, t1 = tr0.trans(rm0)[i0], tr0.trans(rm0)[i1]
+        else:
+            q0 = np.stack([tr.quats[f0] for _, tr, f0, _, _, _ in items])
+            q1 = np.stack([tr.quats[f1] for _, tr, _, f1, _, _ in items])
+            t0 = np.stack([tr.trans(rm)[f0] for _, tr, f0, _, _, rm in items])
+            t1 = np.stack([tr.trans(rm)[f1] for _, tr, _, f1, _, rm in items])
         q = quat.slerp(q0, q1, a[:, None])
         world = tr0.world_from_local(q, t0 + a[:, None, None] * (t1 - t0))
         if all(it[1] is tr0 for it in items):
