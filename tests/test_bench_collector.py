@@ -277,7 +277,7 @@ def test_bench_quick_json_structure(tiny_files, capsys, tmp_path):
 
     out = tmp_path / "bench.json"
     rc = main(["bench", "--quick", "--json", "--scale", "48,96", "--size", "64x48",
-               "--out", str(out), str(tiny_files[0]), str(tiny_files[1])])
+               "--samples", "0", "--out", str(out), str(tiny_files[0]), str(tiny_files[1])])
     assert rc == 0
     report = json.loads(capsys.readouterr().out)
     assert json.loads(out.read_text()) == report
@@ -298,7 +298,7 @@ def test_bench_quick_json_structure(tiny_files, capsys, tmp_path):
         num, den = ratio_key.split("/")
         assert math.isclose(report["ratios"][ratio_key],
                             results[num]["median_ms"] / results[den]["median_ms"])
-    assert results["frame_gpu"]["size"] == [64, 48]
+    assert results["frame_gpu"]["size"] == [64, 48] and results["frame_gpu"]["samples"] == 0
     assert "median_us" in results["pose"]
     scale = report["scale"]
     for path in ("gpu_skin", "cpu_skin"):
@@ -336,6 +336,8 @@ def test_bench_env_rejects_bad_options():
         BenchEnv(size=(0, 720))
     with pytest.raises(ValueError, match="scale_points"):
         BenchEnv(scale_points=(0,))
+    with pytest.raises(ValueError, match="samples"):
+        BenchEnv(samples=-1)
 
 
 def test_every_case_has_a_description():

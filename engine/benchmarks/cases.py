@@ -65,6 +65,7 @@ class BenchEnv:
         scale_points: triangle counts of the scale case (default by ``quick``).
         workgroup_size: the compute pass's workgroup size (None: the engine's default).
         packed_normals: the GPU path's snorm 10:10:10:2 normals (fewer bytes moved).
+        samples: MSAA samples of the frame cases (None: the renderer's default).
     """
 
     def __init__(
@@ -76,7 +77,10 @@ class BenchEnv:
         scale_points: tuple[int, ...] | None = None,
         workgroup_size: int | None = None,
         packed_normals: bool = False,
+        samples: int | None = None,
     ) -> None:
+        if samples is not None and samples < 0:
+            raise ValueError(f"samples: must be >= 0, got {samples}")
         if len(size) != 2 or int(size[0]) < 1 or int(size[1]) < 1:
             raise ValueError(f"size: expected (width, height) >= 1, got {size!r}")
         if scale_points is not None and (not scale_points or min(scale_points) < 1):
@@ -90,6 +94,7 @@ class BenchEnv:
         )
         self.workgroup_size = workgroup_size
         self.packed_normals = bool(packed_normals)
+        self.samples = samples
         self._scene: Any = None
         self._ctx: Any = None
         self._tmp: tempfile.TemporaryDirectory | None = None
@@ -321,7 +326,10 @@ def _renderer(env: BenchEnv) -> Any:
     from engine.gpu.render import SceneRenderer
 
     scene = env.scene
-    r = SceneRenderer(env.ctx, scene, env.size, **env.skin_pass_kwargs())
+    kw = env.skin_pass_kwargs()
+    if env.samples is not None:
+        kw["samples"] = env.samples
+    r = SceneRenderer(env.ctx, scene, env.size, **kw)
     r.camera.frame_bounds(*scene.bounds())
     return r
 
@@ -346,7 +354,7 @@ def _frame_workload(env: BenchEnv, name: str, skinning: str | None) -> Iterator[
             ctx.finish()
 
     try:
-        yield Workload(name, run, extra={"size": list(env.size),
+        yield Workload(name, run, extra={"size": list(env.size), "samples": r.samples,
                                          "triangles": int(scene.num_triangles)})
     finally:
         r.release()
