@@ -298,6 +298,9 @@ def test_bench_quick_json_structure(tiny_files, capsys, tmp_path):
         num, den = ratio_key.split("/")
         assert math.isclose(report["ratios"][ratio_key],
                             results[num]["median_ms"] / results[den]["median_ms"])
+    # The timed passes did the right work: the GPU's to float32 precision, the upload exactly.
+    assert results["gpu_skin"]["max_error_vs_cpu"] <= 1e-5
+    assert results["cpu_skin_upload"]["max_error_vs_cpu"] == 0.0
     assert results["frame_gpu"]["size"] == [64, 48] and results["frame_gpu"]["samples"] == 0
     assert "median_us" in results["pose"]
     scale = report["scale"]

@@ -263,11 +263,29 @@ def gpu_skin_workload(env: BenchEnv, scene: Any, name: str) -> Iterator[Workload
         ctx.finish()
 
     try:
+        run()
+        # A timing of a pass that does the wrong work is worthless: the result is
+        # checked against the numpy path once, before it is timed.
+        error = gpu_error(sp, scene)
         yield Workload(name, run, extra={"vertices": sp.num_vertices,
                                          "workgroup_size": sp.workgroup_size,
-                                         "packed_normals": sp.packed_normals})
+                                         "packed_normals": sp.packed_normals,
+                                         "max_error_vs_cpu": error})
     finally:
         sp.release()
+
+
+def gpu_error(sp: Any, scene: Any) -> float:
+    """Largest |GPU - numpy| position difference over every batch, relative to the
+    scene's extent (the measure ``gpuskin check`` reports)."""
+    from engine.skinning.cpu import CpuSkinner
+
+    worst = 0.0
+    for b, batch in enumerate(scene.batches()):
+        sk = CpuSkinner(batch.layout, batch.num_instances)
+        sk.absolute(batch.palettes("absolute"))
+        worst = max(worst, float(np.abs(sp.read_positions(b) - sk.positions).max()))
+    return worst / max(scene.extent(), 1e-12)
 
 
 def case_gpu_skin(env: BenchEnv) -> Batches:
@@ -317,7 +335,10 @@ def case_cpu_skin_upload(env: BenchEnv) -> Batches:
         ctx.finish()
 
     try:
-        yield [Workload("cpu_skin_upload", run, extra={"vertices": sp.num_vertices})]
+        run()
+        error = gpu_error(sp, scene)  # the VBO now holds the numpy result: 0 expected
+        yield [Workload("cpu_skin_upload", run, extra={"vertices": sp.num_vertices,
+                                                      "max_error_vs_cpu": error})]
     finally:
         sp.release()
 

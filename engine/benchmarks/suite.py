@@ -296,5 +296,11 @@ def format_table(report: dict[str, Any]) -> str:
             if t:
                 lines.append(f"{key:<{width}}{t['value']:>9.3f}{'':>9}{t['target']:>10}  "
                              f"{'met' if t['met'] else 'MISSED'}")
+    errs = {k: r["max_error_vs_cpu"] for k, r in report["results"].items()
+            if "max_error_vs_cpu" in r}
+    if errs:
+        worst = max(errs, key=errs.get)
+        lines.append(f"\nchecked before timing: every GPU output matches the numpy path to "
+                     f"{errs[worst]:.1e} of the scene's extent (worst: {worst})")
     lines.append(f"\n{report['elapsed_s']:.1f} s")
     return "\n".join(lines)
