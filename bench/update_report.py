@@ -38,6 +38,8 @@ def markdown(report: dict, name: str) -> str:
     m = report["machine"]
     sc = report.get("scene", {})
     res = report["results"]
+    worst_error = max([r["max_error_vs_cpu"] for r in res.values() if "max_error_vs_cpu" in r]
+                      or [0.0])
     out = [
         f"Measured with `{name}`: {m.get('cpu')}, {m.get('cores')} cores; "
         f"renderer `{m.get('renderer')}`, GL `{m.get('gl_version')}`; "
@@ -53,9 +55,8 @@ def markdown(report: dict, name: str) -> str:
         f"triangles). The whole run took {report.get('elapsed_s', 0):.0f} s.",
         "",
         "Before any timing, every compute-pass output (demo and scale points) was read back "
-        "and compared with the numpy path: largest difference "
-        f"{max([r['max_error_vs_cpu'] for r in res.values() if 'max_error_vs_cpu' in r] or [0]):.1e}"
-        " of the scene's extent.",
+        f"and compared with the numpy path: largest difference {worst_error:.1e} of the "
+        "scene's extent.",
         "",
         "| case | median ms | min | max | spread | n |",
         "| --- | ---: | ---: | ---: | ---: | ---: |",
