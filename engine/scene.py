@@ -516,6 +516,7 @@ class Scene:
     ) -> Scene:
         """Every OBJ as a character playing all the BVHs (or as a static when there are none),
         side by side along X, ``spacing`` apart (default: 1.2 times the widest model)."""
+        from engine.animation.autobind import bind_or_autobind
         from engine.formats import load_bvh, load_obj
 
         models = [load_obj(p) for p in obj_paths]
@@ -531,7 +532,10 @@ class Scene:
         for i, m in enumerate(models):
             pl = Placement(position=(i * spacing, 0.0, 0.0))
             if motions:
-                scene.add_character(m, motions, pl, unit_scale=unit_scale)
+                # An OBJ whose groups match no joint follows the nearest bones
+                # instead of standing rigid (with a warning that says so).
+                binding = bind_or_autobind(m, motions[0])
+                scene.add_character(m, motions, pl, unit_scale=unit_scale, binding=binding)
             else:
                 scene.add_static(m, pl)
         return scene

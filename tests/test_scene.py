@@ -186,6 +186,27 @@ def test_from_files(data_dir, tmp_path):
     assert len(statics.statics) == 1 and not statics.characters
 
 
+def test_from_files_autobinds_an_unsegmented_obj(data_dir, tmp_path):
+    from engine import LoadWarning, load_bvh
+    from engine.animation.pose import rest_world_matrices
+
+    motion_path = data_dir / "bvh" / "cmu_01_01.bvh"
+    rest = rest_world_matrices(load_bvh(motion_path))[:, :3, 3]
+    head, foot = rest[16], rest[4]  # two far-apart joints of the CMU skeleton
+    lines = ["g body"]
+    for centre in (head, foot):
+        for dx, dy in ((0, 0), (0.3, 0), (0, 0.3)):
+            lines.append(f"v {centre[0] + dx} {centre[1] + dy} {centre[2]}")
+    lines += ["f 1 2 3", "f 4 5 6"]
+    obj = tmp_path / "blob.obj"
+    obj.write_text("\n".join(lines) + "\n")
+    with pytest.warns(LoadWarning, match="nearest bone"):
+        scene = Scene.from_files([str(obj)], [str(motion_path)])
+    slots = scene.characters[0].binding.triangle_slot
+    # Each triangle follows a joint (none left static), and not the same one.
+    assert (slots < 31).all() and slots[0] != slots[1]
+
+
 # -- units and root motion ------------------------------------------------------------
 
 
