@@ -53,3 +53,29 @@ def test_render_mp4(cmu_files, tmp_path):  # noqa: F811
 def test_render_wrong_suffix_is_exit_2(cmu_files, tmp_path, capsys):  # noqa: F811
     assert main(["render", *cmu_files, "--frames", "0:3", "-o", str(tmp_path / "x.png")]) == 2
     assert ".mp4 or .gif" in capsys.readouterr().err
+
+
+def test_a_scene_files_camera_and_light_are_where_rendering_starts(ctx, tmp_path):
+    from engine.gpu.render import SceneRenderer
+    from engine.scenefile import parse_scene
+
+    (tmp_path / "box.obj").write_text(
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
+    text = ('[camera]\neye = [4.0, 3.0, 9.0]\ntarget = [0.5, 0.5, 0.0]\nfov = 30.0\n'
+            '[light]\nposition = [-2.0, 8.0, 1.0]\n'
+            '[models]\nbox = "box.obj"\n[[static]]\nmodel = "box"\n')
+    scene = parse_scene(text, source="s.toml", base_dir=tmp_path)
+    renderer = SceneRenderer(ctx, scene, (32, 32))
+    try:
+        assert renderer.apply_scene_view(scene)
+        np.testing.assert_allclose(renderer.camera.eye, [4, 3, 9])
+        np.testing.assert_allclose(renderer.camera.target, [0.5, 0.5, 0])
+        assert renderer.camera.fov_y == 30.0
+        np.testing.assert_allclose(renderer.light_position, [-2, 8, 1])
+        assert renderer.camera.near < renderer.camera.distance < renderer.camera.far
+        # With no [camera] the renderer is left for the caller to frame.
+        plain = parse_scene('[models]\nbox = "box.obj"\n[[static]]\nmodel = "box"\n',
+                            source="p.toml", base_dir=tmp_path)
+        assert not renderer.apply_scene_view(plain)
+    finally:
+        renderer.release()

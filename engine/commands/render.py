@@ -149,7 +149,8 @@ def _render_still(scene, renderer, args, out: Path) -> None:
     else:
         _step_to(scene, args.frame)
         renderer.update("absolute")
-    renderer.camera.frame_bounds(*_framing(scene, renderer))
+    if not renderer.apply_scene_view(scene):
+        renderer.camera.frame_bounds(*_framing(scene, renderer))
     out.parent.mkdir(parents=True, exist_ok=True)
     Image.fromarray(renderer.render_image()).save(out)
     print(f"wrote {out} (frame {args.frame}, {renderer.size[0]}x{renderer.size[1]})",
@@ -181,7 +182,8 @@ def _render_video(scene, renderer, args, out: Path) -> None:
         else:
             _step_to(scene, a)
             renderer.update("absolute")
-        renderer.camera.frame_bounds(*_framing(scene, renderer))
+        if not renderer.apply_scene_view(scene):
+            renderer.camera.frame_bounds(*_framing(scene, renderer))
         for i in range(a, b):
             if i > a:
                 scene.next_frame()

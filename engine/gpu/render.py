@@ -368,6 +368,27 @@ class SceneRenderer:
             self.skin.write_vertices(b, sk.positions, sk.normals)
         self._cpu_current = True
 
+    def apply_scene_view(self, scene) -> bool:
+        """Start from the camera and light a scene file gives (``[camera]``,
+        ``[light]``, kept on the scene as ``view_hint`` / ``light_hint``).
+
+        Returns whether a camera was given; when not, the caller frames the scene.
+        """
+        light = getattr(scene, "light_hint", None)
+        if light is not None:
+            self.light_position = np.asarray(light, np.float64)
+        view = getattr(scene, "view_hint", None)
+        if view is None:
+            return False
+        self.camera.look_at(view.eye, view.target)
+        self.camera.fov_y = float(view.fov)
+        lo, hi = scene.bounds()
+        radius = max(float(np.linalg.norm(np.asarray(hi) - np.asarray(lo))) / 2.0, 1e-6)
+        dist = self.camera.distance
+        self.camera.near = max(dist * 1e-3, 1e-4)
+        self.camera.far = dist + radius * 4.0
+        return True
+
     def current_bounds(self, statics: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(min (3,), max (3,)) float64 of the skinned vertices as they are in the VBO
         now (read back), and of the static models unless ``statics=False``: for
