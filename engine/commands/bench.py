@@ -77,6 +77,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="GPU path with snorm 10:10:10:2 normals (36 bytes a vertex, not 48)")
     p.add_argument("--samples", type=int, metavar="N",
                    help="MSAA samples of the frame cases (default: the renderer's, 4)")
+    p.add_argument("--repeat", type=int, metavar="N",
+                   help="the most samples per workload (default 41; --quick 7)")
+    p.add_argument("--budget", type=float, metavar="SECONDS",
+                   help="sampling time per workload that cuts the repeats (default 3; --quick 0.4)")
     p.set_defaults(func=run)
 
 
@@ -115,8 +119,18 @@ def run(args: argparse.Namespace) -> int:
         packed_normals=args.packed_normals,
         samples=args.samples,
     )
+    collector = suite.collector_for(args.quick)
+    if args.repeat is not None:
+        if args.repeat < 1:
+            raise GpuskinError(f"bench: --repeat must be >= 1, got {args.repeat}")
+        collector.repeat = args.repeat
+        collector.min_repeat = min(collector.min_repeat, args.repeat)
+    if args.budget is not None:
+        if not args.budget > 0:
+            raise GpuskinError(f"bench: --budget must be > 0, got {args.budget}")
+        collector.budget_s = args.budget
     try:
-        report = suite.run(env, cases)
+        report = suite.run(env, cases, collector)
     finally:
         env.close()
     text = json.dumps(report, indent=2)
