@@ -118,6 +118,19 @@ def markdown(report: dict, name: str) -> str:
     return "\n".join(out)
 
 
+def _shown_options(args: list[str]) -> list[str]:
+    """The options that change what is measured (not --quick, --repeat N, --budget S)."""
+    out, skip = [], False
+    for a in args:
+        if skip:
+            skip = False
+        elif a in ("--repeat", "--budget"):
+            skip = True
+        elif a != "--quick":
+            out.append(a)
+    return out
+
+
 def sweep_markdown(rows: list[dict]) -> str:
     """The table of ``bench/sweep.py --out`` runs."""
     out = ["| LP_NUM_THREADS | workgroup | options | gpu_skin median ms | min | gpu_skin/floor "
@@ -127,7 +140,7 @@ def sweep_markdown(rows: list[dict]) -> str:
         rep = row["report"]
         res, rat = rep["results"], rep["ratios"]
         g = res.get("gpu_skin", {})
-        opts = " ".join(a for a in row.get("args", []) if a != "--quick") or "-"
+        opts = " ".join(_shown_options(row.get("args", []))) or "-"
         out.append(
             f"| {row['LP_NUM_THREADS']} | {row['workgroup_size']} | {opts} | "
             f"{_ms(g.get('median_ms', float('nan')))} | {_ms(g.get('min_ms', float('nan')))} | "
