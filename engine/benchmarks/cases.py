@@ -533,9 +533,9 @@ class Case:
     run: Callable[[BenchEnv], Batches]
     gl: bool
     scene: bool = True
-    #: sampled in alternation with the other interleaved cases (their workloads all
-    #: stay alive at once, so only the demo-sized ones are interleaved)
-    interleave: bool = True
+    #: cases of the same group are sampled in alternation (their workloads all stay
+    #: alive at once, so only demo-sized ones are grouped); None: on its own
+    group: str | None = None
 
     @property
     def description(self) -> str:
@@ -545,19 +545,22 @@ class Case:
 CASES: dict[str, Case] = {
     c.name: c
     for c in (
-        Case("floor", case_floor, False),
-        Case("gpu_skin", case_gpu_skin, True),
-        Case("cpu_skin", case_cpu_skin, False),
-        Case("cpu_skin_upload", case_cpu_skin_upload, True),
-        Case("frame_gpu", case_frame_gpu, True),
-        Case("frame_cpu", case_frame_cpu, True),
-        Case("frame_static", case_frame_static, True),
-        Case("pose", case_pose, False),
-        # Not in alternation: OpenBLAS's and torch's worker threads keep spinning for a
-        # while after a multi-threaded product returns, and would slow the next workload.
-        Case("peer_lbs", case_peer_lbs, False, interleave=False),
-        Case("scale", case_scale, True, interleave=False),
-        Case("load_bvh", case_load_bvh, False, scene=False, interleave=False),
-        Case("load_obj", case_load_obj, False, scene=False, interleave=False),
+        # The skinning-sized cases alternate with each other, the frames with each
+        # other: a 1280x720 MSAA frame leaves caches and llvmpipe's threads in a state
+        # a 0.5 ms dispatch right after it would pay for.
+        Case("floor", case_floor, False, group="skin"),
+        Case("gpu_skin", case_gpu_skin, True, group="skin"),
+        Case("cpu_skin", case_cpu_skin, False, group="skin"),
+        Case("cpu_skin_upload", case_cpu_skin_upload, True, group="skin"),
+        Case("frame_gpu", case_frame_gpu, True, group="frame"),
+        Case("frame_cpu", case_frame_cpu, True, group="frame"),
+        Case("frame_static", case_frame_static, True, group="frame"),
+        Case("pose", case_pose, False, group="skin"),
+        # On its own: OpenBLAS's and torch's worker threads keep spinning for a while
+        # after a multi-threaded product returns, and would slow the next workload.
+        Case("peer_lbs", case_peer_lbs, False),
+        Case("scale", case_scale, True),
+        Case("load_bvh", case_load_bvh, False, scene=False),
+        Case("load_obj", case_load_obj, False, scene=False),
     )
 }

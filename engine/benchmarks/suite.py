@@ -179,22 +179,27 @@ def run(
     t0 = time.perf_counter()
     uses_scene = any(CASES[n].scene for n in names)
     facts: dict[str, Any] = scene_facts(env.scene) if uses_scene else {}
-    # The cases whose ratios matter most live together and are sampled in alternation,
-    # so a change in the machine's load between cases cannot skew a ratio.
-    together = [n for n in names if CASES[n].interleave] if interleave else []
-    gens = []
-    try:
-        items = []
-        for name in together:
-            log.info("case %s", name)
-            gen = CASES[name].run(env)
-            gens.append(gen)
-            items += [(w.name, w.fn, w.per, w.extra) for w in next(gen)]
-        if items:
+    # The cases whose ratios matter most live together in groups and are sampled in
+    # alternation, so a change in the machine's load between cases cannot skew a ratio.
+    groups: dict[str, list[str]] = {}
+    if interleave:
+        for n in names:
+            if CASES[n].group is not None:
+                groups.setdefault(CASES[n].group, []).append(n)
+    together = {n for members in groups.values() for n in members}
+    for members in groups.values():
+        gens = []
+        try:
+            items = []
+            for name in members:
+                log.info("case %s", name)
+                gen = CASES[name].run(env)
+                gens.append(gen)
+                items += [(w.name, w.fn, w.per, w.extra) for w in next(gen)]
             col.measure_interleaved(items)
-    finally:
-        for gen in gens:
-            gen.close()
+        finally:
+            for gen in gens:
+                gen.close()
     for name in names:
         if name in together:
             continue
