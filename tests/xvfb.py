@@ -15,7 +15,9 @@ from __future__ import annotations
 import os
 import select
 import shutil
+import signal
 import subprocess
+import sys
 import time
 from dataclasses import dataclass
 
@@ -61,6 +63,16 @@ class XServer:
         return done.stdout
 
 
+def _die_with_parent() -> None:
+    """In the child: get SIGTERM when the test process dies, however it dies (an X
+    error makes Xlib exit the process, and no fixture teardown runs then)."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL(None).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
 def start_xvfb(screen: str = SCREEN, timeout: float = 10.0) -> XServer:
     """Start Xvfb on a display number of its own choosing; return once it accepts clients."""
     binary = need("Xvfb")
@@ -69,6 +81,7 @@ def start_xvfb(screen: str = SCREEN, timeout: float = 10.0) -> XServer:
         [binary, "-displayfd", str(write_fd), "-screen", "0", screen,
          "-nolisten", "tcp", "-noreset"],
         pass_fds=(write_fd,), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        preexec_fn=_die_with_parent,
     )
     os.close(write_fd)
     number = b""
