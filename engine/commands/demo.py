@@ -103,7 +103,6 @@ def _view(scene, demo, size, frames: int | None) -> int:
     with Viewer(scene, size=size, title="gpuskin demo", out=sys.stdout) as viewer:
         _aim(viewer.renderer, demo)
         viewer.state.light = [float(v) for v in demo.spec.light]
-        viewer._push_state()  # the light lives in the viewer's state; push it to the renderer
         drawn = viewer.run(frames)
     print(f"demo: {drawn} frames drawn", file=sys.stderr)
     return 0

@@ -224,7 +224,8 @@ class Viewer:
         # Aim at the pose the first frame shows (the renderer aims at the rest
         # pose, where a BVH's root often is not: CMU files stand at y = 0 in
         # the rest pose and walk at hip height).
-        self.renderer.camera.frame_bounds(*self.renderer.current_bounds())
+        if not self.renderer.apply_scene_view(self.scene):  # a scene file's [camera] first
+            self.renderer.camera.frame_bounds(*self.renderer.current_bounds())
         from engine.viewer.overlay import TextOverlay
 
         self._overlay = TextOverlay(self.ctx)
