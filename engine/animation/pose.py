@@ -26,6 +26,8 @@ seed's per-frame ``M_L`` from it).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from engine.formats.motion import Motion
@@ -245,24 +247,258 @@ def hierarchy(parents: np.ndarray, local: np.ndarray, out: np.ndarray | None = N
     return out
 
 
-#: Frames posed per pass in :func:`world_matrices`: the temporaries stay in cache
+# -- world matrices, fast path ----------------------------------------------------------
+
+
+def _axis_factor(axis: int, slot: int) -> dict:
+    """Symbolic R_axis(theta_slot): {(row, col): {monomial: coefficient}}, monomials
+    being sorted tuples of ('c' | 's', slot)."""
+    i, k = (axis + 1) % 3, (axis + 2) % 3
+    c, s = (("c", slot),), (("s", slot),)
+    return {(axis, axis): {(): 1}, (i, i): {c: 1}, (k, k): {c: 1}, (i, k): {s: -1},
+            (k, i): {s: 1}}
+
+
+def _symbolic_product(a: dict, b: dict) -> dict:
+    out: dict = {}
+    for (i, m), pa in a.items():
+        for (m2, k), pb in b.items():
+            if m != m2:
+                continue
+            entry = out.setdefault((i, k), {})
+            for ma, ca in pa.items():
+                for mb, cb in pb.items():
+                    mono = tuple(sorted(ma + mb, key=lambda v: (v[1], v[0])))
+                    entry[mono] = entry.get(mono, 0) + ca * cb
+    return {ik: {m: c for m, c in e.items() if c} for ik, e in out.items()}
+
+
+def euler_polynomials(axes: tuple[int, ...]) -> dict:
+    """``R_axes[0] · R_axes[1] · ...`` entry by entry as polynomials in the slots' cos
+    and sin: ``{(row, col): {monomial: coefficient}}`` (absent entries are 0)."""
+    r = {(i, i): {(): 1} for i in range(3)}
+    for slot, axis in enumerate(axes):
+        r = _symbolic_product(r, _axis_factor(axis, slot))
+    return {ik: e for ik, e in r.items() if e}
+
+
+class _WorldPlan:
+    """Index tables of one motion for :func:`world_matrices`, joints in level order.
+
+    Joints are renumbered level by level (depth 0, then 1, ...), so that the joints
+    of a tree level are one slice and the hierarchy is one batched step per level;
+    within a level they are sorted by rotation order, so that each order's joints
+    are (usually) one slice too.
+    """
+
+    def __init__(self, motion: Motion) -> None:
+        nj = motion.num_joints
+        parents = np.asarray(motion.parents, dtype=np.int64)
+        axes: list[tuple[int, ...]] = []
+        cols: list[list[int]] = []
+        pos = []  # (joint, axis, column)
+        for j, chans in enumerate(motion.channels):
+            start = int(motion.channel_start[j])
+            ax, cl = [], []
+            for i, name in enumerate(chans):
+                if name.endswith("rotation"):
+                    ax.append(_AXIS[name[0]])
+                    cl.append(start + i)
+                else:
+                    pos.append((j, _AXIS[name[0]], start + i))
+            axes.append(tuple(ax))
+            cols.append(cl)
+        order_id = {o: n for n, o in enumerate(dict.fromkeys(axes))}
+        depth = [0] * nj
+        for j, p in enumerate(parents.tolist()):
+            depth[j] = 0 if p < 0 else depth[p] + 1
+        # internal position -> joint, and back
+        self.joint = np.array(sorted(range(nj), key=lambda j: (depth[j], order_id[axes[j]], j)),
+                              dtype=np.int64)
+        inner = np.empty(nj, np.int64)
+        inner[self.joint] = np.arange(nj)
+        self.num_joints = nj
+        self.offsets = np.asarray(motion.offsets, dtype=np.float64).reshape(nj, 3)[self.joint]
+        # Rotation channels, grouped by order, slot-major within a group: the angles
+        # of one (order, slot) are one slice of the per-chunk cos/sin rows.
+        self.rot_cols: list[int] = []
+        self.groups = []  # (joint selection, polynomials, first row of the group)
+        by_order: dict[tuple[int, ...], list[int]] = {}
+        for pj, j in enumerate(self.joint.tolist()):
+            by_order.setdefault(axes[j], []).append(pj)
+        for order, members in by_order.items():
+            if not order:
+                continue  # no rotation channels: the identity, filled once
+            first = len(self.rot_cols)
+            for slot in range(len(order)):
+                self.rot_cols.extend(cols[self.joint[pj]][slot] for pj in members)
+            contiguous = members[-1] - members[0] + 1 == len(members)
+            sel = slice(members[0], members[-1] + 1) if contiguous else np.asarray(members)
+            self.groups.append((sel, len(members), euler_polynomials(order), first))
+        self.rot_cols_arr = np.asarray(self.rot_cols, dtype=np.int64)
+        self.unrotated = np.asarray(by_order.get((), []), dtype=np.int64)
+        self.pos_joint = np.asarray([inner[j] for j, _, _ in pos], dtype=np.int64)
+        self.pos_axis = np.asarray([a for _, a, _ in pos], dtype=np.int64)
+        self.pos_cols = np.asarray([c for _, _, c in pos], dtype=np.int64)
+        # Levels as slices of the internal order, with the parents' internal indices.
+        self.levels = []
+        d_sorted = [depth[j] for j in self.joint.tolist()]
+        start = 0
+        while start < nj:
+            end = start
+            while end < nj and d_sorted[end] == d_sorted[start]:
+                end += 1
+            par = inner[parents[self.joint[start:end]]] if d_sorted[start] else None
+            if par is not None and np.all(par == par[0]):
+                par = slice(int(par[0]), int(par[0]) + 1)  # one parent: a broadcast view
+            self.levels.append((slice(start, end), par))
+            start = end
+        self.max_level = max((s.stop - s.start for s, _ in self.levels), default=0)
+
+    def buffers(self, n: int) -> dict[str, np.ndarray]:
+        """Work arrays for ``n`` frames, frames last (each entry a contiguous row of
+        ``n``), with the entries that do not change between chunks filled in."""
+        nj = self.num_joints
+        local = np.zeros((nj, 3, 4, n))
+        local[:, :, 3, :] = self.offsets[:, :, None]
+        for sel, _, poly, _ in self.groups:
+            if isinstance(sel, slice):  # scattered groups set their constants per chunk
+                for (i, c), terms in poly.items():
+                    if terms == {(): 1}:
+                        local[sel, i, c] = 1.0
+        if self.unrotated.size:
+            local[self.unrotated, 0, 0] = local[self.unrotated, 1, 1] = 1.0
+            local[self.unrotated, 2, 2] = 1.0
+        nr = len(self.rot_cols)
+        return {
+            "local": local,
+            "world": np.empty((nj, 3, 4, n)),
+            "parent": np.empty((self.max_level, 3, 4, n)),
+            "tmp": np.empty((self.max_level, 3, 4, n)),
+            "t": np.empty((nr, n)), "t2": np.empty((nr, n)), "inv": np.empty((nr, n)),
+            "c": np.empty((nr, n)), "s": np.empty((nr, n)),
+        }
+
+    def chunk(self, values: np.ndarray, buf: dict[str, np.ndarray], out: np.ndarray) -> None:
+        """World matrices of the frames ``values`` (n, C) into ``out`` (n, J, 4, 4)."""
+        local, world = buf["local"], buf["world"]
+        vt = values.T
+        if self.pos_cols.size:
+            local[self.pos_joint, self.pos_axis, 3] = vt[self.pos_cols]
+        if self.rot_cols:
+            t, t2, inv, c, s = buf["t"], buf["t2"], buf["inv"], buf["c"], buf["s"]
+            # cos and sin from one tangent of the half angle, t = tan(theta / 2):
+            # cos = (1 - t^2) / (1 + t^2), sin = 2 t / (1 + t^2). numpy's tan is
+            # vectorised where its sin and cos are not: ~5x cheaper than both.
+            np.take(vt, self.rot_cols_arr, axis=0, out=t)
+            np.multiply(t, math.pi / 360.0, out=t)
+            np.tan(t, out=t)
+            np.multiply(t, t, out=t2)
+            np.add(t2, 1.0, out=inv)
+            np.divide(1.0, inv, out=inv)
+            np.subtract(1.0, t2, out=c)
+            np.multiply(c, inv, out=c)
+            np.add(t, t, out=s)
+            np.multiply(s, inv, out=s)
+            for sel, k, poly, first in self.groups:
+                self._rotations(poly, k, first, c, s, local, sel)
+        for lv, par in self.levels:
+            dst = world[lv]
+            if par is None:
+                dst[...] = local[lv]
+                continue
+            k = lv.stop - lv.start
+            if isinstance(par, slice):
+                p = world[par]
+            else:
+                p = np.take(world, par, axis=0, out=buf["parent"][:k])
+            src = local[lv]
+            tmp = buf["tmp"][:k]
+            # W = P · [R t; 0 1]: rows of P against the rows of the 3x4 local matrix,
+            # plus P's translation column.
+            np.multiply(p[:, :, 0, None], src[:, None, 0], out=dst)
+            np.multiply(p[:, :, 1, None], src[:, None, 1], out=tmp)
+            dst += tmp
+            np.multiply(p[:, :, 2, None], src[:, None, 2], out=tmp)
+            dst += tmp
+            dst[:, :, 3] += p[:, :, 3]
+        out[:, self.joint, :3, :] = world.transpose(3, 0, 1, 2)
+
+    @staticmethod
+    def _rotations(poly, k, first, c, s, local, sel) -> None:
+        trig = {"c": c, "s": s}
+        uses: dict[tuple, int] = {}
+        for terms in poly.values():
+            for m in terms:
+                for d in range(2, len(m) + 1):
+                    uses[m[:d]] = uses.get(m[:d], 0) + 1
+        memo: dict[tuple, np.ndarray] = {}
+
+        def mono(m: tuple, out: np.ndarray | None = None) -> np.ndarray:
+            if m not in memo:
+                if len(m) == 1:
+                    kind, slot = m[0]
+                    memo[m] = trig[kind][first + slot * k : first + (slot + 1) * k]
+                else:
+                    memo[m] = np.multiply(mono(m[:-1]), mono(m[-1:]), out=out)
+            return memo[m]
+
+        scattered = not isinstance(sel, slice)
+        block = np.zeros((k, 3, 3, c.shape[1])) if scattered else local[sel, :, :3]
+        for (i, col), terms in poly.items():
+            dst = block[:, i, col]
+            if terms == {(): 1}:
+                if scattered:
+                    dst[...] = 1.0  # else filled once in buffers()
+                continue
+            items = sorted(terms.items(), key=lambda mc: -mc[1])  # a positive term first
+            for n, (m, coef) in enumerate(items):
+                if n == 0 and coef == 1 and len(m) > 1 and uses[m] == 1 and m not in memo:
+                    mono(m, out=dst)  # a product used once: straight into its entry
+                    continue
+                term = mono(m) if abs(coef) == 1 else coef * mono(m)
+                if n == 0:
+                    if coef > 0 or abs(coef) != 1:
+                        np.copyto(dst, term)
+                    else:
+                        np.negative(term, out=dst)
+                elif coef > 0 or abs(coef) != 1:
+                    np.add(dst, term, out=dst)
+                else:
+                    np.subtract(dst, term, out=dst)
+        if scattered:
+            local[sel, :, :3] = block
+
+
+#: Frames posed per pass in :func:`world_matrices`: the work arrays stay in cache
 #: and are reused, instead of fresh tens-of-megabytes arrays page-faulted in.
-FRAME_CHUNK = 128
+FRAME_CHUNK = 512
 
 
 def world_matrices(motion: Motion, frames=None) -> np.ndarray:
     """(F, J, 4, 4) float64 world matrices ``W = P · B``, every joint and frame (file units).
 
-    Vectorised over frames (in chunks of :data:`FRAME_CHUNK`), one pass over joints.
+    Vectorised over frames (in chunks of :data:`FRAME_CHUNK`, frames the last,
+    contiguous axis of every work array): each rotation order's Euler matrix in
+    closed form from one tangent per angle, then one batched step per tree level
+    on 3x4 affine matrices (the last row is constant). Equal to
+    ``hierarchy(motion.parents, local_matrices(motion, frames))`` to rounding.
     """
     values = _frame_values(motion, frames)
-    rot_col, rot_axis, pos_col = _channel_tables(motion)
-    offsets = np.asarray(motion.offsets, dtype=np.float64)
-    out = np.empty((values.shape[0], motion.num_joints, 4, 4))
-    for a in range(0, values.shape[0], FRAME_CHUNK):
+    nf, nj = values.shape[0], motion.num_joints
+    out = np.empty((nf, nj, 4, 4))
+    if nf == 0 or nj == 0:
+        return out
+    plan = _WorldPlan(motion)
+    buf: dict[str, np.ndarray] | None = None
+    for a in range(0, nf, FRAME_CHUNK):
         v = values[a : a + FRAME_CHUNK]
-        local = compose(_rotations(v, rot_col, rot_axis), _translations(v, pos_col, offsets))
-        hierarchy(motion.parents, local, out=out[a : a + FRAME_CHUNK])
+        if buf is None or buf["local"].shape[-1] != v.shape[0]:
+            buf = plan.buffers(v.shape[0])
+        o = out[a : a + v.shape[0]]
+        plan.chunk(v, buf, o)
+        o[:, :, 3, :3] = 0.0
+        o[:, :, 3, 3] = 1.0
     return out
 
 
@@ -281,6 +517,8 @@ def rest_world_matrices(motion: Motion, frame: int | None = None) -> np.ndarray:
         frame: None for the BVH rest pose (rotations zero, OFFSETs only), or
             the index of a frame to use as the rest pose instead.
     """
+    if frame is not None:
+        return world_matrices(motion, int(frame))[0]
     return hierarchy(motion.parents, rest_local_matrices(motion, frame))
 
 
