@@ -897,6 +897,48 @@ def _event_values(events: Sequence[tuple[int, object]], stmts: np.ndarray) -> np
 # ---------------------------------------------------------------------- build
 
 
+def _unique_vertices(cset: np.ndarray, cv: np.ndarray, ct: np.ndarray, cn: np.ndarray,
+                     sizes: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Unique (group set, v, vt, vn) rows in sorted order: (unique (U, 4), inverse (C,)).
+
+    Exporters often write ``i/i/i`` corners (or leave vt / vn out): then vt and
+    vn follow from v and, when each position is in one group set only (a
+    position shared by two sets is two vertices), the key is the position
+    itself, found with a table of the positions instead of a sort.
+    """
+    if not _FAST:
+        return _unique_rows([cset, cv, ct, cn], sizes)
+    t_same = (ct == cv).all() if ct.size else True
+    n_same = (cn == cv).all() if cn.size else True
+    t_none = not t_same and ct.size and int(ct.max()) < 0
+    n_none = not n_same and cn.size and int(cn.max()) < 0
+    if not ((t_same or t_none) and (n_same or n_none)):
+        return _unique_rows([cset, cv, ct, cn], sizes)
+    nv = sizes[1]
+    owner = np.full(nv, -1, np.int64)
+    owner[cv] = cset
+    if (owner[cv] == cset).all():
+        present = np.zeros(nv, bool)
+        present[cv] = True
+        used = np.flatnonzero(present)
+        uset = owner[used]
+        if uset.size and not (uset[1:] >= uset[:-1]).all():
+            perm = np.argsort(uset, kind="stable")
+            used, uset = used[perm], uset[perm]
+        rank = np.empty(nv, np.int64)
+        rank[used] = np.arange(used.size)
+        inverse = rank[cv]
+    else:
+        pairs, inverse = _unique_rows([cset, cv], sizes[:2])
+        uset, used = pairs[:, 0], pairs[:, 1]
+    out = np.empty((used.size, 4), np.int64)
+    out[:, 0] = uset
+    out[:, 1] = used
+    out[:, 2] = -1 if t_none else used
+    out[:, 3] = -1 if n_none else used
+    return out, inverse
+
+
 def _unique_rows(cols: list[np.ndarray], sizes: list[int]) -> tuple[np.ndarray, np.ndarray]:
     """Unique rows of integer columns (each in [-1, size)): (unique (U, k), inverse (C,))."""
     span = 1
@@ -1020,8 +1062,8 @@ def _build(text: _Text, base_dir: str | None, load_materials: bool,
     tri_set = remap[tri_set]
 
     # Unique vertices.
-    uniq, inverse = _unique_rows([corner_set, cv, ct, cn],
-                                 [max(len(group_sets), 1), idx_v.size, idx_t.size, idx_n.size])
+    uniq, inverse = _unique_vertices(corner_set, cv, ct, cn,
+                                     [max(len(group_sets), 1), idx_v.size, idx_t.size, idx_n.size])
     kv, kt, kn = uniq[:, 1], uniq[:, 2], uniq[:, 3]
     positions = pos[kv]
     uvs = np.zeros((uniq.shape[0], 2))
