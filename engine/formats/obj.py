@@ -299,6 +299,10 @@ def _fast_floats(data: bytes, offsets: np.ndarray, kw: bytes, lo: int, hi: int,
     outside [lo, hi], or a token that is not exactly one number within float32.
     """
     n = offsets.size
+    got = _plain_floats(data, kw, n, lo, hi)
+    if got is not None:
+        c = got.shape[1]
+        return got if c >= need else np.pad(got, ((0, 0), (0, need - c)))
     if data.translate(None, _FLOAT_CHARS + kw):
         return None
     block = bytearray(data)  # keywords get blanked in here when needed
@@ -342,6 +346,20 @@ def _fast_floats(data: bytes, offsets: np.ndarray, kw: bytes, lo: int, hi: int,
     return out
 
 
+def _plain_floats(data: bytes, kw: bytes, n: int, lo: int, hi: int) -> np.ndarray | None:
+    """(n, c) values when every statement is the keyword and c fixed-decimal numbers
+    after single spaces (``v %.6f %.6f %.6f``), or None. One translate gives both
+    the character check and the layout; the rest is :func:`_fixed_point`."""
+    skel = data.translate(None, b"0123456789.-")
+    c = skel.find(b"\n") - len(kw)
+    if not lo <= c <= hi or skel != (kw + b" " * c + b"\n") * n:
+        return None
+    vals = _fixed_point(data, kw, n * c, plain=True)
+    if vals is None or not (np.abs(vals) <= _F32_MAX).all():
+        return None
+    return vals.reshape(n, c)
+
+
 def _canonical_counts(data: bytes, kw: bytes, n: int) -> np.ndarray | None:
     """Numbers per statement when each one follows one space (an upper bound when
     spaces repeat, so the caller checks the total); None if the shape is other."""
@@ -367,12 +385,13 @@ def _fromstring_floats(block: bytearray, a: np.ndarray, offsets: np.ndarray,
         return None
 
 
-def _fixed_point(data: bytes, kw: bytes, total: int) -> np.ndarray | None:
+def _fixed_point(data: bytes, kw: bytes, total: int, plain: bool = False) -> np.ndarray | None:
     """Numbers written with one fixed count of decimals (``%.6f``), exactly as
     ``float()`` reads them, or None: each token's digits are read as one integer
     and divided by 10**F (both exact in float64, so the quotient is correctly
-    rounded)."""
-    if b"e" in data or b"E" in data or b"+" in data:
+    rounded). ``plain``: the caller has checked that the text holds no exponent
+    and no '+'."""
+    if not plain and (b"e" in data or b"E" in data or b"+" in data):
         return None
     a = np.frombuffer(data, np.uint8)
     dots = np.flatnonzero(a == 46)
@@ -396,9 +415,15 @@ def _fixed_point(data: bytes, kw: bytes, total: int) -> np.ndarray | None:
     vals = ints / 10.0**f
     zero = np.flatnonzero(ints == 0)
     if zero.size and b"-" in data:  # "-0.000000" is -0.0
-        sk = np.frombuffer(data.translate(None, b"0123456789"), np.uint8)
-        neg = sk[np.flatnonzero(sk == 46) - 1] == 45
-        vals[zero[neg[zero]]] = -0.0
+        # Token k holds dot k; walk back over its integer digits (all zeros) to
+        # the byte before them.
+        at = dots[zero] - 1
+        while True:
+            more = np.flatnonzero(a[at] == 48)
+            if not more.size:
+                break
+            at[more] -= 1
+        vals[zero[a[at] == 45]] = -0.0
     return vals
 
 
