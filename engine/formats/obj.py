@@ -737,9 +737,16 @@ def _triangulate(pos: np.ndarray, cv: np.ndarray, counts: np.ndarray) -> np.ndar
     total = int(ntri.sum())
     if (counts == 3).all():
         return np.arange(3 * nf, dtype=np.int64).reshape(nf, 3)
+    # Every face as the fan from its first corner (what triangles and convex
+    # quads give), then the quads that need the other diagonal and the larger
+    # polygons are overwritten.
     tri = np.empty((total, 3), np.int64)
-    f3 = np.flatnonzero(counts == 3)
-    tri[tfirst[f3]] = first[f3][:, None] + np.arange(3)
+    base = np.repeat(first, ntri)
+    tri[:, 0] = base
+    base += np.arange(1, total + 1) - np.repeat(tfirst, ntri)
+    tri[:, 1] = base
+    base += 1
+    tri[:, 2] = base
     f4 = np.flatnonzero(counts == 4)
     if f4.size:
         c0 = first[f4]
@@ -747,11 +754,11 @@ def _triangulate(pos: np.ndarray, cv: np.ndarray, counts: np.ndarray) -> np.ndar
         normal = np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 1])
         t1 = np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 1]), normal)
         t3 = np.einsum("ij,ij->i", np.cross(p[:, 3] - p[:, 2], p[:, 0] - p[:, 3]), normal)
-        use13 = (t1 <= 0) | (t3 <= 0)
-        a = np.where(use13[:, None], [[0, 1, 3]], [[0, 1, 2]])
-        b = np.where(use13[:, None], [[1, 2, 3]], [[0, 2, 3]])
-        tri[tfirst[f4]] = c0[:, None] + a
-        tri[tfirst[f4] + 1] = c0[:, None] + b
+        flip = np.flatnonzero((t1 <= 0) | (t3 <= 0))
+        if flip.size:
+            c0, t0 = c0[flip, None], tfirst[f4[flip]]
+            tri[t0] = c0 + np.array([0, 1, 3])
+            tri[t0 + 1] = c0 + np.array([1, 2, 3])
     for f in np.flatnonzero(counts > 4).tolist():
         c0, n = int(first[f]), int(counts[f])
         local = ear_clip(pos[cv[c0 : c0 + n]])
