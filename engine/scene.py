@@ -32,7 +32,7 @@ import numpy as np
 
 from engine.animation.binding import Binding, bind
 from engine.animation.clock import Player
-from engine.animation.track import pose_players
+from engine.animation.track import PoseBank, absolute_poses, pose_players
 from engine.animation.units import detect_unit_scale
 from engine.formats.model import Material, Model
 from engine.formats.motion import Motion
@@ -227,6 +227,12 @@ class PoseCache:
         self._characters = characters
         self._keys: dict[int, tuple] = {}
         self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        # The absolute palettes (G folded in): per character its playback state and G
+        # when posed, and (palettes, placements, row) of the pass that posed it.
+        self._abs_keys: dict[int, tuple] = {}
+        self._abs: dict[int, tuple[np.ndarray, np.ndarray, int]] = {}
+        self._banks: dict[tuple, PoseBank] = {}
+        self._g_stacks: dict[tuple, tuple[list, np.ndarray]] = {}
 
     def get(self, characters: Sequence[Character]) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per character, ``(W, W · W_rest^-1)`` (J, 4, 4) float64 of its current pose."""
@@ -246,9 +252,76 @@ class PoseCache:
                 keys[id(c)] = k
         return [self._poses[id(c)] for c in characters]
 
+    def absolute(self, characters: Sequence[Character], out: np.ndarray) -> np.ndarray:
+        """Write the absolute palettes ``[G · W · W_rest^-1 ..., G]`` of ``characters``
+        into ``out`` (n, J + 1, 4, 4) float32 and return it.
+
+        Stale characters (playback state or placement changed) are posed together:
+        one :func:`~engine.animation.track.absolute_poses` pass per skeleton shape over
+        the concatenated tables of every motion they play.
+        """
+        keys = self._abs_keys
+        for c in characters:
+            k = keys.get(id(c))
+            if k is None or k[1] is not c.G or k[0] != c.player.state_key():
+                self._pose_absolute()
+                break
+        nj = out.shape[1] - 1
+        entries = [self._abs[id(c)] for c in characters]
+        pal, g, row = entries[0]
+        n = len(entries)
+        if all(e[0] is pal and e[2] == row + i for i, e in enumerate(entries)):
+            out[:, :nj] = pal[row : row + n]
+            out[:, nj] = g[row : row + n]
+        else:
+            for i, (p, gg, r) in enumerate(entries):
+                out[i, :nj] = p[r]
+                out[i, nj] = gg[r]
+        return out
+
+    def _pose_absolute(self) -> None:
+        keys = self._abs_keys
+        groups: dict[tuple, list] = {}
+        for c in self._characters():
+            state, g = c.player.state_key(), c.G
+            k = keys.get(id(c))
+            if k is not None and k[1] is g and k[0] == state:
+                continue
+            keys[id(c)] = (state, g)
+            p = c.player
+            pos = p.sample_position()
+            if pos is None:  # at rest or crossfading: on its own
+                self._abs[id(c)] = ((g @ p.skin_matrices())[None], g[None], 0)
+                continue
+            groups.setdefault(p.track.skeleton_key, []).append((c, pos))
+        for skel, items in groups.items():
+            chars = [c for c, _ in items]
+            bank = self._banks.get(skel)
+            tracks = {id(c.player.track): c.player.track for c in chars}
+            if bank is None or any(i not in bank.index for i in tracks):
+                old = bank.tracks if bank is not None else []
+                new = [t for i, t in tracks.items() if bank is None or i not in bank.index]
+                bank = self._banks[skel] = PoseBank(old + new)
+            gs = [c.G for c in chars]
+            last = self._g_stacks.get(skel)
+            if last is not None and len(last[0]) == len(gs) and all(
+                    a is b for a, b in zip(last[0], gs, strict=True)):
+                g = last[1]  # the same placements as last time: no new stack
+            else:
+                g = np.stack(gs)
+                g.flags.writeable = False
+                self._g_stacks[skel] = (gs, g)
+            pal = absolute_poses(bank, [c.player for c in chars], g, [x for _, x in items])
+            for row, c in enumerate(chars):
+                self._abs[id(c)] = (pal, g, row)
+
     def clear(self) -> None:
         self._keys.clear()
         self._poses.clear()
+        self._abs_keys.clear()
+        self._abs.clear()
+        self._banks.clear()
+        self._g_stacks.clear()
 
 
 class SkinBatch:
@@ -297,15 +370,11 @@ class SkinBatch:
             return out
         if not self.characters:
             return out
+        if form == "absolute":
+            return self._poses.absolute(self.characters, out)
         nj = self.layout.num_joints
         poses = self._poses.get(self.characters)
         g = np.stack([c.G for c in self.characters])
-        if form == "absolute":
-            skin = np.stack([s for _, s in poses])
-            np.matmul(g[:, None], skin, out=skin)
-            out[:, :nj] = skin
-            out[:, nj] = g
-            return out
         world = np.stack([w for w, _ in poses])
         prev_inv = np.stack([c._prev_inverse for c in self.characters])
         g_prev_inv = np.stack([c._prev_G_inv for c in self.characters])
@@ -339,7 +408,9 @@ class Scene:
         self._batches: list[SkinBatch] | None = None
         self._layouts: dict[tuple, SkinLayout] = {}
         self._bindings: dict[tuple, Binding] = {}
-        self._pose_cache = PoseCache(lambda: self.characters)
+        # Batch by batch, so that each batch's characters are one run of rows.
+        self._pose_cache = PoseCache(
+            lambda: [c for b in self.batches() for c in b.characters])
 
     @property
     def version(self) -> int:

@@ -71,3 +71,52 @@ def slerp(q0: np.ndarray, q1: np.ndarray, t) -> np.ndarray:
     w0 = np.where(near, 1.0 - t, np.sin((1.0 - t) * theta) * inv)
     w1 = np.where(near, t, np.sin(t * theta) * inv) * sign
     return w0 * q0 + w1 * q1
+
+
+# q ⊗ p ⊗ q̄ = L(q) R(q̄) p with p in (x, y, z, w) order: both 4x4 matrices are the same
+# gather of q's components with different signs, and the rotation is the product's
+# upper-left 3x3 (the rest of its last row and column vanish for unit q).
+_LR_INDEX = np.array([[0, 3, 2, 1], [3, 0, 1, 2], [2, 1, 0, 3], [1, 2, 3, 0]])
+_LR_SIGN = np.array([
+    [[1, -1, 1, 1], [1, 1, -1, 1], [-1, 1, 1, 1], [-1, -1, -1, 1]],  # L(q)
+    [[1, -1, 1, -1], [1, 1, -1, -1], [-1, 1, 1, -1], [1, 1, 1, 1]],  # R(q̄)
+], dtype=np.float64)
+
+
+_E4 = np.array([0.0, 0.0, 0.0, 1.0])
+# slerp_rows' angle factors: (1, 1 - t, t) = _T_SCALE * t + _T_BIAS (exact in floating point)
+_T_SCALE = np.array([0.0, -1.0, 1.0])
+_T_BIAS = np.array([1.0, 1.0, 0.0])
+
+
+def to_affine(q: np.ndarray, t: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """``M_Tr(t) · M_Rot(q)`` (..., 4, 4) into ``out`` from unit quaternions (..., 4)
+    and translations (..., 3): the same matrices as ``to_matrices`` with ``t`` in the
+    last column, in five whole-array operations (for small per-frame batches, where
+    the number of numpy calls is the cost)."""
+    lr = np.take(q, _LR_INDEX, axis=-1)[..., None, :, :] * _LR_SIGN  # (..., 2, 4, 4)
+    np.matmul(lr[..., 0, :, :], lr[..., 1, :, :], out=out)
+    out[..., :3, 3] = t
+    out[..., 3, :] = _E4
+    return out
+
+
+def slerp_rows(q01: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(..., 4) ``slerp(q01[0], q01[1], t[..., None])`` in a dozen numpy calls.
+
+    Args:
+        q01: (2, ..., 4) unit quaternions, start and end.
+        t: weights broadcasting against ``q01[0, ..., 0]`` (e.g. (n, 1) for n rows of J
+            joints).
+
+    Equal rotations (angle 0) take the limit of the weights, ``1 - t, t``, through a
+    tiny angle floor instead of a branch: sin(k a) / sin(a) = k to rounding there.
+    """
+    d = np.add.reduce(q01[0] * q01[1], axis=-1)
+    theta = np.maximum(np.arccos(np.minimum(np.abs(d), 1.0)), 1e-150)
+    k = np.multiply.outer(_T_SCALE, t)
+    k += _T_BIAS.reshape((3,) + (1,) * np.ndim(t))
+    s = np.sin(theta * k)  # sin(theta), sin((1 - t) theta), sin(t theta)
+    w = s[1:] / s[0]
+    np.copysign(w[1], d, out=w[1])  # q and -q are one rotation: take the short way
+    return np.add.reduce(w[..., None] * q01, axis=0)

@@ -284,3 +284,115 @@ def pose_players(players) -> list[tuple[np.ndarray, np.ndarray]]:
         for k, it in enumerate(items):
             out[it[0]] = (world[k], skin[k])
     return out  # type: ignore[return-value]
+
+
+class PoseBank:
+    """The tables of several tracks of one skeleton shape, concatenated, so that a crowd
+    playing any mix of them is gathered with one index per table (see
+    :func:`absolute_poses`).
+
+    Args:
+        tracks: tracks with equal :attr:`Track.skeleton_key`.
+    """
+
+    def __init__(self, tracks) -> None:
+        self.tracks = list(tracks)
+        t0 = self.tracks[0]
+        if any(t.skeleton_key != t0.skeleton_key for t in self.tracks):
+            raise ValueError("tracks: need one skeleton shape")
+        self.index = {id(t): k for k, t in enumerate(self.tracks)}
+        self.start = np.cumsum([0] + [t.num_frames for t in self.tracks]).tolist()
+        nj = self.num_joints = t0.num_joints
+        self.quats = np.concatenate([t.quats for t in self.tracks])
+        #: [root_motion] (sum F, J, 3)
+        self.trans = np.stack([np.concatenate([t.trans(rm) for t in self.tracks])
+                               for rm in (False, True)])
+        self.rest_is_translation = all(t._rest_is_translation for t in self.tracks)
+        self.rest_p = np.stack([t.rest_world[:, :3, 3:] for t in self.tracks])  # (T, J, 3, 1)
+        self.rest_inverse = np.stack([t.rest_inverse for t in self.tracks])
+        self._skin: dict[bool, np.ndarray] = {}
+        # Pointer jumping as in Track.world_from_local, above the roots slot J (the
+        # placement G) and above it slot J + 1 (an identity, its own ancestor): every
+        # product ends as G times the chain root..j, so G costs no product of its own.
+        anc = np.where(t0.parents < 0, nj, t0.parents).astype(np.int64)
+        self.jumps = []
+        while np.any(anc <= nj):
+            self.jumps.append(anc)
+            anc = np.append(anc, [nj + 1, nj + 1])[anc]
+
+    def skin(self, root_motion: bool) -> np.ndarray:
+        """(sum F, J, 4, 4) every track's ``W · W_rest^-1`` table, concatenated."""
+        if root_motion not in self._skin:
+            self._skin[root_motion] = np.concatenate([t.skin(root_motion) for t in self.tracks])
+        return self._skin[root_motion]
+
+
+def absolute_poses(bank: PoseBank, players, G: np.ndarray, positions=None) -> np.ndarray:
+    """(n, J, 4, 4) float64 ``G · W · W_rest^-1`` of ``players`` (n) at once.
+
+    Every player must play a track of ``bank`` and sample it plainly
+    (``sample_position()`` not None); ``positions``, if given, are those
+    sample positions (n floats), already asked for. Players on a whole frame read the skin
+    table; the others are slerped (:func:`quat.slerp_rows`) and composed by pointer
+    jumping, all together, with ``G`` (n, 4, 4) folded in above the roots. Equal to
+    ``G @ player.skin_matrices()`` to rounding.
+    """
+    n, nj = len(players), bank.num_joints
+    start, index = bank.start, bank.index
+    i0, i1, a, rm, tk, bk, whole = [], [], [], [], [], [], []
+    if positions is None:
+        positions = [p.sample_position() for p in players]
+    for k, (p, pos) in enumerate(zip(players, positions, strict=True)):
+        tr = p.track
+        t = index[id(tr)]
+        nf = tr.num_frames
+        f0 = min(max(int(pos), 0), nf - 1)
+        f1 = (f0 + 1) % nf if p.mode == "loop" else min(f0 + 1, nf - 1)
+        base = start[t]
+        if pos - f0 <= 0.0 or f1 == f0:
+            whole.append((k, base + f0, p.root_motion))
+            continue
+        i0.append(base + f0)
+        i1.append(base + f1)
+        a.append(pos - f0)
+        rm.append(p.root_motion)
+        tk.append(t)
+        bk.append(k)
+    if not i0:
+        out = np.empty((n, nj, 4, 4))
+    else:
+        m = len(i0)
+        rows = np.array([i0, i1])
+        q = quat.slerp_rows(bank.quats[rows], np.array(a)[:, None])
+        t01 = bank.trans[np.array(rm, dtype=np.int64), rows]
+        wt = np.array(a)[:, None, None]
+        acc = np.empty((m, nj + 2, 4, 4))
+        quat.to_affine(q, t01[0] + wt * (t01[1] - t01[0]), acc[:, :nj])
+        between = np.array(bk) if whole else None
+        acc[:, nj] = G if between is None else G[between]
+        acc[:, nj + 1] = np.eye(4)
+        for anc in bank.jumps:
+            np.matmul(acc[:, anc], acc[:, :nj], out=acc[:, :nj])
+        pal = acc[:, :nj]
+        if bank.rest_is_translation:
+            # W_rest^-1 = T(-p): (G W) T(-p) = [R', t' - R' p]
+            same = all(x == tk[0] for x in tk)
+            p_rest = bank.rest_p[tk[0]] if same else bank.rest_p[np.array(tk)]
+            pal[..., :3, 3:] -= pal[..., :3, :3] @ p_rest
+        else:
+            pal = pal @ bank.rest_inverse[np.array(tk)]
+        if between is None:
+            return pal
+        out = np.empty((n, nj, 4, 4))
+        out[between] = pal
+    if whole:
+        k = np.array([w[0] for w in whole])
+        f = np.array([w[1] for w in whole])
+        rms = {w[2] for w in whole}
+        if len(rms) == 1:
+            out[k] = G[k, None] @ bank.skin(rms.pop())[f]
+        else:
+            for r in rms:
+                sel = np.array([w[2] == r for w in whole])
+                out[k[sel]] = G[k[sel], None] @ bank.skin(r)[f[sel]]
+    return out
