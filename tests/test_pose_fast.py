@@ -71,3 +71,146 @@ def test_euler_polynomials_are_the_matrix_products():
         for ax, a in zip(axes, ang, strict=True):
             ref = ref @ pose.axis_rotations(np.array(ax), np.degrees(a))
         np.testing.assert_allclose(got, ref, atol=1e-15, err_msg=str(axes))
+
+
+# -- the per-frame crowd path: slerp_rows, to_affine, PoseBank / absolute_poses -----------
+
+
+def _unit(rng, shape):
+    q = rng.normal(size=shape + (4,))
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def test_slerp_rows_and_to_affine_equal_the_reference_forms():
+    from engine.animation import quat
+
+    rng = np.random.default_rng(1)
+    q0, q1 = _unit(rng, (7, 5)), _unit(rng, (7, 5))
+    q1[0] = q0[0]  # equal rotations: the weights' limit
+    q1[1] = -q0[1]  # the same rotation, other sign: the short way is no motion
+    q1[2, 0] = q0[2, 0] + 1e-13
+    q1[2, 0] /= np.linalg.norm(q1[2, 0])
+    t = rng.random((7, 1))
+    t[3], t[4] = 0.0, 1.0
+    got = quat.slerp_rows(np.stack([q0, q1]), t)
+    np.testing.assert_allclose(got, quat.slerp(q0, q1, t), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got[1], q0[1], atol=1e-12)
+    trans = rng.normal(size=(7, 5, 3))
+    out = np.full((7, 5, 4, 4), np.nan)
+    quat.to_affine(q0, trans, out)
+    np.testing.assert_allclose(out, pose.compose(quat.to_matrices(q0), trans), rtol=0, atol=1e-15)
+    assert np.all(out[..., 3, :] == [0.0, 0.0, 0.0, 1.0])
+
+
+def _skeleton_motions(seed, count=3):
+    """``count`` motions of one random skeleton (same tree, different frames)."""
+    rng = np.random.default_rng(seed)
+    base = random_motion(rng, num_joints=11, num_frames=5)
+    out = []
+    for k in range(count):
+        frames = rng.uniform(-120, 120, (4 + 3 * k, base.num_channels))
+        out.append(make_motion(base.joint_names, base.parents, base.offsets, base.channels,
+                               frames, frame_time=0.05, source=f"<m{k}>"))
+    return out
+
+
+def test_absolute_poses_equal_each_player_alone():
+    from engine.animation.clock import Player
+    from engine.animation.track import PoseBank, absolute_poses
+
+    motions = _skeleton_motions(2)
+    players = []
+    for k, (speed, phase, mode) in enumerate([(1, 0.0, "loop"), (0.7, 0.35, "once"),
+                                              (-1.3, 0.6, "loop"), (1, 0.2, "pingpong"),
+                                              (2.1, 0.9, "loop"), (1, 0.0, "once")]):
+        p = Player(motions, speed=speed, phase=phase, mode=mode)
+        p.switch(k % 3)
+        p.advance(0)  # leave the switch's rest pose
+        players.append(p)
+    players[2].root_motion = False
+    players[3].interpolate = False
+    bank = PoseBank([p.track for p in players[:1]] + [t for t in players[0].tracks[1:]])
+    rng = np.random.default_rng(4)
+    g = np.stack([np.eye(4)] * len(players))
+    g[:, :3, :3] = [pose.axis_rotations(np.array(1), a) * s for a, s in
+                    zip(rng.uniform(-180, 180, 6), rng.uniform(0.5, 2, 6), strict=True)]
+    g[:, :3, 3] = rng.normal(size=(6, 3))
+    whole_seen = between_seen = 0
+    for step in range(7):
+        for p in players:
+            p.advance(0.05 * (0.37 if step % 3 else 1.0))
+        pos = [p.sample_position() for p in players]
+        whole_seen += sum(float(x).is_integer() for x in pos)
+        between_seen += sum(not float(x).is_integer() for x in pos)
+        got = absolute_poses(bank, players, g, pos if step % 2 else None)
+        for k, p in enumerate(players):
+            np.testing.assert_allclose(got[k], g[k] @ p.skin_matrices(), rtol=0, atol=1e-12,
+                                       err_msg=f"step {step}, player {k}")
+    assert whole_seen and between_seen
+
+
+def test_absolute_poses_with_a_rest_frame_rest_pose():
+    # A rest frame with rotations: W_rest^-1 is no translation, the general product.
+    from engine.animation.clock import Player
+    from engine.animation.track import PoseBank, absolute_poses
+
+    motions = _skeleton_motions(5, count=2)
+    players = [Player(motions, rest_frame=1, phase=ph) for ph in (0.1, 0.55)]
+    players[1].switch(1)
+    players[1].advance(0.013)
+    bank = PoseBank(players[0].tracks)
+    assert not bank.rest_is_translation
+    g = np.stack([np.eye(4), np.diag([2.0, 2.0, 2.0, 1.0])])
+    got = absolute_poses(bank, players, g)
+    for k, p in enumerate(players):
+        np.testing.assert_allclose(got[k], g[k] @ p.skin_matrices(), rtol=0, atol=1e-12)
+
+
+def test_pose_bank_checks_one_skeleton():
+    from engine.animation.track import PoseBank, Track
+
+    a = _skeleton_motions(1, count=1)[0]
+    b = random_motion(np.random.default_rng(9), num_joints=5, num_frames=3)
+    with pytest.raises(ValueError, match="tracks"):
+        PoseBank([Track(a), Track(b)])
+
+
+def test_scene_absolute_palettes_follow_every_change():
+    """Batches interleaved in the scene's order, players at rest, fading, switching to
+    motions the bank has not seen yet, placements moved: every palette row stays
+    ``G · W · W_rest^-1`` of its character (float64 before the float32 write)."""
+    from anim_helpers import segmented_model
+
+    from engine.scene import Placement, Scene
+
+    motions = _skeleton_motions(3, count=3)
+    names = motions[0].joint_names
+    models = [segmented_model([((names[j],), [[[0, 0, 0], [1, 0, 0], [0, 1, 0]]])])
+              for j in (0, 3)]
+    scene = Scene()
+    chars = [scene.add_character(models[i % 2], motions[:1] if i == 0 else motions,
+                                 Placement((i, 0, 0), (0, 20 * i, 0)), phase=0.13 * i)
+             for i in range(6)]
+    batches = scene.batches()
+    assert [len(b.characters) for b in batches] == [3, 3]
+    for step in range(8):
+        if step == 1:
+            chars[1].player.rest_pose()
+        if step == 2:
+            chars[3].player.switch(2, crossfade=0.1)
+            chars[5].player.switch(1)
+        if step == 3:
+            chars[4].placement = Placement((9, 1, 0), (10, 0, 0), 2.0)
+        if step == 5:
+            chars[1].player.play()
+        scene.advance(0.05 * 0.41)
+        for b in batches:
+            pal = b.palettes("absolute")
+            nj = b.layout.num_joints
+            for i, c in enumerate(b.characters):
+                want = c.G @ c.player.skin_matrices()
+                np.testing.assert_allclose(pal[i, :nj], want.astype(np.float32), rtol=0,
+                                           atol=1e-5, err_msg=f"step {step}, {c.name}")
+                np.testing.assert_array_equal(pal[i, nj], c.G.astype(np.float32))
+                arr, _, row = b._poses._abs[id(c)]
+                np.testing.assert_allclose(arr[row], want, rtol=0, atol=1e-12)
