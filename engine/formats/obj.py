@@ -217,14 +217,13 @@ class _Text:
 
     def _blank_inline_comments(self, data: bytes) -> None:
         arr = self.arr
-        if data.count(b"#") < 4096:  # (bytes, not the bytearray: many times faster)
-            hashes, h = [], data.find(b"#")
-            while h >= 0:
-                hashes.append(h)
-                h = data.find(b"#", h + 1)
-            hashes = np.array(hashes, np.int64)
-        else:
-            hashes = np.flatnonzero(arr == 35)
+        # A few comments are found with bytes.find (on the bytes, not the
+        # bytearray: many times faster); many with one numpy pass.
+        hashes, h = [], data.find(b"#")
+        while h >= 0 and len(hashes) < 4096:
+            hashes.append(h)
+            h = data.find(b"#", h + 1)
+        hashes = np.array(hashes, np.int64) if h < 0 else np.flatnonzero(arr == 35)
         hashes = hashes[hashes > 0]
         inline = hashes[_is_blank(arr[hashes - 1])]
         done = -1
@@ -268,19 +267,27 @@ class _Text:
         codes[s >= ends] = _EMPTY
         return codes
 
+    def _runs(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bytes]:
+        brk = np.flatnonzero(np.diff(idx) != 1) + 1
+        first = np.concatenate(([0], brk))
+        last = np.concatenate((brk - 1, [idx.size - 1]))
+        lo, hi = self.starts[idx[first]], self.ends[idx[last]] + 1
+        mv = memoryview(self.buf)
+        block = b"".join([mv[a:b] for a, b in zip(lo.tolist(), hi.tolist(), strict=True)])
+        return first, lo, hi, block
+
+    def gather_block(self, idx: np.ndarray) -> bytes:
+        """The statements ``idx`` (sorted) copied into one buffer, back to back."""
+        return self._runs(idx)[3]
+
     def gather(self, idx: np.ndarray) -> tuple[bytes, np.ndarray]:
         """The statements ``idx`` (sorted) copied into one buffer, back to back.
 
         Returns the buffer and each statement's offset in it (the statement
         runs to the next offset; its last byte is its newline).
         """
-        s, ends = self.starts[idx], self.ends[idx]
-        brk = np.flatnonzero(np.diff(idx) != 1) + 1
-        first = np.concatenate(([0], brk))
-        last = np.concatenate((brk - 1, [idx.size - 1]))
-        lo, hi = s[first], ends[last] + 1
-        mv = memoryview(self.buf)
-        block = b"".join([mv[a:b] for a, b in zip(lo.tolist(), hi.tolist(), strict=True)])
+        first, lo, hi, block = self._runs(idx)
+        s = self.starts[idx]
         run_at = np.concatenate(([0], np.cumsum(hi - lo)[:-1]))
         run_of = np.repeat(np.arange(first.size), np.diff(np.concatenate((first, [idx.size]))))
         offsets = run_at[run_of] + (s - lo[run_of])
@@ -299,10 +306,6 @@ def _fast_floats(data: bytes, offsets: np.ndarray, kw: bytes, lo: int, hi: int,
     outside [lo, hi], or a token that is not exactly one number within float32.
     """
     n = offsets.size
-    got = _plain_floats(data, kw, n, lo, hi)
-    if got is not None:
-        c = got.shape[1]
-        return got if c >= need else np.pad(got, ((0, 0), (0, need - c)))
     if data.translate(None, _FLOAT_CHARS + kw):
         return None
     block = bytearray(data)  # keywords get blanked in here when needed
@@ -468,8 +471,13 @@ def _read_floats(text: _Text, kind: int) -> tuple[np.ndarray, np.ndarray, _Error
     if idx.size == 0:
         return idx, np.zeros((0, hi)), None
     if _FAST:
+        kw, need = _KINDS[kind].encode(), _NEED[kind]
+        got = _plain_floats(text.gather_block(idx), kw, idx.size, lo, hi)
+        if got is not None:
+            c = got.shape[1]
+            return idx, got if c >= need else np.pad(got, ((0, 0), (0, need - c))), None
         block, offsets = text.gather(idx)
-        got = _fast_floats(block, offsets, _KINDS[kind].encode(), lo, hi, _NEED[kind])
+        got = _fast_floats(block, offsets, kw, lo, hi, need)
         if got is not None:
             return idx, got, None
     try:
@@ -491,14 +499,14 @@ class _Corners:
         self.zero_face = zero_face  # the first face with a 0 index written, or -1
 
 
-def _fast_faces(data: bytes, offsets: np.ndarray) -> _Corners | None:
+def _fast_faces(data: bytes, offsets: np.ndarray, canonical: bool = True) -> _Corners | None:
     """All face corners at once, or None to decline (then the reference path runs).
 
     Accepts only digits, ``-``, ``/`` and blanks, every corner ``v``, ``v/vt``,
     ``v//vn`` or ``v/vt/vn`` with no empty field, and exactly one integer per
     field. A 0 found here is left for the caller to report.
     """
-    got = _canonical_faces(data, offsets.size)
+    got = _canonical_faces(data, offsets.size) if canonical else None
     if got is not None:
         return got
     block = bytearray(data)
@@ -609,11 +617,12 @@ def _canonical_faces(data: bytes, n: int) -> _Corners | None:
     none = np.zeros(total, np.int64)
     if per == 1:
         return _Corners(counts, m[:, 0], none, none, zero_face)
+    # Column views, not copies: every later step makes new arrays from them.
     if per == 2:
         if k == 2:
-            return _Corners(counts, m[:, 0].copy(), none, m[:, 1].copy(), zero_face)
-        return _Corners(counts, m[:, 0].copy(), m[:, 1].copy(), none, zero_face)
-    return _Corners(counts, m[:, 0].copy(), m[:, 1].copy(), m[:, 2].copy(), zero_face)
+            return _Corners(counts, m[:, 0], none, m[:, 1], zero_face)
+        return _Corners(counts, m[:, 0], m[:, 1], none, zero_face)
+    return _Corners(counts, m[:, 0], m[:, 1], m[:, 2], zero_face)
 
 
 def _slow_face(stmt: int, data: bytes) -> tuple[list[int], list[int], list[int]]:
@@ -677,8 +686,10 @@ def _read_faces(text: _Text) -> tuple[np.ndarray, _Corners, _Error | None]:
         z = np.zeros(0, np.int64)
         return idx, _Corners(z, z, z, z), None
     if _FAST:
-        block, offsets = text.gather(idx)
-        got = _fast_faces(block, offsets)
+        got = _canonical_faces(text.gather_block(idx), idx.size)
+        if got is None:
+            block, offsets = text.gather(idx)
+            got = _fast_faces(block, offsets, canonical=False)
         if got is not None and got.zero_face < 0:
             return idx, got, None
         if got is not None:
