@@ -73,7 +73,7 @@ def test_euler_polynomials_are_the_matrix_products():
         np.testing.assert_allclose(got, ref, atol=1e-15, err_msg=str(axes))
 
 
-# -- the per-frame crowd path: slerp_rows, to_affine, PoseBank / absolute_poses -----------
+# -- the per-frame crowd path: slerp_rows, rotations_into, PoseBank / absolute_poses -----------
 
 
 def _unit(rng, shape):
@@ -81,7 +81,7 @@ def _unit(rng, shape):
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
-def test_slerp_rows_and_to_affine_equal_the_reference_forms():
+def test_slerp_rows_and_rotations_into_equal_the_reference_forms():
     from engine.animation import quat
 
     rng = np.random.default_rng(1)
@@ -95,11 +95,10 @@ def test_slerp_rows_and_to_affine_equal_the_reference_forms():
     got = quat.slerp_rows(np.stack([q0, q1]), t)
     np.testing.assert_allclose(got, quat.slerp(q0, q1, t), rtol=0, atol=1e-12)
     np.testing.assert_allclose(got[1], q0[1], atol=1e-12)
-    trans = rng.normal(size=(7, 5, 3))
     out = np.full((7, 5, 4, 4), np.nan)
-    quat.to_affine(q0, trans, out)
-    np.testing.assert_allclose(out, pose.compose(quat.to_matrices(q0), trans), rtol=0, atol=1e-15)
-    assert np.all(out[..., 3, :] == [0.0, 0.0, 0.0, 1.0])
+    quat.rotations_into(q0, out[..., :3, :3])  # into the rotation block of 4x4 matrices
+    np.testing.assert_allclose(out[..., :3, :3], quat.to_matrices(q0), rtol=0, atol=1e-15)
+    assert np.all(np.isnan(out[..., 3, :])) and np.all(np.isnan(out[..., :3, 3]))
 
 
 def _skeleton_motions(seed, count=3):

@@ -83,22 +83,19 @@ _LR_SIGN = np.array([
 ], dtype=np.float64)
 
 
-_E4 = np.array([0.0, 0.0, 0.0, 1.0])
 # slerp_rows' angle factors: (1, 1 - t, t) = _T_SCALE * t + _T_BIAS (exact in floating point)
 _T_SCALE = np.array([0.0, -1.0, 1.0])
 _T_BIAS = np.array([1.0, 1.0, 0.0])
 
 
-def to_affine(q: np.ndarray, t: np.ndarray, out: np.ndarray) -> np.ndarray:
-    """``M_Tr(t) · M_Rot(q)`` (..., 4, 4) into ``out`` from unit quaternions (..., 4)
-    and translations (..., 3): the same matrices as ``to_matrices`` with ``t`` in the
-    last column, in five whole-array operations (for small per-frame batches, where
-    the number of numpy calls is the cost)."""
+def rotations_into(q: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """The rotation matrices of unit quaternions ``q`` (..., 4) written into ``out``
+    (..., 3, 3), e.g. the rotation block of 4x4 matrices: the same matrices as
+    :func:`to_matrices` in three whole-array operations (a gather, a product of signs
+    and one batched 3x4 · 4x3 matmul), for small per-frame batches where the number
+    of numpy calls is the cost."""
     lr = np.take(q, _LR_INDEX, axis=-1)[..., None, :, :] * _LR_SIGN  # (..., 2, 4, 4)
-    np.matmul(lr[..., 0, :, :], lr[..., 1, :, :], out=out)
-    out[..., :3, 3] = t
-    out[..., 3, :] = _E4
-    return out
+    return np.matmul(lr[..., 0, :3, :], lr[..., 1, :, :3], out=out)
 
 
 def slerp_rows(q01: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -319,6 +319,26 @@ class PoseBank:
         while np.any(anc <= nj):
             self.jumps.append(anc)
             anc = np.append(anc, [nj + 1, nj + 1])[anc]
+        # Joints whose translation never changes (no position channels, usually all
+        # but the root): written once into the work arrays, not interpolated per frame.
+        varying = np.any(self.trans != self.trans[:1, :1], axis=(0, 1, 3))
+        var = np.flatnonzero(varying)
+        run = var.size and var[-1] - var[0] + 1 == var.size
+        self.varying = slice(int(var[0]), int(var[-1]) + 1) if run else var
+        self.trans_varying = np.ascontiguousarray(self.trans[:, :, var])
+        self._const_local = np.zeros((nj + 2, 4, 4))
+        self._const_local[:nj, :3, 3] = self.trans[0, 0] if self.trans.shape[1] else 0.0
+        self._const_local[:, 3, 3] = 1.0
+        self._const_local[nj + 1] = np.eye(4)
+        self._work: dict[int, tuple[np.ndarray, ...]] = {}
+
+    def work(self, m: int) -> tuple[np.ndarray, ...]:
+        """Work arrays for ``m`` poses: the local matrices (constant entries filled in)
+        and two for the rounds of pointer jumping, (m, J + 2, 4, 4) each."""
+        if m not in self._work:
+            loc = np.broadcast_to(self._const_local, (m,) + self._const_local.shape).copy()
+            self._work[m] = (loc, loc.copy(), loc.copy())
+        return self._work[m]
 
     def skin(self, root_motion: bool) -> np.ndarray:
         """(sum F, J, 4, 4) every track's ``W · W_rest^-1`` table, concatenated."""
@@ -363,17 +383,25 @@ def absolute_poses(bank: PoseBank, players, G: np.ndarray, positions=None) -> np
     else:
         m = len(i0)
         rows = np.array([i0, i1])
-        q = quat.slerp_rows(bank.quats[rows], np.array(a)[:, None])
-        t01 = bank.trans[np.array(rm, dtype=np.int64), rows]
-        wt = np.array(a)[:, None, None]
-        acc = np.empty((m, nj + 2, 4, 4))
-        quat.to_affine(q, t01[0] + wt * (t01[1] - t01[0]), acc[:, :nj])
+        wt = np.array(a)[:, None]
+        q = quat.slerp_rows(bank.quats[rows], wt)
+        loc, wa, wb = bank.work(m)
+        quat.rotations_into(q, loc[:, :nj, :3, :3])
+        if bank.trans_varying.shape[2]:
+            t01 = bank.trans_varying[np.array(rm, dtype=np.int64), rows]
+            loc[:, :, :3, 3][:, bank.varying] = t01[0] + wt[:, :, None] * (t01[1] - t01[0])
         between = np.array(bk) if whole else None
-        acc[:, nj] = G if between is None else G[between]
-        acc[:, nj + 1] = np.eye(4)
-        for anc in bank.jumps:
-            np.matmul(acc[:, anc], acc[:, :nj], out=acc[:, :nj])
-        pal = acc[:, :nj]
+        g = G if between is None else G[between]
+        rounds = len(bank.jumps)
+        # G above the roots in every array a round reads (ping-pong: loc, wa, wb, wa, ...)
+        for buf in (loc, wa, wb)[: min(rounds, 3)]:
+            buf[:, nj] = g
+        pal = np.empty((m, nj, 4, 4))  # fresh: callers keep it while others are reposed
+        src = loc
+        for r, anc in enumerate(bank.jumps):
+            dst = pal if r == rounds - 1 else (wa if src is not wa else wb)
+            np.matmul(np.take(src, anc, axis=1), src[:, :nj], out=dst[:, :nj])
+            src = dst
         if bank.rest_is_translation:
             # W_rest^-1 = T(-p): (G W) T(-p) = [R', t' - R' p]
             same = all(x == tk[0] for x in tk)
