@@ -596,9 +596,14 @@ def _canonical_faces(data: bytes, n: int) -> _Corners | None:
     if k < 0 or k > 2:
         return None
     unit = b" " + b"/" * k
-    if skel.replace(unit, b"") != b"f\n" * n:
+    # Every line is 'f', units and a newline: n lines that each start with the
+    # only n 'f's, and the units (disjoint) cover every other byte.
+    sk = np.frombuffer(skel, np.uint8)
+    lines = np.flatnonzero(sk == 10)
+    if lines.size != n or skel.count(b"f") != n or len(skel) != 2 * n + skel.count(unit) * (k + 1):
         return None
-    lines = np.flatnonzero(np.frombuffer(skel, np.uint8) == 10)
+    if sk[0] != 102 or not (sk[lines[:-1] + 1] == 102).all():
+        return None
     counts = (np.diff(lines, prepend=-1) - 2) // (k + 1)
     if counts.min() < 3:
         return None
