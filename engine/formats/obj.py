@@ -1106,7 +1106,7 @@ def _build(text: _Text, base_dir: str | None, load_materials: bool,
     remap[order] = np.arange(order.size)
     set_names = list(set_ids)
     group_sets = [set_names[i] for i in order.tolist()]
-    corner_set = remap[np.repeat(face_set, counts)]
+    corner_set = np.repeat(remap[face_set], counts)
     tri_set = remap[tri_set]
 
     # Unique vertices.
@@ -1114,9 +1114,12 @@ def _build(text: _Text, base_dir: str | None, load_materials: bool,
                                      [max(len(group_sets), 1), idx_v.size, idx_t.size, idx_n.size])
     kv, kt, kn = uniq[:, 1], uniq[:, 2], uniq[:, 3]
     positions = pos[kv]
-    uvs = np.zeros((uniq.shape[0], 2))
     has_t = kt >= 0
-    uvs[has_t] = vals_t[kt[has_t], :2]
+    if has_t.all():
+        uvs = vals_t[kt, :2]
+    else:
+        uvs = np.zeros((uniq.shape[0], 2))
+        uvs[has_t] = vals_t[kt[has_t], :2]
     normals = np.zeros((uniq.shape[0], 3))
     has_n = kn >= 0
     ok = np.zeros(uniq.shape[0], bool)
@@ -1135,8 +1138,8 @@ def _build(text: _Text, base_dir: str | None, load_materials: bool,
     key = mrank[tri_mat]
     if key.size and not (key[1:] >= key[:-1]).all():
         perm = np.argsort(key.astype(np.uint16) if morder.size < 65536 else key, kind="stable")
-        triangles, tri_set, key = triangles[perm], tri_set[perm], key[perm]
-    part_counts = np.bincount(key, minlength=morder.size)
+        triangles, tri_set = triangles[perm], tri_set[perm]
+    part_counts = np.bincount(key, minlength=morder.size)  # (order does not matter)
     parts: list[Part] = []
     start = 0
     for rank, mid in enumerate(morder.tolist()):
