@@ -81,6 +81,8 @@ _LR_SIGN = np.array([
     [[1, -1, 1, 1], [1, 1, -1, 1], [-1, 1, 1, 1], [-1, -1, -1, 1]],  # L(q)
     [[1, -1, 1, -1], [1, 1, -1, -1], [-1, 1, 1, -1], [1, 1, 1, 1]],  # R(q̄)
 ], dtype=np.float64)
+_LR_FLAT_INDEX = np.tile(_LR_INDEX.ravel(), 2)
+_LR_FLAT_SIGN = _LR_SIGN.ravel()
 
 
 # slerp_rows' angle factors: (1, 1 - t, t) = _T_SCALE * t + _T_BIAS (exact in floating point)
@@ -94,7 +96,9 @@ def rotations_into(q: np.ndarray, out: np.ndarray) -> np.ndarray:
     :func:`to_matrices` in three whole-array operations (a gather, a product of signs
     and one batched 3x4 · 4x3 matmul), for small per-frame batches where the number
     of numpy calls is the cost."""
-    lr = np.take(q, _LR_INDEX, axis=-1)[..., None, :, :] * _LR_SIGN  # (..., 2, 4, 4)
+    lr = np.take(q, _LR_FLAT_INDEX, axis=-1)  # (..., 32): L and R(q̄) side by side
+    lr *= _LR_FLAT_SIGN  # a contiguous last axis: much cheaper than a (2, 4, 4) broadcast
+    lr = lr.reshape(lr.shape[:-1] + (2, 4, 4))
     return np.matmul(lr[..., 0, :3, :], lr[..., 1, :, :3], out=out)
 
 

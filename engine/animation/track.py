@@ -325,19 +325,39 @@ class PoseBank:
         var = np.flatnonzero(varying)
         run = var.size and var[-1] - var[0] + 1 == var.size
         self.varying = slice(int(var[0]), int(var[-1]) + 1) if run else var
-        self.trans_varying = np.ascontiguousarray(self.trans[:, :, var])
-        self._const_local = np.zeros((nj + 2, 4, 4))
-        self._const_local[:nj, :3, 3] = self.trans[0, 0] if self.trans.shape[1] else 0.0
+        # Per (root motion, row): the moving joints' translation and its step to the
+        # next frame (wrapping per track, as looping does), flattened: one gather per
+        # frame, and t0 + a (t1 - t0) rounds exactly as the two-row form.
+        nxt = np.concatenate([s + (np.arange(t.num_frames) + 1) % max(t.num_frames, 1)
+                              for s, t in zip(self.start[:-1], self.tracks, strict=True)])
+        tv = self.trans[:, :, var]
+        self.num_rows = int(self.start[-1])
+        self.trans_step = np.stack([tv, tv[:, nxt] - tv], axis=2).reshape(
+            (2 * self.num_rows, 2) + tv.shape[2:])  # (2 * sum F, 2, V, 3)
+        nl = self.num_joints
+        self._const_local = np.zeros((nl, 4, 4))
+        self._const_local[:, :3, 3] = self.trans[0, 0] if self.trans.shape[1] else 0.0
         self._const_local[:, 3, 3] = 1.0
-        self._const_local[nj + 1] = np.eye(4)
-        self._work: dict[int, tuple[np.ndarray, ...]] = {}
+        # Work array slots: local matrices [0, J), two ping-pong blocks [J, 2J), [2J, 3J),
+        # then G (slot 3J) and an identity (3J + 1) that every round reads in place.
+        self._gather = []
+        src = 0
+        for r, anc in enumerate(self.jumps):
+            ext = np.where(anc < nl, anc + src, np.where(anc == nl, 3 * nl, 3 * nl + 1))
+            dst = -1 if r == len(self.jumps) - 1 else (nl if src != nl else 2 * nl)
+            self._gather.append((ext.astype(np.int64), src, dst))
+            src = dst
+        self._work: dict[int, np.ndarray] = {}
 
-    def work(self, m: int) -> tuple[np.ndarray, ...]:
-        """Work arrays for ``m`` poses: the local matrices (constant entries filled in)
-        and two for the rounds of pointer jumping, (m, J + 2, 4, 4) each."""
+    def work(self, m: int) -> np.ndarray:
+        """(m, 3 J + 2, 4, 4) work array for ``m`` poses (see ``__init__``), constant
+        entries filled in."""
         if m not in self._work:
-            loc = np.broadcast_to(self._const_local, (m,) + self._const_local.shape).copy()
-            self._work[m] = (loc, loc.copy(), loc.copy())
+            nj = self.num_joints
+            w = np.zeros((m, 3 * nj + 2, 4, 4))
+            w[:, :nj] = self._const_local
+            w[:, 3 * nj + 1] = np.eye(4)
+            self._work[m] = w
         return self._work[m]
 
     def skin(self, root_motion: bool) -> np.ndarray:
@@ -382,26 +402,24 @@ def absolute_poses(bank: PoseBank, players, G: np.ndarray, positions=None) -> np
         out = np.empty((n, nj, 4, 4))
     else:
         m = len(i0)
-        rows = np.array([i0, i1])
         wt = np.array(a)[:, None]
-        q = quat.slerp_rows(bank.quats[rows], wt)
-        loc, wa, wb = bank.work(m)
-        quat.rotations_into(q, loc[:, :nj, :3, :3])
-        if bank.trans_varying.shape[2]:
-            t01 = bank.trans_varying[np.array(rm, dtype=np.int64), rows]
-            loc[:, :, :3, 3][:, bank.varying] = t01[0] + wt[:, :, None] * (t01[1] - t01[0])
+        q = quat.slerp_rows(np.take(bank.quats, np.array([i0, i1]), axis=0), wt)
+        work = bank.work(m)
+        quat.rotations_into(q, work[:, :nj, :3, :3])
+        if bank.trans_step.shape[2]:
+            nr = bank.num_rows
+            ts = np.take(bank.trans_step, np.array([i + nr * r for i, r in zip(i0, rm,
+                                                                               strict=True)]),
+                         axis=0)
+            ts[:, 1] *= wt[:, :, None]
+            ts[:, 0] += ts[:, 1]
+            work[:, :, :3, 3][:, bank.varying] = ts[:, 0]
         between = np.array(bk) if whole else None
-        g = G if between is None else G[between]
-        rounds = len(bank.jumps)
-        # G above the roots in every array a round reads (ping-pong: loc, wa, wb, wa, ...)
-        for buf in (loc, wa, wb)[: min(rounds, 3)]:
-            buf[:, nj] = g
+        work[:, 3 * nj] = G if between is None else G[between]
         pal = np.empty((m, nj, 4, 4))  # fresh: callers keep it while others are reposed
-        src = loc
-        for r, anc in enumerate(bank.jumps):
-            dst = pal if r == rounds - 1 else (wa if src is not wa else wb)
-            np.matmul(np.take(src, anc, axis=1), src[:, :nj], out=dst[:, :nj])
-            src = dst
+        for idx, src, dst in bank._gather:
+            np.matmul(np.take(work, idx, axis=1), work[:, src : src + nj],
+                      out=pal if dst < 0 else work[:, dst : dst + nj])
         if bank.rest_is_translation:
             # W_rest^-1 = T(-p): (G W) T(-p) = [R', t' - R' p]
             same = all(x == tk[0] for x in tk)
