@@ -744,6 +744,18 @@ def _resolve(raw: np.ndarray, idx_kind: np.ndarray, kind: str, counts: np.ndarra
 # -------------------------------------------------------------- triangulation
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Row-wise cross product of (q, 3) arrays as three (q,) columns (np.cross
+    costs several times more on short rows)."""
+    ax, ay, az = a[:, 0], a[:, 1], a[:, 2]
+    bx, by, bz = b[:, 0], b[:, 1], b[:, 2]
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+def _dot(a: tuple[np.ndarray, ...], b: tuple[np.ndarray, ...]) -> np.ndarray:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
 def _triangulate(pos: np.ndarray, cv: np.ndarray, counts: np.ndarray) -> np.ndarray:
     """(T, 3) corner indices, faces in order, each face's triangles together."""
     nf = counts.size
@@ -767,9 +779,9 @@ def _triangulate(pos: np.ndarray, cv: np.ndarray, counts: np.ndarray) -> np.ndar
     if f4.size:
         c0 = first[f4]
         p = pos[cv[c0[:, None] + np.arange(4)]]  # (q, 4, 3)
-        normal = np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 1])
-        t1 = np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 1]), normal)
-        t3 = np.einsum("ij,ij->i", np.cross(p[:, 3] - p[:, 2], p[:, 0] - p[:, 3]), normal)
+        normal = _cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 1])
+        t1 = _dot(_cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 1]), normal)
+        t3 = _dot(_cross(p[:, 3] - p[:, 2], p[:, 0] - p[:, 3]), normal)
         flip = np.flatnonzero((t1 <= 0) | (t3 <= 0))
         if flip.size:
             c0, t0 = c0[flip, None], tfirst[f4[flip]]
