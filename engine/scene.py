@@ -293,16 +293,11 @@ class PoseCache:
             if pos is None:  # at rest or crossfading: on its own
                 self._abs[id(c)] = ((g @ p.skin_matrices())[None], g[None], 0)
                 continue
-            groups.setdefault(p.track.skeleton_key, []).append((c, pos))
+            groups.setdefault(p.track.skeleton_key, []).append((c, pos, g))
         for skel, items in groups.items():
-            chars = [c for c, _ in items]
-            bank = self._banks.get(skel)
-            tracks = {id(c.player.track): c.player.track for c in chars}
-            if bank is None or any(i not in bank.index for i in tracks):
-                old = bank.tracks if bank is not None else []
-                new = [t for i, t in tracks.items() if bank is None or i not in bank.index]
-                bank = self._banks[skel] = PoseBank(old + new)
-            gs = [c.G for c in chars]
+            chars = [it[0] for it in items]
+            players = [c.player for c in chars]
+            gs = [it[2] for it in items]
             last = self._g_stacks.get(skel)
             if last is not None and len(last[0]) == len(gs) and all(
                     a is b for a, b in zip(last[0], gs, strict=True)):
@@ -311,7 +306,13 @@ class PoseCache:
                 g = np.stack(gs)
                 g.flags.writeable = False
                 self._g_stacks[skel] = (gs, g)
-            pal = absolute_poses(bank, [c.player for c in chars], g, [x for _, x in items])
+            bank = self._banks.get(skel)
+            if bank is None or any(id(p.track) not in bank.index for p in players):
+                known = bank.tracks if bank is not None else []
+                new = {id(p.track): p.track for p in players
+                       if bank is None or id(p.track) not in bank.index}
+                bank = self._banks[skel] = PoseBank(known + list(new.values()))
+            pal = absolute_poses(bank, players, g, [it[1] for it in items])
             for row, c in enumerate(chars):
                 self._abs[id(c)] = (pal, g, row)
 

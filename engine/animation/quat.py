@@ -96,7 +96,7 @@ def rotations_into(q: np.ndarray, out: np.ndarray) -> np.ndarray:
     :func:`to_matrices` in three whole-array operations (a gather, a product of signs
     and one batched 3x4 · 4x3 matmul), for small per-frame batches where the number
     of numpy calls is the cost."""
-    lr = np.take(q, _LR_FLAT_INDEX, axis=-1)  # (..., 32): L and R(q̄) side by side
+    lr = q.take(_LR_FLAT_INDEX, axis=-1)  # (..., 32): L and R(q̄) side by side
     lr *= _LR_FLAT_SIGN  # a contiguous last axis: much cheaper than a (2, 4, 4) broadcast
     lr = lr.reshape(lr.shape[:-1] + (2, 4, 4))
     return np.matmul(lr[..., 0, :3, :], lr[..., 1, :, :3], out=out)

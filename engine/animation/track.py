@@ -403,14 +403,13 @@ def absolute_poses(bank: PoseBank, players, G: np.ndarray, positions=None) -> np
     else:
         m = len(i0)
         wt = np.array(a)[:, None]
-        q = quat.slerp_rows(np.take(bank.quats, np.array([i0, i1]), axis=0), wt)
+        q = quat.slerp_rows(bank.quats.take(np.array([i0, i1]), axis=0), wt)
         work = bank.work(m)
         quat.rotations_into(q, work[:, :nj, :3, :3])
         if bank.trans_step.shape[2]:
             nr = bank.num_rows
-            ts = np.take(bank.trans_step, np.array([i + nr * r for i, r in zip(i0, rm,
-                                                                               strict=True)]),
-                         axis=0)
+            ts = bank.trans_step.take(
+                np.array([i + nr * r for i, r in zip(i0, rm, strict=True)]), axis=0)
             ts[:, 1] *= wt[:, :, None]
             ts[:, 0] += ts[:, 1]
             work[:, :, :3, 3][:, bank.varying] = ts[:, 0]
@@ -418,7 +417,7 @@ def absolute_poses(bank: PoseBank, players, G: np.ndarray, positions=None) -> np
         work[:, 3 * nj] = G if between is None else G[between]
         pal = np.empty((m, nj, 4, 4))  # fresh: callers keep it while others are reposed
         for idx, src, dst in bank._gather:
-            np.matmul(np.take(work, idx, axis=1), work[:, src : src + nj],
+            np.matmul(work.take(idx, axis=1), work[:, src : src + nj],
                       out=pal if dst < 0 else work[:, dst : dst + nj])
         if bank.rest_is_translation:
             # W_rest^-1 = T(-p): (G W) T(-p) = [R', t' - R' p]
