@@ -409,9 +409,8 @@ class Scene:
         self._batches: list[SkinBatch] | None = None
         self._layouts: dict[tuple, SkinLayout] = {}
         self._bindings: dict[tuple, Binding] = {}
-        # Batch by batch, so that each batch's characters are one run of rows.
-        self._pose_cache = PoseCache(
-            lambda: [c for b in self.batches() for c in b.characters])
+        self._pose_order: list[Character] = []
+        self._pose_cache = PoseCache(self._posing_order)
 
     @property
     def version(self) -> int:
@@ -516,7 +515,13 @@ class Scene:
                     )
                 b.characters.append(ch)
             self._batches = list(groups.values())
+            self._pose_order = [c for b in self._batches for c in b.characters]
         return self._batches
+
+    def _posing_order(self) -> list[Character]:
+        # Batch by batch, so that each batch's characters are one run of the pose rows.
+        self.batches()
+        return self._pose_order
 
     # -- playback ------------------------------------------------------------------------
 

@@ -113,7 +113,7 @@ def slerp_rows(q01: np.ndarray, t: np.ndarray) -> np.ndarray:
     Equal rotations (angle 0) take the limit of the weights, ``1 - t, t``, through a
     tiny angle floor instead of a branch: sin(k a) / sin(a) = k to rounding there.
     """
-    d = np.add.reduce(q01[0] * q01[1], axis=-1)
+    d = np.vecdot(q01[0], q01[1])
     theta = np.maximum(np.arccos(np.minimum(np.abs(d), 1.0)), 1e-150)
     k = np.multiply.outer(_T_SCALE, t)
     k += _T_BIAS.reshape((3,) + (1,) * np.ndim(t))

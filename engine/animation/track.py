@@ -402,14 +402,14 @@ def absolute_poses(bank: PoseBank, players, G: np.ndarray, positions=None) -> np
         out = np.empty((n, nj, 4, 4))
     else:
         m = len(i0)
+        nr = bank.num_rows
+        rows = np.array([i0, i1, [i + nr * r for i, r in zip(i0, rm, strict=True)]])
         wt = np.array(a)[:, None]
-        q = quat.slerp_rows(bank.quats.take(np.array([i0, i1]), axis=0), wt)
+        q = quat.slerp_rows(bank.quats.take(rows[:2], axis=0), wt)
         work = bank.work(m)
         quat.rotations_into(q, work[:, :nj, :3, :3])
         if bank.trans_step.shape[2]:
-            nr = bank.num_rows
-            ts = bank.trans_step.take(
-                np.array([i + nr * r for i, r in zip(i0, rm, strict=True)]), axis=0)
+            ts = bank.trans_step.take(rows[2], axis=0)
             ts[:, 1] *= wt[:, :, None]
             ts[:, 0] += ts[:, 1]
             work[:, :, :3, 3][:, bank.varying] = ts[:, 0]
