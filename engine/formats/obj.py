@@ -79,7 +79,14 @@ of all ``v``/``vt``/``vn`` lines and all face corners are converted in bulk by
 ``numpy.fromstring`` after cheap checks that the text has the plain form
 (``_fast_floats``, ``_fast_faces``); text that fails a check goes through the
 per-statement reference path (``_slow_floats``, ``_slow_faces``), which also
-writes every error message.
+writes every error message. The layouts exporters write are checked with one
+``bytes.translate`` and a few counts each (``_plain_floats``,
+``_canonical_faces``), and fixed-decimal numbers (``%.6f``) are read as
+integers and divided by 10**F, exact and several times faster than numpy's
+float reader. ``i/i/i`` corners (or corners without vt / vn) whose positions
+each belong to one group set give the unique vertices from a table of the
+positions, without a sort (``_unique_vertices``). ``_FAST = False`` turns all
+of these off, which the tests use to compare them with the reference path.
 """
 
 from __future__ import annotations
