@@ -9,7 +9,12 @@ each loader. The peers are optional: a loader that is not importable gets
 
 Measured on the 2-core development machine (busy with other work, so medians
 vary by +-30%): gpuskin ~230 ms, tinyobjloader 2.0.0rc13 ~90 ms, trimesh 5.2.4
-~650 ms.
+~650 ms. After the loader's bulk shortcuts (one translate per layout check,
+unique vertices without a sort, fan triangulation), in one run, CPU time, best
+of 30: gpuskin 176 -> 148 ms, tinyobjloader 90 ms. What is left is spread over
+~40 numpy passes of 1-5 ms each, plus numpy's integer reader itself (~25 ms for
+the face indices, ~13 ms for the fixed-decimal coordinates), which bounds a
+numpy-only reader.
 """
 
 from __future__ import annotations
