@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -86,3 +88,30 @@ def test_negative_zero_survives_the_fixed_point_reader():
     m = engine.parse_obj("v -0.000000 0.500000 -0.250000\nv 1.000000 0 0\nv 0 1.000000 0\n"
                          "f 1 2 3\n")
     assert np.signbit(m.positions[0]).tolist() == [True, False, True]
+
+
+def _reference_code(line: bytes) -> int:
+    """A line's statement code, written the obvious way: '#' at the line start is
+    a comment line, after a blank it cuts the line."""
+    if line.startswith(b"#"):
+        return objmod._COMMENT
+    line = re.split(rb"(?<=[ \t\x0b\x0c])#", line, maxsplit=1)[0]
+    body = line.lstrip(b" \t\x0b\x0c")
+    if not body:
+        return objmod._EMPTY
+    word = body.split(None, 1)[0] if body.split() else b""
+    ends_word = len(body) == len(word) or body[len(word)] in b" \t\x0b\x0c"
+    codes = {b"v": objmod._V, b"vt": objmod._VT, b"vn": objmod._VN, b"f": objmod._F,
+             b"s": objmod._S}
+    if ends_word and word in codes:
+        return codes[word]
+    return objmod._OTHER
+
+
+@FAST
+@given(st.lists(st.text(alphabet="vtnfs#x1 \t\x0b", max_size=5), min_size=1, max_size=30))
+def test_statement_codes_match_the_obvious_reading(lines):
+    data = "".join(line + "\n" for line in lines).encode()
+    text = objmod._Text(data, "codes.obj")
+    want = [_reference_code(line) for line in data.split(b"\n")[:-1]]
+    assert text.codes.tolist() == want

@@ -136,6 +136,24 @@ _DEFAULT_SET = (DEFAULT_MATERIAL_NAME,)
 _F32_MAX = float(np.finfo(np.float32).max)
 
 
+def _first_two_table() -> np.ndarray:
+    """Statement code by a line's first two bytes (``c0 | c1 << 8``): a one-letter
+    keyword needs a blank or the line end after it; 'vt' / 'vn' are candidates
+    that ``_Text._classify`` checks the third byte of."""
+    table = np.full(65536, _OTHER, np.int8)
+    for end in (*_BLANKS, 10):
+        table[ord("v") | end << 8] = _V
+        table[ord("f") | end << 8] = _F
+        table[ord("s") | end << 8] = _S
+    table[ord("v") | ord("t") << 8] = _VT
+    table[ord("v") | ord("n") << 8] = _VN
+    table[ord("#") | np.arange(256) << 8] = _COMMENT
+    return table
+
+
+_FIRST_TWO = _first_two_table()
+
+
 def _find_byte(arr: np.ndarray, value: int, chunk: int = 1 << 18) -> np.ndarray:
     """Positions of ``value`` in a uint8 array; in chunks, so the temporary mask
     stays in cache instead of costing a fresh allocation of the whole file."""
@@ -258,19 +276,14 @@ class _Text:
     def _classify(self) -> np.ndarray:
         arr, s, ends = self.arr, self.starts, self.ends
         last = arr.size - 1
-        c0 = arr[s]
-        c1 = arr[np.minimum(s + 1, last)]
-        c2 = arr[np.minimum(s + 2, last)]
-        term1 = _is_blank(c1) | (c1 == 10)
-        term2 = _is_blank(c2) | (c2 == 10)
-        codes = np.full(s.size, _OTHER, np.int8)
-        codes[(c0 == 118) & term1] = _V  # v
-        two = (c0 == 118) & (s + 1 < ends) & term2
-        codes[two & (c1 == 116)] = _VT
-        codes[two & (c1 == 110)] = _VN
-        codes[(c0 == 102) & term1] = _F  # f
-        codes[(c0 == 115) & term1] = _S  # s
-        codes[c0 == 35] = _COMMENT
+        key = arr[s].astype(np.uint16)
+        key |= arr[np.minimum(s + 1, last)].astype(np.uint16) << 8
+        codes = _FIRST_TWO[key]
+        two = np.flatnonzero((codes == _VT) | (codes == _VN))
+        if two.size:  # 'vt' / 'vn' must be followed by a blank or the line end
+            s2 = s[two]
+            c2 = arr[np.minimum(s2 + 2, last)]
+            codes[two[~(_is_blank(c2) | (c2 == 10)) | (s2 + 1 >= ends[two])]] = _OTHER
         codes[s >= ends] = _EMPTY
         return codes
 
