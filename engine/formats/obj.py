@@ -378,9 +378,8 @@ def _plain_floats(data: bytes, kw: bytes, n: int, lo: int, hi: int) -> np.ndarra
     if not lo <= c <= hi or skel != (kw + b" " * c + b"\n") * n:
         return None
     vals = _fixed_point(data, kw, n * c, plain=True)
-    if vals is None or not (np.abs(vals) <= _F32_MAX).all():
-        return None
-    return vals.reshape(n, c)
+    # (Within float32 by construction: below 2**53 / 10, with at least one decimal.)
+    return None if vals is None else vals.reshape(n, c)
 
 
 def _canonical_counts(data: bytes, kw: bytes, n: int) -> np.ndarray | None:
@@ -433,7 +432,9 @@ def _fixed_point(data: bytes, kw: bytes, total: int, plain: bool = False) -> np.
         ints = np.fromstring(data.translate(None, b"." + kw), dtype=np.int64, sep=" ")
     except ValueError:
         return None
-    if ints.size != total or int(np.abs(ints).max(initial=0)) >= 2**53:
+    # (min and max, not abs: abs(-2**63) is still negative, and a clamped value is
+    # out of the exact range either way.)
+    if ints.size != total or ints.max() >= 2**53 or ints.min() <= -(2**53):
         return None
     vals = ints / 10.0**f
     zero = np.flatnonzero(ints == 0)
