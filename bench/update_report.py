@@ -118,35 +118,24 @@ def markdown(report: dict, name: str) -> str:
     return "\n".join(out)
 
 
-def _shown_options(args: list[str]) -> list[str]:
-    """The options that change what is measured (not --quick, --repeat N, --budget S)."""
-    out, skip = [], False
-    for a in args:
-        if skip:
-            skip = False
-        elif a in ("--repeat", "--budget"):
-            skip = True
-        elif a != "--quick":
-            out.append(a)
-    return out
-
-
-def sweep_markdown(rows: list[dict]) -> str:
-    """The table of ``bench/sweep.py --out`` runs."""
-    out = ["| LP_NUM_THREADS | workgroup | options | gpu_skin median ms | min | gpu_skin/floor "
-           "| frame_gpu ms | frame_gpu/frame_static |",
-           "| ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: |"]
-    for row in rows:
-        rep = row["report"]
-        res, rat = rep["results"], rep["ratios"]
-        g = res.get("gpu_skin", {})
-        opts = " ".join(_shown_options(row.get("args", []))) or "-"
-        out.append(
-            f"| {row['LP_NUM_THREADS']} | {row['workgroup_size']} | {opts} | "
-            f"{_ms(g.get('median_ms', float('nan')))} | {_ms(g.get('min_ms', float('nan')))} | "
-            f"{rat.get('gpu_skin/floor', float('nan')):.1f} | "
-            f"{_ms(res.get('frame_gpu', {}).get('median_ms', float('nan')))} | "
-            f"{rat.get('frame_gpu/frame_static', float('nan')):.2f} |")
+def sweep_markdown(sweep: dict) -> str:
+    """The table of a ``bench/sweep.py --out`` file: one row per thread count and config."""
+    out = [f"Median of {sweep['rounds']} rounds (each the median of {sweep['repeat']} "
+           "alternated samples in a fresh process); min: the fastest sample of all rounds.",
+           "",
+           "| LP_NUM_THREADS | config | median ms | min ms | / floor |",
+           "| ---: | --- | ---: | ---: | ---: |"]
+    for row in sweep["rows"]:
+        res = row["results"]
+        floor = res["floor"]["median_ms"]
+        for name, r in res.items():
+            if name == "floor":
+                continue
+            rel = f"{r['median_ms'] / floor:.1f}" if name.startswith("gpu_skin") else ""
+            out.append(f"| {row['LP_NUM_THREADS']} | {name} | {_ms(r['median_ms'])} | "
+                       f"{_ms(r['min_ms'])} | {rel} |")
+        out.append(f"| {row['LP_NUM_THREADS']} | floor | {_ms(floor)} | "
+                   f"{_ms(res['floor']['min_ms'])} | 1 |")
     return "\n".join(out)
 
 
@@ -171,8 +160,8 @@ def main(argv: list[str] | None = None) -> int:
     name = "gpuskin bench --quick" if report.get("quick") else "gpuskin bench"
     text = _replace(text, BEGIN, END, markdown(report, name), args.readme)
     if args.sweep.exists() and SWEEP_BEGIN in text:
-        rows = json.loads(args.sweep.read_text())
-        text = _replace(text, SWEEP_BEGIN, SWEEP_END, sweep_markdown(rows), args.readme)
+        sweep = json.loads(args.sweep.read_text())
+        text = _replace(text, SWEEP_BEGIN, SWEEP_END, sweep_markdown(sweep), args.readme)
     args.readme.write_text(text)
     print(f"updated {args.readme}")
     return 0
