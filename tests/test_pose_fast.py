@@ -213,3 +213,30 @@ def test_scene_absolute_palettes_follow_every_change():
                 np.testing.assert_array_equal(pal[i, nj], c.G.astype(np.float32))
                 arr, _, row = b._poses._abs[id(c)]
                 np.testing.assert_allclose(arr[row], want, rtol=0, atol=1e-12)
+
+
+def test_absolute_poses_of_tracks_with_different_rest_positions():
+    # One tree, different OFFSETs per motion: the folded rest pose is per track
+    # (and an OFFSET that differs between motions makes that joint's translation move).
+    from engine.animation.clock import Player
+    from engine.animation.track import PoseBank, absolute_poses
+
+    base = _skeleton_motions(6, count=2)
+    shifted = make_motion(base[1].joint_names, base[1].parents, base[1].offsets * 1.5 + 0.25,
+                          base[1].channels, base[1].frames, frame_time=0.05)
+    players = [Player([base[0], shifted], phase=ph, mode=md) for ph, md in
+               [(0.3, "loop"), (0.7, "loop"), (0.99, "loop"), (0.5, "once")]]
+    for p in players[1:3]:
+        p.switch(1)
+        p.advance(0.0)  # leaves the switch's rest pose
+    players[1].advance(0.013)
+    players[2].advance(0.33)  # frame 6.6 of 7: blends the last frame into the first
+    assert int(players[2].sample_position()) == players[2].track.num_frames - 1
+    bank = PoseBank(players[0].tracks)
+    assert bank.rest_is_translation and not bank.fold_shared
+    g = np.stack([np.eye(4)] * 4)
+    g[:, :3, 3] = np.arange(12.0).reshape(4, 3)
+    got = absolute_poses(bank, players, g)
+    for k, p in enumerate(players):
+        assert not float(p.sample_position()).is_integer()
+        np.testing.assert_allclose(got[k], g[k] @ p.skin_matrices(), rtol=0, atol=1e-12)

@@ -338,6 +338,8 @@ class PoseBank:
         self._const_local = np.zeros((nl, 4, 4))
         self._const_local[:, :3, 3] = self.trans[0, 0] if self.trans.shape[1] else 0.0
         self._const_local[:, 3, 3] = 1.0
+        if self.rest_is_translation:
+            self._fold_rest(t0.parents, varying)
         # Work array slots: local matrices [0, J), two ping-pong blocks [J, 2J), [2J, 3J),
         # then G (slot 3J) and an identity (3J + 1) that every round reads in place.
         self._gather = []
@@ -348,6 +350,33 @@ class PoseBank:
             self._gather.append((ext.astype(np.int64), src, dst))
             src = dst
         self._work: dict[int, np.ndarray] = {}
+
+    def _fold_rest(self, parents: np.ndarray, varying: np.ndarray) -> None:
+        """Per track, the (J, 4, 32) linear maps from a joint's quaternion to its
+        ``L(q)`` and to ``X_j``, whose product ``L[:3] · X_j`` is the 3x4 local matrix
+        with the rest pose folded in, ``T(p_parent) · B_j · T(-p_j) = [R, u - R p]``
+        (``u = t + p_parent``; the moving joints' own t is added per frame). Composed
+        down the tree these give ``W · W_rest^-1`` directly: the telescoping
+        ``T(p) T(-p)`` between parent and child cancels."""
+        sl, sr = quat._LR_SIGN
+        idx = quat._LR_INDEX
+        conj = np.array([1.0, -1.0, -1.0, -1.0])
+        p = self.rest_p[..., 0]  # (T, J, 3)
+        p_par = np.where((parents < 0)[None, :, None], 0.0, p[:, np.maximum(parents, 0)])
+        u = p_par + np.where(varying[:, None], 0.0, self._const_local[:, :3, 3])[None]
+        nt, nj = p.shape[:2]
+        k = np.zeros((nt, nj, 4, 32))
+        for r in range(4):
+            for c in range(4):
+                src = idx[r, c]
+                k[:, :, src, 4 * r + c] += sl[r, c]  # L(q)
+                if c < 3:
+                    k[:, :, src, 16 + 4 * r + c] += sr[r, c]  # R(q̄), rotation columns
+                    # column 3: R(q̄)[:, :3] (-p) + L(q̄) [u, 0], so that L · it = u - R p
+                    k[:, :, src, 16 + 4 * r + 3] += sr[r, c] * -p[..., c] + \
+                        sl[r, c] * conj[src] * u[..., c]
+        self.fold = k
+        self.fold_shared = bool(np.all(k == k[:1]))
 
     def work(self, m: int) -> np.ndarray:
         """(m, 3 J + 2, 4, 4) work array for ``m`` poses (see ``__init__``), constant
@@ -407,24 +436,28 @@ def absolute_poses(bank: PoseBank, players, G: np.ndarray, positions=None) -> np
         wt = np.array(a)[:, None]
         q = quat.slerp_rows(bank.quats.take(rows[:2], axis=0), wt)
         work = bank.work(m)
-        quat.rotations_into(q, work[:, :nj, :3, :3])
+        fold = bank.rest_is_translation
+        if fold:  # the local matrices with W_rest^-1 folded in: two products in all
+            k = bank.fold[0] if bank.fold_shared else bank.fold.take(np.array(tk), axis=0)
+            lr = np.matmul(q[..., None, :], k).reshape((m, nj, 2, 4, 4))
+            np.matmul(lr[..., 0, :3, :], lr[..., 1, :, :], out=work[:, :nj, :3, :])
+        else:
+            quat.rotations_into(q, work[:, :nj, :3, :3])
         if bank.trans_step.shape[2]:
             ts = bank.trans_step.take(rows[2], axis=0)
             ts[:, 1] *= wt[:, :, None]
             ts[:, 0] += ts[:, 1]
-            work[:, :, :3, 3][:, bank.varying] = ts[:, 0]
+            if fold:
+                work[:, :, :3, 3][:, bank.varying] += ts[:, 0]
+            else:
+                work[:, :, :3, 3][:, bank.varying] = ts[:, 0]
         between = np.array(bk) if whole else None
         work[:, 3 * nj] = G if between is None else G[between]
         pal = np.empty((m, nj, 4, 4))  # fresh: callers keep it while others are reposed
         for idx, src, dst in bank._gather:
             np.matmul(work.take(idx, axis=1), work[:, src : src + nj],
                       out=pal if dst < 0 else work[:, dst : dst + nj])
-        if bank.rest_is_translation:
-            # W_rest^-1 = T(-p): (G W) T(-p) = [R', t' - R' p]
-            same = all(x == tk[0] for x in tk)
-            p_rest = bank.rest_p[tk[0]] if same else bank.rest_p[np.array(tk)]
-            pal[..., :3, 3:] -= pal[..., :3, :3] @ p_rest
-        else:
+        if not fold:
             pal = pal @ bank.rest_inverse[np.array(tk)]
         if between is None:
             return pal
