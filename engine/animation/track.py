@@ -47,6 +47,7 @@ class Track:
         self.skeleton_key = tuple(self.parents.tolist())
         self._jumps = _pointer_jumps(self.parents)
         self.quats = pose.local_quaternions(motion)
+        self._num_frames = int(self.quats.shape[0])  # read per player per frame
         self._trans = {True: pose.local_translations(motion)}
         self.rest_local = pose.rest_local_matrices(motion, rest_frame)
         self.rest_world = pose.hierarchy(self.parents, self.rest_local)
@@ -76,7 +77,7 @@ class Track:
 
     @property
     def num_frames(self) -> int:
-        return int(self.quats.shape[0])
+        return self._num_frames
 
     @property
     def num_joints(self) -> int:
@@ -412,9 +413,8 @@ def absolute_poses(bank: PoseBank, players, G: np.ndarray, positions=None) -> np
     if positions is None:
         positions = [p.sample_position() for p in players]
     for k, (p, pos) in enumerate(zip(players, positions, strict=True)):
-        tr = p.track
-        t = index[id(tr)]
-        nf = tr.num_frames
+        t = index[id(p.tracks[p.index])]
+        nf = start[t + 1] - start[t]
         f0 = min(max(int(pos), 0), nf - 1)
         f1 = (f0 + 1) % nf if p.mode == "loop" else min(f0 + 1, nf - 1)
         base = start[t]
