@@ -11,9 +11,7 @@ from __future__ import annotations
 SSBO_REST = 0
 #: rest normals, tightly packed xyz float32 (or packed, see ``NORMAL_PACKING``).
 SSBO_REST_NORMALS = 1
-#: per instance: uvec4(rest_base, count, out_base, palette_base).
-SSBO_INSTANCES = 2
-#: per workgroup: uvec2(instance, first vertex within the instance).
+#: per workgroup: uvec4(first rest vertex, vertex count, first output vertex, first matrix).
 SSBO_GROUPS = 3
 #: (instances * slots) mat4 palette, the only per-frame upload.
 SSBO_PALETTE = 4

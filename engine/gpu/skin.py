@@ -5,9 +5,10 @@ Buffers (all SSBOs, bindings in :mod:`engine.gpu.bindings`):
 * ``rest``: every model's rest vertices once, (V, 4) uint32 = position float bits
   + palette slot, and ``rest_normals`` (V, 3) float32 (or one snorm 10:10:10:2
   word per vertex with ``packed_normals=True``);
-* ``instances``: per instance ``(rest_base, count, out_base, palette_base)``;
-* ``groups``: per workgroup ``(instance, first vertex, end vertex, matrix)``: a
-  workgroup never straddles two instances; with ``slot_groups=True`` it never
+* ``groups``: per workgroup ``(first rest vertex, vertex count, first output vertex,
+  matrix)``, ``matrix`` being its instance's first palette matrix: a workgroup never
+  straddles two instances, and carries the instance's offsets itself (one SSBO load
+  a vertex fewer than a per-instance table); with ``slot_groups=True`` it never
   straddles two palette slots either, so its matrix is one uniform load
   (``matrix``) instead of a per-vertex gather, at the cost of idle threads at the
   end of each slot's range;
@@ -133,26 +134,22 @@ class SkinPass:
         palette_base = np.cumsum([0] + slots)
         self.num_matrices = int(palette_base[-1])
 
-        instances = []
         groups = []
         wg = self.workgroup_size
         for b, (lay, n) in enumerate(zip(self.layouts, self.counts, strict=True)):
             for i in range(n):
-                index = len(instances)
-                instances.append((
-                    rest_base[b],
-                    lay.num_vertices,
-                    self.batch_offsets[b] + i * lay.num_vertices,
-                    palette_base[b] + i * lay.num_slots,
-                ))
+                src = int(rest_base[b])
+                dst = self.batch_offsets[b] + i * lay.num_vertices
+                first_matrix = int(palette_base[b]) + i * lay.num_slots
                 if slot_groups:
                     for slot in lay.occupied_slots():
                         a, b_ = (int(x) for x in lay.bone_ranges[slot])
-                        matrix = int(palette_base[b]) + i * lay.num_slots + int(slot)
-                        groups.extend((index, start, min(start + wg, b_), matrix)
+                        groups.extend((src + start, min(wg, b_ - start), dst + start,
+                                       first_matrix + int(slot))
                                       for start in range(a, b_, wg))
                 else:
-                    groups.extend((index, start, min(start + wg, lay.num_vertices), 0)
+                    groups.extend((src + start, min(wg, lay.num_vertices - start), dst + start,
+                                   first_matrix)
                                   for start in range(0, lay.num_vertices, wg))
         self.num_groups = len(groups)
 
@@ -177,7 +174,6 @@ class SkinPass:
 
         self.rest = buffer(rest)
         self.rest_normals = buffer(normal_words)
-        self.instances = buffer(np.asarray(instances, np.uint32).reshape(-1, 4))
         self.groups = buffer(np.asarray(groups, np.uint32).reshape(-1, 4))
         self.palette = buffer(reserve=self.num_matrices * 48)
         self._rows = np.zeros((self.num_matrices, 3, 4), np.float32)
@@ -232,7 +228,6 @@ class SkinPass:
             return
         self.rest.bind_to_storage_buffer(bindings.SSBO_REST)
         self.rest_normals.bind_to_storage_buffer(bindings.SSBO_REST_NORMALS)
-        self.instances.bind_to_storage_buffer(bindings.SSBO_INSTANCES)
         self.groups.bind_to_storage_buffer(bindings.SSBO_GROUPS)
         self.palette.bind_to_storage_buffer(bindings.SSBO_PALETTE)
         self.output.bind_to_storage_buffer(bindings.SSBO_OUT)
@@ -306,7 +301,7 @@ class SkinPass:
 
     def release(self) -> None:
         """Free every GL object this pass owns."""
-        for obj in (self.rest, self.rest_normals, self.instances, self.groups, self.palette,
+        for obj in (self.rest, self.rest_normals, self.groups, self.palette,
                     self.output, *self._programs.values()):
             obj.release()
         self._programs = {}

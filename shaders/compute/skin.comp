@@ -35,16 +35,12 @@ layout(std430, binding = BINDING_SSBO_REST_NORMALS) readonly restrict buffer Res
     uint rest_normal[];
 };
 
-// Per instance: x = its model's first rest vertex, y = vertex count,
-// z = its first output vertex, w = its first palette matrix.
-layout(std430, binding = BINDING_SSBO_INSTANCES) readonly restrict buffer Instances {
-    uvec4 instances[];
-};
-
-// Per workgroup: x = instance, y = the instance's vertex this group starts at,
-// z = the vertex it stops before, w = with SLOT_GROUPS its one palette matrix. A group
-// never straddles two instances (nor, with SLOT_GROUPS, two slots), so no thread
-// searches for its instance, and the matrix load is uniform across the group.
+// Per workgroup: x = its first rest vertex, y = how many vertices it skins (at most
+// WORKGROUP_SIZE), z = its first output vertex, w = its instance's first palette matrix
+// (with SLOT_GROUPS: its one matrix). A group never straddles two instances (nor, with
+// SLOT_GROUPS, two slots), so no thread searches for its instance. The instance's
+// offsets are folded in here rather than read from a per-instance table: on llvmpipe
+// every SSBO load is a loop over the SIMD lanes, and one load fewer a vertex is ~10%.
 layout(std430, binding = BINDING_SSBO_GROUPS) readonly restrict buffer Groups {
     uvec4 groups[];
 };
@@ -116,18 +112,17 @@ void main() {
         return;
     }
     uvec4 g = groups[group];
-    uvec4 inst = instances[g.x];
-    uint local = g.y + gl_LocalInvocationID.x;
-    if (local >= g.z) {
+    uint local = gl_LocalInvocationID.x;
+    if (local >= g.y) {
         return;
     }
-    uint src = inst.x + local;
-    uint dst = inst.z + local;
+    uint src = g.x + local;
+    uint dst = g.z + local;
     uvec4 r = rest[src];
 #if SLOT_GROUPS
     mat3x4 m = load_matrix(g.w);
 #else
-    mat3x4 m = load_matrix(inst.w + r.w);
+    mat3x4 m = load_matrix(g.w + r.w);
 #endif
 
 #if INCREMENTAL
