@@ -5,8 +5,9 @@
 
 Left: milliseconds against skinned vertices for gpu_skin, cpu_skin and the
 floor, each with its least-squares line (the slope is the cost per million
-vertices). Right: milliseconds per million vertices at each point, which is
-flat where the cost is linear. Needs matplotlib (the ``bench`` extra).
+vertices) and the interquartile range as bars. Right: milliseconds per million
+vertices at each point, which is flat where the cost is linear. Needs matplotlib
+(the ``bench`` extra).
 """
 
 from __future__ import annotations
@@ -41,8 +42,9 @@ def plot(report: dict, out: Path) -> None:
             continue
         x = [p["vertices"] / 1e6 for p in s["points"]]
         y = [p["median_ms"] for p in s["points"]]
-        lo = [p["median_ms"] - p["min_ms"] for p in s["points"]]
-        hi = [p["max_ms"] - p["median_ms"] for p in s["points"]]
+        # Bars: the interquartile range around the median (min/max are one-sample events).
+        lo = [min(p.get("iqr_ms", 0.0) / 2, p["median_ms"] - p["min_ms"]) for p in s["points"]]
+        hi = [p.get("iqr_ms", 0.0) / 2 for p in s["points"]]
         ax.errorbar(x, y, yerr=[lo, hi], fmt=marker, color=color, capsize=3,
                     label=f"{label}: {s.get('slope_ms_per_mvert', float('nan')):.1f} ms/M"
                           f" (R² {s.get('r2', float('nan')):.4f})")
@@ -57,7 +59,7 @@ def plot(report: dict, out: Path) -> None:
                 ax2.annotate(f"{p['label']} tris", (xv, p["ms_per_mvert"]), fontsize=7,
                              textcoords="offset points", xytext=(3, 5))
     ax.set_xlabel("skinned vertices (millions)")
-    ax.set_ylabel("median ms per frame (min-max bars)")
+    ax.set_ylabel("median ms per frame (bars: interquartile range)")
     ax.set_title("cost against scene size")
     ax.legend(fontsize=7.5, loc="upper left")
     ax.grid(alpha=0.3)

@@ -98,6 +98,7 @@ def scale_summary(results: dict[str, Result]) -> dict[str, Any]:
                     "median_ms": r.median_ms,
                     "min_ms": r.min_ms,
                     "max_ms": r.max_ms,
+                    "iqr_ms": r.iqr_ms,
                 })
         if not pts:
             continue
