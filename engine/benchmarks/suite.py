@@ -177,6 +177,7 @@ def run(
     if unknown:
         raise ValueError(f"cases: unknown {', '.join(unknown)} (known: {', '.join(CASES)})")
     col = collector or collector_for(env.quick)
+    load_start = machine_info()["load_average"]
     t0 = time.perf_counter()
     uses_scene = any(CASES[n].scene for n in names)
     facts: dict[str, Any] = scene_facts(env.scene) if uses_scene else {}
@@ -215,7 +216,8 @@ def run(
     ratios = compute_ratios(col.results, scale)
     report: dict[str, Any] = {
         # The renderer string belongs in every report, GL case or not.
-        "machine": machine_info(env.gl_info() or _gl_info(env)),
+        "machine": {**machine_info(env.gl_info() or _gl_info(env)),
+                    "load_average": load_start},
         "triangles": facts.get("triangles"),
         "vertices": facts.get("vertices"),
         "scene": facts,
