@@ -14,6 +14,17 @@ from pathlib import Path
 from engine.formats.errors import GpuskinError
 
 
+def parse_size(text: str) -> tuple[int, int]:
+    """``--size WxH`` -> (width, height), both > 0 (an argparse ``type=``)."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH, e.g. 1280x720, got {text!r}") from None
+    if not (0 < w <= 16384 and 0 < h <= 16384):  # GL_MAX_RENDERBUFFER_SIZE is rarely above
+        raise argparse.ArgumentTypeError(f"width and height must be 1..16384, got {text!r}")
+    return w, h
+
+
 def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``SCENE_OR_FILES`` and the options that shape a scene built from files."""
     parser.add_argument("files", nargs="+", metavar="SCENE_OR_FILES",

@@ -12,6 +12,7 @@ import json
 import sys
 from pathlib import Path
 
+from engine.commands._scene_args import parse_size
 from engine.formats.errors import GpuskinError
 
 
@@ -32,16 +33,6 @@ def _parse_points(text: str) -> tuple[int, ...]:
             raise argparse.ArgumentTypeError(f"triangle counts must be > 0: {word!r}")
         out.append(n)
     return tuple(out)
-
-
-def _parse_size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
-    if w <= 0 or h <= 0:
-        raise argparse.ArgumentTypeError(f"size must be positive, got {text!r}")
-    return w, h
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -69,7 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, metavar="FILE", help="also write the JSON to FILE")
     p.add_argument("--scale", type=_parse_points, metavar="N,N,...",
                    help="triangle counts of the scale case, e.g. 10k,80k,1.2M")
-    p.add_argument("--size", type=_parse_size, default=None, metavar="WxH",
+    p.add_argument("--size", type=parse_size, default=None, metavar="WxH",
                    help="offscreen size of the frame cases (default 1280x720)")
     p.add_argument("--workgroup-size", type=int, metavar="N",
                    help="compute workgroup size (default: the engine's)")

@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+from engine.commands._scene_args import parse_size
 from engine.formats.errors import GpuskinError
 
 CLIP = "gpuskin-demo.mp4"
@@ -33,7 +34,7 @@ def register(subparsers) -> None:
     p.add_argument("--frames", type=int, default=None, metavar="N",
                    help="frames of the headless clip at 30 fps (default 90; 1 = a still only); "
                         "in a window, close it after N frames (default: when you quit)")
-    p.add_argument("--size", type=_size, default=None, metavar="WxH",
+    p.add_argument("--size", type=parse_size, default=None, metavar="WxH",
                    help="image size (default 640x360 headless, 1280x720 in a window)")
     p.add_argument("--output", default=".", metavar="DIR",
                    help=f"where the headless clip and still go (default: here; "
@@ -43,16 +44,6 @@ def register(subparsers) -> None:
     p.add_argument("--detail", type=float, default=1.0, metavar="F",
                    help="tessellation factor (default 1.0: about 80k triangles)")
     p.set_defaults(func=run)
-
-
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WxH, e.g. 640x360, got {text!r}") from None
-    if not (0 < w <= 16384 and 0 < h <= 16384):
-        raise argparse.ArgumentTypeError(f"width and height must be 1..16384, got {text!r}")
-    return w, h
 
 
 def run(args: argparse.Namespace) -> int:

@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+from engine.commands._scene_args import parse_size
 from engine.formats.errors import GpuskinError
 
 VIDEO = (".mp4", ".gif")
@@ -30,7 +31,7 @@ def register(subparsers) -> None:
                         help="the frame to render (default 0)")
     frames.add_argument("--frames", type=_range, default=None, metavar="A:B",
                         help="render frames A to B-1 into a video")
-    p.add_argument("--size", type=_size, default=(960, 540), metavar="WxH",
+    p.add_argument("--size", type=parse_size, default=(960, 540), metavar="WxH",
                    help="image size (default 960x540)")
     p.add_argument("--fps", type=float, default=None,
                    help="video frame rate (default: from the motion's frame time)")
@@ -40,16 +41,6 @@ def register(subparsers) -> None:
     p.add_argument("--skeleton", action="store_true", help="draw the skeletons")
     p.add_argument("--samples", type=int, default=4, help="MSAA samples (default 4, 0 = off)")
     p.set_defaults(func=run)
-
-
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WxH, e.g. 960x540, got {text!r}") from None
-    if w <= 0 or h <= 0 or w > 16384 or h > 16384:
-        raise argparse.ArgumentTypeError(f"width and height must be 1..16384, got {text!r}")
-    return w, h
 
 
 def _range(text: str) -> tuple[int, int]:

@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 
+from engine.commands._scene_args import parse_size
 from engine.viewer.controls import help_text
 
 
@@ -24,7 +25,7 @@ def register(subparsers) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_scene_arguments(p)
-    p.add_argument("--size", default="1280x720", type=_size, metavar="WxH",
+    p.add_argument("--size", default="1280x720", type=parse_size, metavar="WxH",
                    help="window size (default 1280x720)")
     p.add_argument("--fps-limit", type=int, default=None, metavar="N",
                    help="starting frame-rate limit, 0 for none (default 60)")
@@ -38,16 +39,6 @@ def register(subparsers) -> None:
                    help="at the end print JSON: frames, resident memory and live GL objects "
                         "after the first frame and at the end, GL error (for long-run checks)")
     p.set_defaults(func=run)
-
-
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WxH, e.g. 1280x720, got {text!r}") from None
-    if w <= 0 or h <= 0:
-        raise argparse.ArgumentTypeError(f"width and height must be > 0, got {text!r}")
-    return w, h
 
 
 def run(args: argparse.Namespace) -> int:
