@@ -480,7 +480,10 @@ def test_gpuskin_view_plays_a_bvh_alone_driven_through_the_x_server(xvfb, data_d
     proc = _view(xvfb, str(data_dir / "bvh" / "cmu_01_01.bvh"), "--report",
                  "--screenshot-dir", str(tmp_path))
     try:
-        wid = xvfb.xdotool("search", "--sync", "--name", "gpuskin view", timeout=60).split()[0]
+        # The title carries the FPS only once the first frame is drawn, that is once
+        # the key callbacks exist: a key sent before then would be lost.
+        wid = xvfb.xdotool("search", "--sync", "--name", "gpuskin view - .* fps",
+                           timeout=60).split()[0]
         xvfb.xdotool("windowfocus", "--sync", wid)
         xvfb.xdotool("key", "s")
         wrote = _read_line_with(proc, "wrote ", timeout=60)  # printed once the PNG is saved
