@@ -16,12 +16,12 @@ Each function returns a dict of numbers (medians over repeats, via
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from engine.benchmarks.collector import median_ms
 from engine.formats.model import Material, Model, Part
 from engine.formats.motion import Motion
 
@@ -29,16 +29,9 @@ CMU = Path(__file__).resolve().parent.parent / "tests" / "data" / "bvh" / "cmu_0
 
 
 def median_time(fn: Callable[[], object], repeat: int = 20, warmup: int = 2) -> float:
-    """Median seconds of ``fn()`` over ``repeat`` runs after ``warmup`` untimed ones."""
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
-
+    """Median seconds of ``fn()`` over ``repeat`` runs after ``warmup`` untimed ones
+    (the suite's collector does the timing)."""
+    return median_ms(fn, repeat=repeat, warmup=warmup) / 1e3
 
 def load_cmu() -> Motion:
     from engine import load_bvh

@@ -25,15 +25,15 @@ import argparse
 import importlib.util
 import json
 import os
-import statistics
 import sys
 import tempfile
 import time
 import warnings
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+
+from engine.benchmarks.collector import median_ms
 
 ROOT = Path(__file__).resolve().parent.parent
 CMU = ROOT / "tests" / "data" / "bvh" / "cmu_01_01.bvh"
@@ -65,22 +65,11 @@ def write_cmu_size_bvh(path: str | os.PathLike, *, frames: int = 4500, seed: int
     return {"frames": frames, "bytes": os.path.getsize(path), "channels": rows.shape[1]}
 
 
-def _median_ms(fn: Callable[[], object], repeat: int, warmup: int = 1) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(times)
-
-
 def time_gpuskin_read(path: str, repeat: int = 9) -> float:
     """Median ms of ``engine.load_bvh(path)``."""
     import engine
 
-    return _median_ms(lambda: engine.load_bvh(path), repeat)
+    return median_ms(lambda: engine.load_bvh(path), repeat=repeat)
 
 
 def time_gpuskin_world(path: str, repeat: int = 9) -> float | None:
@@ -89,7 +78,7 @@ def time_gpuskin_world(path: str, repeat: int = 9) -> float | None:
         return None
     import engine
 
-    return _median_ms(lambda: engine.load_bvh(path).world_matrices(), repeat)
+    return median_ms(lambda: engine.load_bvh(path).world_matrices(), repeat=repeat)
 
 
 def gpuskin_positions(path: str) -> np.ndarray | None:
@@ -113,7 +102,7 @@ def time_pybvh(path: str, repeat: int = 5) -> float | None:
     """Median ms of pybvh read + every frame's joint world positions; None if not installed."""
     if importlib.util.find_spec("pybvh") is None:
         return None
-    return _median_ms(lambda: _pybvh_positions(path), repeat)
+    return median_ms(lambda: _pybvh_positions(path), repeat=repeat)
 
 
 def _bvhio_read(path: str):

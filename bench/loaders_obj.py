@@ -21,27 +21,16 @@ from __future__ import annotations
 
 import json
 import os
-import statistics
 import sys
 import tempfile
-import time
 import warnings
-from collections.abc import Callable
 from pathlib import Path
+
+from engine.benchmarks.collector import median_ms
 
 # The generator lives in the wheel (gpuskin bench's load_obj case uses it); this script
 # keeps its own timing loop and report.
 from engine.benchmarks.loaders import MATERIALS, write_big_obj  # noqa: F401
-
-
-def _median_ms(fn: Callable[[], object], repeat: int) -> float:
-    fn()  # warm the page cache and any lazy imports
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return 1000.0 * statistics.median(times)
 
 
 def time_engine(path: str | os.PathLike, repeat: int = 7) -> float:
@@ -53,7 +42,7 @@ def time_engine(path: str | os.PathLike, repeat: int = 7) -> float:
             warnings.simplefilter("ignore")
             return engine.load_obj(path)
 
-    return _median_ms(run, repeat)
+    return median_ms(run, repeat=repeat)
 
 
 def time_tinyobjloader(path: str | os.PathLike, repeat: int = 7) -> float | None:
@@ -72,7 +61,7 @@ def time_tinyobjloader(path: str | os.PathLike, repeat: int = 7) -> float | None
             raise RuntimeError(reader.Error())
         return reader
 
-    return _median_ms(run, repeat)
+    return median_ms(run, repeat=repeat)
 
 
 def time_trimesh(path: str | os.PathLike, repeat: int = 5) -> float | None:
@@ -86,7 +75,7 @@ def time_trimesh(path: str | os.PathLike, repeat: int = 5) -> float | None:
     def run() -> object:
         return trimesh.load(str(path), process=False, force="mesh")
 
-    return _median_ms(run, repeat)
+    return median_ms(run, repeat=repeat)
 
 
 def run_all(path: str | os.PathLike) -> dict[str, float | None]:

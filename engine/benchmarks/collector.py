@@ -273,6 +273,14 @@ class Collector:
         return {name: r.to_json() for name, r in self.results.items()}
 
 
+def median_ms(fn: Callable[[], object], *, repeat: int, warmup: int = 1) -> float:
+    """Median milliseconds of ``repeat`` single calls of ``fn()`` after ``warmup``
+    untimed ones, timed by the collector: for the stand-alone scripts in bench/
+    that want one number measured the way the suite measures."""
+    col = Collector(warmup=max(1, warmup), repeat=repeat, min_repeat=1, budget_s=None)
+    return col.measure("median_ms", fn, inner=1).median_ms
+
+
 def ratio(results: dict[str, Result], num: str, den: str) -> float | None:
     """median(num) / median(den) when both were measured in this run, else ``None``."""
     a, b = results.get(num), results.get(den)
