@@ -15,10 +15,12 @@ def register(subparsers) -> None:
         help="compare GPU and CPU skinning frame by frame (exit 1 if they disagree)",
         description=(
             "Skin the scene with the compute pass and with numpy over N frames, in both "
-            "forms, read the GPU buffers back and print the largest difference relative to "
-            "the scene's extent, and the incremental form's drift against the absolute one. "
-            "Exit status 1 when positions differ by more than 1e-5 of the extent (or "
-            "absolute-form normals by more than 1e-5)."
+            "forms, and read the GPU buffers back. Agreement: at every frame both paths "
+            "take one step from the same state; positions must agree to 1e-6 of each "
+            "animated instance's extent, normals to 1e-5. Drift: the incremental form "
+            "against the absolute one, with its growth per 1000 frames, must stay under "
+            "a bound linear in the frame count (8 * 2^-24 * frames * the largest "
+            "coordinate). NaN or inf is a failure. Exit status 1 on any failure."
         ),
     )
     add_scene_arguments(p)
@@ -63,14 +65,33 @@ def run(args: argparse.Namespace) -> int:
         json.dump(data, sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
+        extents = report.extents or [report.extent]
+        span = (f"{min(extents):.4g}" if max(extents) == min(extents)
+                else f"{min(extents):.4g} to {max(extents):.4g}")
         print(f"{device['renderer']}: {report.instances} instances, {report.vertices} vertices, "
-              f"extent {report.extent:.4g}")
+              f"extent per animated instance {span}")
         for r in report.results:
-            line = (f"{r.form:<12} {r.frames} frames  positions {r.position_error:.3e} of extent"
-                    f" (worst at frame {r.worst_frame})  normals {r.normal_error:.3e}")
+            print(f"{r.form:<12} {r.frames} frames  agreement: positions {r.position_error:.3e}"
+                  f" of extent (limit {r.position_tolerance:g}; worst at frame {r.worst_frame},"
+                  f" instance {r.worst_instance})  normals {r.normal_error:.3e}"
+                  f" (limit {r.normal_tolerance:g})" + ("" if r.agrees else "  DISAGREE"))
             if r.drift is not None:
-                line += f"  drift vs absolute {r.drift:.3e} (normals {r.drift_normals:.3e})"
-            print(line + ("" if r.ok else "  DISAGREE"))
-        print("ok: GPU and CPU agree" if report.ok else
-              f"FAIL: GPU and CPU differ by more than {report.tolerance:g} of the extent")
+                print(f"{'':<12} drift vs absolute: positions {r.drift:.3e} of extent "
+                      f"({r.drift_per_1000:+.2e} per 1000 frames, bound {r.drift_bound:.2e})"
+                      f"  normals {r.drift_normals:.3e} ({r.drift_normals_per_1000:+.2e} per"
+                      f" 1000 frames, bound {r.drift_normals_bound:.2e})"
+                      + ("" if r.drift_ok else "  ABOVE BOUND"))
+            if r.nonfinite:
+                print(f"{'':<12} not finite: {r.nonfinite}")
+        if report.ok:
+            print("ok: GPU and CPU agree, and the incremental drift is within its bound")
+        else:
+            reasons = []
+            if any(r.nonfinite for r in report.results):
+                reasons.append("NaN or inf in the output")
+            if not all(r.agrees for r in report.results):
+                reasons.append("GPU and CPU disagree")
+            if not all(r.drift_ok for r in report.results):
+                reasons.append("the incremental drift is above its bound")
+            print("FAIL: " + "; ".join(reasons))
     return 0 if report.ok else 1

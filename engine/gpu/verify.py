@@ -1,12 +1,46 @@
 """GPU against CPU: skin a scene both ways frame by frame and measure the difference.
 
-Behind ``gpuskin check`` and the read-back tests. For each form the scene is
-rewound and stepped frame by frame; each frame's palettes are computed once and
-fed to both the compute pass and :class:`engine.skinning.cpu.CpuSkinner`, the
-GPU buffer is read back and compared. Errors are reported relative to the
-scene's extent (the diagonal of its bounds) for positions, absolute for normals
-(unit vectors). For the incremental form the drift against the absolute form at
-the same pose is measured too (GPU incremental vs CPU absolute).
+Behind ``gpuskin check`` and the read-back tests. Two questions are kept apart.
+
+**Agreement**: do the compute pass and :class:`engine.skinning.cpu.CpuSkinner`
+compute the same thing? At every frame both paths take one step from the *same*
+state with the same float32 palette: the absolute form from the rest pose; the
+incremental form from the GPU's previous output, which is copied into the numpy
+skinner's state before its step. The difference is then rounding of one step
+(evaluation order, fused multiply-adds), at most a few ulps of the coordinates,
+and must stay within :data:`AGREEMENT_TOLERANCE` of the instance's extent
+(:data:`NORMAL_TOLERANCE` for unit normals). Two paths that each accumulate
+their own rounding over thousands of frames would differ by more without either
+being wrong; that is the second question.
+
+**Drift**: how far does the seed's incremental form (each frame applied to the
+previous frame's float32 vertices) move from the absolute form at the same
+pose? Each step rounds, and the rounding accumulates. The bound used,
+derived here, is linear in the number of steps ``f`` since the rest pose:
+
+    |p_inc(f) - p_abs(f)| <= C * u * f * R            (positions)
+    |n_inc(f) - n_abs(f)| <= C * u * f * (R + 1) + f * q   (normals)
+
+with ``u = 2^-24`` (float32 unit roundoff), ``R`` the instance's largest
+coordinate magnitude over the run (world units) and ``q`` the normal storage's
+quantum (0 for float normals, 1/511 for packed 10-bit ones). Per step: the
+float64 increment rounded to float32 moves each product by at most ``u/2`` of
+``|R_3x3| |v| + |t|`` with ``|t| <= 2R`` (the translation of a rotation about a
+pivot within ``R``), i.e. ``1.5 u R``; the three products and three sums of
+``M v`` in float32 add at most ``3 u`` of partial sums up to ``3R``, i.e.
+``~ 3 u R`` per coordinate, ``5.2 u R`` in length, ``< 7 u R`` in all; ``C = 8``
+rounds that up. The error already carried is multiplied by a nearly
+orthogonal matrix (norm ``<= 1 + 3u``), which keeps it (``(1 + 3u)^10^4 - 1 ~
+2e-3``, inside the rounding up). The normal rule (``N = v + n``, ``n* = N* -
+v*``) costs the same per step on ``|v| + 1`` plus the rounding of ``v + n``.
+A real mocap clip's drift grows like a random walk, far below this worst case;
+the bound is there to catch a systematic error (a wrong increment) that both
+paths would share and agreement alone cannot see.
+
+Errors are relative to each *animated instance's* extent: the diagonal of its
+skinned bounds over every compared frame (ground planes and props, which are
+not skinned, play no part). NaN or inf in either path is a failure, reported
+with the frame, instance and vertex.
 """
 
 from __future__ import annotations
@@ -22,26 +56,50 @@ from engine.gpu.skin import FORMS, SkinPass
 
 log = logging.getLogger(__name__)
 
-#: GPU and CPU positions must agree to this fraction of the scene's extent.
-POSITION_TOLERANCE = 1e-5
-#: ... and, in the absolute form, normals (unit vectors) to this much. The seed's
-#: incremental normal rule (N = v + n, n* = N* - v*) loses |v| * 2^-24 a frame in
-#: float32, differently on each path, so incremental normals are reported, not judged.
+#: One step of GPU and CPU from the same state must agree to this fraction of the
+#: instance's extent (positions).
+AGREEMENT_TOLERANCE = 1e-6
+#: Kept for callers of the previous name.
+POSITION_TOLERANCE = AGREEMENT_TOLERANCE
+#: ... and unit normals to this much (float normals; packed ones to their quantum).
 NORMAL_TOLERANCE = 1e-5
+#: Unit roundoff of float32.
+U32 = 2.0**-24
+#: The constant of the drift bound (see the module docstring).
+DRIFT_CONSTANT = 8.0
+#: The quantum of packed snorm 10-bit normals.
+PACKED_NORMAL_QUANTUM = 1.0 / 511.0
 
 
 @dataclass
 class FormResult:
-    """Worst differences over every frame and vertex of one form.
+    """Worst differences over every frame and instance of one form.
 
     Attributes:
         form: "absolute" or "incremental".
         frames: frames compared.
-        position_error: max |GPU - CPU| / extent.
-        normal_error: max |GPU - CPU| of the normals.
+        position_error: agreement: max |GPU - CPU| / instance extent, one step from
+            the same state.
+        normal_error: agreement: max |GPU - CPU| of the normals.
+        normals_agree: every instance's normal error within its limit: the
+            absolute form's ``NORMAL_TOLERANCE``; the incremental form's adds
+            ``8 u (R + 1)``, since its normal rule ``n* = M (v + n) - M v`` rounds
+            on the scale of the coordinates (each path ``4 u (R + 1)``, see below).
         worst_frame: the frame where ``position_error`` was reached.
-        drift: incremental only: max |GPU incremental - CPU absolute| / extent.
-        drift_normals: incremental only: the same for normals.
+        worst_instance: the instance (scene order of the batches) where it was.
+        position_tolerance, normal_tolerance: the agreement limits applied (the
+            normals': the largest over the instances).
+        drift: incremental only: max |GPU incremental - CPU absolute| / instance extent.
+        drift_normals: incremental only: the same for normals (absolute).
+        drift_per_1000: incremental only: the drift's growth per 1,000 frames (least
+            squares slope of the per-frame worst drift).
+        drift_normals_per_1000: the same for normals.
+        drift_bound: incremental only: the bound the drift is judged against, at the
+            last frame (relative to the extent, for the worst instance).
+        drift_normals_bound: the same for normals.
+        drift_ok: whether the drift stayed under its bound at every frame.
+        nonfinite: ``None``, or where the first NaN/inf appeared
+            ("frame F, instance I, vertex V: GPU position").
     """
 
     form: str
@@ -49,25 +107,43 @@ class FormResult:
     position_error: float = 0.0
     normal_error: float = 0.0
     worst_frame: int = 0
+    worst_instance: int = 0
+    position_tolerance: float = AGREEMENT_TOLERANCE
+    normal_tolerance: float = NORMAL_TOLERANCE
     drift: float | None = None
     drift_normals: float | None = None
+    drift_per_1000: float | None = None
+    drift_normals_per_1000: float | None = None
+    drift_bound: float | None = None
+    drift_normals_bound: float | None = None
+    drift_ok: bool = True
+    nonfinite: str | None = None
+    normals_agree: bool = True
+
+    @property
+    def agrees(self) -> bool:
+        return self.position_error <= self.position_tolerance and self.normals_agree
 
     @property
     def ok(self) -> bool:
-        if self.position_error > POSITION_TOLERANCE:
-            return False
-        return self.form != "absolute" or self.normal_error <= NORMAL_TOLERANCE
+        return self.nonfinite is None and self.agrees and self.drift_ok
 
 
 @dataclass
 class CheckReport:
-    """What ``gpuskin check`` prints."""
+    """What ``gpuskin check`` prints.
+
+    Attributes:
+        extent: the smallest instance extent (the strictest scale errors were
+            measured against); ``extents`` has every instance's.
+    """
 
     extent: float
     vertices: int
     instances: int
     results: list[FormResult] = field(default_factory=list)
-    tolerance: float = POSITION_TOLERANCE
+    extents: list[float] = field(default_factory=list)
+    tolerance: float = AGREEMENT_TOLERANCE
     normal_tolerance: float = NORMAL_TOLERANCE
 
     @property
@@ -79,6 +155,7 @@ class CheckReport:
         d["ok"] = self.ok
         for r, out in zip(self.results, d["results"], strict=True):
             out["ok"] = r.ok
+            out["agrees"] = r.agrees
         return d
 
 
@@ -100,6 +177,32 @@ def _plan(scene, frames: int | None) -> list[str]:
         longest = max([1, *(ch.motions[k % len(ch.motions)].num_frames for ch in chars)])
         steps += (["first"] if k == 0 else ["switch"]) + ["next"] * (longest - 1)
     return steps
+
+
+def _per_instance_max(a: np.ndarray) -> np.ndarray:
+    """(N, V, 3) -> (N,) max |a| over vertices and components (0 for no vertices)."""
+    if a.shape[1] == 0:
+        return np.zeros(a.shape[0])
+    return np.abs(a).reshape(a.shape[0], -1).max(axis=1).astype(np.float64)
+
+
+def _first_nonfinite(arrays: Sequence[tuple[str, np.ndarray]], frame: int,
+                     first_instance: int) -> str | None:
+    for name, a in arrays:
+        bad = ~np.isfinite(a)
+        if bad.any():
+            inst, vertex, _ = (int(x) for x in np.argwhere(bad)[0])
+            value = a[inst, vertex][bad[inst, vertex]][0]
+            return (f"frame {frame}, instance {first_instance + inst}, vertex {vertex}: "
+                    f"{name} is {value}")
+    return None
+
+
+def _slope_per_1000(values: np.ndarray) -> float:
+    if values.size < 2:
+        return 0.0
+    f = np.arange(values.size, dtype=np.float64)
+    return float(np.polyfit(f, values, 1)[0] * 1000.0)
 
 
 def compare(
@@ -129,13 +232,17 @@ def compare(
     for form in forms:
         if form not in FORMS:
             raise ValueError(f"forms: expected a subset of {FORMS}, got {form!r}")
-    extent = scene.extent() or 1.0
-    report = CheckReport(extent=extent,
+    instances = sum(b.num_instances for b in batches)
+    report = CheckReport(extent=0.0,
                          vertices=sum(b.layout.num_vertices * b.num_instances for b in batches),
-                         instances=sum(b.num_instances for b in batches))
+                         instances=instances)
     if not batches:
         report.results = [FormResult(form, 0) for form in forms]
         return report
+    packed = bool(skin_options.get("packed_normals", False))
+    quantum = PACKED_NORMAL_QUANTUM if packed else 0.0
+    normal_tolerance = max(NORMAL_TOLERANCE, 1.25 * quantum)
+    first = np.cumsum([0] + [b.num_instances for b in batches])[:-1]
     skin = SkinPass(ctx, [b.layout for b in batches], [b.num_instances for b in batches],
                     **skin_options)
     cpu = [CpuSkinner(b.layout, b.num_instances) for b in batches]
@@ -143,17 +250,28 @@ def compare(
     absolute = [np.empty_like(v) for v in skin.palette_views()]
     views = skin.palette_views()
     total, done = frames * len(forms), 0
+    # Per instance, the union of its skinned bounds and its largest coordinate.
+    lo = np.full((instances, 3), np.inf)
+    hi = np.full((instances, 3), -np.inf)
+    reach = np.zeros(instances)
     try:
         for form in forms:
-            result = FormResult(form, frames)
+            incremental = form == "incremental"
+            result = FormResult(form, frames, normal_tolerance=normal_tolerance)
+            err = np.zeros((frames, instances))
+            nerr = np.zeros((frames, instances))
+            drift = np.zeros((frames, instances)) if incremental else None
+            ndrift = np.zeros((frames, instances)) if incremental else None
             _restart(scene, start_animation)
-            if form == "incremental":
-                result.drift = result.drift_normals = 0.0
-                for batch, sk, view in zip(batches, cpu, views, strict=True):
+            state: list[tuple[np.ndarray, np.ndarray]] = []
+            if incremental:
+                for batch, view in zip(batches, views, strict=True):
                     batch.reset_incremental()
                     batch.palettes("rest", out=view)
-                    sk.absolute(view)
                 skin.run(form="absolute")
+                state = [(skin.read_positions(b), skin.read_normals(b))
+                         for b in range(len(batches))]
+            compared = frames
             for frame, step in enumerate(steps):
                 if step == "next":
                     scene.next_frame()
@@ -161,30 +279,77 @@ def compare(
                     scene.next_animation()
                 for b, batch in enumerate(batches):
                     batch.palettes(form, out=views[b])
-                    if form == "incremental":
+                    if incremental:
+                        # One step from the state the GPU is in.
+                        cpu[b].positions[...] = state[b][0]
+                        cpu[b].normals[...] = state[b][1]
                         cpu[b].incremental(views[b])
                         batch.palettes("absolute", out=absolute[b])
                         reference[b].absolute(absolute[b])
                     else:
                         cpu[b].absolute(views[b])
                 skin.run(form=form)
+                bad = None
                 for b in range(len(batches)):
                     gp, gn = skin.read_positions(b), skin.read_normals(b)
-                    err = float(np.abs(gp - cpu[b].positions).max(initial=0.0)) / extent
-                    nerr = float(np.abs(gn - cpu[b].normals).max(initial=0.0))
-                    if err > result.position_error:
-                        result.position_error, result.worst_frame = err, frame
-                    result.normal_error = max(result.normal_error, nerr)
-                    if form == "incremental":
-                        drift = float(np.abs(gp - reference[b].positions).max(initial=0.0))
-                        result.drift = max(result.drift, drift / extent)
-                        dn = float(np.abs(gn - reference[b].normals).max(initial=0.0))
-                        result.drift_normals = max(result.drift_normals, dn)
+                    ref = reference[b] if incremental else cpu[b]
+                    i0, i1 = int(first[b]), int(first[b]) + batches[b].num_instances
+                    bad = bad or _first_nonfinite(
+                        (("GPU position", gp), ("GPU normal", gn),
+                         ("CPU position", cpu[b].positions), ("CPU normal", cpu[b].normals),
+                         ("CPU absolute position", ref.positions)), frame, i0)
+                    if bad:
+                        break
+                    err[frame, i0:i1] = _per_instance_max(gp - cpu[b].positions)
+                    nerr[frame, i0:i1] = _per_instance_max(gn - cpu[b].normals)
+                    rp = ref.positions
+                    if rp.shape[1]:
+                        lo[i0:i1] = np.minimum(lo[i0:i1], rp.min(axis=1))
+                        hi[i0:i1] = np.maximum(hi[i0:i1], rp.max(axis=1))
+                        reach[i0:i1] = np.maximum(reach[i0:i1], _per_instance_max(rp))
+                    if incremental:
+                        assert drift is not None and ndrift is not None
+                        drift[frame, i0:i1] = _per_instance_max(gp - rp)
+                        ndrift[frame, i0:i1] = _per_instance_max(gn - ref.normals)
+                        state[b] = (gp, gn)
                 done += 1
                 if progress is not None:
                     progress(done, total)
+                if bad:
+                    result.nonfinite = bad
+                    compared = frame + 1
+                    break
+            extents = np.linalg.norm(np.where(np.isfinite(hi - lo), hi - lo, 0.0), axis=1)
+            extents = np.where(extents > 0, extents, 1.0)
+            rel = err[:compared] / extents
+            worst = np.unravel_index(int(np.argmax(rel)), rel.shape) if rel.size else (0, 0)
+            result.position_error = float(rel.max(initial=0.0))
+            result.worst_frame, result.worst_instance = int(worst[0]), int(worst[1])
+            result.normal_error = float(nerr[:compared].max(initial=0.0))
+            limit = np.full(instances, normal_tolerance)
+            if incremental:
+                limit = limit + DRIFT_CONSTANT * U32 * (reach + 1.0)
+            result.normal_tolerance = float(limit.max(initial=normal_tolerance))
+            result.normals_agree = bool((nerr[:compared] <= limit).all())
+            if incremental:
+                assert drift is not None and ndrift is not None
+                steps_done = np.arange(1, compared + 1, dtype=np.float64)[:, None]
+                bound = DRIFT_CONSTANT * U32 * steps_done * reach / extents
+                nbound = DRIFT_CONSTANT * U32 * steps_done * (reach + 1.0) + steps_done * quantum
+                d = drift[:compared] / extents
+                dn = ndrift[:compared]
+                result.drift = float(d.max(initial=0.0))
+                result.drift_normals = float(dn.max(initial=0.0))
+                result.drift_per_1000 = _slope_per_1000(d.max(axis=1))
+                result.drift_normals_per_1000 = _slope_per_1000(dn.max(axis=1))
+                w = int(np.argmax(d[-1])) if d.size else 0
+                result.drift_bound = float(bound[-1, w]) if d.size else 0.0
+                result.drift_normals_bound = float(nbound[-1].max(initial=0.0))
+                result.drift_ok = bool((d <= bound).all() and (dn <= nbound).all())
             report.results.append(result)
-            log.info("%s: %d frames, max error %.3g of extent", form, frames,
+            report.extents = [float(e) for e in extents]
+            report.extent = float(extents.min(initial=0.0))
+            log.info("%s: %d frames, agreement %.3g of extent", form, compared,
                      result.position_error)
     finally:
         skin.release()
