@@ -72,8 +72,25 @@ def scene_from_args(args: argparse.Namespace):
     from engine.scene import Scene
 
     if objs:
+        _same_skeletons(bvhs)
         return Scene.from_files(objs, bvhs, spacing=spacing, unit_scale=unit_scale)
     return _bone_mesh_scene(bvhs, unit_scale)
+
+
+def _same_skeletons(bvhs: list[str]) -> None:
+    """Every OBJ plays every BVH: they must share one skeleton (else one line, exit 2)."""
+    if len(bvhs) < 2:
+        return
+    from engine.animation.clock import same_skeleton
+    from engine.formats import load_bvh
+
+    motions = [load_bvh(p) for p in bvhs]
+    for path, m in zip(bvhs[1:], motions[1:], strict=True):
+        if not same_skeleton(motions[0], m):
+            raise GpuskinError(
+                f"{path}: a different skeleton from {bvhs[0]} ({m.num_joints} joints against "
+                f"{motions[0].num_joints}); a model plays motions of one skeleton: give them "
+                f"with separate models in a scene file")
 
 
 def _bone_mesh_scene(bvhs: list[str], unit_scale: float | str):

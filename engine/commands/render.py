@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from pathlib import Path
@@ -80,15 +81,63 @@ class Progress:
         self.stream.flush()
 
 
-def _step_to(scene, frame: int) -> None:
-    scene.rewind()
-    for _ in range(frame):
-        scene.next_frame()
-
-
 def _frame_time(scene) -> float:
     times = [ch.player.motion.frame_time for ch in scene.characters]
     return min(times) if times else 1 / 30
+
+
+def clip_frames(scene) -> int:
+    """Frames of the scene's clip at its frame time (:func:`_frame_time`): the longest
+    character's first animation, at that character's speed (1 with no characters)."""
+    ft = _frame_time(scene)
+    lengths = [1]
+    for ch in scene.characters:
+        m = ch.player.motion
+        speed = abs(ch.player.speed) or 1.0
+        lengths.append(max(1, round(m.num_frames * m.frame_time / (speed * ft))))
+    return max(lengths)
+
+
+def check_frames(scene, first: int, stop: int, option: str) -> None:
+    """``first .. stop - 1`` must lie in the clip: else a GpuskinError with its length."""
+    n = clip_frames(scene)
+    if stop > n:
+        what = f"frame {first}" if stop == first + 1 else f"frames {first}:{stop}"
+        raise GpuskinError(f"{option}: {what} beyond the clip, which has {n} frames "
+                           f"(0 to {n - 1})")
+
+
+class _Clock:
+    """Puts the scene at frame N the way the viewer does at time N * frame time: every
+    player starts where it started when loaded (its ``phase``) and advances by the
+    frame time (times its ``speed``)."""
+
+    def __init__(self, scene) -> None:
+        self.scene = scene
+        self.start = [ch.player.time for ch in scene.characters]
+        self.dt = _frame_time(scene)
+
+    def restart(self) -> None:
+        for ch, t in zip(self.scene.characters, self.start, strict=True):
+            ch.player.rewind()
+            ch.player.time = t
+
+    def step(self) -> None:
+        self.scene.advance(self.dt)
+
+
+def _go_to(clock: _Clock, renderer, frame: int, form: str) -> None:
+    """Pose the scene at ``frame`` and skin it (the incremental form frame by frame)."""
+    clock.restart()
+    if form == "incremental":
+        renderer.update("incremental")  # a fresh renderer starts from the rest pose
+        for _ in range(frame):
+            clock.step()
+            renderer.update("incremental")
+    else:
+        for _ in range(frame):
+            clock.step()
+        renderer.update("absolute")
 
 
 def _framing(scene, renderer):
@@ -101,6 +150,7 @@ def run(args: argparse.Namespace) -> int:
     from engine.commands._scene_args import scene_from_args
     from engine.gpu.context import create_headless
     from engine.gpu.render import SceneRenderer
+    from engine.outputs import check_target
 
     out = Path(args.output)
     suffix = out.suffix.lower()
@@ -110,7 +160,14 @@ def run(args: argparse.Namespace) -> int:
         raise GpuskinError(f"{out}: one frame is written as .png or .jpg (or use --frames A:B)")
     if args.frame < 0:
         raise GpuskinError(f"--frame: must be >= 0, got {args.frame}")
+    if args.fps is not None and not args.fps > 0:
+        raise GpuskinError(f"--fps: must be > 0, got {args.fps:g}")
+    check_target(out)  # before loading and rendering: fail in a second, not an hour
     scene = scene_from_args(args)
+    if args.frames is None:
+        check_frames(scene, args.frame, args.frame + 1, "--frame")
+    else:
+        check_frames(scene, *args.frames, "--frames")
     ctx = create_headless()
     try:
         renderer = SceneRenderer(ctx, scene, args.size, samples=args.samples)
@@ -129,61 +186,81 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _render_still(scene, renderer, args, out: Path) -> None:
-    from PIL import Image
+    from engine.outputs import save_image
 
-    if args.form == "incremental":
-        scene.rewind()
-        renderer.update("incremental")
-        for _ in range(args.frame):
-            scene.next_frame()
-            renderer.update("incremental")
-    else:
-        _step_to(scene, args.frame)
-        renderer.update("absolute")
+    _go_to(_Clock(scene), renderer, args.frame, args.form)
     if not renderer.apply_scene_view(scene):
         renderer.camera.frame_bounds(*_framing(scene, renderer))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    Image.fromarray(renderer.render_image()).save(out)
+    save_image(out, renderer.render_image())
     print(f"wrote {out} (frame {args.frame}, {renderer.size[0]}x{renderer.size[1]})",
           file=sys.stderr)
 
 
 def _render_video(scene, renderer, args, out: Path) -> None:
-    import imageio.v2 as imageio
+    from engine.outputs import GifStream, safe_output
 
     a, b = args.frames
-    fps = args.fps or 1.0 / _frame_time(scene)
-    if not fps > 0:
-        raise GpuskinError(f"--fps: must be > 0, got {args.fps}")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if out.suffix.lower() == ".gif":
-        # GIF delays are whole hundredths of a second; imageio takes the duration in ms.
-        writer = imageio.get_writer(out, mode="I", duration=1000.0 / fps, loop=0)
-    else:
-        writer = imageio.get_writer(out, fps=fps, codec="libx264", quality=8,
-                                    macro_block_size=1, pixelformat="yuv420p")
+    clock = _Clock(scene)
+    fps = args.fps or 1.0 / clock.dt
+    gif = out.suffix.lower() == ".gif"
     progress = Progress(b - a, f"render {out.name}")
-    try:
-        if args.form == "incremental":
-            scene.rewind()
-            renderer.update("incremental")
-            for _ in range(a):
-                scene.next_frame()
-                renderer.update("incremental")
-        else:
-            _step_to(scene, a)
-            renderer.update("absolute")
+    width, height = renderer.size
+    if not gif:  # yuv420p needs even sizes
+        width, height = width // 2 * 2, height // 2 * 2
+
+    def frames():
+        _go_to(clock, renderer, a, args.form)
         if not renderer.apply_scene_view(scene):
             renderer.camera.frame_bounds(*_framing(scene, renderer))
         for i in range(a, b):
             if i > a:
-                scene.next_frame()
-            renderer.update(args.form)
-            image = renderer.render_image()
-            if out.suffix.lower() == ".mp4":  # yuv420p needs even sizes
-                image = image[: image.shape[0] // 2 * 2, : image.shape[1] // 2 * 2]
-            writer.append_data(image)
+                clock.step()
+                renderer.update(args.form)
+            yield i - a
             progress(i - a + 1)
-    finally:
+
+    with safe_output(out) as tmp:
+        if gif:
+            with open(tmp, "wb") as f:
+                stream = GifStream(f, (width, height), b - a, fps)
+                for k in frames():
+                    if stream.wants(k):
+                        stream.add(k, renderer.render_image())
+                stream.close()
+            kept = stream.frames_written
+        else:
+            _write_mp4(tmp, out, fps, ((renderer.render_image()[:height, :width])
+                                       for _ in frames()))
+            kept = b - a
+    note = "" if kept == b - a else f", {kept} kept for GIF delays of >= 2 cs"
+    print(f"wrote {out} (frames {a}:{b}, {fps:g} fps{note})", file=sys.stderr)
+
+
+def _write_mp4(tmp: Path, out: Path, fps: float, images) -> None:
+    """Encode ``images`` with ffmpeg (libx264) into ``tmp``; a failing ffmpeg is a
+    GpuskinError naming ``out``, never a half-written or missing file reported as written."""
+    import imageio.v2 as imageio
+
+    def failed(exc: Exception) -> GpuskinError:
+        text = str(exc).strip().splitlines()
+        return GpuskinError(f"{out}: ffmpeg failed: {text[0] if text else type(exc).__name__}")
+
+    try:
+        writer = imageio.get_writer(tmp, format="FFMPEG", fps=fps, codec="libx264", quality=8,
+                                    macro_block_size=1, pixelformat="yuv420p")
+    except Exception as exc:  # imageio/ffmpeg raise RuntimeError, OSError, ValueError
+        raise failed(exc) from None
+    try:
+        for image in images:
+            try:
+                writer.append_data(image)
+            except Exception as exc:
+                raise failed(exc) from None
+    except BaseException:
+        with contextlib.suppress(Exception):
+            writer.close()
+        raise
+    try:
         writer.close()
-    print(f"wrote {out} (frames {a}:{b}, {fps:g} fps)", file=sys.stderr)
+    except Exception as exc:
+        raise failed(exc) from None
