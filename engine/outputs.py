@@ -71,20 +71,25 @@ def _on_pseudo_fs(path: Path) -> bool:
     return any(resolved == root or root in resolved.parents for root in PSEUDO_ROOTS)
 
 
-def prepare_directory(directory: str | os.PathLike, *, quiet: bool = False) -> Path:
+def prepare_directory(directory: str | os.PathLike, *, quiet: bool = False,
+                      target: str | os.PathLike | None = None) -> Path:
     """Make sure ``directory`` exists (creating it and its parents, and saying so on
-    stderr unless ``quiet``), or raise :class:`OutputError`."""
+    stderr unless ``quiet``), or raise :class:`OutputError` (naming ``target``, the
+    file to be written there, when given)."""
     d = Path(directory)
+    name = target if target is not None else d
     if _on_pseudo_fs(d):
-        raise OutputError(f"{d}: cannot write: not a place for files (/proc, /sys, /dev)")
-    if d.is_dir():
-        return d
-    if d.exists():
-        raise OutputError(f"{d}: cannot write: it is a file, not a directory")
+        raise OutputError(f"{name}: cannot write: {d} is not a place for files "
+                          f"(/proc, /sys, /dev)")
     try:
+        if d.is_dir():
+            return d
+        for parent in (d, *d.parents):
+            if parent.exists() and not parent.is_dir():
+                raise OutputError(f"{name}: cannot write: {parent} is a file, not a directory")
         d.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise output_error(d, exc) from None
+        raise output_error(name, exc) from None
     if not quiet:
         print(f"created directory {d}", file=sys.stderr)
     return d
@@ -97,10 +102,12 @@ def check_target(path: str | os.PathLike, *, quiet: bool = False) -> Path:
     p = Path(path)
     if p.name in ("", ".", ".."):
         raise OutputError(f"{path}: cannot write: not a file name")
-    if p.is_dir():
-        raise OutputError(f"{path}: cannot write: is a directory")
-    directory = prepare_directory(p.parent, quiet=quiet)
     try:
+        if len(os.fsencode(p.name)) > 255:
+            raise OSError(errno.ENAMETOOLONG, os.strerror(errno.ENAMETOOLONG))
+        directory = prepare_directory(p.parent, quiet=quiet, target=path)
+        if p.is_dir():
+            raise OutputError(f"{path}: cannot write: is a directory")
         if len(os.fsencode(p.name)) > os.pathconf(directory, "PC_NAME_MAX"):
             raise OSError(errno.ENAMETOOLONG, os.strerror(errno.ENAMETOOLONG))
         fd, tmp = tempfile.mkstemp(dir=directory, prefix=".gpuskin-check-")
@@ -196,6 +203,37 @@ def free_name(path: str | os.PathLike) -> Path:
         if not candidate.exists():
             return candidate
         k += 1
+
+
+def write_mp4(tmp: Path, out: Path, fps: float, images) -> None:
+    """Encode ``images`` ((H, W, 3) uint8, even sizes) with ffmpeg (libx264, yuv420p)
+    into ``tmp`` (a :func:`safe_output` name); a failing or missing ffmpeg is an
+    :class:`OutputError` naming ``out``, never a file reported as written."""
+    import imageio.v2 as imageio
+
+    def failed(exc: Exception) -> OutputError:
+        text = str(exc).strip().splitlines()
+        return OutputError(f"{out}: ffmpeg failed: {text[0] if text else type(exc).__name__}")
+
+    try:
+        writer = imageio.get_writer(tmp, format="FFMPEG", fps=fps, codec="libx264", quality=8,
+                                    macro_block_size=1, pixelformat="yuv420p")
+    except Exception as exc:  # imageio/ffmpeg raise RuntimeError, OSError, ValueError
+        raise failed(exc) from None
+    try:
+        for image in images:
+            try:
+                writer.append_data(image)
+            except Exception as exc:
+                raise failed(exc) from None
+    except BaseException:
+        with contextlib.suppress(Exception):
+            writer.close()
+        raise
+    try:
+        writer.close()
+    except Exception as exc:
+        raise failed(exc) from None
 
 
 # -- GIF ----------------------------------------------------------------------------------

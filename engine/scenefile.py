@@ -771,6 +771,8 @@ def format_scene(spec: SceneSpec, *, header: str = "") -> str:
 
 def write_scene(spec: SceneSpec, path: str | os.PathLike[str], *, header: str = "") -> Path:
     """Write ``spec`` as a scene file (paths in it are written as they are)."""
+    from engine.outputs import write_text
+
     path = Path(path)
-    path.write_text(format_scene(spec, header=header), encoding="utf-8")
+    write_text(path, format_scene(spec, header=header))  # temp file + rename
     return path

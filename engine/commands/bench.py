@@ -91,6 +91,10 @@ def run(args: argparse.Namespace) -> int:
     from engine.benchmarks import suite
     from engine.benchmarks.cases import CASES, FRAME_SIZE, BenchEnv
 
+    if args.out:
+        from engine.outputs import check_target
+
+        check_target(args.out)  # before minutes of measuring
     cases = None
     if args.cases:
         cases = [c for word in args.cases for c in word.split(",") if c]
@@ -126,7 +130,9 @@ def run(args: argparse.Namespace) -> int:
         env.close()
     text = json.dumps(report, indent=2)
     if args.out:
-        args.out.write_text(text + "\n")
+        from engine.outputs import write_text
+
+        write_text(args.out, text + "\n")
     if args.json:
         print(text)
     else:

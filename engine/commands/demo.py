@@ -39,6 +39,9 @@ def register(subparsers) -> None:
     p.add_argument("--output", default=".", metavar="DIR",
                    help=f"where the headless clip and still go (default: here; "
                         f"{CLIP} and {STILL})")
+    p.add_argument("--force", action="store_true",
+                   help=f"overwrite {CLIP} and {STILL} if they exist (default: write "
+                        f"gpuskin-demo-2.mp4 and so on beside them)")
     p.add_argument("--export", default=None, metavar="DIR",
                    help="write the demo's OBJ/MTL/BVH files and scene.toml to DIR and exit")
     p.add_argument("--detail", type=float, default=1.0, metavar="F",
@@ -73,7 +76,8 @@ def run(args: argparse.Namespace) -> int:
                 print(f"demo: {exc}; rendering headless instead", file=sys.stderr)
         else:
             print("demo: no display; rendering headless instead", file=sys.stderr)
-    _headless(scene, demo, args.size or (640, 360), args.frames or 90, Path(args.output))
+    _headless(scene, demo, args.size or (640, 360), args.frames or 90, Path(args.output),
+              force=args.force)
     return 0
 
 
@@ -99,45 +103,59 @@ def _view(scene, demo, size, frames: int | None) -> int:
     return 0
 
 
-def _headless(scene, demo, size, frames: int, out_dir: Path) -> None:
+def output_names(out_dir: Path, force: bool, clip: bool = True) -> tuple[Path, Path]:
+    """Where the headless clip and still go: ``gpuskin-demo.mp4`` / ``.png``, or, when
+    either is there already and not ``force``, the first ``gpuskin-demo-K`` pair free."""
+    clip_path, still_path = out_dir / CLIP, out_dir / STILL
+    if force or not (still_path.exists() or (clip and clip_path.exists())):
+        return clip_path, still_path
+    k = 2
+    while True:
+        c, s = out_dir / f"gpuskin-demo-{k}.mp4", out_dir / f"gpuskin-demo-{k}.png"
+        if not (s.exists() or (clip and c.exists())):
+            return c, s
+        k += 1
+
+
+def _headless(scene, demo, size, frames: int, out_dir: Path, *, force: bool = False) -> None:
     import numpy as np
-    from PIL import Image
 
     from engine.gpu.context import create_headless
     from engine.gpu.render import SceneRenderer
+    from engine.outputs import prepare_directory, safe_output, save_image, write_mp4
 
-    out_dir.mkdir(parents=True, exist_ok=True)
-    still_path = out_dir / STILL
-    clip_path = out_dir / CLIP
+    prepare_directory(out_dir)
+    clip_path, still_path = output_names(out_dir, force, clip=frames > 1)
+    if clip_path.name != CLIP:
+        print(f"demo: {out_dir / STILL} or {out_dir / CLIP} exists: writing "
+              f"{still_path.name} and {clip_path.name} instead (--force overwrites)",
+              file=sys.stderr)
     dt = 1.0 / 30.0
     start = time.perf_counter()
+    still_at = frames // 2
     ctx = create_headless()
     try:
         renderer = SceneRenderer(ctx, scene, size)
         try:
             _aim(renderer, demo)
             renderer.light_position = np.asarray(demo.spec.light, dtype=np.float64)
-            writer = None
-            if frames > 1:
-                import imageio.v2 as imageio
 
-                writer = imageio.get_writer(clip_path, fps=30, codec="libx264", quality=8,
-                                            macro_block_size=1, pixelformat="yuv420p")
-            try:
-                still_at = frames // 2
+            def images():
                 for i in range(frames):
                     if i:
                         scene.advance(dt)
                     renderer.update()
                     image = renderer.render_image()
                     if i == still_at:
-                        Image.fromarray(image).save(still_path)
-                    if writer is not None:  # yuv420p needs even sizes
-                        writer.append_data(image[: image.shape[0] // 2 * 2,
-                                                 : image.shape[1] // 2 * 2])
-            finally:
-                if writer is not None:
-                    writer.close()
+                        save_image(still_path, image)
+                    yield image[: image.shape[0] // 2 * 2, : image.shape[1] // 2 * 2]
+
+            if frames > 1:
+                with safe_output(clip_path) as tmp:  # yuv420p needs even sizes
+                    write_mp4(tmp, clip_path, 30.0, images())
+            else:
+                for _ in images():
+                    pass
         finally:
             renderer.release()
     finally:

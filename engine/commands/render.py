@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import sys
 import time
 from pathlib import Path
@@ -197,7 +196,7 @@ def _render_still(scene, renderer, args, out: Path) -> None:
 
 
 def _render_video(scene, renderer, args, out: Path) -> None:
-    from engine.outputs import GifStream, safe_output
+    from engine.outputs import GifStream, safe_output, write_mp4
 
     a, b = args.frames
     clock = _Clock(scene)
@@ -229,38 +228,8 @@ def _render_video(scene, renderer, args, out: Path) -> None:
                 stream.close()
             kept = stream.frames_written
         else:
-            _write_mp4(tmp, out, fps, ((renderer.render_image()[:height, :width])
+            write_mp4(tmp, out, fps, ((renderer.render_image()[:height, :width])
                                        for _ in frames()))
             kept = b - a
     note = "" if kept == b - a else f", {kept} kept for GIF delays of >= 2 cs"
     print(f"wrote {out} (frames {a}:{b}, {fps:g} fps{note})", file=sys.stderr)
-
-
-def _write_mp4(tmp: Path, out: Path, fps: float, images) -> None:
-    """Encode ``images`` with ffmpeg (libx264) into ``tmp``; a failing ffmpeg is a
-    GpuskinError naming ``out``, never a half-written or missing file reported as written."""
-    import imageio.v2 as imageio
-
-    def failed(exc: Exception) -> GpuskinError:
-        text = str(exc).strip().splitlines()
-        return GpuskinError(f"{out}: ffmpeg failed: {text[0] if text else type(exc).__name__}")
-
-    try:
-        writer = imageio.get_writer(tmp, format="FFMPEG", fps=fps, codec="libx264", quality=8,
-                                    macro_block_size=1, pixelformat="yuv420p")
-    except Exception as exc:  # imageio/ffmpeg raise RuntimeError, OSError, ValueError
-        raise failed(exc) from None
-    try:
-        for image in images:
-            try:
-                writer.append_data(image)
-            except Exception as exc:
-                raise failed(exc) from None
-    except BaseException:
-        with contextlib.suppress(Exception):
-            writer.close()
-        raise
-    try:
-        writer.close()
-    except Exception as exc:
-        raise failed(exc) from None

@@ -159,16 +159,16 @@ def export_demo(directory: str | os.PathLike[str], demo: Demo | None = None) -> 
     Returns the scene file's path; :func:`engine.scenefile.load_scene` on it
     rebuilds the same scene from the files.
     """
+    from engine.outputs import prepare_directory, write_text
+
     demo = demo or build_demo()
-    out = Path(directory)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_directory(directory)
     for name, builder in demo.builders.items():
         header = (f"gpuskin demo model {name!r}: one group per joint of the demo skeleton"
                   if name in {s.name for s in characters.STYLES}
                   else f"gpuskin demo model {name!r}: static geometry, metres")
-        (out / f"{name}.mtl").write_text(demo.mtl_texts[name], encoding="utf-8")
-        (out / f"{name}.obj").write_text(builder.obj_text(f"{name}.mtl", header=header),
-                                         encoding="utf-8")
+        write_text(out / f"{name}.mtl", demo.mtl_texts[name])
+        write_text(out / f"{name}.obj", builder.obj_text(f"{name}.mtl", header=header))
     for name, text in demo.bvh_texts.items():
-        (out / f"{name}.bvh").write_text(text, encoding="utf-8")
+        write_text(out / f"{name}.bvh", text)
     return write_scene(demo.spec, out / "scene.toml", header=_HEADER)

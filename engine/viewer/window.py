@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import os
+import sys
 import time
 from collections.abc import Callable, Iterable
 from datetime import datetime
@@ -395,7 +396,10 @@ class Viewer:
             self.renderer.draw(self.ctx.screen)
             if Request.SCREENSHOT in self._pending_after_draw:
                 self._pending_after_draw.remove(Request.SCREENSHOT)
-                self.screenshot()
+                try:
+                    self.screenshot()
+                except GpuskinError as exc:  # an unwritable folder must not end the session
+                    print(f"gpuskin view: {exc}", file=self.out or sys.stderr, flush=True)
             self._draw_hud()
             glfw.swap_buffers(self._window)
         self.frames += 1
@@ -503,14 +507,13 @@ class Viewer:
 
     def screenshot(self, path: str | os.PathLike | None = None) -> Path:
         """Write what the scene looks like now (no HUD) to a PNG; returns its path."""
-        from PIL import Image
+        from engine.outputs import free_name, save_image
 
         if path is None:
             stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-            path = self.screenshot_dir / f"gpuskin-{stamp}-{self.frames:06d}.png"
+            path = free_name(self.screenshot_dir / f"gpuskin-{stamp}-{self.frames:06d}.png")
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        Image.fromarray(self.read_pixels()).save(path)
+        save_image(path, self.read_pixels())  # temp file + rename
         self.screenshots.append(path)
         log.info("screenshot: %s", path)
         if self.out is not None:
