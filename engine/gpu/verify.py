@@ -8,10 +8,11 @@ state with the same float32 palette: the absolute form from the rest pose; the
 incremental form from the GPU's previous output, which is copied into the numpy
 skinner's state before its step. The difference is then rounding of one step
 (evaluation order, fused multiply-adds), at most a few ulps of the coordinates,
-and must stay within :data:`AGREEMENT_TOLERANCE` of the instance's extent
-(:data:`NORMAL_TOLERANCE` for unit normals). Two paths that each accumulate
-their own rounding over thousands of frames would differ by more without either
-being wrong; that is the second question.
+and must stay within :data:`AGREEMENT_TOLERANCE` of the instance's extent (or
+two float32 ulps of its largest coordinate, where that is more: a small
+character far from the origin) and :data:`NORMAL_TOLERANCE` for unit normals.
+Two paths that each accumulate their own rounding over thousands of frames
+would differ by more without either being wrong; that is the second question.
 
 **Drift**: how far does the seed's incremental form (each frame applied to the
 previous frame's float32 vertices) move from the absolute form at the same
@@ -81,6 +82,9 @@ class FormResult:
         position_error: agreement: max |GPU - CPU| / instance extent, one step from
             the same state.
         normal_error: agreement: max |GPU - CPU| of the normals.
+        positions_agree: every instance's position error within its limit:
+            ``AGREEMENT_TOLERANCE`` of its extent, or two float32 ulps of its largest
+            coordinate where that is more (a small instance far from the origin).
         normals_agree: every instance's normal error within its limit: the
             absolute form's ``NORMAL_TOLERANCE``; the incremental form's adds
             ``8 u (R + 1)``, since its normal rule ``n* = M (v + n) - M v`` rounds
@@ -88,7 +92,7 @@ class FormResult:
         worst_frame: the frame where ``position_error`` was reached.
         worst_instance: the instance (scene order of the batches) where it was.
         position_tolerance, normal_tolerance: the agreement limits applied (the
-            normals': the largest over the instances).
+            largest over the instances).
         drift: incremental only: max |GPU incremental - CPU absolute| / instance extent.
         drift_normals: incremental only: the same for normals (absolute).
         drift_per_1000: incremental only: the drift's growth per 1,000 frames (least
@@ -118,11 +122,12 @@ class FormResult:
     drift_normals_bound: float | None = None
     drift_ok: bool = True
     nonfinite: str | None = None
+    positions_agree: bool = True
     normals_agree: bool = True
 
     @property
     def agrees(self) -> bool:
-        return self.position_error <= self.position_tolerance and self.normals_agree
+        return self.positions_agree and self.normals_agree
 
     @property
     def ok(self) -> bool:
@@ -321,6 +326,12 @@ def compare(
                     break
             extents = np.linalg.norm(np.where(np.isfinite(hi - lo), hi - lo, 0.0), axis=1)
             extents = np.where(extents > 0, extents, 1.0)
+            # At least 1e-6; for a small instance far from the origin two float32 ulps of
+            # its largest coordinate (no coordinate is more exact than its ulp).
+            pos_limit = np.maximum(AGREEMENT_TOLERANCE,
+                                   2.0 * np.spacing(reach.astype(np.float32)) / extents)
+            result.position_tolerance = float(pos_limit.max(initial=AGREEMENT_TOLERANCE))
+            result.positions_agree = bool((err[:compared] <= pos_limit * extents).all())
             rel = err[:compared] / extents
             worst = np.unravel_index(int(np.argmax(rel)), rel.shape) if rel.size else (0, 0)
             result.position_error = float(rel.max(initial=0.0))
