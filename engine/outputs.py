@@ -258,6 +258,8 @@ def gif_schedule(num_frames: int, fps: float) -> list[tuple[int, int]]:
     for k in range(num_frames):
         if not kept or due[k] - due[kept[-1]] >= MIN_DELAY_CS:
             kept.append(k)
+    if len(kept) > 1 and due[num_frames] - due[kept[-1]] < MIN_DELAY_CS:
+        kept.pop()  # too close to the end: the previous frame runs to it
     out = []
     for i, k in enumerate(kept):
         end = due[kept[i + 1]] if i + 1 < len(kept) else due[num_frames]
