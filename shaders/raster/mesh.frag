@@ -23,19 +23,23 @@ out vec4 frag_color;
 
 void main() {
     vec3 n = normalize(world_normal);
-    // OBJ files are not consistent about winding: light the side we see.
-    if (!gl_FrontFacing) {
+    vec3 v = normalize(eye - world_position);
+    // Light the side we see: flip the normal only when it faces away from the viewer
+    // (the back of a single-sided sheet). The winding is no guide: a clockwise mesh
+    // with correct normals would be lit from the inside by a !gl_FrontFacing flip.
+    if (dot(n, v) < 0.0) {
         n = -n;
     }
     vec3 to_light = light_position - world_position;
     float dist2 = max(dot(to_light, to_light), 1e-12);
     vec3 l = to_light * inversesqrt(dist2);
-    vec3 v = normalize(eye - world_position);
     vec3 h = normalize(l + v);
     vec4 tex = texture(diffuse_map, uv);
     vec3 albedo = kd * tex.rgb;
     float lambert = max(dot(n, l), 0.0);
-    float spec = lambert > 0.0 ? pow(max(dot(n, h), 0.0), max(ns, 1.0)) : 0.0;
+    // Times N.L: the highlight fades out at the terminator instead of ending on an
+    // edge there (with Ns 0 or 1 pow() is still large where N.L reaches 0).
+    float spec = lambert * pow(max(dot(n, h), 0.0), max(ns, 1.0));
     vec3 color = ke + ambient_light * (ka + albedo)
                + light_color * (albedo * lambert + ks * spec);
     frag_color = vec4(linear_to_srgb(color), opacity * tex.a);
