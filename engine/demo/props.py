@@ -98,7 +98,9 @@ def build_props(detail: float = 1.0) -> mk.MeshBuilder:
     b.add("fountain", "stone", mk.cylinder((0, 0, 0), 0.45, 1.75, segments=seg, rings=2))
     b.add("fountain", "marble", mk.torus((0, 0.45, 0), 1.75, 0.13, segments=seg,
                                          sides=max(8, int(16 * detail))))
-    b.add("fountain", "water", mk.cylinder((0, 0.05, 0), 0.33, 1.66, segments=seg))
+    # The water's surface lies 5 cm above the basin's floor (the wall's top cap at
+    # 0.45) and under the rim's crest (0.58): seen, and held in.
+    b.add("fountain", "water", mk.cylinder((0, 0.05, 0), 0.45, 1.66, segments=seg))
     b.add("fountain", "marble", mk.cylinder((0, 0.38, 0), 1.1, 0.22, top_radius=0.16,
                                             segments=seg // 2, rings=4, flutes=8))
     b.add("fountain", "marble", mk.ellipsoid((0, 1.55, 0), (0.75, 0.75, 0.16),
