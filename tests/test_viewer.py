@@ -227,7 +227,7 @@ def test_player_and_view_keys_through_the_x_server(xvfb, viewer, tmp_path):
     v.renderer.camera.look_at((500.0, 500.0, 500.0), (400.0, 0.0, 0.0))  # looking away
     xvfb.xdotool("key", "f")  # frame the scene as it is posed now
     pump_until(v, lambda: v.renderer.camera.target[0] != 400.0)
-    lo, hi = v.renderer.current_bounds()
+    lo, hi = v.renderer.current_bounds(statics=False)  # the character, not the floor
     np.testing.assert_allclose(v.renderer.camera.target, (lo + hi) / 2)
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
                         for z in (lo[2], hi[2])])
@@ -591,3 +591,55 @@ def test_the_real_loop_plays_by_the_clock_and_a_stall_does_not_jump(xvfb):
         now[0] += 30.0  # the window was dragged for half a minute
         v.step()
         assert player.time - t0 == pytest.approx(0.1 + MAX_DT)
+
+
+# -- framing, title, a lone BVH ------------------------------------------------------------
+
+
+def test_f_frames_the_animated_character_not_the_ground(xvfb, viewer):
+    v = viewer
+    focus(xvfb, v)
+    v.renderer.camera.look_at((300.0, 300.0, 300.0), (0.0, 0.0, 0.0))  # far off
+    xvfb.xdotool("key", "f")
+    pump_until(v, lambda: v.renderer.camera.distance < 200)
+    lo, hi = v.renderer.current_bounds(statics=False)
+    size = float(np.linalg.norm(hi - lo))
+    # framed on the character (~20 units), not on the 50-unit floor
+    assert v.renderer.camera.distance < 3 * size
+    centre = project(v.renderer.camera, SIZE, (lo + hi) / 2)
+    assert np.all(np.abs(centre - np.array(SIZE) / 2) < 0.1 * np.array(SIZE))
+
+
+def test_the_title_shows_the_speed_while_paused(xvfb, viewer):
+    v, s = viewer, viewer.state
+    focus(xvfb, v)
+    for _ in range(3):
+        v.step()
+    speed = s.speed
+    xvfb.xdotool("key", "Home")  # one step faster
+    pump_until(v, lambda: s.speed > speed)
+    xvfb.xdotool("key", "space")
+    pump_until(v, lambda: s.paused)
+    v.step()
+    assert f"speed {s.speed:g}x paused" in v.status_text()
+
+
+def test_a_bvh_alone_stays_in_view_over_its_whole_path(xvfb, data_dir):
+    from engine.demo.bonemesh import bone_mesh_scene
+    from engine.formats import load_bvh
+    from engine.viewer import Viewer
+
+    scene = bone_mesh_scene([load_bvh(data_dir / "bvh" / "cmu_01_01.bvh")])
+    with Viewer(scene, size=SIZE, fixed_dt=1 / 30, title="gpuskin-test") as v:
+        player = scene.characters[0].player
+        seen = []
+        for _ in range(12):  # CMU 01_01 walks for 23 s: look every 2 s
+            v.step()
+            lo, hi = v.renderer.current_bounds()
+            corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                                for z in (lo[2], hi[2])])
+            px = np.array([project(v.renderer.camera, SIZE, c) for c in corners])
+            assert px.min() >= -1 and (px.max(axis=0) <= np.array(SIZE) + 1).all(), player.time
+            seen.append((lo + hi) / 2)
+            scene.advance(2.0)
+        assert np.linalg.norm(seen[-1] - seen[0]) > 1.0  # it did walk

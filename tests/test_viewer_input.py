@@ -86,9 +86,9 @@ def test_right_drag_moves_along_z():
     drag(c, "right", (400, 300), (400, 240))  # up = forward
     moved = cam.eye - eye0
     assert moved[0] == pytest.approx(0) and moved[1] == pytest.approx(0)
-    assert moved[2] == pytest.approx(-60 * 2 * s.scale / 600)
-    drag(c, "right", (400, 240), (400, 300))  # and back
-    np.testing.assert_allclose(cam.eye, eye0, atol=1e-12)
+    # a window height moves twice the distance to the point looked at (5 at first):
+    # each of the 4 moves of 15 px takes 2 * 15 / 600 of what is left
+    assert moved[2] == pytest.approx(-(5.0 - 5.0 * (1 - 2 * 15 / 600) ** 4))
 
 
 def test_middle_drag_moves_the_light_in_xy_and_shift_middle_along_z():
@@ -121,21 +121,25 @@ def test_moving_without_a_button_or_after_release_changes_nothing():
 def test_moving_along_z_goes_through_the_point_looked_at():
     c, s, cam = make(scale=2.0)
     target0, fwd = cam.target.copy(), cam.basis()[2]
-    for _ in range(10):  # 10 x 1.0 forward from 5 away: well past the target
+    for _ in range(200):  # the steps shrink near the target, but never to nothing
         c.scroll(5.0)
-    assert cam.eye[2] == pytest.approx(5.0 - 10.0)
     assert cam.distance == pytest.approx(MIN_DISTANCE * s.scale)
+    assert cam.eye[2] < 0.0  # went through it, carrying it along
     np.testing.assert_allclose(cam.basis()[2], fwd, atol=1e-12)  # same direction
     assert cam.target[2] < target0[2]
-    c.scroll(-3.0)  # and back out
-    assert cam.eye[2] == pytest.approx(5.0 - 10.0 + 0.6)
+    eye = cam.eye.copy()
+    c.scroll(-1.0)  # and back out
+    assert cam.eye[2] > eye[2]
 
 
-def test_scroll_dollies():
-    c, s, cam = make()
-    d0 = cam.distance
-    c.scroll(1.0)
-    assert cam.distance == pytest.approx(d0 - 0.1 * s.scale)
+def test_a_wheel_notch_moves_a_tenth_of_the_distance_to_the_point_looked_at():
+    for distance in (0.5, 5.0, 500.0):
+        c, s, cam = make(scale=85.0)  # the demo's extent: no longer the step
+        cam.eye = cam.target + np.array([0.0, 0.0, distance])
+        c.scroll(1.0)
+        assert cam.distance == pytest.approx(0.9 * distance)
+        c.scroll(-1.0)
+        assert cam.distance == pytest.approx(0.99 * distance)
 
 
 # -- the seed's keys ------------------------------------------------------------------------

@@ -60,6 +60,9 @@ CROSSFADE_SECONDS = 0.5
 #: Closest the camera comes to the point it looks at, as a fraction of the scene's extent.
 MIN_DISTANCE = 0.02
 
+#: One wheel notch moves this fraction of the distance to the point looked at.
+WHEEL_STEP = 0.1
+
 #: Free look: radians per pixel of drag (a drag across 720 px turns ~180 degrees).
 LOOK_RADIANS_PER_PIXEL = math.pi / 720.0
 
@@ -137,9 +140,10 @@ class ViewerState:
     Attributes:
         camera: the renderer's camera (moved by the mouse).
         light: (3,) world position of the point light.
-        scale: the scene's extent in world units; dolly and light drags move
-            by ``scale`` per window height so every scene feels the same
-            (a pan keeps the point looked at under the cursor instead).
+        scale: the scene's extent in world units; light drags move by ``scale``
+            per window height. Moving along Z (wheel, right drag) goes by the
+            distance to the point looked at instead, and a pan keeps that point
+            under the cursor.
         size: the window's size (width, height) in screen coordinates, the
             units of cursor positions (the framebuffer may be larger on HiDPI).
     """
@@ -290,7 +294,9 @@ class Controls:
         elif self._drag == "look":
             s.camera.look(-dx * LOOK_RADIANS_PER_PIXEL, -dy * LOOK_RADIANS_PER_PIXEL)
         elif self._drag == "dolly":
-            self._move_z(-dy * unit * 2.0)  # drag up = forward
+            # drag up = forward; one window height moves twice the distance to the
+            # point looked at (a step that suits where the camera is, near or far)
+            self._move_z(-dy / height * 2.0 * self._reach())
         elif self._drag == "light_xy":
             s.light[0] += dx * unit
             s.light[1] -= dy * unit
@@ -298,8 +304,15 @@ class Controls:
             s.light[2] += dy * unit  # drag down = towards the viewer (+Z)
 
     def scroll(self, dy: float) -> None:
-        """The wheel turned by ``dy`` notches (+ = away from the user = forward)."""
-        self._move_z(dy * self.state.scale * 0.1)
+        """The wheel turned by ``dy`` notches (+ = away from the user = forward): a
+        notch moves a tenth of the distance to the point looked at."""
+        self._move_z(dy * self._reach() * WHEEL_STEP)
+
+    def _reach(self) -> float:
+        """The distance Z moves scale with: to the point looked at (no less than the
+        closest approach, so steps never shrink to nothing)."""
+        s = self.state
+        return max(float(s.camera.distance), MIN_DISTANCE * s.scale)
 
     def _move_z(self, dz: float) -> None:
         """Move the camera ``dz`` world units along its view axis (+ = forward).

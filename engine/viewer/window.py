@@ -226,7 +226,11 @@ class Viewer:
         # pose, where a BVH's root often is not: CMU files stand at y = 0 in
         # the rest pose and walk at hip height).
         if not self.renderer.apply_scene_view(self.scene):  # a scene file's [camera] first
-            self.renderer.camera.frame_bounds(*self.renderer.current_bounds())
+            # Characters alone (a BVH on its bone mesh, OBJ+BVH files): frame the whole
+            # path they walk, so that none walks out of view.
+            lo, hi = (path_bounds(self.scene) if self.scene.characters and not
+                      self.scene.statics else self.renderer.current_bounds())
+            self.renderer.camera.frame_bounds(lo, hi)
         from engine.viewer.overlay import TextOverlay
 
         self._overlay = TextOverlay(self.ctx)
@@ -443,8 +447,9 @@ class Viewer:
             elif r is Request.NEXT_ANIMATION_CROSSFADE:
                 self.scene.next_animation(crossfade=CROSSFADE_SECONDS)
             elif r is Request.FRAME_SCENE:
-                # The pose on screen now, not the rest pose: characters walk off.
-                lo, hi = self.renderer.current_bounds()
+                # The animated characters as posed now (not the rest pose, where
+                # they are not, nor the ground, which would make them specks).
+                lo, hi = self.renderer.current_bounds(statics=not self.scene.characters)
                 self.renderer.camera.frame_bounds(lo, hi)
             elif r is Request.SCREENSHOT:
                 self._pending_after_draw.append(r)  # after the scene is drawn, before the HUD
@@ -470,7 +475,7 @@ class Viewer:
                 frame = "rest"
             else:
                 frame = f"{int(player.frame) + 1}/{player.track.num_frames}"
-        state = "paused" if s.paused else f"{s.speed:g}x"
+        state = f"{s.speed:g}x paused" if s.paused else f"{s.speed:g}x"
         return (f"{self._meter.fps:.0f} fps | frame {frame} | speed {state} | "
                 f"limit {s.fps_limit_text} | {s.skinning.upper()} skinning")
 
@@ -562,6 +567,36 @@ class Viewer:
             if not self.step():
                 break
         return self.frames
+
+
+def path_bounds(scene) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) float64 world box holding every character over its whole first
+    animation: its rest-pose box, made round about the vertical axis (the body turns
+    as it goes), swept along the root's path (the root joints' position channels)."""
+    los, his = [], []
+    for ch in scene.characters:
+        lo, hi = ch.bounds()
+        centre = (lo + hi) / 2.0
+        half = (hi - lo) / 2.0
+        r = float(np.hypot(half[0], half[2]))
+        lo = centre - np.array([r, half[1], r])
+        hi = centre + np.array([r, half[1], r])
+        m = ch.player.motion
+        frames = np.asarray(m.frames, np.float64)
+        shift = np.zeros((max(len(frames), 1), 3))
+        for j in np.flatnonzero(np.asarray(m.parents) < 0):
+            start = int(m.channel_start[j])
+            for i, name in enumerate(m.channels[j]):
+                axis = "XYZ".find(name[0])
+                if name.endswith("position") and axis >= 0 and len(frames):
+                    shift[:, axis] = frames[:, start + i] - float(m.offsets[j][axis])
+            break  # the first root carries the figure
+        world = shift @ np.asarray(ch.G, np.float64)[:3, :3].T
+        los.append(lo + world.min(axis=0))
+        his.append(hi + world.max(axis=0))
+    if not los:
+        return np.zeros(3), np.zeros(3)
+    return np.min(los, axis=0), np.max(his, axis=0)
 
 
 def run_viewer(scene, *, size: tuple[int, int] = (1280, 720), title: str = "gpuskin",
