@@ -1,0 +1,237 @@
+"""The client side of a batch: plan the inputs, submit one task per input to a Dask
+cluster, and yield each input's result as it finishes."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import uuid
+from collections import deque
+from collections.abc import Iterator, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from engine.batch import tasks
+from engine.batch.inputs import Input, Problem, discover, is_fresh, output_suffix
+from engine.formats.errors import GpuskinError
+
+#: Options each kind takes (those of its subcommand), beyond ``model``/``out``/``force``.
+OPTIONS: dict[str, frozenset[str]] = {
+    "check": frozenset({"frames", "form", "workgroup_size", "packed_normals", "unit_scale",
+                        "spacing"}),
+    "render": frozenset({"frame", "frames", "size", "fps", "form", "axes", "skeleton",
+                         "samples", "unit_scale", "spacing", "ext"}),
+    "bake": frozenset({"unit_scale", "spacing"}),
+    "info": frozenset(),
+}
+STATUSES = ("ok", "failed", "error")
+
+
+@dataclass
+class Result:
+    """One input's outcome.
+
+    Attributes:
+        path: the input file.
+        status: ``ok``; ``failed`` (its check disagrees); ``error`` (it cannot be
+            read, or its workers died twice running it).
+        figures: what the subcommand reports for it (``gpuskin check --json``'s
+            object for ``check``, ``gpuskin info --json``'s for ``info``).
+        message: for an error, ``path:line: reason``.
+        time: seconds the worker spent on it (0 when skipped).
+        worker: the Dask worker's address.
+        output: the file written under ``--out``.
+        warnings: the loaders' ``warning:`` texts.
+        skipped: its output was newer than its input; ``figures`` are the stored ones.
+    """
+
+    path: str
+    status: str
+    figures: dict[str, Any] = field(default_factory=dict)
+    message: str | None = None
+    time: float = 0.0
+    worker: str | None = None
+    output: str | None = None
+    warnings: list[str] = field(default_factory=list)
+    skipped: bool = False
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def exit_status(results: Sequence[Result]) -> int:
+    """0 when every result is ok, 2 when some input could not be read, else 1."""
+    statuses = {r.status for r in results}
+    return 2 if "error" in statuses else 1 if "failed" in statuses else 0
+
+
+class Batch:
+    """A planned batch: ``inputs`` (one task each) and ``problems`` (arguments that
+    name no input; each becomes an error result).
+
+    ``kind`` is one of ``check``, ``render``, ``bake``, ``info``, or a function
+    ``fn(path, output, options) -> figures`` importable on the workers.
+    """
+
+    def __init__(self, kind: str | tasks.KindFunction, inputs: Sequence[str | os.PathLike[str]],
+                 *, model: str | None = None, out: str | os.PathLike[str] | None = None,
+                 force: bool = False, **options: Any) -> None:
+        if isinstance(kind, str):
+            if kind not in tasks.KINDS:
+                raise GpuskinError(f"batch: unknown kind {kind!r}; expected one of "
+                                   f"{', '.join(tasks.KINDS)}")
+            unknown = sorted(set(options) - OPTIONS[kind])
+            if unknown:
+                raise GpuskinError(f"batch {kind}: unknown option {unknown[0]!r}")
+        _validate(kind, options)
+        if model is not None:
+            model = os.fspath(model)
+            if not os.path.isfile(model):
+                raise GpuskinError(f"{model}: no such file")
+            options["model"] = model
+        if kind == "render" and out is None:
+            raise GpuskinError("batch render: give --out DIR for the images and videos")
+        self.kind, self.model, self.force, self.options = kind, model, force, options
+        self.out = None if out is None else os.fspath(out)
+        self.inputs: list[Input]
+        self.problems: list[Problem]
+        self.inputs, self.problems = discover(
+            [os.fspath(p) for p in inputs], kind if isinstance(kind, str) else "check",
+            model=model, out=self.out, suffix=_suffix(kind, options))
+
+    def __len__(self) -> int:
+        return len(self.inputs) + len(self.problems)
+
+    def results(self, client=None, *, workers: int | None = None) -> Iterator[Result]:
+        """Every input's :class:`Result`: problems and skipped inputs first, then the
+        tasks' as they finish. ``client`` is a ``distributed.Client``; without one a
+        LocalCluster of ``workers`` processes is started for the batch and closed
+        after it. Leaving the loop early cancels the tasks not yet started."""
+        for p in self.problems:
+            yield Result(p.path, "error", message=p.message)
+        todo = []
+        for inp in self.inputs:
+            done = self._stored(inp)
+            if done is None:
+                todo.append(inp)
+            else:
+                yield done
+        if not todo:
+            return
+        with contextlib.ExitStack() as stack:
+            if client is None:
+                from distributed import Client
+
+                from engine.batch.cluster import local_cluster
+
+                cluster = stack.enter_context(local_cluster(workers))
+                client = stack.enter_context(Client(cluster))
+            yield from self._submit(client, todo)
+
+    def _stored(self, inp: Input) -> Result | None:
+        if self.force or inp.output is None or not is_fresh(inp.output, [inp.path, self.model]):
+            return None
+        figures = tasks.stored(self.kind, inp.output)
+        if figures is None:
+            return None
+        status = "failed" if figures.get("ok") is False else "ok"
+        return Result(inp.path, status, figures, output=inp.output, skipped=True)
+
+    def _submit(self, client, todo: list[Input]) -> Iterator[Result]:
+        """Keep as many tasks in flight as the cluster has worker threads, no more: a
+        worker then holds only the task it runs, and when it dies only that task is
+        blamed (Dask counts a death against every task the worker held)."""
+        from distributed import as_completed
+
+        batch = uuid.uuid4().hex[:8]
+        name = self.kind if isinstance(self.kind, str) else "task"
+        waiting = deque(enumerate(todo))
+        running: dict[Any, Input] = {}
+        flow = as_completed()
+
+        def top_up() -> None:
+            slots = max(1, _threads(client))
+            while waiting and len(running) < slots:
+                i, inp = waiting.popleft()
+                future = client.submit(tasks.execute, self.kind, inp.path, inp.output,
+                                       self.options, key=f"gpuskin-{name}-{batch}-{i}",
+                                       pure=False)
+                running[future] = inp
+                flow.add(future)
+
+        try:
+            top_up()
+            for future in flow:
+                inp = running.pop(future)
+                if future.status == "finished":
+                    result = Result(**future.result())
+                else:
+                    result = Result(inp.path, "error", message=_lost(inp.path, future.exception()))
+                future.release()
+                top_up()
+                yield result
+        finally:
+            left = [f for f in running if not f.done()]
+            if left:
+                client.cancel(left)
+
+
+def _threads(client) -> int:
+    """Worker threads the cluster has now."""
+    workers = client.scheduler_info().get("workers", {})
+    return sum(int(w.get("nthreads", 1)) for w in workers.values())
+
+
+def run(kind: str | tasks.KindFunction, inputs: Sequence[str | os.PathLike[str]],
+        client=None, **options: Any) -> Iterator[Result]:
+    """Run ``kind`` over ``inputs`` (files, folders searched recursively, globs) and
+    yield each input's :class:`Result` as it finishes.
+
+    ``options`` are ``model``, ``out``, ``force``, ``workers`` (for the LocalCluster
+    started when ``client`` is None) and the subcommand's own options
+    (``frames=200``, ``size=(640, 360)`` ...). Raises ``GpuskinError`` for options no
+    input could run with; a bad input is a result, never an exception.
+    """
+    workers = options.pop("workers", None)
+    return Batch(kind, inputs, **options).results(client, workers=workers)
+
+
+def _lost(path: str, exc: BaseException | None) -> str:
+    from distributed import KilledWorker
+
+    if isinstance(exc, KilledWorker):
+        tries = getattr(exc, "allowed_failures", None)
+        times = f"{tries + 1} times" if isinstance(tries, int) else "repeatedly"
+        return f"{path}: skipped: the worker running it died {times}"
+    return f"{path}: lost: {type(exc).__name__}: {exc}"
+
+
+def _suffix(kind: str | tasks.KindFunction, options: dict[str, Any]) -> str:
+    if kind == "render":
+        ext = options.get("ext") or (".mp4" if options.get("frames") else ".png")
+        return ext if ext.startswith(".") else f".{ext}"
+    return output_suffix(kind if isinstance(kind, str) else "task")
+
+
+def _validate(kind: str | tasks.KindFunction, options: dict[str, Any]) -> None:
+    from engine.commands._scene_args import _unit_scale
+
+    if "unit_scale" in options:
+        _unit_scale(str(options["unit_scale"]))
+    frames = options.get("frames")
+    if kind == "check" and frames is not None and int(frames) < 1:
+        raise GpuskinError(f"--frames: must be >= 1, got {frames}")
+    if kind == "render":
+        from engine.commands.render import IMAGE, VIDEO
+
+        if int(options.get("frame", 0)) < 0:
+            raise GpuskinError(f"--frame: must be >= 0, got {options['frame']}")
+        suffix = _suffix(kind, options)
+        allowed = VIDEO if frames else IMAGE
+        if suffix.lower() not in allowed:
+            raise GpuskinError(f"--ext: {'--frames writes' if frames else 'one frame is'} "
+                               f"{' or '.join(allowed)}, got {suffix}")

@@ -1,0 +1,227 @@
+"""What a worker runs for one input: the subcommand's own per-input functions,
+on a headless GL context the worker process makes once and keeps.
+
+:func:`execute` never raises for a bad input: it returns a dict with the
+status (``ok``, ``failed`` for a check that disagrees, ``error`` for an input
+that cannot be read), the subcommand's figures, the time and the worker. Only a
+worker that dies (a crash in a driver, a kill) ends a task otherwise, and Dask
+retries it elsewhere.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import logging
+import os
+import secrets
+import threading
+import time
+import warnings
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+from engine.formats.errors import GpuskinError, LoadWarning
+
+log = logging.getLogger(__name__)
+
+#: A user-defined kind: ``fn(path, output, options) -> figures``; a figures dict with
+#: ``"ok": False`` makes the input's status ``failed``.
+KindFunction = Callable[[str, "str | None", dict[str, Any]], dict[str, Any]]
+
+_contexts: dict[int, Any] = {}
+_lock = threading.Lock()
+
+
+def gl_context():
+    """This thread's headless GL context, made on first use and kept for the
+    process's life (a worker has one thread, so one context)."""
+    key = threading.get_ident()
+    with _lock:
+        ctx = _contexts.get(key)
+        if ctx is None:
+            from engine.gpu.context import create_headless
+
+            ctx = _contexts[key] = create_headless()
+            log.info("worker %d: headless GL context made", os.getpid())
+    return ctx
+
+
+def worker_name() -> str:
+    """The Dask worker's address, or ``pid N`` outside a worker."""
+    try:
+        from distributed import get_worker
+
+        return str(get_worker().address)
+    except (ImportError, ValueError):
+        return f"pid {os.getpid()}"
+
+
+def execute(kind: str | KindFunction, path: str, output: str | None,
+            options: dict[str, Any]) -> dict[str, Any]:
+    """Run ``kind`` on ``path`` (writing ``output`` atomically when given).
+
+    Returns ``{"path", "status", "figures", "message", "warnings", "time", "worker",
+    "output"}``.
+    """
+    start = time.perf_counter()
+    result: dict[str, Any] = {"path": path, "status": "ok", "figures": {}, "message": None,
+                              "warnings": [], "output": output}
+    fn = KINDS[kind] if isinstance(kind, str) else kind
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", LoadWarning)
+        try:
+            # The subcommands' own progress bars and "wrote ..." lines stay here.
+            with contextlib.redirect_stderr(io.StringIO()):
+                figures = fn(path, output, options)
+            result["figures"] = figures
+            if figures.get("ok") is False:
+                result["status"] = "failed"
+        except GpuskinError as exc:  # ParseError included: "path:line: reason"
+            result.update(status="error", message=_placed(path, exc))
+        except FileNotFoundError as exc:
+            result.update(status="error", message=f"{exc.filename or path}: no such file")
+        except OSError as exc:
+            result.update(status="error",
+                          message=f"{exc.filename or path}: {exc.strerror or exc}")
+        except Exception as exc:  # an engine bug must not end the batch either
+            log.exception("%s", path)
+            result.update(status="error",
+                          message=f"{path}: internal error: {type(exc).__name__}: {exc}")
+    result["warnings"] = [str(w.message) for w in caught if issubclass(w.category, LoadWarning)]
+    result["time"] = time.perf_counter() - start
+    result["worker"] = worker_name()
+    return result
+
+
+def _placed(path: str, exc: Exception) -> str:
+    text = str(exc)
+    if hasattr(exc, "source") and hasattr(exc, "line"):
+        return text
+    return text if text.startswith(path) else f"{path}: {text}"
+
+
+# ------------------------------------------------------------------ atomic output
+
+
+@contextlib.contextmanager
+def atomic(output: str) -> Iterator[str]:
+    """A temporary name beside ``output`` (same suffix, so writers pick the same
+    format), renamed onto ``output`` when the block succeeds, removed otherwise."""
+    final = Path(output)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = final.with_name(f".{final.stem}.{secrets.token_hex(4)}.tmp{final.suffix}")
+    try:
+        yield str(tmp)
+        os.replace(tmp, final)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+
+
+def write_json(output: str, data: dict[str, Any]) -> None:
+    with atomic(output) as tmp:
+        with open(tmp, "w", encoding="utf-8") as f:
+            json.dump(data, f, indent=2)
+            f.write("\n")
+
+
+# ------------------------------------------------------------------------ kinds
+
+
+def _scene_args(path: str, options: dict[str, Any]) -> argparse.Namespace:
+    model = options.get("model")
+    files = [model, path] if model and path.lower().endswith(".bvh") else [path]
+    return argparse.Namespace(files=files, unit_scale=options.get("unit_scale", "auto"),
+                              spacing=options.get("spacing"))
+
+
+def check(path: str, output: str | None, options: dict[str, Any]) -> dict[str, Any]:
+    """What ``gpuskin check PATH --json`` prints, for one input."""
+    from engine.commands._scene_args import scene_from_args
+    from engine.gpu.context import describe
+    from engine.gpu.verify import compare
+
+    scene = scene_from_args(_scene_args(path, options))
+    form = options.get("form", "both")
+    forms = ("absolute", "incremental") if form == "both" else (form,)
+    skin: dict[str, Any] = {"packed_normals": bool(options.get("packed_normals", False))}
+    if options.get("workgroup_size") is not None:
+        skin["workgroup_size"] = options["workgroup_size"]
+    ctx = gl_context()
+    with ctx:
+        report = compare(ctx, scene, options.get("frames"), forms, **skin)
+        data = report.as_dict()
+        data["device"] = describe(ctx)
+    if output is not None:
+        write_json(output, data)
+    return data
+
+
+def info(path: str, output: str | None, options: dict[str, Any]) -> dict[str, Any]:
+    """What ``gpuskin info PATH --json`` prints, for one input."""
+    from engine.commands.info import summarize
+
+    data = summarize(path)
+    if output is not None:
+        write_json(output, data)
+    return data
+
+
+def render(path: str, output: str | None, options: dict[str, Any]) -> dict[str, Any]:
+    """``gpuskin render PATH -o OUTPUT`` with the batch's options, for one input."""
+    from engine.commands import render as cmd
+    from engine.commands._scene_args import scene_from_args
+    from engine.gpu.render import SceneRenderer
+
+    if output is None:
+        raise GpuskinError("render needs --out DIR")
+    ns = _scene_args(path, options)
+    frames = options.get("frames")
+    ns.__dict__.update(frame=int(options.get("frame", 0)), frames=frames,
+                       size=tuple(options.get("size", (960, 540))), fps=options.get("fps"),
+                       form=options.get("form", "absolute"), axes=bool(options.get("axes")),
+                       skeleton=bool(options.get("skeleton")),
+                       samples=int(options.get("samples", 4)))
+    scene = scene_from_args(ns)
+    ctx = gl_context()
+    with ctx, atomic(output) as tmp:
+        renderer = SceneRenderer(ctx, scene, ns.size, samples=ns.samples)
+        try:
+            renderer.show_axes, renderer.show_skeleton = ns.axes, ns.skeleton
+            ns.output = tmp
+            if frames is None:
+                cmd._render_still(scene, renderer, ns, Path(tmp))
+            else:
+                cmd._render_video(scene, renderer, ns, Path(tmp))
+        finally:
+            renderer.release()
+    figures: dict[str, Any] = {"output": output, "size": list(ns.size)}
+    if frames is None:
+        figures["frame"] = ns.frame
+    else:
+        figures["frames"] = list(frames)
+    return figures
+
+
+def bake(path: str, output: str | None, options: dict[str, Any]) -> dict[str, Any]:
+    raise GpuskinError("batch bake: not available in this build (no engine.commands.bake)")
+
+
+KINDS: dict[str, KindFunction] = {"check": check, "render": render, "bake": bake, "info": info}
+
+
+def stored(kind: str | KindFunction, output: str) -> dict[str, Any] | None:
+    """The figures a finished input left in ``output`` (its JSON report), ``{}`` for
+    outputs that are not reports, or None when the report cannot be read back."""
+    if not output.endswith(".json"):
+        return {}
+    try:
+        with open(output, encoding="utf-8") as f:
+            data = json.load(f)
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
