@@ -7,7 +7,7 @@ import contextlib
 import os
 import uuid
 from collections import deque
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -106,11 +106,13 @@ class Batch:
     def __len__(self) -> int:
         return len(self.inputs) + len(self.problems)
 
-    def results(self, client=None, *, workers: int | None = None) -> Iterator[Result]:
+    def results(self, client=None, *, workers: int | None = None,
+                connect: Callable[[], Any] | None = None) -> Iterator[Result]:
         """Every input's :class:`Result`: problems and skipped inputs first, then the
-        tasks' as they finish. ``client`` is a ``distributed.Client``; without one a
-        LocalCluster of ``workers`` processes is started for the batch and closed
-        after it. Leaving the loop early cancels the tasks not yet started."""
+        tasks' as they finish. ``client`` is a ``distributed.Client``, or ``connect()``
+        makes one once some input needs a task; without either a LocalCluster of
+        ``workers`` processes is started for the batch and closed after it. Leaving
+        the loop early cancels the tasks not yet started."""
         for p in self.problems:
             yield Result(p.path, "error", message=p.message)
         todo = []
@@ -123,6 +125,8 @@ class Batch:
         if not todo:
             return
         with contextlib.ExitStack() as stack:
+            if client is None and connect is not None:
+                client = connect()
             if client is None:
                 from distributed import Client
 

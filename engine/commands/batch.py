@@ -113,8 +113,8 @@ def run(args: argparse.Namespace) -> int:
     progress = Progress(len(batch), f"batch {args.kind}")
     table = sys.stderr if args.json else sys.stdout
     results = []
-    with _client(args, batch) as client:
-        for result in batch.results(client):
+    with _Connection(args) as connection:
+        for result in batch.results(connect=connection.connect):
             results.append(result)
             for w in result.warnings:
                 print(f"warning: {w}", file=sys.stderr)
@@ -127,24 +127,26 @@ def run(args: argparse.Namespace) -> int:
     return exit_status(results)
 
 
-class _client:
-    """The Dask client the batch runs on: the ``--scheduler``'s, or a LocalCluster's
-    (started only when some input needs running)."""
+class _Connection:
+    """The Dask client the batch runs on, made when the first input needs a task: the
+    ``--scheduler``'s, or a LocalCluster's (closed with the batch)."""
 
-    def __init__(self, args: argparse.Namespace, batch) -> None:
-        self.args, self.batch = args, batch
-        self.cluster = self.client = None
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.args = args
+        self.cluster: Any = None
+        self.client: Any = None
 
-    def __enter__(self):
+    def __enter__(self) -> _Connection:
+        return self
+
+    def connect(self):
         from distributed import Client
 
         from engine.batch.cluster import cores, dashboard_available, local_cluster
 
-        if not self.batch.inputs:
-            return None
         if self.args.scheduler:
             try:
-                self.client = Client(self.args.scheduler, timeout="10s")
+                self.client = Client(self.args.scheduler)  # distributed.comm.timeouts.connect
             except (OSError, TimeoutError) as exc:
                 raise GpuskinError(f"--scheduler {self.args.scheduler}: cannot connect "
                                    f"({exc})") from None

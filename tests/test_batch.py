@@ -1,0 +1,323 @@
+"""``gpuskin batch`` and ``engine.batch``: one task per input on a Dask cluster.
+
+One LocalCluster of 2 worker processes serves the module (the command's own
+default LocalCluster is started once more, with 1 worker). The clips are the
+demo motions cut short, written as BVH files; one more file is broken.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from engine.batch import Batch, Result, discover, exit_status, run, tasks
+from engine.batch.inputs import is_fresh
+from engine.cli import main
+
+BROKEN_LINE = 4
+FRAMES = 8
+
+
+def _clip(name: str, frames: int) -> str:
+    from engine.demo import motions
+
+    pos, rot, ft = motions.GENERATORS[name]()
+    return motions.bvh_text(pos[:frames], rot[:frames], ft)
+
+
+@pytest.fixture(scope="module")
+def library(tmp_path_factory) -> Path:
+    """lib/{walk,run}.bvh, lib/more/{wave,jump}.bvh, lib/bad/broken.bvh (line 4 is bad)."""
+    root = tmp_path_factory.mktemp("lib")
+    (root / "more").mkdir()
+    (root / "bad").mkdir()
+    for name, where in (("walk", ""), ("run", ""), ("wave", "more"), ("jump", "more")):
+        (root / where / f"{name}.bvh").write_text(_clip(name, 12))
+    (root / "bad" / "broken.bvh").write_text("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n}\n")
+    (root / "notes.txt").write_text("not a clip")
+    return root
+
+
+@pytest.fixture(scope="module")
+def client():
+    from distributed import Client
+
+    from engine.batch.cluster import local_cluster
+
+    with local_cluster(2) as cluster, Client(cluster) as c:
+        c.wait_for_workers(2, timeout=120)
+        yield c
+
+
+def _by_name(results: list[Result], root: Path) -> dict[str, Result]:
+    return {Path(r.path).relative_to(root).as_posix(): r for r in results}
+
+
+# ------------------------------------------------------------ inputs (no cluster)
+
+
+def test_discover_folders_files_globs_and_what_names_nothing(library, tmp_path, monkeypatch):
+    monkeypatch.chdir(library)
+    (library / ".hidden.bvh").write_text("x")
+    try:
+        inputs, problems = discover(["more", "walk.bvh", "*.bvh", "absent.bvh", "no*.obj",
+                                     "bad/../more"], "check", out=tmp_path / "out")
+    finally:
+        (library / ".hidden.bvh").unlink()
+    assert [i.path for i in inputs] == [os.path.join("more", "jump.bvh"),
+                                        os.path.join("more", "wave.bvh"), "walk.bvh", "run.bvh"]
+    assert [i.name for i in inputs] == ["jump.bvh", "wave.bvh", "walk.bvh", "run.bvh"]
+    assert inputs[0].output == str(tmp_path / "out" / "jump.check.json")
+    assert [p.message for p in problems] == ["absent.bvh: no such file", "no*.obj: no file matches"]
+
+
+def test_discover_with_a_model_takes_motions_only_and_skips_the_out_dir(library, tmp_path):
+    model = library / "more" / "model.obj"
+    model.write_text("v 0 0 0\n")
+    out = library / "more" / "out"
+    out.mkdir()
+    (out / "old.bvh").write_text("x")
+    try:
+        inputs, problems = discover([library / "more"], "render", model=str(model), out=out,
+                                    suffix=".png")
+    finally:
+        model.unlink()
+        (out / "old.bvh").unlink()
+        out.rmdir()
+    assert [i.name for i in inputs] == ["jump.bvh", "wave.bvh"] and not problems
+    assert inputs[1].output == str(out / "wave.png")
+
+
+def test_discover_reports_two_inputs_with_one_output_name(tmp_path):
+    (tmp_path / "a.bvh").write_text("x")
+    (tmp_path / "a.obj").write_text("x")
+    inputs, problems = discover([tmp_path], "check", out=tmp_path / "out")
+    assert [i.name for i in inputs] == ["a.bvh"]
+    assert len(problems) == 1 and "a.obj" in problems[0].message
+    assert "also" in problems[0].message
+
+
+def test_freshness_is_output_newer_than_every_source(tmp_path):
+    src, out = tmp_path / "a.bvh", tmp_path / "a.check.json"
+    src.write_text("x")
+    assert not is_fresh(str(out), [str(src)])
+    out.write_text("{}")
+    os.utime(src, ns=(1_000_000_000, 1_000_000_000))
+    assert is_fresh(str(out), [str(src), None])
+    os.utime(src, None)
+    os.utime(out, ns=(1_000_000_000, 1_000_000_000))
+    assert not is_fresh(str(out), [str(src)])
+
+
+def test_atomic_output_leaves_nothing_on_failure(tmp_path):
+    target = tmp_path / "deep" / "x.json"
+    with pytest.raises(RuntimeError), tasks.atomic(str(target)) as tmp:
+        Path(tmp).write_text("half")
+        raise RuntimeError("killed")
+    assert list((tmp_path / "deep").iterdir()) == []
+    tasks.write_json(str(target), {"a": 1})
+    assert json.loads(target.read_text()) == {"a": 1}
+    assert [p.name for p in (tmp_path / "deep").iterdir()] == ["x.json"]
+
+
+def test_execute_turns_bad_inputs_into_results_with_their_place(library, tmp_path):
+    broken = str(library / "bad" / "broken.bvh")
+    r = tasks.execute("info", broken, None, {})
+    assert r["status"] == "error"
+    assert r["message"].startswith(f"{broken}:{BROKEN_LINE}: ")
+    r = tasks.execute("check", str(library / "notes.txt"), None, {})
+    assert r["status"] == "error" and "not a .toml, .obj or .bvh" in r["message"]
+    r = tasks.execute("info", str(tmp_path / "gone.bvh"), None, {})
+    assert r["status"] == "error" and r["message"].endswith("gone.bvh: no such file")
+    r = tasks.execute(lambda p, o, opts: {"ok": False}, "x", None, {})
+    assert r["status"] == "failed"
+
+
+def test_options_no_input_could_run_with_are_refused_before_any_task(library):
+    from engine.formats.errors import GpuskinError
+
+    with pytest.raises(GpuskinError, match="--frames: must be >= 1"):
+        Batch("check", [library], frames=0)
+    with pytest.raises(GpuskinError, match="unknown option 'size'"):
+        Batch("check", [library], size=(10, 10))
+    with pytest.raises(GpuskinError, match="--out"):
+        Batch("render", [library])
+    with pytest.raises(GpuskinError, match="--ext"):
+        Batch("render", [library], out="o", frames=(0, 4), ext=".png")
+    with pytest.raises(GpuskinError, match="no such file"):
+        Batch("check", [library], model=str(library / "absent.obj"))
+
+
+def test_exit_status_by_the_worst_result():
+    ok, failed, error = Result("a", "ok"), Result("b", "failed"), Result("c", "error")
+    assert exit_status([ok, ok]) == 0
+    assert exit_status([ok, failed]) == 1
+    assert exit_status([failed, error, ok]) == 2
+    assert exit_status([]) == 0
+
+
+# ------------------------------------------------------------------ on the cluster
+
+
+@pytest.mark.gl
+def test_one_result_per_input_the_broken_one_with_its_line(library, client):
+    results = list(run("check", [library], client, frames=FRAMES))
+    got = _by_name(results, library)
+    assert sorted(got) == ["bad/broken.bvh", "more/jump.bvh", "more/wave.bvh", "run.bvh",
+                           "walk.bvh"]
+    broken = got.pop("bad/broken.bvh")
+    assert broken.status == "error" and not broken.figures
+    assert broken.message.startswith(f"{library / 'bad' / 'broken.bvh'}:{BROKEN_LINE}: ")
+    workers = set(client.scheduler_info()["workers"])
+    for r in got.values():
+        assert r.status == "ok" and r.figures["ok"] is True, r
+        assert [f["frames"] for f in r.figures["results"]] == [FRAMES, FRAMES]
+        assert r.worker in workers and r.time > 0
+    assert exit_status(results) == 2
+
+
+@pytest.mark.gl
+def test_results_are_those_of_the_subcommand_on_each_input_alone(library, client, capsys):
+    clips = [library / "walk.bvh", library / "more" / "wave.bvh"]
+    checked = _by_name(list(run("check", clips, client, frames=FRAMES)), library)
+    summarized = _by_name(list(run("info", clips, client)), library)
+    capsys.readouterr()
+    for clip in clips:
+        name = clip.relative_to(library).as_posix()
+        assert main(["check", str(clip), "--frames", str(FRAMES), "--json"]) == 0
+        assert checked[name].figures == json.loads(capsys.readouterr().out)
+        assert main(["info", str(clip), "--json"]) == 0
+        assert summarized[name].figures == json.loads(capsys.readouterr().out)
+
+
+@pytest.mark.gl
+def test_a_killed_worker_loses_nothing_and_an_input_killing_two_is_skipped(tmp_path, client):
+    """``crash.bvh`` kills the worker that first runs it (Dask runs it again on
+    another); ``poison.bvh`` kills every worker that runs it and is given up after
+    two. Every other input still gets its result, once."""
+    names = ["walk", "run", "wave", "jump", "idle"]
+    for n in names:
+        (tmp_path / f"{n}.bvh").write_text(_clip(n, 10))
+    (tmp_path / "crash.bvh").write_text(_clip("walk", 10))
+    (tmp_path / "poison.bvh").write_text(_clip("run", 10))
+
+    def dies(path, output, options):
+        import os as _os
+        from pathlib import Path as _Path
+
+        from engine.batch import tasks as _tasks
+
+        marker = _Path(path + ".died")
+        if path.endswith("poison.bvh") or (path.endswith("crash.bvh") and not marker.exists()):
+            with open(marker, "a") as f:
+                f.write(f"{_os.getpid()}\n")
+            _os._exit(1)
+        return dict(_tasks.check(path, output, options), pid=_os.getpid())
+
+    results = list(run(dies, [tmp_path], client, frames=4))
+    got = {Path(r.path).name: r for r in results}
+    assert len(results) == len(got) == len(names) + 2
+    for n in [*names, "crash"]:
+        assert got[f"{n}.bvh"].status == "ok", got[f"{n}.bvh"]
+    died = (tmp_path / "crash.bvh.died").read_text().split()
+    assert len(died) == 1 and str(got["crash.bvh"].figures["pid"]) != died[0]
+    poison = got["poison.bvh"]
+    assert poison.status == "error" and poison.message == (
+        f"{tmp_path / 'poison.bvh'}: skipped: the worker running it died 2 times")
+    assert len((tmp_path / "poison.bvh.died").read_text().split()) == 2
+    client.wait_for_workers(2, timeout=120)  # the nannies restart the killed workers
+
+
+@pytest.mark.gl
+def test_a_rerun_resumes_an_interrupted_batch(library, client, tmp_path):
+    out = tmp_path / "out"
+    stream = run("check", [library], client, frames=FRAMES, out=out)
+    first = []
+    for result in stream:
+        first.append(result)
+        if sum(r.status == "ok" for r in first) == 2:
+            break
+    stream.close()  # interrupted: the tasks not started are cancelled
+    written = {p for p in out.rglob("*") if p.is_file()}
+    assert len(written) >= 2 and not [p for p in written if p.name.startswith(".")]
+
+    again = _by_name(list(run("check", [library], client, frames=FRAMES, out=out)), library)
+    assert len(again) == 5 and again["bad/broken.bvh"].status == "error"
+    skipped = {Path(r.output) for r in again.values() if r.skipped}
+    assert skipped == written  # what was done is not done again
+    for name, r in again.items():
+        if r.status == "ok":
+            stored = json.loads(Path(r.output).read_text())
+            assert r.figures == stored and stored["ok"] is True
+            assert Path(r.output) == out / Path(name).with_suffix(".check.json")
+    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*.json")) == [
+        "more/jump.check.json", "more/wave.check.json", "run.check.json", "walk.check.json"]
+
+    (library / "walk.bvh").touch()  # an edited input is redone
+    third = _by_name(list(run("check", [library], client, frames=FRAMES, out=out)), library)
+    assert [n for n, r in third.items() if r.status == "ok" and not r.skipped] == ["walk.bvh"]
+    forced = list(run("check", [library], client, frames=FRAMES, out=out, force=True))
+    assert not any(r.skipped for r in forced)
+
+
+@pytest.mark.gl
+def test_render_writes_each_image_under_its_relative_name(library, client, tmp_path):
+    from PIL import Image
+
+    out = tmp_path / "img"
+    results = list(run("render", [library / "more"], client, out=out, size=(64, 48),
+                       samples=0, frame=3))
+    assert sorted(Path(r.output).relative_to(out).as_posix() for r in results) == [
+        "jump.png", "wave.png"]
+    for r in results:
+        assert r.status == "ok" and r.figures["frame"] == 3
+        image = Image.open(r.output)
+        assert image.size == (64, 48)
+        pixels = np.asarray(image).reshape(-1, 3)
+        assert (pixels != pixels[0]).any()  # something was drawn on the background
+    assert sorted(p.name for p in out.iterdir()) == ["jump.png", "wave.png"]
+
+
+# ------------------------------------------------------------------- the command
+
+
+@pytest.mark.gl
+def test_command_streams_one_json_object_per_input_then_a_table(library, client, capsys):
+    code = main(["batch", "check", str(library), "--frames", str(FRAMES), "--json",
+                 "--scheduler", client.scheduler.address])
+    assert code == 2  # the broken file
+    out, err = capsys.readouterr()
+    lines = [json.loads(line) for line in out.splitlines()]
+    assert len(lines) == 5
+    assert {d["status"] for d in lines} == {"ok", "error"}
+    assert all(set(d) >= {"path", "status", "figures", "time", "worker"} for d in lines)
+    assert "batch check [" in err and "5 inputs: 4 ok, 0 failed, 1 error" in err
+    assert f"broken.bvh:{BROKEN_LINE}: " in err  # in the table
+
+
+@pytest.mark.gl
+def test_command_on_its_own_local_cluster_exits_0_when_all_is_ok(library, capsys, tmp_path):
+    code = main(["batch", "info", str(library / "more"), "--workers", "1",
+                 "--out", str(tmp_path)])
+    out, err = capsys.readouterr()
+    assert code == 0, out + err
+    assert "local cluster: 1 worker" in err
+    assert "2 inputs: 2 ok, 0 failed, 0 error" in out
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["jump.info.json", "wave.info.json"]
+    # a rerun finds every output up to date and starts no cluster
+    assert main(["batch", "info", str(library / "more"), "--out", str(tmp_path)]) == 0
+    out, err = capsys.readouterr()
+    assert "local cluster" not in err and out.count("up to date") == 4  # lines + table
+
+
+def test_command_refuses_what_no_input_could_run_with(library, capsys):
+    assert main(["batch", "check", str(library), "--frames", "0"]) == 2
+    assert capsys.readouterr().err.strip() == "gpuskin: --frames: must be >= 1, got 0"
+    assert main(["batch", "check", str(library), "--workers", "0"]) == 2
+    assert "--workers" in capsys.readouterr().err
+    assert main(["batch", "check", str(library), "--scheduler", "tcp://127.0.0.1:9"]) == 2
+    assert "cannot connect" in capsys.readouterr().err
