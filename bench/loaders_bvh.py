@@ -2,9 +2,10 @@
 pybvh and bvhio on the same CMU-size file, in the same run.
 
 Run ``python bench/loaders_bvh.py [--frames N] [--repeat R] [--json OUT]`` from the
-repository root. It writes a CMU-size BVH (the cmu_01_01 skeleton of
-tests/data/bvh, its 2752 frames tiled and perturbed to ~4500 frames, ~3.3 MB)
-into a temporary folder and prints the median of several runs of each:
+repository root. It writes a CMU-size BVH with the generator the shipped
+``gpuskin bench`` uses (``engine.benchmarks.loaders.write_big_bvh``: the 31-joint
+CMU skeleton, 4500 frames by default, ~3.3 MB) into a temporary folder and
+prints the median of several runs of each:
 
 * ``gpuskin read``: ``engine.load_bvh(path)``;
 * ``gpuskin read+world``: ``engine.load_bvh(path).world_matrices()``, every
@@ -34,35 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from engine.benchmarks.collector import median_ms
-
-ROOT = Path(__file__).resolve().parent.parent
-CMU = ROOT / "tests" / "data" / "bvh" / "cmu_01_01.bvh"
-
-
-def write_cmu_size_bvh(path: str | os.PathLike, *, frames: int = 4500, seed: int = 0,
-                       source: str | os.PathLike = CMU) -> dict[str, int]:
-    """Write a BVH with ``source``'s hierarchy and ``frames`` frames at ``path``.
-
-    The source frames are tiled, and every tile after the first is perturbed by
-    a small noise (0.05 units / degrees) so that no two copies are identical,
-    written with the CMU conversion's 4 decimals. Returns ``{"frames", "bytes",
-    "channels"}`` of the written file.
-    """
-    text = Path(source).read_text()
-    at = text.index("Frame Time:")
-    end = text.index("\n", at) + 1
-    header = text[:at]
-    rows = np.array([r.split() for r in text[end:].splitlines() if r.strip()], dtype=float)
-    reps = -(-frames // len(rows))
-    rng = np.random.default_rng(seed)
-    tiled = np.concatenate([rows + (rng.normal(0, 0.05, rows.shape) if k else 0)
-                            for k in range(reps)])[:frames]
-    frame_time = text[at:end]
-    body = "\n".join(" ".join(f"{v:.4f}" for v in row) for row in tiled)
-    header = header[: header.rindex("Frames:")] + f"Frames: {frames}\n"
-    with open(path, "w", newline="\n") as fh:
-        fh.write(header + frame_time + body + "\n")
-    return {"frames": frames, "bytes": os.path.getsize(path), "channels": rows.shape[1]}
+from engine.benchmarks.loaders import write_big_bvh
 
 
 def time_gpuskin_read(path: str, repeat: int = 9) -> float:
@@ -145,7 +118,8 @@ def run(frames: int = 4500, repeat: int = 9, bvhio: bool = True) -> dict[str, ob
     """Write the file, time everything, return the results (ms, None where not run)."""
     with tempfile.TemporaryDirectory() as tmp:
         path = str(Path(tmp) / "cmu_size.bvh")
-        info = write_cmu_size_bvh(path, frames=frames)
+        info: dict[str, int] = dict(write_big_bvh(path, frames=frames))
+        info["bytes"] = os.path.getsize(path)
         ours = gpuskin_positions(path)
         results: dict[str, object] = {"file": info}
         results["gpuskin read"] = time_gpuskin_read(path, repeat)
@@ -171,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     res = run(args.frames, args.repeat, bvhio=not args.no_bvhio)
     info = res["file"]
     print(f"BVH: {info['frames']} frames x {info['channels']} channels, "
-          f"{info['bytes'] / 1e6:.2f} MB (cmu_01_01 skeleton, 31 joints)")
+          f"{info['bytes'] / 1e6:.2f} MB (CMU skeleton, {info['joints']} joints)")
     print(f"{'case':<24} {'median ms':>10}")
     for key, value in res.items():
         if key == "file" or "diff" in key:

@@ -16,22 +16,14 @@ import json
 import sys
 from pathlib import Path
 
+from engine.benchmarks.collector import format_ms
+
 HERE = Path(__file__).resolve().parent
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 SWEEP_BEGIN, SWEEP_END = "<!-- sweep:begin -->", "<!-- sweep:end -->"
 
 MAIN_CASES = ("floor", "gpu_skin", "cpu_skin", "cpu_skin_upload", "frame_gpu", "frame_cpu",
               "frame_static", "pose", "pose_table", "peer_lbs", "peer_lbs_torch")
-
-
-def _ms(x: float) -> str:
-    if x >= 100:
-        return f"{x:.0f}"
-    if x >= 10:
-        return f"{x:.1f}"
-    if x >= 1:
-        return f"{x:.2f}"
-    return f"{x:.3f}"
 
 
 def markdown(report: dict, name: str) -> str:
@@ -68,8 +60,8 @@ def markdown(report: dict, name: str) -> str:
         label = case
         if "median_us" in r:
             label += f" (per character: {r['median_us']:.1f} us)"
-        out.append(f"| {label} | {_ms(r['median_ms'])} | {_ms(r['min_ms'])} | "
-                   f"{_ms(r['max_ms'])} | {100 * r['spread']:.0f}% | {r['repeats']} |")
+        out.append(f"| {label} | {format_ms(r['median_ms'])} | {format_ms(r['min_ms'])} | "
+                   f"{format_ms(r['max_ms'])} | {100 * r['spread']:.0f}% | {r['repeats']} |")
     loaders = [k for k in res if k.startswith(("load_obj", "load_bvh"))]
     if loaders:
         out += ["", "| loader | median ms | min | max | input |",
@@ -78,8 +70,8 @@ def markdown(report: dict, name: str) -> str:
             r = res[k]
             what = (f"{r.get('file_mb', 0):.1f} MB, {r.get('triangles', r.get('frames'))} "
                     + ("triangles" if k.startswith("load_obj") else "frames"))
-            out.append(f"| {k} | {_ms(r['median_ms'])} | {_ms(r['min_ms'])} | "
-                       f"{_ms(r['max_ms'])} | {what} |")
+            out.append(f"| {k} | {format_ms(r['median_ms'])} | {format_ms(r['min_ms'])} | "
+                       f"{format_ms(r['max_ms'])} | {what} |")
     if report.get("scale"):
         out += ["", "| scale point | characters | skinned vertices | floor ms | gpu_skin ms | "
                 "cpu_skin ms | pose us per character |",
@@ -91,7 +83,7 @@ def markdown(report: dict, name: str) -> str:
             row = [lab, str(g.get("characters", "")), str(p["vertices"])]
             for path in ("floor", "gpu_skin", "cpu_skin"):
                 q = {x["label"]: x for x in s.get(path, {}).get("points", [])}.get(lab)
-                row.append(_ms(q["median_ms"]) if q else "")
+                row.append(format_ms(q["median_ms"]) if q else "")
             pose = res.get(f"scale.pose.{lab}")
             row.append(f"{pose['median_us']:.1f}" if pose and "median_us" in pose else "")
             out.append("| " + " | ".join(row) + " |")
@@ -132,10 +124,10 @@ def sweep_markdown(sweep: dict) -> str:
             if name == "floor":
                 continue
             rel = f"{r['median_ms'] / floor:.1f}" if name.startswith("gpu_skin") else ""
-            out.append(f"| {row['LP_NUM_THREADS']} | {name} | {_ms(r['median_ms'])} | "
-                       f"{_ms(r['min_ms'])} | {rel} |")
-        out.append(f"| {row['LP_NUM_THREADS']} | floor | {_ms(floor)} | "
-                   f"{_ms(res['floor']['min_ms'])} | 1 |")
+            out.append(f"| {row['LP_NUM_THREADS']} | {name} | {format_ms(r['median_ms'])} | "
+                       f"{format_ms(r['min_ms'])} | {rel} |")
+        out.append(f"| {row['LP_NUM_THREADS']} | floor | {format_ms(floor)} | "
+                   f"{format_ms(res['floor']['min_ms'])} | 1 |")
     return "\n".join(out)
 
 

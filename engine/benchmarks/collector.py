@@ -273,6 +273,17 @@ class Collector:
         return {name: r.to_json() for name, r in self.results.items()}
 
 
+def format_ms(x: float) -> str:
+    """A duration in milliseconds with 3-4 significant digits, for every report writer."""
+    if x >= 100:
+        return f"{x:.0f}"
+    if x >= 10:
+        return f"{x:.1f}"
+    if x >= 0.1:
+        return f"{x:.2f}"
+    return f"{x:.4f}"
+
+
 def median_ms(fn: Callable[[], object], *, repeat: int, warmup: int = 1) -> float:
     """Median milliseconds of ``repeat`` single calls of ``fn()`` after ``warmup``
     untimed ones, timed by the collector: for the stand-alone scripts in bench/

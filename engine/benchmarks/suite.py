@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from engine.benchmarks.cases import CASES, BenchEnv, scene_facts
-from engine.benchmarks.collector import Collector, Result, machine_info, ratio
+from engine.benchmarks.collector import Collector, Result, format_ms, machine_info, ratio
 
 log = logging.getLogger(__name__)
 
@@ -246,16 +246,6 @@ def run(
 # -- the table ------------------------------------------------------------------------
 
 
-def _ms(x: float) -> str:
-    if x >= 100:
-        return f"{x:.0f}"
-    if x >= 10:
-        return f"{x:.1f}"
-    if x >= 0.1:
-        return f"{x:.2f}"
-    return f"{x:.4f}"
-
-
 def format_table(report: dict[str, Any]) -> str:
     """The human-readable form of :func:`run`'s report."""
     m = report["machine"]
@@ -280,7 +270,8 @@ def format_table(report: dict[str, Any]) -> str:
         if "median_us" in r:
             note = f"  ({r['median_us']:.1f} us per character)"
         lines.append(
-            f"{name:<{width}}{_ms(r['median_ms']):>11}{_ms(r['min_ms']):>10}{_ms(r['max_ms']):>10}"
+            f"{name:<{width}}{format_ms(r['median_ms']):>11}{format_ms(r['min_ms']):>10}"
+            f"{format_ms(r['max_ms']):>10}"
             f"{100 * r['spread']:>7.0f}%{r['repeats']:>5}{note}"
         )
     if report.get("scale"):
