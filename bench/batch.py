@@ -14,8 +14,9 @@ four start frames) into a temporary folder and measures, each as the median of
 - ``overhead``: a task that does nothing, 200 times on a warm 1-worker cluster:
   wall time per task, that is what Dask and the batch's flow cost per input.
 
-Ratios divide medians of the same run. On a busy machine the spread is wide;
-the report gives the load average before the run.
+Ratios divide medians of the same run; the loop and the ``cli`` cases take
+their samples in turn. On a busy machine the spread is wide; the report gives
+the load average before the run and each sample.
 """
 
 from __future__ import annotations
@@ -95,14 +96,21 @@ def main(argv: list[str] | None = None) -> int:
 
         loop = (f'for f in "{folder}"/*.bvh; do "{gpuskin}" check "$f" --frames {args.frames} '
                 f'--json > /dev/null || exit 1; done')
-        secs["loop"], samples["loop"] = _wall(
-            lambda: subprocess.run(["bash", "-c", loop], check=True), args.repeat)
+        commands = {"loop": ["bash", "-c", loop]}
         for n in args.workers:
-            cmd = [gpuskin, "batch", "check", str(folder), "--frames", str(args.frames),
-                   "--workers", str(n), "--json"]
-            secs[f"cli.{n}"], samples[f"cli.{n}"] = _wall(
-                lambda cmd=cmd: subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL,
-                                               stderr=subprocess.DEVNULL), args.repeat)
+            commands[f"cli.{n}"] = [gpuskin, "batch", "check", str(folder), "--frames",
+                                    str(args.frames), "--workers", str(n), "--json"]
+        # Round robin, so that the other processes' load falls on every case alike.
+        for name in commands:
+            samples[name] = []
+        for _ in range(args.repeat):
+            for name, cmd in commands.items():
+                t = time.perf_counter()
+                subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL)
+                samples[name].append(time.perf_counter() - t)
+        for name in commands:
+            secs[name] = statistics.median(samples[name])
         for n in args.workers:
             with local_cluster(n) as cluster, Client(cluster) as client:
                 client.wait_for_workers(n)

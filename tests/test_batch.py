@@ -319,5 +319,8 @@ def test_command_refuses_what_no_input_could_run_with(library, capsys):
     assert capsys.readouterr().err.strip() == "gpuskin: --frames: must be >= 1, got 0"
     assert main(["batch", "check", str(library), "--workers", "0"]) == 2
     assert "--workers" in capsys.readouterr().err
-    assert main(["batch", "check", str(library), "--scheduler", "tcp://127.0.0.1:9"]) == 2
+    import dask
+
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        assert main(["batch", "check", str(library), "--scheduler", "tcp://127.0.0.1:9"]) == 2
     assert "cannot connect" in capsys.readouterr().err

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import time
 import uuid
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
@@ -156,10 +157,11 @@ class Batch:
         waiting = deque(enumerate(todo))
         running: dict[Any, Input] = {}
         flow = as_completed()
+        slots = _Slots(client)
 
         def top_up() -> None:
-            slots = max(1, _threads(client))
-            while waiting and len(running) < slots:
+            slots_now = slots()
+            while waiting and len(running) < slots_now:
                 i, inp = waiting.popleft()
                 future = client.submit(tasks.execute, self.kind, inp.path, inp.output,
                                        self.options, key=f"gpuskin-{name}-{batch}-{i}",
@@ -184,10 +186,20 @@ class Batch:
                 client.cancel(left)
 
 
-def _threads(client) -> int:
-    """Worker threads the cluster has now."""
-    workers = client.scheduler_info().get("workers", {})
-    return sum(int(w.get("nthreads", 1)) for w in workers.values())
+class _Slots:
+    """The cluster's worker threads (at least 1), asked of the scheduler at most once
+    a second: workers come and go (a restart, an autoscaler)."""
+
+    def __init__(self, client) -> None:
+        self.client, self.when, self.count = client, -1.0, 1
+
+    def __call__(self) -> int:
+        now = time.monotonic()
+        if now - self.when >= 1.0:
+            workers = self.client.scheduler_info().get("workers", {})
+            self.count = max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
+            self.when = now
+        return self.count
 
 
 def run(kind: str | tasks.KindFunction, inputs: Sequence[str | os.PathLike[str]],
