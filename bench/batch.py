@@ -11,6 +11,8 @@ four start frames) into a temporary folder and measures, each as the median of
   end (interpreter, imports, cluster start and stop included).
 - ``warm.N``: :func:`engine.batch.run` on an N-worker LocalCluster that is up
   already, its workers' GL contexts made: the rate a long batch converges to.
+- ``cmu``: the worker's time for one real clip, ``tests/data/bvh/cmu_01_01.bvh``
+  (on the warm cluster with the most workers: one core each).
 - ``overhead``: a task that does nothing, 200 times on a warm 1-worker cluster:
   wall time per task, that is what Dask and the batch's flow cost per input.
 
@@ -33,6 +35,9 @@ import time
 from pathlib import Path
 
 from engine.benchmarks.collector import machine_info
+
+#: A real clip: CMU subject 01, trial 01 (31 joints, 2,752 frames at 120 Hz, 2 MB).
+CMU = Path(__file__).resolve().parent.parent / "tests" / "data" / "bvh" / "cmu_01_01.bvh"
 
 
 def write_clips(folder: Path, count: int = 20) -> list[Path]:
@@ -124,6 +129,10 @@ def main(argv: list[str] | None = None) -> int:
 
                 secs[f"warm.{n}"], samples[f"warm.{n}"] = _wall(batch, args.repeat)
                 report[f"task_mean_s.{n}"] = statistics.fmean(task_times)
+                if n == max(args.workers):  # one core per worker, as on a big cluster
+                    cmu = [r.time for _ in range(args.repeat)
+                           for r in run("check", [CMU], client, frames=args.frames)]
+                    report["cmu_task_s"] = statistics.median(cmu)
                 if n == 1:
                     tasks = [str(c) for c in clips] * 10
                     list(run(nothing, tasks[:20], client))
@@ -142,6 +151,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {k:<8} {secs[k]:7.2f} s  {rate[k]:6.2f} clips/s{extra}")
     for n in args.workers:
         print(f"  mean task time with {n} worker(s): {report[f'task_mean_s.{n}']:.3f} s")
+    print(f"  check --frames {args.frames} of cmu_01_01.bvh on a worker: "
+          f"{report['cmu_task_s']:.3f} s")
     print(f"  overhead per task (a task doing nothing, 1 worker): "
           f"{report['overhead_ms_per_task']:.1f} ms")
     if args.json:
