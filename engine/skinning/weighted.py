@@ -222,7 +222,7 @@ def warn_scaled_palette(what: str) -> None:
     """One warning per ``what`` (a batch's name) that DQS fell back to LBS."""
     if what not in _warned_scale:
         _warned_scale.add(what)
-        warnings.warn(f"warning: {what}: palette has non-uniform or per-joint scale; dual "
+        warnings.warn(f"{what}: palette has non-uniform or per-joint scale; dual "
                       "quaternion skinning falls back to linear blend", LoadWarning,
                       stacklevel=3)
 
