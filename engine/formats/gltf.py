@@ -806,7 +806,7 @@ def parse_gltf(data: bytes, *, source: str = "<gltf>",
     base = 0
     n_tris = 0
     max_k = 4
-    meshes = doc.list("meshes")
+    doc.list("meshes")  # validates the member before the nodes refer to it
     for ni in (int(i) for i in order):
         node = doc.obj("nodes", ni)
         if "mesh" not in node or ni not in visible:

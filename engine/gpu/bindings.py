@@ -17,6 +17,10 @@ SSBO_GROUPS = 3
 SSBO_PALETTE = 4
 #: skinned vertices, also bound as the raster pass's VBO.
 SSBO_OUT = 5
+#: weighted layouts: per vertex 4 (or 8) palette slots, 16 bits each.
+SSBO_JOINTS = 6
+#: weighted layouts: per vertex 4 (or 8) float32 weights.
+SSBO_WEIGHTS = 7
 
 # -- raster pass: vertex attribute locations --
 ATTR_POSITION = 0

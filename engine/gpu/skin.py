@@ -37,11 +37,21 @@ import numpy as np
 from engine.gpu import bindings
 from engine.gpu.shaders import compute_shader
 from engine.skinning.layout import SkinLayout
+from engine.skinning.weighted import (
+    METHODS,
+    WeightedLayout,
+    dqs_rows,
+    rigid_as_weighted,
+    warn_scaled_palette,
+)
 
 log = logging.getLogger(__name__)
 
 DEFAULT_WORKGROUP_SIZE = 64
 FORMS = ("absolute", "incremental")
+
+#: bit 16 of a workgroup's vertex count: its instance is skinned with dual quaternions.
+DQS_FLAG = 0x10000
 
 #: moderngl's cap on one dispatch dimension is 65535 workgroups; larger scenes use y.
 _MAX_GROUPS_X = 65535
@@ -99,6 +109,11 @@ class SkinPass:
         workgroup_size: threads per workgroup (``WORKGROUP_SIZE`` define).
         packed_normals: store normals as snorm 10:10:10:2 (fewer bytes, ~1e-3 error).
         slot_groups: workgroups split at slot boundaries (see the module docstring).
+        methods: per batch ``"lbs"`` or ``"dqs"`` for :class:`WeightedLayout` batches
+            (default LBS). When any batch is weighted the pass compiles the weighted
+            variant (``WEIGHTED 1``) and rigid batches in it get one weight-1 influence;
+            an all-rigid pass keeps the one-slot shader. Weighted passes skin the
+            absolute form only (``dispatch("incremental")`` runs the absolute one).
     """
 
     def __init__(
@@ -110,6 +125,8 @@ class SkinPass:
         workgroup_size: int = DEFAULT_WORKGROUP_SIZE,
         packed_normals: bool = False,
         slot_groups: bool = False,
+        methods: Sequence[str] | None = None,
+        names: Sequence[str] | None = None,
     ) -> None:
         if len(layouts) != len(counts):
             raise ValueError(f"counts: expected {len(layouts)} entries, got {len(counts)}")
@@ -123,6 +140,17 @@ class SkinPass:
         self.workgroup_size = int(workgroup_size)
         self.packed_normals = bool(packed_normals)
         self.slot_groups = bool(slot_groups)
+        self.weighted = any(isinstance(lay, WeightedLayout) for lay in self.layouts)
+        self.methods = [str(m) for m in (methods or ["lbs"] * len(self.layouts))]
+        if len(self.methods) != len(self.layouts) or any(m not in METHODS for m in
+                                                         self.methods):
+            raise ValueError(f"methods: expected {len(self.layouts)} of {METHODS}, got "
+                             f"{list(methods or [])}")
+        self.names = list(names or [f"batch {b}" for b in range(len(self.layouts))])
+        if self.weighted and slot_groups:
+            raise ValueError("slot_groups: not available with weighted layouts")
+        self.influences = max((lay.num_influences for lay in self.layouts
+                               if isinstance(lay, WeightedLayout)), default=4)
         self.stride_words = 4 if packed_normals else 6
         self.vertex_format = "3f u4" if packed_normals else "3f 3f"
 
@@ -148,10 +176,21 @@ class SkinPass:
                                        first_matrix + int(slot))
                                       for start in range(a, b_, wg))
                 else:
-                    groups.extend((src + start, min(wg, lay.num_vertices - start), dst + start,
-                                   first_matrix)
+                    flag = DQS_FLAG if self.weighted and self.methods[b] == "dqs" else 0
+                    groups.extend((src + start, min(wg, lay.num_vertices - start) | flag,
+                                   dst + start, first_matrix)
                                   for start in range(0, lay.num_vertices, wg))
         self.num_groups = len(groups)
+        self._group_table = np.asarray(groups, np.uint32).reshape(-1, 4)
+        # per batch, per instance: which rows of the group table are its workgroups
+        self._instance_groups: list[list[slice]] = []
+        row = 0
+        for lay, n in zip(self.layouts, self.counts, strict=True):
+            per = -(-lay.num_vertices // wg) if not slot_groups else 0
+            self._instance_groups.append([slice(row + i * per, row + (i + 1) * per)
+                                          for i in range(n)])
+            row += per * n
+        self._fallback = [np.zeros(n, bool) for n in self.counts]
 
         rest = np.zeros((int(rest_base[-1]), 4), dtype=np.uint32)
         normals = []
@@ -174,7 +213,22 @@ class SkinPass:
 
         self.rest = buffer(rest)
         self.rest_normals = buffer(normal_words)
-        self.groups = buffer(np.asarray(groups, np.uint32).reshape(-1, 4))
+        self.groups = buffer(self._group_table)
+        self.joints = self.weights = None
+        if self.weighted:
+            k = self.influences
+            jw, ww = [], []
+            for lay in self.layouts:
+                wl = lay if isinstance(lay, WeightedLayout) else rigid_as_weighted(lay, k)
+                j = np.zeros((lay.num_vertices, k), np.uint32)
+                w = np.zeros((lay.num_vertices, k), np.float32)
+                j[:, : wl.num_influences] = wl.joints
+                j[:, wl.num_influences:] = wl.joints[:, :1]
+                w[:, : wl.num_influences] = wl.weights
+                jw.append(j[:, 0::2] | (j[:, 1::2] << 16))
+                ww.append(w)
+            self.joints = buffer(np.concatenate(jw) if jw else None)
+            self.weights = buffer(np.concatenate(ww) if ww else None)
         self.palette = buffer(reserve=self.num_matrices * 48)
         self._rows = np.zeros((self.num_matrices, 3, 4), np.float32)
         self.output = buffer(reserve=self.num_vertices * self.stride_words * 4)
@@ -186,12 +240,17 @@ class SkinPass:
             for b, (lay, n) in enumerate(zip(self.layouts, self.counts, strict=True))
         ]
         defines = {"WORKGROUP_SIZE": wg, "PACKED_NORMALS": int(packed_normals),
-                   "SLOT_GROUPS": int(slot_groups)}
-        self._programs = {
-            form: compute_shader(ctx, "compute/skin.comp",
-                                 {**defines, "INCREMENTAL": int(form == "incremental")})
-            for form in FORMS
-        }
+                   "SLOT_GROUPS": int(slot_groups), "WEIGHTED": int(self.weighted),
+                   "INFLUENCES": self.influences}
+        if self.weighted:
+            program = compute_shader(ctx, "compute/skin.comp", {**defines, "INCREMENTAL": 0})
+            self._programs = {form: program for form in FORMS}
+        else:
+            self._programs = {
+                form: compute_shader(ctx, "compute/skin.comp",
+                                     {**defines, "INCREMENTAL": int(form == "incremental")})
+                for form in FORMS
+            }
         log.info("skin pass: %d batches, %d vertices out, %d workgroups of %d",
                  len(self.layouts), self.num_vertices, self.num_groups, wg)
 
@@ -218,7 +277,32 @@ class SkinPass:
                 view[...] = pal
         if self.num_matrices:
             np.copyto(self._rows, self.palette_staging[:, :3])
+            if self.weighted:
+                self._dqs_rows()
             self.palette.write(self._rows)
+
+    def _dqs_rows(self) -> None:
+        """Overwrite DQS batches' rows with dual quaternions; an instance whose palette is
+        not rigid times one scale falls back to LBS (its groups' flag cleared)."""
+        changed = False
+        start = 0
+        for b, view in enumerate(self._views):
+            n, ns = view.shape[0], view.shape[1]
+            if self.methods[b] == "dqs":
+                rows, rigid = dqs_rows(view)
+                block = self._rows[start:start + n * ns].reshape(n, ns, 3, 4)
+                block[rigid] = rows[rigid]
+                fallback = ~rigid
+                if fallback.any():
+                    warn_scaled_palette(self.names[b])
+                for i in np.flatnonzero(fallback != self._fallback[b]):
+                    rows_i = self._group_table[self._instance_groups[b][i], 1]
+                    rows_i[:] = (rows_i & 0xFFFF) | (0 if fallback[i] else DQS_FLAG)
+                    changed = True
+                self._fallback[b] = fallback
+            start += n * ns
+        if changed:
+            self.groups.write(self._group_table)
 
     def dispatch(self, form: str = "absolute") -> None:
         """Run the compute pass on the uploaded palette, then the barrier."""
@@ -231,6 +315,10 @@ class SkinPass:
         self.groups.bind_to_storage_buffer(bindings.SSBO_GROUPS)
         self.palette.bind_to_storage_buffer(bindings.SSBO_PALETTE)
         self.output.bind_to_storage_buffer(bindings.SSBO_OUT)
+        if self.joints is not None and self.weights is not None:
+            self.joints.bind_to_storage_buffer(bindings.SSBO_JOINTS)
+            self.weights.bind_to_storage_buffer(bindings.SSBO_WEIGHTS)
+            form = "absolute"
         gx = min(self.num_groups, _MAX_GROUPS_X)
         gy = -(-self.num_groups // gx)
         self._programs[form].run(gx, gy, 1)
@@ -301,7 +389,8 @@ class SkinPass:
 
     def release(self) -> None:
         """Free every GL object this pass owns."""
+        extra = [b for b in (self.joints, self.weights) if b is not None]
         for obj in (self.rest, self.rest_normals, self.groups, self.palette,
-                    self.output, *self._programs.values()):
+                    self.output, *extra, *{id(p): p for p in self._programs.values()}.values()):
             obj.release()
         self._programs = {}

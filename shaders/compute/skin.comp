@@ -20,6 +20,16 @@
 #ifndef SLOT_GROUPS
 #define SLOT_GROUPS 0
 #endif
+// WEIGHTED 1: every vertex blends INFLUENCES (4 or 8) palette slots, by linear blend
+// (LBS: the weighted sum of the matrices) or, for groups flagged DQS, by dual quaternions
+// (Kavan et al. 2007). Absolute form only. WEIGHTED 0 is the rigid one-slot path above,
+// compiled without any of this, so rigid scenes pay nothing for it.
+#ifndef WEIGHTED
+#define WEIGHTED 0
+#endif
+#ifndef INFLUENCES
+#define INFLUENCES 4
+#endif
 
 layout(local_size_x = WORKGROUP_SIZE) in;
 
@@ -55,6 +65,28 @@ layout(std430, binding = BINDING_SSBO_PALETTE) readonly restrict buffer Palette 
 mat3x4 load_matrix(uint k) {
     return mat3x4(palette[3u * k], palette[3u * k + 1u], palette[3u * k + 2u]);
 }
+
+#if WEIGHTED
+// Per vertex its slots, relative to the instance's first matrix, two 16-bit slots a word
+// (uvec2 for 4 influences, uvec4 for 8), and its weights (one vec4 a 4 influences).
+// Unused influences have weight 0 and a valid slot, so no thread branches on them.
+#if INFLUENCES == 8
+layout(std430, binding = BINDING_SSBO_JOINTS) readonly restrict buffer Joints {
+    uvec4 joints[];
+};
+#else
+layout(std430, binding = BINDING_SSBO_JOINTS) readonly restrict buffer Joints {
+    uvec2 joints[];
+};
+#endif
+layout(std430, binding = BINDING_SSBO_WEIGHTS) readonly restrict buffer Weights {
+    vec4 weights[];
+};
+// Groups flagged DQS (bit 16 of groups[].y) read each palette entry as a unit dual
+// quaternion instead of a matrix: row 0 the real part (w, x, y, z), row 1 the dual part,
+// row 2 x the instance's uniform scale, applied to the rest vertex first.
+const uint DQS_FLAG = 0x10000u;
+#endif
 
 // The skinned vertices, bound as the raster pass's VBO: per vertex position xyz then
 // normal xyz as float bits (24 bytes: three uvec2, so a vertex is three stores), or
@@ -106,6 +138,66 @@ void store_vertex(uint i, vec3 p, vec3 n) {
 }
 #endif
 
+#if WEIGHTED
+void main() {
+    uint group = gl_WorkGroupID.x + gl_WorkGroupID.y * gl_NumWorkGroups.x;
+    if (group >= uint(groups.length())) {
+        return;
+    }
+    uvec4 g = groups[group];
+    uint local = gl_LocalInvocationID.x;
+    if (local >= (g.y & 0xffffu)) {
+        return;
+    }
+    uint src = g.x + local;
+    uint dst = g.z + local;
+    vec4 v = vec4(uintBitsToFloat(rest[src].xyz), 1.0);
+    vec3 n = load_rest_normal(src);
+#if INFLUENCES == 8
+    uvec4 jw = joints[src];
+    uint slot[8] = uint[8](jw.x & 0xffffu, jw.x >> 16, jw.y & 0xffffu, jw.y >> 16,
+                           jw.z & 0xffffu, jw.z >> 16, jw.w & 0xffffu, jw.w >> 16);
+    vec4 wa = weights[2u * src], wb = weights[2u * src + 1u];
+    float w[8] = float[8](wa.x, wa.y, wa.z, wa.w, wb.x, wb.y, wb.z, wb.w);
+#else
+    uvec2 jw = joints[src];
+    uint slot[4] = uint[4](jw.x & 0xffffu, jw.x >> 16, jw.y & 0xffffu, jw.y >> 16);
+    vec4 wa = weights[src];
+    float w[4] = float[4](wa.x, wa.y, wa.z, wa.w);
+#endif
+    vec3 p, nn;
+    if ((g.y & DQS_FLAG) == 0u) {
+        mat3x4 m = w[0] * load_matrix(g.w + slot[0]);
+        for (int k = 1; k < INFLUENCES; ++k) {
+            m += w[k] * load_matrix(g.w + slot[k]);
+        }
+        p = vec3(dot(m[0], v), dot(m[1], v), dot(m[2], v));
+        nn = vec3(dot(m[0].xyz, n), dot(m[1].xyz, n), dot(m[2].xyz, n));
+    } else {
+        uint k0 = 3u * (g.w + slot[0]);
+        vec4 r0 = palette[k0];
+        vec4 br = w[0] * r0, bd = w[0] * palette[k0 + 1u];
+        float s = palette[k0 + 2u].x;
+        for (int k = 1; k < INFLUENCES; ++k) {
+            uint kk = 3u * (g.w + slot[k]);
+            vec4 r = palette[kk];
+            float ws = dot(r, r0) < 0.0 ? -w[k] : w[k];  // the shorter way round
+            br += ws * r;
+            bd += ws * palette[kk + 1u];
+        }
+        float inv = inversesqrt(max(dot(br, br), 1e-30));
+        br *= inv;
+        bd *= inv;
+        vec3 q = br.yzw, qd = bd.yzw;
+        vec3 ps = s * v.xyz;
+        p = ps + 2.0 * cross(q, cross(q, ps) + br.x * ps)
+              + 2.0 * (br.x * qd - bd.x * q + cross(q, qd));
+        nn = n + 2.0 * cross(q, cross(q, n) + br.x * n);
+    }
+    nn *= inversesqrt(max(dot(nn, nn), 1e-30));
+    store_vertex(dst, p, nn);
+}
+#else
 void main() {
     uint group = gl_WorkGroupID.x + gl_WorkGroupID.y * gl_NumWorkGroups.x;
     if (group >= uint(groups.length())) {
@@ -140,3 +232,4 @@ void main() {
 #endif
     store_vertex(dst, p, nn);
 }
+#endif
