@@ -191,6 +191,7 @@ class SkinPass:
                                           for i in range(n)])
             row += per * n
         self._fallback = [np.zeros(n, bool) for n in self.counts]
+        self._warned = [False] * len(self.counts)
 
         rest = np.zeros((int(rest_base[-1]), 4), dtype=np.uint32)
         normals = []
@@ -293,7 +294,8 @@ class SkinPass:
                 block = self._rows[start:start + n * ns].reshape(n, ns, 3, 4)
                 block[rigid] = rows[rigid]
                 fallback = ~rigid
-                if fallback.any():
+                if fallback.any() and not self._warned[b]:
+                    self._warned[b] = True
                     warn_scaled_palette(self.names[b])
                 for i in np.flatnonzero(fallback != self._fallback[b]):
                     rows_i = self._group_table[self._instance_groups[b][i], 1]

@@ -215,16 +215,11 @@ def dqs_rows(palettes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return out, rigid
 
 
-_warned_scale: set[str] = set()
-
-
 def warn_scaled_palette(what: str) -> None:
-    """One warning per ``what`` (a batch's name) that DQS fell back to LBS."""
-    if what not in _warned_scale:
-        _warned_scale.add(what)
-        warnings.warn(f"{what}: palette has non-uniform or per-joint scale; dual "
-                      "quaternion skinning falls back to linear blend", LoadWarning,
-                      stacklevel=3)
+    """The warning that DQS fell back to LBS for ``what`` (callers warn once each)."""
+    warnings.warn(f"{what}: palette has non-uniform or per-joint scale; dual "
+                  "quaternion skinning falls back to linear blend", LoadWarning,
+                  stacklevel=3)
 
 
 # ------------------------------------------------------------------ the skinner
@@ -270,6 +265,7 @@ class WeightedSkinner:
         self._pal = np.zeros((4 * ns, 3 * num_instances), np.float32)
         self._j, self._w = j, w.astype(np.float64)
         self._p, self._n = p.astype(np.float64), n.astype(np.float64)
+        self._warned = False
 
     def skin(self, palettes: np.ndarray) -> None:
         """Skin the rest pose with (N, S, 4, 4) float32 absolute palettes into ``vertices``."""
@@ -279,7 +275,8 @@ class WeightedSkinner:
             raise ValueError(f"palettes: expected {shape}, got {pal.shape}")
         if self.method == "dqs":
             scale, rigid = palette_scales(pal)
-            if not rigid.all():
+            if not rigid.all() and not self._warned:
+                self._warned = True
                 warn_scaled_palette(self.name)
             self._lbs(pal, np.flatnonzero(~rigid))
             idx = np.flatnonzero(rigid)
