@@ -42,7 +42,7 @@ log = logging.getLogger(__name__)
 
 EXTENSIONS = (".gltf", ".glb")
 
-_COMPONENT = {
+_COMPONENT: dict[int, np.dtype[Any]] = {
     5120: np.dtype(np.int8),
     5121: np.dtype(np.uint8),
     5122: np.dtype("<i2"),

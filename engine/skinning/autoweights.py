@@ -74,10 +74,10 @@ def bone_segments(motion: Motion, rest_world: np.ndarray | None = None
         b.append(np.asarray(rest_world)[j, :3, :3] @ off + pos[j])
         owner.append(j)
         has[j] = True
-    for j in np.flatnonzero(~has):
-        a.append(pos[j])
-        b.append(pos[j])
-        owner.append(int(j))
+    for lone in np.flatnonzero(~has).tolist():
+        a.append(pos[lone])
+        b.append(pos[lone])
+        owner.append(lone)
     return np.array(a, np.float64), np.array(b, np.float64), np.array(owner, np.int64)
 
 
