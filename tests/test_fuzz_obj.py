@@ -4,7 +4,6 @@ the bulk (numpy) paths and the per-statement reference path agree exactly."""
 
 from __future__ import annotations
 
-import contextlib
 import warnings
 
 import numpy as np
@@ -12,7 +11,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import engine
-from engine.formats import obj as objmod
 
 FUZZ = settings(max_examples=150, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow])
@@ -46,22 +44,12 @@ def mutated(draw, base: str) -> bytes:
     return "".join(text).encode("utf-8")
 
 
-@contextlib.contextmanager
-def reference_path():
-    saved = objmod._FAST
-    objmod._FAST = False
-    try:
-        yield
-    finally:
-        objmod._FAST = saved
-
-
-def outcome(data: bytes):
+def outcome(data: bytes, fast: bool = True):
     """The parse result as comparable data: arrays and lists, or the error's text."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", engine.LoadWarning)
         try:
-            m = engine.parse_obj(data, source="fuzz.obj")
+            m = engine.parse_obj(data, source="fuzz.obj", fast=fast)
         except engine.ParseError as exc:
             return ("error", exc.line, exc.message)
     check_invariants(m)
@@ -101,8 +89,7 @@ def test_obj_arbitrary_bytes(data):
 @given(mutated(VALID_OBJ))
 def test_obj_mutated_valid_file_and_paths_agree(data):
     fast = outcome(data)
-    with reference_path():
-        slow = outcome(data)
+    slow = outcome(data, fast=False)
     assert fast == slow
 
 
@@ -159,8 +146,7 @@ def generated_obj(draw) -> str:
 @given(generated_obj())
 def test_generated_obj_parses_the_same_on_both_paths(text):
     fast = outcome(text.encode())
-    with reference_path():
-        slow = outcome(text.encode())
+    slow = outcome(text.encode(), fast=False)
     assert fast == slow
     assert fast[0] == "model"
 

@@ -144,7 +144,6 @@ def test_names_with_spaces_and_base_dir():
     ("newmtl a\nTr\n", 2, "Tr needs one number, got nothing"),
     ("newmtl a\nillum two\n", 2, "illum needs one integer, got 'two'"),
     ("newmtl a\nillum\n", 2, "illum needs one integer, got nothing"),
-    ("newmtl\n", 1, "newmtl needs a material name"),
     ("newmtl a\nmap_Kd\n", 2, "map_Kd needs a file name"),
     ("newmtl a\nmap_Kd -s 1 1 1\n", 2, "map_Kd needs a file name"),
     ("newmtl a\nmap_Kd -s x t.png\n", 2, "map_Kd -s: 'x' is not a number"),
@@ -160,7 +159,9 @@ def test_errors(text, line, msg):
 def test_binary_and_utf16_are_refused():
     assert error("newmtl a\n".encode("utf-16")).line == 1
     assert error(b"newmtl a\n\x00").message == "not a text file (NUL byte at offset 9)"
-    assert error(b"newmtl \xff\n").message == "the material name is not UTF-8 text (byte 0xFF)"
+    with pytest.warns(engine.LoadWarning, match=r"m.mtl:1: 1 name is not UTF-8 text "
+                                                r"\(first: a material name, byte 0xFF\)"):
+        assert list(engine.parse_mtl(b"newmtl \xff\n", source="m.mtl")) == ["\xff"]
 
 
 def test_load_mtl_spider_and_missing_texture_warning(tmp_path):

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 import engine
-from engine.formats import obj as objmod
 from engine.formats.obj import ear_clip
 
 DATA = Path(__file__).parent / "data"
@@ -236,15 +235,23 @@ def test_collinear_and_repeated_ngon_from_text():
 
 
 @pytest.mark.parametrize("text,line,msg", [
-    (SQUARE + "f 1 2\n", 5, "f needs at least 3 vertices, got 2"),
-    (SQUARE + "f\n", 5, "f needs at least 3 vertices, got 0"),
     (SQUARE + "f 1 2 5\n", 5, "f: v index 5 is out of range: the file has 4 v"),
     (SQUARE + "f 1 2 0\n", 5, "f: index 0 in '0' (OBJ indices start at 1)"),
     (SQUARE + "f 1/0 2/1 3/1\nvt 0 0\n", 5, "f: index 0 in '1/0' (OBJ indices start at 1)"),
     ("v 0 0 0\nf -1 -2 -3\n" + SQUARE, 2,
      "f: v index -2 is out of range: there are 1 v before this line"),
     (SQUARE + "vt 0 0\nf 1/1 2/2 3/1\n", 6, "f: vt index 2 is out of range: the file has 1 vt"),
-    (SQUARE + "f 1//1 2//1 3//1\n", 5, "f: vn index 1 is out of range: the file has 0 vn"),
+    (SQUARE + "vn 0 0 1\nf 1//1 2//1 3//2\n", 6, "f: vn index 2 is out of range: the file has 1 vn"),
+    (SQUARE + "f 1 2 99999999999999999999\n", 5,
+     "f: v index 99999999999999999999 is out of range: the file has 4 v"),
+    (SQUARE + "f 1 2 +99999999999999999999\n", 5,
+     "f: v index +99999999999999999999 is out of range: the file has 4 v"),
+    (SQUARE + "f 1 2 -9223372036854775809\n", 5,
+     "f: v index -9223372036854775809 is out of range: there are 4 v before this line"),
+    (SQUARE + "f 1 2 " + "9" * 4300 + "\n", 5,
+     "f: v index " + "9" * 40 + "... is out of range: the file has 4 v"),
+    (SQUARE + "vt 0 0\nf 1/1 2/1 3/-99999999999999999999\n", 6,
+     "f: vt index -99999999999999999999 is out of range: there are 1 vt before this line"),
     (SQUARE + "f 1 2 3.5\n", 5,
      "f: '3.5' is not a vertex reference (v, v/vt, v//vn or v/vt/vn)"),
     (SQUARE + "f 1 2 x\n", 5, "f: 'x' is not a vertex reference (v, v/vt, v//vn or v/vt/vn)"),
@@ -453,11 +460,36 @@ def test_utf16_and_binary_are_refused_at_line_1():
     assert (err.line, err.message) == (1, "not a text file (NUL byte at offset 8)")
 
 
-def test_names_must_be_utf8_but_comments_may_be_anything():
+def test_names_that_are_not_utf8_are_read_as_cp1252_with_one_warning():
     assert parse(b"# caf\xe9\n" + SQUARE.encode() + b"f 1 2 3\n").num_triangles == 1
-    err = error(SQUARE.encode() + b"g caf\xe9\nf 1 2 3\n")
-    assert (err.line, err.message) == (5, "the group name is not UTF-8 text (byte 0xE9)")
+    with pytest.warns(engine.LoadWarning) as got:
+        m = engine.parse_obj(SQUARE.encode() + b"g caf\xe9\nf 1 2 3\ng \x80uro\nf 1 3 4\n",
+                             source="t.obj")
+    assert [str(w.message) for w in got] == [
+        "t.obj:5: 2 names are not UTF-8 text (first: a group name, byte 0xE9); "
+        "read as Windows-1252"]
+    assert list(m.groups) == ["café", "\u20acuro"]
     assert list(parse((SQUARE + "g café\nf 1 2 3\n").encode()).groups) == ["café"]
+
+
+def test_short_faces_amid_good_ones_are_skipped_on_both_paths():
+    text = SQUARE + "f 1 2\nf 1 2 3\nf\nf 3\nf 1 3 4\n"
+    for fast in (True, False):
+        with pytest.warns(engine.LoadWarning) as got:
+            m = engine.parse_obj(text, source="t.obj", fast=fast)
+        assert [str(w.message) for w in got] == [
+            "t.obj:5: 3 faces have fewer than 3 vertices; skipped"]
+        assert m.triangles.tolist() == [[0, 1, 2], [0, 2, 3]]
+
+
+def test_huge_face_indices_are_refused_on_the_bulk_path_too():
+    # Exporter layout (the bulk path reads it) with an index numpy would saturate.
+    text = SQUARE + "f 1 2 3\n" * 3 + "f 1 2 -9223372036854775809\n"
+    err = error(text)
+    assert (err.line, err.message) == (
+        8, "f: v index -9223372036854775809 is out of range: there are 4 v before this line")
+    err = error(SQUARE + "f 1/1 2/1 99999999999999999999/1\n")
+    assert err.message.startswith("f: v index 99999999999999999999 is out of range")
 
 
 def test_empty_file_is_an_empty_model():
@@ -502,12 +534,11 @@ EQUIV_TEXTS = [
 
 
 @pytest.mark.parametrize("text", EQUIV_TEXTS)
-def test_bulk_path_matches_reference_path(text, monkeypatch):
+def test_bulk_path_matches_reference_path(text):
     fast = parse(text)
     zeros = fast.positions[fast.positions == 0]
     assert np.signbit(zeros).any() == ("-0.000000 " in text)  # -0.0 survives the bulk path
-    monkeypatch.setattr(objmod, "_FAST", False)
-    slow = parse(text)
+    slow = parse(text, fast=False)
     assert_same_model(fast, slow)
 
 

@@ -8,10 +8,12 @@ import re
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_fuzz_obj import outcome, reference_path
+from test_fuzz_obj import outcome
 
 import engine
-from engine.formats import obj as objmod
+from engine.formats.obj import buffer as objbuffer
+from engine.formats.obj import build as objbuild
+from engine.formats.obj import common as objcodes
 
 FAST = settings(max_examples=120, deadline=None, derandomize=True)
 
@@ -47,7 +49,7 @@ def corners(draw):
 @given(corners())
 def test_unique_vertices_match_numpy_unique(case):
     cset, cv, ct, cn, sizes = case
-    uniq, inverse = objmod._unique_vertices(cset, cv, ct, cn, sizes)
+    uniq, inverse = objbuild._unique_vertices(cset, cv, ct, cn, sizes)
     ref_u, ref_i = _reference_unique([cset, cv, ct, cn])
     assert uniq.tolist() == ref_u.reshape(-1, 4).tolist()
     assert inverse.tolist() == ref_i.tolist()
@@ -78,8 +80,7 @@ def test_exporter_files_agree_with_the_reference_path():
         for shared in (False, True):
             text = _grid_obj(5, corner, shared).encode()
             fast = outcome(text)
-            with reference_path():
-                ref = outcome(text)
+            ref = outcome(text, fast=False)
             assert fast[0] == "model"
             assert fast == ref, (corner, shared)
 
@@ -94,24 +95,24 @@ def _reference_code(line: bytes) -> int:
     """A line's statement code, written the obvious way: '#' at the line start is
     a comment line, after a blank it cuts the line."""
     if line.startswith(b"#"):
-        return objmod._COMMENT
+        return objcodes._COMMENT
     line = re.split(rb"(?<=[ \t\x0b\x0c])#", line, maxsplit=1)[0]
     body = line.lstrip(b" \t\x0b\x0c")
     if not body:
-        return objmod._EMPTY
+        return objcodes._EMPTY
     word = body.split(None, 1)[0] if body.split() else b""
     ends_word = len(body) == len(word) or body[len(word)] in b" \t\x0b\x0c"
-    codes = {b"v": objmod._V, b"vt": objmod._VT, b"vn": objmod._VN, b"f": objmod._F,
-             b"s": objmod._S}
+    codes = {b"v": objcodes._V, b"vt": objcodes._VT, b"vn": objcodes._VN, b"f": objcodes._F,
+             b"s": objcodes._S}
     if ends_word and word in codes:
         return codes[word]
-    return objmod._OTHER
+    return objcodes._OTHER
 
 
 @FAST
 @given(st.lists(st.text(alphabet="vtnfs#x1 \t\x0b", max_size=5), min_size=1, max_size=30))
 def test_statement_codes_match_the_obvious_reading(lines):
     data = "".join(line + "\n" for line in lines).encode()
-    text = objmod._Text(data, "codes.obj")
+    text = objbuffer._Text(data, "codes.obj")
     want = [_reference_code(line) for line in data.split(b"\n")[:-1]]
     assert text.codes.tolist() == want

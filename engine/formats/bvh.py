@@ -40,6 +40,8 @@ import numpy as np
 
 from engine.formats.errors import LoadWarning, ParseError
 from engine.formats.motion import CHANNEL_NAMES, Motion
+from engine.formats.text import NUMBER_TEXT as _NUMBER
+from engine.formats.text import decode_text
 
 log = logging.getLogger(__name__)
 
@@ -52,21 +54,25 @@ _KEYWORDS = frozenset(
 )
 _TOKEN = re.compile(r"[{}]|[^\s{}]+")
 _UP_TO_BRACE_OR_EOL = re.compile(r"[^\n{}]*")
-_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _COUNT = re.compile(r"\+?\d+")
+_WORD = re.compile(r"\S+")
 _FRAMES = re.compile(r"\s*frames\s*:(.*)", re.IGNORECASE)
 _FRAME_TIME = re.compile(r"\s*frame\s*time\s*:(.*)", re.IGNORECASE)
 #: Bytes a MOTION block of plain decimal numbers is made of; anything else
 #: sends the block to the line-by-line reader.
 _NUMERIC_BYTES = b"0123456789.eE+- \t\n\r\x0b\x0c"
-#: Bytes of a text file; the rest (NUL, other C0 controls) mean binary data.
-_TEXT_BYTES = bytes(range(0x20, 0x100)) + b"\t\n\r\x0b\x0c"
-_CONTROL_BYTE = re.compile(rb"[\x00-\x08\x0e-\x1f]")
 _DEFAULT_FRAME_TIME = 1.0 / 30.0
 #: A ``Frames:`` count claiming more than this many bytes of frames that the
 #: file cannot hold is refused (a real take of an hour at 120 fps is ~330 MiB,
 #: but then its rows are there).
 _ABSURD_BYTES = 64 << 20
+#: The largest magnitude of an OFFSET or channel value. Rotations are bounded
+#: whatever their angle, so a joint's world position is at most the sum of
+#: |OFFSET| and |position| along its chain: with every value within this limit
+#: no chain a file can hold overflows, in float64 or in the GPU's float32.
+MAX_VALUE = 1e9
+#: The longest ``Frame Time:`` (seconds) read as one.
+_MAX_FRAME_TIME = 1e6
 
 
 # --------------------------------------------------------------------------- reading
@@ -90,40 +96,6 @@ def load_bvh(path: str | os.PathLike[str]) -> Motion:
     with open(path, "rb") as fh:
         data = fh.read()
     return parse_bvh(decode_text(data, source), source=source)
-
-
-def decode_text(data: bytes, source: str) -> str:
-    """Bytes of a text file -> str, refusing UTF-16 and binary data with a clear
-    :class:`ParseError` at line 1 (no parser can point at a better place)."""
-    if data.startswith((b"\xff\xfe", b"\xfe\xff")):
-        raise ParseError(
-            source, 1, "the file is UTF-16 text (it starts with a UTF-16 byte-order mark); "
-            "save it as UTF-8 or ASCII"
-        )
-    if data.startswith(b"\xef\xbb\xbf"):
-        data = data[3:]
-    if data.translate(None, _TEXT_BYTES):
-        head = data[:64]
-        half = len(head) // 2
-        if half >= 2 and max(head[0::2].count(0), head[1::2].count(0)) >= half - 1:
-            raise ParseError(
-                source, 1, "the file looks like UTF-16 text without a byte-order mark; "
-                "save it as UTF-8 or ASCII"
-            )
-        bad = _CONTROL_BYTE.search(data).start()
-        raise ParseError(
-            source, 1, f"binary data, not a text file (byte 0x{data[bad]:02x} at offset {bad})"
-        )
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        line = data.count(b"\n", 0, exc.start) + 1
-        warnings.warn(
-            f"{source}:{line}: not valid UTF-8 (byte 0x{data[exc.start]:02x}); read as Latin-1",
-            LoadWarning,
-            stacklevel=3,
-        )
-        return data.decode("latin-1")
 
 
 def _cut(token: str) -> str:
@@ -233,10 +205,15 @@ def _read_offset(tz: _Tokens) -> tuple[float, float, float]:
         tok, tok_line = tz.peek()
         if tok is None or not _NUMBER.fullmatch(tok):
             break
+        if len(values) == 4:  # say so now, not after a line of millions of numbers
+            raise tz.error(line, "OFFSET has more than 4 numbers, expected 3")
         tz.next()
         value = float(tok)
         if not math.isfinite(value):
             raise tz.error(tok_line, f"number out of range {_show(tok)} in OFFSET")
+        if abs(value) > MAX_VALUE:
+            raise tz.error(tok_line, f"number out of range {_show(tok)} in OFFSET "
+                                     f"(at most {MAX_VALUE:g} in magnitude)")
         values.append(value)
     if len(values) != 3:
         if tok is not None and tok_line == line and tok not in "{}" and (
@@ -380,8 +357,8 @@ def _rows_fast(block: str, num_channels: int) -> np.ndarray | None:
         rows = np.loadtxt(block.split("\n"), dtype=np.float64, ndmin=2, comments=None)
     except ValueError:
         return None
-    if rows.shape[1] != num_channels or not np.isfinite(rows).all():
-        return None
+    if rows.shape[1] != num_channels or not (np.abs(rows) <= MAX_VALUE).all():
+        return None  # also NaN: the careful reader names the value
     return rows
 
 
@@ -389,20 +366,28 @@ def _rows_careful(tz: _Tokens, block: str, first_line: int, num_channels: int) -
     """The reference reader: line by line, raising at the first bad line."""
     rows: list[list[float]] = []
     for i, raw in enumerate(block.split("\n")):
-        tokens = raw.split()
-        if not tokens:
-            continue
+        # A long line is walked token by token, so a 50 MB row costs no list of
+        # millions of strings (only the values a frame can hold are kept).
+        tokens = raw.split() if len(raw) < 65536 else (m.group() for m in _WORD.finditer(raw))
         line, frame = first_line + i, len(rows) + 1
         values = []
+        count = 0
         for tok in tokens:
+            count += 1
             if not _NUMBER.fullmatch(tok):
                 raise tz.error(line, f"bad number {_show(tok)} in frame {frame}")
             value = float(tok)
             if not math.isfinite(value):
                 raise tz.error(line, f"number out of range {_show(tok)} in frame {frame}")
-            values.append(value)
-        if len(values) != num_channels:
-            raise tz.error(line, f"frame {frame} has {len(values)} values, "
+            if abs(value) > MAX_VALUE:
+                raise tz.error(line, f"number out of range {_show(tok)} in frame {frame} "
+                                     f"(at most {MAX_VALUE:g} in magnitude)")
+            if count <= num_channels:
+                values.append(value)
+        if count == 0:
+            continue
+        if count != num_channels:
+            raise tz.error(line, f"frame {frame} has {count} values, "
                                  f"expected {num_channels}")
         rows.append(values)
     return np.array(rows, dtype=np.float64).reshape(len(rows), num_channels)
@@ -435,6 +420,9 @@ def _read_motion(tz: _Tokens, motion_line: int, num_channels: int) -> tuple[floa
         raise tz.error(time_line, f"bad frame time {_show(value)}")
     if frame_time < 0:
         raise tz.error(time_line, f"Frame Time must be positive, got {value}")
+    if frame_time > _MAX_FRAME_TIME:
+        raise tz.error(time_line, f"Frame Time {_show(value)} is out of range (at most "
+                                  f"{_MAX_FRAME_TIME:g} s)")
 
     block = tz.text[tz.pos :]
     first_line = time_line + 1

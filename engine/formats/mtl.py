@@ -38,14 +38,24 @@ from dataclasses import dataclass, field
 
 from engine.formats.errors import LoadWarning, ParseError
 from engine.formats.model import Material
+from engine.formats.text import (
+    INT,
+    NUMBER,
+    NameDecoder,
+    check_text,
+    cut_comment,
+    parse_number,
+)
 
 log = logging.getLogger(__name__)
 
-__all__ = ["load_mtl", "parse_mtl", "check_textures", "clean_path"]
+__all__ = ["NUMBER", "UNNAMED", "check_textures", "clean_path", "load_mtl", "parse_mtl",
+           "parse_number"]
 
-#: A decimal number as OBJ/MTL writers produce it; no ``nan``/``inf``/``0x``/``1_0``.
-NUMBER = re.compile(rb"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
-_INT = re.compile(rb"[-+]?\d+")
+#: The name given to a ``newmtl`` without one (Blender 2.6 wrote these); a
+#: ``usemtl`` without a name uses it where a library defines it.
+UNNAMED = "(unnamed)"
+
 _TOKEN = re.compile(rb"\S+")
 
 #: map_Kd options and how many arguments each takes: (at least, at most, numeric).
@@ -67,16 +77,6 @@ MAP_OPTIONS: dict[str, tuple[int, int, bool]] = {
 
 _SILENT = frozenset({"ni", "tf", "sharpness"})
 _COLOURS = {"ka": "ka", "kd": "kd", "ks": "ks", "ke": "ke"}
-
-
-def parse_number(tok: bytes) -> float | None:
-    """``tok`` as a finite float, or None when it is not a plain decimal number."""
-    if NUMBER.fullmatch(tok) is None:
-        return None
-    value = float(tok)
-    if value != value or value in (float("inf"), float("-inf")):
-        return None
-    return value
 
 
 def clean_path(name: str) -> str:
@@ -106,7 +106,7 @@ def text_lines(data: bytes, source: str) -> list[tuple[int, bytes]]:
     if lines[-1] == b"":
         lines.pop()  # the end of the last line, not a line
     for number, raw in enumerate(lines, start=1):
-        line = _cut_comment(raw)
+        line = cut_comment(raw)
         stripped = line.rstrip()
         if not pending:
             first = number
@@ -121,37 +121,6 @@ def text_lines(data: bytes, source: str) -> list[tuple[int, bytes]]:
     if pending:
         raise ParseError(source, number, "line continuation '\\' at the end of the file")
     return out
-
-
-def _cut_comment(line: bytes) -> bytes:
-    at = line.find(b"#")
-    while at >= 0:
-        if at == 0 or line[at - 1 : at].isspace():
-            return line[:at]
-        at = line.find(b"#", at + 1)
-    return line
-
-
-def check_text(data: bytes, source: str) -> bytes:
-    """Refuse what is not a text file (UTF-16, NUL bytes); drop a UTF-8 BOM."""
-    if data[:2] in (b"\xff\xfe", b"\xfe\xff"):
-        raise ParseError(source, 1, "UTF-16 text is not supported; save the file as UTF-8")
-    if data[:3] == b"\xef\xbb\xbf":
-        data = data[3:]
-    nul = data.find(b"\x00")
-    if nul >= 0:
-        raise ParseError(source, 1, f"not a text file (NUL byte at offset {nul})")
-    return data
-
-
-def decode(raw: bytes, source: str, line: int, what: str) -> str:
-    """``raw`` as UTF-8, or a ParseError saying that ``what`` is not UTF-8 text."""
-    try:
-        return raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ParseError(
-            source, line, f"{what} is not UTF-8 text (byte 0x{raw[exc.start]:02X})"
-        ) from None
 
 
 @dataclass
@@ -200,6 +169,8 @@ def parse_mtl(
         data = bytes(text)
     statements = text_lines(check_text(data, source), source)
     warner = _Warner(source)
+    names = NameDecoder(source)
+    unnamed: list[int] = []
     out: dict[str, Material] = {}
     block: _Block | None = None
 
@@ -214,9 +185,10 @@ def parse_mtl(
         kw = kw_raw.decode("utf-8", "replace").lower()
         if kw == "newmtl":
             close()
-            name = decode(body.strip(), source, line, "the material name")
+            name = names(body.strip(), line, "a material name")
             if not name:
-                raise ParseError(source, line, "newmtl needs a material name")
+                unnamed.append(line)
+                name = UNNAMED
             if name in out:
                 warner.once(f"dup:{name}", line,
                             f"material '{name}' is defined again; the later one is used")
@@ -250,15 +222,20 @@ def parse_mtl(
         elif kw == "tr":
             block.tr = _one_number(kw_raw, tokens, source, line)
         elif kw == "illum":
-            if len(tokens) != 1 or _INT.fullmatch(tokens[0]) is None:
+            if len(tokens) != 1 or INT.fullmatch(tokens[0]) is None:
                 got = repr(tokens[0].decode("utf-8", "replace")) if tokens else "nothing"
                 raise ParseError(source, line, f"illum needs one integer, got {got}")
             mat.illum = int(tokens[0])
         else:  # map_kd
-            name, options = parse_map(kw_raw, body, source, line, warner)
+            name, options = parse_map(kw_raw, body, source, line, warner, names)
             mat.map_kd = name
             mat.map_kd_options = options
     close()
+    if unnamed:
+        n = "1 newmtl has" if len(unnamed) == 1 else f"{len(unnamed)} newmtl statements have"
+        warnings.warn(f"{source}:{unnamed[0]}: {n} no name; named '{UNNAMED}'", LoadWarning,
+                      stacklevel=2)
+    names.warn(stacklevel=2)
     return out
 
 
@@ -295,7 +272,8 @@ def _one_number(kw_raw: bytes, tokens: list[bytes], source: str, line: int) -> f
 
 
 def parse_map(kw_raw: bytes, body: bytes, source: str, line: int,
-              warner: _Warner | None = None) -> tuple[str, dict[str, tuple[str, ...]]]:
+              warner: _Warner | None = None,
+              names: NameDecoder | None = None) -> tuple[str, dict[str, tuple[str, ...]]]:
     """Split a ``map_*`` statement's body into (file name, options as written)."""
     kw = kw_raw.decode()
     toks = list(_TOKEN.finditer(body))
@@ -335,17 +313,71 @@ def parse_map(kw_raw: bytes, body: bytes, source: str, line: int,
         options[opt] = tuple(args)
     if i >= len(toks):
         raise ParseError(source, line, f"{kw} needs a file name")
-    name = decode(body[toks[i].start():].strip(), source, line, "the file name")
+    decoder = names if names is not None else NameDecoder(source)
+    name = decoder(body[toks[i].start():].strip(), line, "a texture file name")
+    if names is None:
+        decoder.warn()
     return clean_path(name), options
 
 
-def check_textures(materials: dict[str, Material], source: str) -> None:
-    """Warn (LoadWarning) for each material whose ``map_kd`` file does not exist."""
+def find_file(written: str, folders: list[str | None]) -> tuple[str, str] | None:
+    """Where a file named in an OBJ or MTL is, when not where it says.
+
+    Exporters write names with backslash-escaped spaces (``a\\ b.mtl``) and
+    absolute paths of the machine they ran on (``C:\\Users\\x\\tex.png``).
+    ``written`` (as :func:`clean_path` left it, relative to ``folders[0]``) is
+    tried with its escapes undone, then its file name in each folder in turn.
+
+    Returns:
+        (the path found, which folder it was in as "beside ..." text), or None.
+    """
+    unescaped = written.replace("/ ", " ")
+    base = folders[0]
+    if unescaped != written and base is not None:
+        path = os.path.normpath(os.path.join(base, unescaped))
+        if os.path.isfile(path):
+            return path, "with its escaped spaces read as spaces"
+    name = posixpath.basename(unescaped)
+    if not name:
+        return None
+    for folder, where in zip(folders, ("beside the MTL", "beside the OBJ"), strict=False):
+        if folder is None:
+            continue
+        path = os.path.normpath(os.path.join(folder, name))
+        if os.path.isfile(path):
+            return path, where
+    return None
+
+
+def check_textures(materials: dict[str, Material], source: str,
+                   obj_dir: str | None = None) -> None:
+    """Find each material's ``map_kd`` file; warn (LoadWarning) for those that are
+    not there.
+
+    A texture that is not where the MTL says but whose file name is beside the
+    MTL (or beside the OBJ, ``obj_dir``) is used from there: ``map_kd`` is
+    rewritten to it, and one warning says how many were found so.
+    """
+    moved: list[tuple[str, str, str]] = []
     for mat in materials.values():
         path = mat.texture_path()
-        if path is not None and not os.path.isfile(path):
-            warnings.warn(f"{source}: material '{mat.name}': texture '{mat.map_kd}' "
-                          f"not found ({path})", LoadWarning, stacklevel=3)
+        if path is None or os.path.isfile(path):
+            continue
+        found = None
+        if mat.map_kd is not None and mat.base_dir is not None:
+            found = find_file(mat.map_kd, [mat.base_dir, obj_dir])
+        if found is not None:
+            moved.append((mat.map_kd or "", os.path.basename(found[0]), found[1]))
+            mat.map_kd = os.path.relpath(found[0], mat.base_dir)
+            continue
+        warnings.warn(f"{source}: material '{mat.name}': texture '{mat.map_kd}' "
+                      f"not found ({path})", LoadWarning, stacklevel=3)
+    if moved:
+        was, now, where = moved[0]
+        n = "1 texture is" if len(moved) == 1 else f"{len(moved)} textures are"
+        more = "" if len(moved) == 1 else f" (and {len(moved) - 1} more)"
+        warnings.warn(f"{source}: {n} not where the library says; using '{was}' as "
+                      f"'{now}' {where}{more}", LoadWarning, stacklevel=3)
 
 
 def read_mtl(path: str | os.PathLike) -> dict[str, Material]:

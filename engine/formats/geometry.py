@@ -1,0 +1,194 @@
+"""Polygon geometry the loaders share: triangulating faces of any size."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["EAR_CLIP_MAX", "ear_clip", "newell_normal", "triangulate", "triangulate_polygon"]
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Row-wise cross product of (q, 3) arrays as three (q,) columns (np.cross
+    costs several times more on short rows)."""
+    ax, ay, az = a[:, 0], a[:, 1], a[:, 2]
+    bx, by, bz = b[:, 0], b[:, 1], b[:, 2]
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+def _dot(a: tuple[np.ndarray, ...], b: tuple[np.ndarray, ...]) -> np.ndarray:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def triangulate(pos: np.ndarray, cv: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """(T, 3) corner indices, faces in order, each face's triangles together."""
+    nf = counts.size
+    first = np.cumsum(counts) - counts
+    ntri = counts - 2
+    tfirst = np.cumsum(ntri) - ntri
+    total = int(ntri.sum())
+    if (counts == 3).all():
+        return np.arange(3 * nf, dtype=np.int64).reshape(nf, 3)
+    # Every face as the fan from its first corner (what triangles and convex
+    # quads give), then the quads that need the other diagonal and the larger
+    # polygons are overwritten.
+    tri = np.empty((total, 3), np.int64)
+    base = np.repeat(first, ntri)
+    tri[:, 0] = base
+    base += np.arange(1, total + 1) - np.repeat(tfirst, ntri)
+    tri[:, 1] = base
+    base += 1
+    tri[:, 2] = base
+    f4 = np.flatnonzero(counts == 4)
+    if f4.size:
+        c0 = first[f4]
+        p = pos[cv[c0[:, None] + np.arange(4)]]  # (q, 4, 3)
+        normal = _cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 1])
+        t1 = _dot(_cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 1]), normal)
+        t3 = _dot(_cross(p[:, 3] - p[:, 2], p[:, 0] - p[:, 3]), normal)
+        flip = np.flatnonzero((t1 <= 0) | (t3 <= 0))
+        if flip.size:
+            c0, t0 = c0[flip, None], tfirst[f4[flip]]
+            tri[t0] = c0 + np.array([0, 1, 3])
+            tri[t0 + 1] = c0 + np.array([1, 2, 3])
+    for f in np.flatnonzero(counts > 4).tolist():
+        c0, n = int(first[f]), int(counts[f])
+        local = triangulate_polygon(pos[cv[c0 : c0 + n]])
+        tri[tfirst[f] : tfirst[f] + n - 2] = c0 + local
+    return tri
+
+
+#: Polygons up to this many corners are ear-clipped here; larger ones are cut
+#: by the convex test or by earcut, whose cost grows as n log n, not n².
+EAR_CLIP_MAX = 64
+
+
+def triangulate_polygon(points: np.ndarray) -> np.ndarray:
+    """(n - 2, 3) int64 corner indices of one polygon (n, 3), in input winding.
+
+    Up to :data:`EAR_CLIP_MAX` corners: :func:`ear_clip`. Larger: the fan
+    from corner 0 when the polygon is strictly convex in its best-fit plane
+    (what ear clipping gives too), else mapbox's earcut on the projection;
+    when earcut cannot cut it into ``n - 2`` triangles (self-intersecting or
+    degenerate input), the fan. Time and memory are linear in n up to earcut's
+    sort.
+    """
+    p = np.asarray(points, np.float64)
+    n = len(p)
+    if n <= EAR_CLIP_MAX:
+        return np.asarray(ear_clip(p), np.int64).reshape(-1, 3)
+    fan = np.empty((n - 2, 3), np.int64)
+    fan[:, 0] = 0
+    fan[:, 1] = np.arange(1, n - 1)
+    fan[:, 2] = fan[:, 1] + 1
+    xy = _project(p)
+    if xy is None:
+        return fan
+    d = np.roll(xy, -1, axis=0) - xy  # edge k runs from corner k to k + 1
+    turn = d[:, 0] * np.roll(d[:, 1], -1) - d[:, 1] * np.roll(d[:, 0], -1)
+    scale = float(np.ptp(xy, axis=0).max()) or 1.0
+    if (turn > 1e-12 * scale * scale).all():
+        # Every corner turns left; the turning angles then add up to 2π exactly
+        # when the boundary winds once (a star polygon winds more).
+        angle = np.arctan2(d[:, 1], d[:, 0])
+        step = np.mod(np.roll(angle, -1) - angle, 2 * np.pi)
+        if abs(float(step.sum()) - 2 * np.pi) < 1e-6:
+            return fan
+    import mapbox_earcut
+
+    got = mapbox_earcut.triangulate_float64(np.ascontiguousarray(xy),
+                                            np.array([n], np.uint32))
+    if got.size != 3 * (n - 2):
+        return fan
+    tri = got.astype(np.int64).reshape(-1, 3)
+    a, b, c = xy[tri[:, 0]], xy[tri[:, 1]], xy[tri[:, 2]]
+    area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    flip = area < 0  # keep the input's winding (counter-clockwise in this projection)
+    tri[flip, 1], tri[flip, 2] = tri[flip, 2], tri[flip, 1].copy()
+    return tri
+
+
+def _project(p: np.ndarray) -> np.ndarray | None:
+    """The polygon in its best-fit plane, counter-clockwise there: (n, 2), or None
+    when it has no area (or no finite normal)."""
+    normal = newell_normal(p)
+    length = float(np.linalg.norm(normal))
+    if not length > 0.0 or not np.isfinite(length):
+        return None
+    w = normal / length
+    helper = np.array([1.0, 0.0, 0.0]) if abs(w[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = np.cross(helper, w)
+    u /= np.linalg.norm(u)
+    v = np.cross(w, u)
+    return np.stack([p @ u, p @ v], axis=1)
+
+
+def newell_normal(points: np.ndarray) -> np.ndarray:
+    """Newell's normal of a polygon (n, 3): twice its area vector (zero if degenerate)."""
+    p = np.asarray(points, np.float64)
+    q = np.roll(p, -1, axis=0)
+    return np.array([
+        np.sum((p[:, 1] - q[:, 1]) * (p[:, 2] + q[:, 2])),
+        np.sum((p[:, 2] - q[:, 2]) * (p[:, 0] + q[:, 0])),
+        np.sum((p[:, 0] - q[:, 0]) * (p[:, 1] + q[:, 1])),
+    ])
+
+
+def ear_clip(points: np.ndarray) -> list[tuple[int, int, int]]:
+    """Triangulate one polygon (n >= 3, (n, 3) float) by ear clipping.
+
+    The polygon is projected onto its best-fit plane (Newell normal), so the
+    winding is counter-clockwise there. Tips are tried from corner 1 on, so a
+    convex polygon gives the fan (0, i, i+1). A tip is an ear when it turns
+    left and no other remaining corner lies in or on its triangle. When no ear
+    is left (degenerate or self-intersecting input) the current tip is cut
+    anyway, so there are always exactly ``n - 2`` triangles, in input winding.
+    """
+    n = len(points)
+    if n == 3:
+        return [(0, 1, 2)]
+    normal = newell_normal(points)
+    length = float(np.linalg.norm(normal))
+    if not length > 0.0 or not np.isfinite(length):
+        return [(0, i, i + 1) for i in range(1, n - 1)]
+    w = normal / length
+    helper = np.array([1.0, 0.0, 0.0]) if abs(w[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = np.cross(helper, w)
+    u /= np.linalg.norm(u)
+    v = np.cross(w, u)
+    p = np.asarray(points, np.float64)
+    xs = (p @ u).tolist()
+    ys = (p @ v).tolist()
+    scale = max(max(xs) - min(xs), max(ys) - min(ys)) or 1.0
+    eps = 1e-12 * scale * scale
+
+    def cross(o: int, a: int, b: int) -> float:
+        return (xs[a] - xs[o]) * (ys[b] - ys[o]) - (ys[a] - ys[o]) * (xs[b] - xs[o])
+
+    idx = list(range(n))
+    tris: list[tuple[int, int, int]] = []
+    k = 1
+    fails = 0
+    while len(idx) > 3:
+        m = len(idx)
+        k %= m
+        a, b, c = idx[k - 1], idx[k], idx[(k + 1) % m]
+        ear = cross(a, b, c) > eps
+        if ear:
+            for j in idx:
+                if j in (a, b, c):
+                    continue
+                if (xs[j], ys[j]) in ((xs[a], ys[a]), (xs[b], ys[b]), (xs[c], ys[c])):
+                    continue
+                if cross(a, b, j) >= -eps and cross(b, c, j) >= -eps and cross(c, a, j) >= -eps:
+                    ear = False
+                    break
+        if ear or fails >= m:
+            tris.append((a, b, c))
+            del idx[k]
+            fails = 0
+        else:
+            k += 1
+            fails += 1
+    tris.append((idx[0], idx[1], idx[2]))
+    return tris
+

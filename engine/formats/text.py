@@ -1,0 +1,181 @@
+"""The text layer every reader shares: bytes -> checked text, names, numbers.
+
+OBJ, MTL and BVH files are written by many tools on many systems, so the same
+questions come up in all three, and are answered here once:
+
+- A UTF-8 byte-order mark is dropped; UTF-16 (with or without a mark) and
+  binary data are refused at line 1 (no parser can point at a better place).
+- A DOS end-of-file mark (Ctrl-Z, 0x1A) after the last line is dropped.
+- Names (groups, materials, joints, file names) are UTF-8; bytes that are not
+  are read as Windows-1252 (what Western Windows exporters write), and the
+  reader says so in one :class:`LoadWarning` per file with a count
+  (:class:`NameDecoder`).
+- Numbers are plain decimals (:data:`NUMBER`): no ``nan``, ``inf``, ``0x``,
+  ``1_0``, and a malformed one such as ``3.1+e2`` stays an error.
+"""
+
+from __future__ import annotations
+
+import re
+import warnings
+
+from engine.formats.errors import LoadWarning, ParseError
+
+__all__ = [
+    "INT",
+    "NUMBER",
+    "NUMBER_TEXT",
+    "NameDecoder",
+    "check_text",
+    "cut_comment",
+    "decode_name",
+    "decode_text",
+    "parse_number",
+    "strip_marks",
+]
+
+#: A decimal number as OBJ/MTL/BVH writers produce it (bytes).
+NUMBER = re.compile(rb"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+#: The same, for ``str`` text.
+NUMBER_TEXT = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+#: A signed integer (bytes).
+INT = re.compile(rb"[-+]?\d+")
+
+_BOM = b"\xef\xbb\xbf"
+_UTF16_BOMS = (b"\xff\xfe", b"\xfe\xff")
+#: Bytes of a text file; the rest (NUL, other C0 controls) mean binary data.
+_TEXT_BYTES = bytes(range(0x20, 0x100)) + b"\t\n\r\x0b\x0c"
+_CONTROL_BYTE = re.compile(rb"[\x00-\x08\x0e-\x1f]")
+_CTRL_Z = b"\x1a"
+
+
+def strip_marks(data: bytes) -> bytes:
+    """``data`` without a leading UTF-8 BOM and trailing DOS end-of-file marks."""
+    if data.startswith(_BOM):
+        data = data[3:]
+    if data.endswith(_CTRL_Z):
+        data = data.rstrip(_CTRL_Z)
+    return data
+
+
+def _looks_utf16(data: bytes) -> bool:
+    head = data[:64]
+    half = len(head) // 2
+    return half >= 2 and max(head[0::2].count(0), head[1::2].count(0)) >= half - 1
+
+
+def check_text(data: bytes, source: str) -> bytes:
+    """The bytes of an OBJ or MTL file, checked: refuse UTF-16 and NUL bytes,
+    drop a UTF-8 BOM and a trailing Ctrl-Z."""
+    if data[:2] in _UTF16_BOMS:
+        raise ParseError(source, 1, "UTF-16 text is not supported; save the file as UTF-8")
+    data = strip_marks(data)
+    nul = data.find(b"\x00")
+    if nul >= 0:
+        raise ParseError(source, 1, f"not a text file (NUL byte at offset {nul})")
+    return data
+
+
+def decode_text(data: bytes, source: str) -> str:
+    """The bytes of a BVH file -> str.
+
+    UTF-16 and binary data (C0 control bytes other than blanks) are refused at
+    line 1; a BOM and a trailing Ctrl-Z are dropped; bytes that are not UTF-8
+    are read as Windows-1252 with one :class:`LoadWarning`.
+    """
+    if data.startswith(_UTF16_BOMS):
+        raise ParseError(
+            source, 1, "the file is UTF-16 text (it starts with a UTF-16 byte-order mark); "
+            "save it as UTF-8 or ASCII"
+        )
+    data = strip_marks(data)
+    if data.translate(None, _TEXT_BYTES):
+        if _looks_utf16(data):
+            raise ParseError(
+                source, 1, "the file looks like UTF-16 text without a byte-order mark; "
+                "save it as UTF-8 or ASCII"
+            )
+        m = _CONTROL_BYTE.search(data)
+        bad = m.start() if m is not None else 0
+        raise ParseError(
+            source, 1, f"binary data, not a text file (byte 0x{data[bad]:02x} at offset {bad})"
+        )
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        warnings.warn(
+            f"{source}:{line}: not valid UTF-8 (byte 0x{data[exc.start]:02x}); "
+            "read as Windows-1252",
+            LoadWarning,
+            stacklevel=3,
+        )
+        return _cp1252(data)
+
+
+def _cp1252(raw: bytes) -> str:
+    # Five bytes are undefined in Windows-1252; Latin-1 gives them their code point.
+    try:
+        return raw.decode("cp1252")
+    except UnicodeDecodeError:
+        return "".join(raw[i : i + 1].decode("cp1252", "ignore") or chr(raw[i])
+                       for i in range(len(raw)))
+
+
+def decode_name(raw: bytes) -> tuple[str, bool]:
+    """``raw`` as UTF-8, else as Windows-1252: (text, whether it was UTF-8)."""
+    try:
+        return raw.decode("utf-8"), True
+    except UnicodeDecodeError:
+        return _cp1252(raw), False
+
+
+class NameDecoder:
+    """Decodes the names of one file and warns once, with a count, about those
+    that were not UTF-8 (:meth:`warn`, after the file is read)."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+        self.count = 0
+        self.first: tuple[int, str, int] | None = None  # line, what, the first bad byte
+
+    def __call__(self, raw: bytes, line: int, what: str) -> str:
+        text, ok = decode_name(raw)
+        if not ok:
+            self.count += 1
+            if self.first is None:
+                try:
+                    raw.decode("utf-8")
+                    byte = 0
+                except UnicodeDecodeError as exc:
+                    byte = raw[exc.start]
+                self.first = (line, what, byte)
+        return text
+
+    def warn(self, stacklevel: int = 3) -> None:
+        if self.first is None:
+            return
+        line, what, byte = self.first
+        names = "1 name is" if self.count == 1 else f"{self.count} names are"
+        warnings.warn(f"{self.source}:{line}: {names} not UTF-8 text (first: {what}, byte "
+                      f"0x{byte:02X}); read as Windows-1252", LoadWarning, stacklevel=stacklevel)
+
+
+def parse_number(tok: bytes) -> float | None:
+    """``tok`` as a finite float, or None when it is not a plain decimal number."""
+    if NUMBER.fullmatch(tok) is None:
+        return None
+    value = float(tok)
+    if value != value or value in (float("inf"), float("-inf")):
+        return None
+    return value
+
+
+def cut_comment(line: bytes) -> bytes:
+    """``line`` up to a ``#`` that begins a token (the line itself when none)."""
+    at = line.find(b"#")
+    while at >= 0:
+        if at == 0 or line[at - 1 : at].isspace():
+            return line[:at]
+        at = line.find(b"#", at + 1)
+    return line
