@@ -68,11 +68,13 @@ plus in-memory models and motions -> Scene), and :func:`write_scene` /
 from __future__ import annotations
 
 import difflib
+import errno
 import json
 import logging
 import math
 import os
 import re
+import stat
 import tomllib
 import warnings
 from dataclasses import dataclass, field
@@ -82,6 +84,7 @@ from typing import Any
 from engine.formats.errors import LoadWarning, ParseError
 from engine.formats.model import Model
 from engine.formats.motion import Motion
+from engine.formats.text import file_kind, read_bytes
 
 log = logging.getLogger(__name__)
 
@@ -167,6 +170,7 @@ class SceneSpec:
 
     def path_of(self, relative: str) -> str:
         """``relative`` resolved against ``base_dir``."""
+        relative = os.path.expanduser(relative)
         return relative if os.path.isabs(relative) else os.path.normpath(
             os.path.join(self.base_dir, relative))
 
@@ -201,8 +205,7 @@ class SceneSpec:
                     continue
                 path = self.path_of(rel)
                 if not os.path.isfile(path):
-                    what = "no such file" if not os.path.exists(path) else "not a file"
-                    raise self._error((table, name), f"{table}.{name}: {rel}: {what}")
+                    raise self._error((table, name), f"{table}.{name}: {rel}: {_not_a_file(path)}")
                 out[name] = loader(path)
         return models, motions
 
@@ -267,6 +270,17 @@ class SceneSpec:
 # --------------------------------------------------------------------------- loading
 
 
+def _not_a_file(path: str) -> str:
+    """Why ``path`` (which is not a regular file) cannot be read, in words."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            return "symlink loop (the path never reaches a file)"
+        return "no such file" if exc.errno == errno.ENOENT else (exc.strerror or str(exc))
+    return "a directory, not a file" if stat.S_ISDIR(mode) else f"not a file ({file_kind(mode)})"
+
+
 def load_scene(path: str | os.PathLike[str]):
     """Read a scene file and every file it names -> :class:`engine.scene.Scene`."""
     return read_spec(path).build()
@@ -279,10 +293,9 @@ def parse_scene(text: str, *, source: str = "<scene>", base_dir: str | os.PathLi
 
 def read_spec(path: str | os.PathLike[str]) -> SceneSpec:
     """Read and check a scene file (no referenced file is read yet)."""
-    path = os.fspath(path)
+    path = os.path.expanduser(os.fspath(path))
     try:
-        with open(path, "rb") as f:
-            data = f.read()
+        data = read_bytes(path)  # a FIFO or a device is refused before it is read
     except IsADirectoryError:
         raise ParseError(path, 1, "is a directory, not a scene file") from None
     try:
@@ -305,24 +318,70 @@ def parse_spec(text: str, *, source: str = "<scene>",
         ParseError: ``source:line: reason`` for bad TOML, unknown keys, wrong
             types and values, and names that refer to nothing.
     """
+    _check_nesting(text, source)
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        msg = str(exc)
-        m = _TOML_PLACE.search(msg)
-        if m:
-            raise ParseError(source, int(m.group(1)), "TOML: " + msg[: m.start()]) from None
-        m = _TOML_EOF.search(msg)
-        line = text.count("\n") + (0 if text.endswith("\n") else 1)
-        raise ParseError(source, max(line, 1),
-                         "TOML: " + (msg[: m.start()] if m else msg)) from None
+    except RecursionError:
+        raise ParseError(source, 1, "TOML nested too deep") from None
+    except ValueError as exc:
+        if isinstance(exc, tomllib.TOMLDecodeError):
+            raise _toml_error(exc, text, source) from None
+        # Python refuses int() of a number of more than 4300 digits.
+        m = re.search(r"\d{4300}", text)
+        line = text.count("\n", 0, m.start()) + 1 if m else 1
+        raise ParseError(source, line, "TOML: value out of range (a number of more than "
+                                       "4300 digits)") from None
     spec = SceneSpec(base_dir=os.fspath(base_dir), source=source, _lines=_KeyLines(text))
     _Checker(spec).check(data)
     return spec
 
 
+def _toml_error(exc: tomllib.TOMLDecodeError, text: str, source: str) -> ParseError:
+    msg = str(exc)
+    m = _TOML_PLACE.search(msg)
+    if m:
+        return ParseError(source, int(m.group(1)), "TOML: " + msg[: m.start()])
+    m = _TOML_EOF.search(msg)
+    line = text.count("\n") + (0 if text.endswith("\n") else 1)
+    return ParseError(source, max(line, 1), "TOML: " + (msg[: m.start()] if m else msg))
+
+
+#: Arrays and inline tables nest at most this deep (a scene needs 2 or 3);
+#: the TOML reader recurses once per level.
+MAX_NESTING = 32
+_NESTING_TOKEN = re.compile(
+    r'"""(?:[^\\]|\\.)*?"""|\'\'\'.*?\'\'\'|"(?:[^"\\\n]|\\.)*"|\'[^\'\n]*\'|#[^\n]*'
+    r"|[\[\]{}]|\n",
+    re.DOTALL,
+)
+
+
+def _check_nesting(text: str, source: str) -> None:
+    """Refuse arrays or inline tables nested deeper than :data:`MAX_NESTING`, at
+    the line where the limit is passed (strings and comments are skipped)."""
+    if text.count("[") + text.count("{") <= MAX_NESTING:
+        return
+    depth = 0
+    line = 1
+    for m in _NESTING_TOKEN.finditer(text):
+        tok = m.group()
+        if tok in "[{":
+            depth += 1
+            if depth > MAX_NESTING:
+                raise ParseError(source, line, f"arrays or tables nested more than "
+                                               f"{MAX_NESTING} deep")
+        elif tok in "]}":
+            depth = max(depth - 1, 0)
+        else:
+            line += tok.count("\n")
+
+
 # --------------------------------------------------------------------------- checking
 
+#: The largest magnitude of a number in a scene (positions, scales, speeds):
+#: far beyond any scene, and small enough that products with the files'
+#: values stay finite in float32.
+MAX_VALUE = 1e9
 _TOP = ("camera", "light", "models", "motions", "instance", "static")
 _INSTANCE_KEYS = ("name", "model", "motion", "motions", "position", "rotation", "scale",
                   "unit_scale", "speed", "phase", "mode", "root_motion", "bind", "mapping")
@@ -376,6 +435,9 @@ class _Checker:
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(
                 value):
             self.fail(path, f"{what} must be a number, got {_show(value)}")
+        if abs(value) > MAX_VALUE:
+            self.fail(path, f"{what}: value out of range, got {_show(value)} (at most "
+                            f"{MAX_VALUE:g} in magnitude)")
         if positive and not value > 0:
             self.fail(path, f"{what} must be > 0, got {_show(value)}")
         return float(value)

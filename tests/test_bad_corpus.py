@@ -51,3 +51,18 @@ def test_info_exits_2_with_the_one_line(path: Path, capsys):
     assert status == 2
     assert out == ""
     assert err == f"{path}:{line}: {message}\n"
+
+
+OVERFLOWING = ["offset_overflow_chain.bvh", "position_overflow.bvh"]
+
+
+@pytest.mark.parametrize("name", OVERFLOWING)
+def test_check_refuses_motion_whose_kinematics_would_overflow(name: str, capsys):
+    # Values whose world matrices would not be finite must never reach a GPU/CPU
+    # comparison (NaN agrees with NaN): the loader refuses them with their line.
+    path = BAD / name
+    line, message = expected(path)
+    assert main(["check", str(path)]) == 2
+    out, err = capsys.readouterr()
+    assert "agree" not in out
+    assert err == f"{path}:{line}: {message}\n"

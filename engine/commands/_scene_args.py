@@ -53,7 +53,7 @@ def scene_from_args(args: argparse.Namespace):
     """The :class:`engine.scene.Scene` the arguments name (loading every file)."""
     files = [str(f) for f in args.files]
     for f in files:
-        if not Path(f).exists():
+        if not Path(f).exists() and not Path(f).is_symlink():  # a loop: the loader says so
             raise GpuskinError(f"{f}: no such file")
     tomls = [f for f in files if f.lower().endswith(".toml")]
     if tomls:

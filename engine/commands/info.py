@@ -21,6 +21,10 @@ from engine.formats.model import Material, Model
 from engine.formats.motion import Motion
 
 KINDS = (".obj", ".mtl", ".bvh")
+#: The text form lists this many joints (the JSON form lists all of them).
+MAX_LISTED_JOINTS = 200
+#: Deeper joints are not indented further; their depth is written instead.
+MAX_INDENT = 24
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -151,21 +155,31 @@ def _format_bvh(s: dict[str, Any]) -> list[str]:
         f"  channels:    {s['num_channels']}",
         f"  rest height: {s['rest_height']:.4g} (Y extent of the rest skeleton, file units)",
     ]
-    depth: dict[str, int] = {}
-    width = max((len(j["name"]) + 2 * _depth(j, depth) for j in s["joints"]), default=5)
-    width = max(width, len("joint"))
+    depths = _depths(s["joints"])
+    out.append(f"  depth:       {max(depths, default=-1) + 1} levels")
+    listed = s["joints"][:MAX_LISTED_JOINTS]
+    # Indentation stops at MAX_INDENT levels, so a chain of 100k joints
+    # prints a bounded table, not lines of 200k spaces.
+    shown = [("  " * min(d, MAX_INDENT) + ("" if d <= MAX_INDENT else f"[{d}] ") + j["name"],
+              j["order"]) for j, d in zip(listed, depths, strict=False)]
+    width = max([len("joint"), *(len(name) for name, _ in shown)])
     out.append(f"  {'joint'.ljust(width)}  channels")
-    for j in s["joints"]:
-        name = "  " * depth[j["name"]] + j["name"]
-        out.append(f"  {name.ljust(width)}  {j['order']}")
+    out += [f"  {name.ljust(width)}  {order}" for name, order in shown]
+    if len(s["joints"]) > len(listed):
+        out.append(f"  ... and {len(s['joints']) - len(listed)} more joints "
+                   "(--json lists them all)")
     return out
 
 
-def _depth(joint: dict[str, Any], depth: dict[str, int]) -> int:
-    # Joints come parents first, so the parent's depth is always known.
-    d = 0 if joint["parent"] is None else depth[joint["parent"]] + 1
-    depth[joint["name"]] = d
-    return d
+def _depths(joints: list[dict[str, Any]]) -> list[int]:
+    # Joints come parents first, so a parent's depth is always known.
+    depth: dict[str, int] = {}
+    out = []
+    for j in joints:
+        d = 0 if j["parent"] is None else depth[j["parent"]] + 1
+        depth[j["name"]] = d
+        out.append(d)
+    return out
 
 
 # ---------------------------------------------------------------------------- OBJ

@@ -41,7 +41,7 @@ import numpy as np
 from engine.formats.errors import LoadWarning, ParseError
 from engine.formats.motion import CHANNEL_NAMES, Motion
 from engine.formats.text import NUMBER_TEXT as _NUMBER
-from engine.formats.text import decode_text
+from engine.formats.text import decode_text, read_bytes
 
 log = logging.getLogger(__name__)
 
@@ -93,8 +93,7 @@ def load_bvh(path: str | os.PathLike[str]) -> Motion:
         FileNotFoundError: ``path`` does not exist.
     """
     source = os.fspath(path)
-    with open(path, "rb") as fh:
-        data = fh.read()
+    data = read_bytes(source)
     return parse_bvh(decode_text(data, source), source=source)
 
 
@@ -352,6 +351,12 @@ def _rows_fast(block: str, num_channels: int) -> np.ndarray | None:
         return None  # letters, nan/inf, commas...: let the careful reader name them
     if not data or data.isspace():
         return np.zeros((0, num_channels))
+    # A line far longer than a row of num_channels numbers is a bad row: the
+    # careful reader names it without numpy parsing (and holding) all of it.
+    ends = np.flatnonzero(np.frombuffer(data, np.uint8) == 10)
+    longest = int(np.diff(ends, prepend=-1, append=len(data)).max())
+    if longest > 48 * num_channels + 256:
+        return None
     try:
         # loadtxt's C reader checks every row has as many columns as the first.
         rows = np.loadtxt(block.split("\n"), dtype=np.float64, ndmin=2, comments=None)

@@ -45,6 +45,7 @@ from engine.formats.text import (
     check_text,
     cut_comment,
     parse_number,
+    read_bytes,
 )
 
 log = logging.getLogger(__name__)
@@ -383,8 +384,7 @@ def check_textures(materials: dict[str, Material], source: str,
 def read_mtl(path: str | os.PathLike) -> dict[str, Material]:
     """``load_mtl`` without the texture check (the OBJ loader checks once itself)."""
     source = os.fspath(path)
-    with open(source, "rb") as f:
-        data = f.read()
+    data = read_bytes(source)
     base = os.path.dirname(os.path.abspath(source))
     return parse_mtl(data, source=source, base_dir=base)
 

@@ -16,7 +16,10 @@ questions come up in all three, and are answered here once:
 
 from __future__ import annotations
 
+import errno
+import os
 import re
+import stat
 import warnings
 
 from engine.formats.errors import LoadWarning, ParseError
@@ -31,6 +34,7 @@ __all__ = [
     "decode_name",
     "decode_text",
     "parse_number",
+    "read_bytes",
     "strip_marks",
 ]
 
@@ -47,6 +51,43 @@ _UTF16_BOMS = (b"\xff\xfe", b"\xfe\xff")
 _TEXT_BYTES = bytes(range(0x20, 0x100)) + b"\t\n\r\x0b\x0c"
 _CONTROL_BYTE = re.compile(rb"[\x00-\x08\x0e-\x1f]")
 _CTRL_Z = b"\x1a"
+
+
+def read_bytes(path: str | os.PathLike[str]) -> bytes:
+    """The bytes of the regular file at ``path``.
+
+    Anything else is refused before a byte is read, as ``path:1: reason``:
+    a FIFO or a device (``/dev/zero`` behind a symlink would be read forever),
+    a socket, a symlink loop. A directory raises ``IsADirectoryError`` and a
+    missing file ``FileNotFoundError``, as ``open`` does.
+    """
+    source = os.fspath(path)
+    try:
+        # Non-blocking, so opening a FIFO with no writer returns at once.
+        fd = os.open(source, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise ParseError(source, 1, "symlink loop: the path never reaches a file") from None
+        raise
+    with os.fdopen(fd, "rb") as f:
+        mode = os.fstat(fd).st_mode
+        if stat.S_ISDIR(mode):
+            raise IsADirectoryError(errno.EISDIR, "Is a directory", source)
+        if not stat.S_ISREG(mode):
+            raise ParseError(source, 1, f"not a regular file ({file_kind(mode)}); "
+                                        "refusing to read it")
+        return f.read()
+
+
+def file_kind(mode: int) -> str:
+    """What a non-regular file is, in words."""
+    if stat.S_ISFIFO(mode):
+        return "a FIFO"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    return "not a file"
 
 
 def strip_marks(data: bytes) -> bytes:

@@ -96,7 +96,7 @@ from engine.formats.geometry import ear_clip, newell_normal
 from engine.formats.model import Material, Model
 from engine.formats.obj.buffer import _Text
 from engine.formats.obj.build import _build
-from engine.formats.text import check_text
+from engine.formats.text import check_text, read_bytes
 
 __all__ = ["ear_clip", "load_obj", "newell_normal", "parse_obj"]
 
@@ -151,8 +151,6 @@ def load_obj(path: str | os.PathLike, *, load_materials: bool = True,
     raises ``FileNotFoundError``. See :func:`parse_obj` for the result.
     """
     source = os.fspath(path)
-    with open(source, "rb") as f:
-        data = f.read()
-    data = check_text(data, source)
+    data = check_text(read_bytes(source), source)
     base = os.path.dirname(os.path.abspath(source))
     return _build(_Text(data, source), base, load_materials, None, fast)
