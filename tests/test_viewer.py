@@ -148,10 +148,13 @@ def test_seed_mouse_drags_through_the_x_server(xvfb, viewer):
     assert cam.basis()[2][1] == pytest.approx(fwd1[1])  # no pitch
 
     # Right: move along Z (the view axis), drag up = forward.
-    eye2, fwd2 = cam.eye.copy(), cam.basis()[2]
+    # A window height moves twice the distance to the point looked at (less if the
+    # move arrives in pieces: each piece takes its share of what is left).
+    eye2, fwd2, d0 = cam.eye.copy(), cam.basis()[2], cam.distance
     drag("3", (200, 200), (200, 170))
     step = cam.eye - eye2
-    np.testing.assert_allclose(step, fwd2 * (30 * 2 * s.scale / SIZE[1]), atol=1e-9)
+    np.testing.assert_allclose(step / np.linalg.norm(step), fwd2, atol=1e-9)
+    assert np.linalg.norm(step) == pytest.approx(30 * 2 * d0 / SIZE[1], rel=0.15)
 
     # Middle: the light in XY; Shift + middle: the light along Z. The camera stays.
     eye3, light0 = cam.eye.copy(), np.array(s.light)
