@@ -542,6 +542,18 @@ class Case:
         return (self.run.__doc__ or "").strip().splitlines()[0]
 
 
+def _smooth_cases() -> list[Case]:
+    from engine.benchmarks import smooth_cases as sc
+
+    return [
+        Case("gpu_copy", sc.case_gpu_copy, True, group="skin"),
+        Case("gpu_skin_lbs4", sc.case_gpu_skin_lbs4, True, group="skin"),
+        Case("gpu_skin_dqs4", sc.case_gpu_skin_dqs4, True, group="skin"),
+        Case("cpu_skin_lbs4", sc.case_cpu_skin_lbs4, False, group="skin"),
+        Case("peer_lbs4", sc.case_peer_lbs4, False),
+    ]
+
+
 CASES: dict[str, Case] = {
     c.name: c
     for c in (
@@ -562,5 +574,6 @@ CASES: dict[str, Case] = {
         Case("scale", case_scale, True),
         Case("load_bvh", case_load_bvh, False, scene=False),
         Case("load_obj", case_load_obj, False, scene=False),
+        *_smooth_cases(),
     )
 }

@@ -33,6 +33,12 @@ RATIOS: tuple[tuple[str, str], ...] = (
     ("load_bvh.bvhio", "load_bvh"),
     ("load_bvh.pybvh", "load_bvh"),
     ("load_bvh.pybvh+positions", "load_bvh.gpuskin+world"),
+    ("gpu_skin", "gpu_copy"),
+    ("gpu_skin_lbs4", "gpu_copy"),
+    ("gpu_skin_dqs4", "gpu_copy"),
+    ("gpu_skin_lbs4", "gpu_skin"),
+    ("cpu_skin_lbs4", "cpu_skin"),
+    ("peer_lbs4", "cpu_skin_lbs4"),
 )
 
 #: The issue's targets: key -> (comparison, bound). Ratio keys, plus ``pose_us``
@@ -46,6 +52,9 @@ TARGETS: dict[str, tuple[str, float]] = {
     "pose_us": ("<=", 20.0),
     "scale.gpu_skin.r2": (">=", 0.99),
     "scale.cpu_skin.r2": (">=", 0.99),
+    "gpu_skin/gpu_copy": ("<=", 1.2),
+    "gpu_skin_lbs4/gpu_copy": ("<=", 1.5),
+    "peer_lbs4/cpu_skin_lbs4": (">=", 3.0),
 }
 
 DEFAULT_ORDER = tuple(CASES)

@@ -252,6 +252,7 @@ class SkinPass:
                                      {**defines, "INCREMENTAL": int(form == "incremental")})
                 for form in FORMS
             }
+        self._copy: moderngl.ComputeShader | None = None
         log.info("skin pass: %d batches, %d vertices out, %d workgroups of %d",
                  len(self.layouts), self.num_vertices, self.num_groups, wg)
 
@@ -327,6 +328,24 @@ class SkinPass:
         # Without this the draw may read stale vertices (bgfx #3878, shadPS4 #4611).
         self.ctx.memory_barrier(BARRIERS)
 
+    def dispatch_copy(self) -> None:
+        """The benchmark floor (``gpu_copy``): the same workgroups, rest loads and output
+        stores as the rigid absolute pass, with no palette and no arithmetic."""
+        if self.packed_normals or self.weighted:
+            raise ValueError("dispatch_copy: needs a rigid pass with unpacked normals")
+        if self._copy is None:
+            self._copy = compute_shader(self.ctx, "compute/copy.comp",
+                                        {"WORKGROUP_SIZE": self.workgroup_size})
+        if not self.num_groups:
+            return
+        self.rest.bind_to_storage_buffer(bindings.SSBO_REST)
+        self.rest_normals.bind_to_storage_buffer(bindings.SSBO_REST_NORMALS)
+        self.groups.bind_to_storage_buffer(bindings.SSBO_GROUPS)
+        self.output.bind_to_storage_buffer(bindings.SSBO_OUT)
+        gx = min(self.num_groups, _MAX_GROUPS_X)
+        self._copy.run(gx, -(-self.num_groups // gx), 1)
+        self.ctx.memory_barrier(BARRIERS)
+
     def run(self, palettes: Sequence[np.ndarray] | None = None, form: str = "absolute") -> None:
         """:meth:`upload_palettes` then :meth:`dispatch`."""
         self.upload_palettes(palettes)
@@ -391,8 +410,9 @@ class SkinPass:
 
     def release(self) -> None:
         """Free every GL object this pass owns."""
-        extra = [b for b in (self.joints, self.weights) if b is not None]
+        extra = [b for b in (self.joints, self.weights, self._copy) if b is not None]
         for obj in (self.rest, self.rest_normals, self.groups, self.palette,
                     self.output, *extra, *{id(p): p for p in self._programs.values()}.values()):
             obj.release()
         self._programs = {}
+        self._copy = None
