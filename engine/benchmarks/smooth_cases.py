@@ -27,17 +27,11 @@ def smooth_layouts(scene: Any) -> list[Any]:
     first character's skeleton (cached per scene)."""
     key = id(scene)
     if key not in _LAYOUTS:
-        from engine.animation.pose import rest_world_matrices
-        from engine.skinning.autoweights import auto_weights
-        from engine.skinning.weighted import build_weighted_layout
+        from engine.skinning.autoweights import player_rest_frame, smooth_layout
 
-        out = []
-        for b in scene.batches():
-            ch = b.characters[0]
-            motion = ch.motions[0]
-            rest = rest_world_matrices(motion, getattr(ch.player, "rest_frame", None))
-            j, w = auto_weights(b.model, motion, rest)
-            out.append(build_weighted_layout(b.model, j, w, b.layout.num_joints))
+        out = [smooth_layout(b.model, b.characters[0].motions[0],
+                             player_rest_frame(b.characters[0].player))
+               for b in scene.batches()]
         _LAYOUTS.clear()
         _LAYOUTS[key] = out
     return _LAYOUTS[key]

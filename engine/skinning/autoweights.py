@@ -39,6 +39,7 @@ import scipy.sparse.linalg as spla
 
 from engine.formats.model import Model
 from engine.formats.motion import Motion
+from engine.skinning.weighted import WeightedLayout
 
 log = logging.getLogger(__name__)
 
@@ -271,3 +272,22 @@ def seam_gap(rest_positions: np.ndarray, posed: np.ndarray, extent: float | None
     if extent is None:
         extent = float(np.ptp(p.reshape(-1, 3), axis=0).max()) or 1.0
     return float(gap / extent)
+
+
+def smooth_layout(model: Model, motion: Motion, rest_frame: int | None = None,
+                  **options: float) -> WeightedLayout:
+    """``model``'s :class:`~engine.skinning.weighted.WeightedLayout` with bone-heat weights
+    for ``motion``'s skeleton, at the rest pose the character plays from (``rest_frame``:
+    None for the BVH rest pose, or a frame index)."""
+    from engine.animation.pose import rest_world_matrices
+    from engine.skinning.weighted import build_weighted_layout
+
+    joints, weights = auto_weights(model, motion, rest_world_matrices(motion, rest_frame),
+                                   **options)
+    return build_weighted_layout(model, joints, weights, motion.num_joints)
+
+
+def player_rest_frame(player: object) -> int | None:
+    """The frame a character's player uses as its rest pose (None: the BVH rest pose)."""
+    tracks = getattr(player, "tracks", None) or [getattr(player, "track", None)]
+    return getattr(tracks[0], "rest_frame", None)

@@ -1,0 +1,198 @@
+"""``gpuskin bake``: the posed meshes of a frame range, as arrays, for validation and other tools.
+
+``gpuskin bake SCENE_OR_FILES --frames A:B[:STEP] [--fps F] [--skin rigid|smooth|dqs]
+-o out.npz`` writes
+
+* ``positions`` (F, V, 3) and ``normals`` (F, V, 3) float32: every frame's skinned
+  vertices (all characters of a scene, one after the other, as the renderer draws them);
+* ``rest_positions`` (V, 3) float32 and ``triangles`` (T, 3) uint32;
+* ``times`` (F,) float64, seconds of scene time.
+
+A glTF file's first animation is sampled at ``--fps`` (default 30) from time 0; a
+scene's frames are its motions' frames (the ``render --frame`` numbering). The numpy
+path computes the vertices; the file is written to a temporary name in the target
+folder and renamed, so a half-written file never carries the final name.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from engine.formats.errors import GpuskinError
+
+SKINS = ("rigid", "smooth", "dqs")
+
+
+def register(subparsers) -> None:
+    from engine.commands._scene_args import add_scene_arguments
+
+    p = subparsers.add_parser(
+        "bake",
+        help="write the posed meshes of a frame range to an .npz",
+        description="Skin a frame range on the numpy path and write positions, normals, "
+                    "rest positions, triangles and times to an .npz file.",
+    )
+    add_scene_arguments(p)
+    p.add_argument("-o", "--output", required=True, metavar="OUT.npz", help="the .npz to write")
+    p.add_argument("--frames", type=frame_range, required=True, metavar="A:B[:STEP]",
+                   help="frames A to B-1, every STEP-th (default 1)")
+    p.add_argument("--fps", type=float, default=30.0,
+                   help="sampling rate of a glTF animation (default 30)")
+    p.add_argument("--skin", choices=SKINS, default=None,
+                   help="rigid, smooth (automatic weights, linear blend) or dqs (dual "
+                        "quaternions); default: the scene's, rigid for OBJ + BVH, smooth for "
+                        "glTF")
+    p.set_defaults(func=run)
+
+
+def frame_range(text: str) -> tuple[int, int, int]:
+    """``A:B[:STEP]`` -> (a, b, step) with 0 <= a < b and step >= 1 (an argparse ``type=``)."""
+    try:
+        parts = [int(v) for v in text.split(":")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected A:B[:STEP], e.g. 0:120:2, got {text!r}"
+                                         ) from None
+    if len(parts) not in (2, 3):
+        raise argparse.ArgumentTypeError(f"expected A:B[:STEP], got {text!r}")
+    a, b = parts[:2]
+    step = parts[2] if len(parts) == 3 else 1
+    if a < 0 or b <= a or step < 1:
+        raise argparse.ArgumentTypeError(f"need 0 <= A < B and STEP >= 1, got {text!r}")
+    return a, b, step
+
+
+def write_npz_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """``np.savez`` into a temporary file beside ``path``, then rename it to ``path``."""
+    folder = path.parent if str(path.parent) else Path(".")
+    folder.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **arrays)  # type: ignore[arg-type]
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
+              skin: str = "smooth") -> dict[str, np.ndarray]:
+    """The arrays of ``gpuskin bake`` for a glTF file (see the module docstring)."""
+    from engine.formats.gltf import load_gltf
+    from engine.skinning.weighted import WeightedSkinner, build_weighted_layout
+
+    if not fps > 0:
+        raise GpuskinError(f"--fps: must be > 0, got {fps}")
+    asset = load_gltf(path)
+    model = asset.model
+    p = asset.palette_nodes.shape[0]
+    j, w = asset.joints, asset.weights
+    if skin == "rigid":  # the heaviest influence alone
+        top = np.argmax(w, axis=1)
+        j = j[np.arange(len(j)), top][:, None]
+        w = np.ones((len(j), 1), np.float32)
+    layout = build_weighted_layout(model, j, w, p, max_influences=8 if j.shape[1] > 4 else 4)
+    a, b, step = frames
+    times = np.arange(a, b, step, dtype=np.float64) / fps
+    clip = asset.clips[0] if asset.clips else None
+    pal = np.tile(np.eye(4, dtype=np.float32), (len(times), p + 1, 1, 1))
+    for f, t in enumerate(times):
+        pal[f, :p] = asset.skin_matrices(clip, float(t) + (clip.start if clip else 0.0))
+    sk = WeightedSkinner(layout, len(times), "dqs" if skin == "dqs" else "lbs",
+                         name=os.path.basename(path))
+    sk.skin(pal)
+    return {"positions": np.ascontiguousarray(sk.positions),
+            "normals": np.ascontiguousarray(sk.normals),
+            "rest_positions": layout.rest_positions.copy(),
+            "triangles": layout.triangles.copy(), "times": times}
+
+
+def run(args: argparse.Namespace) -> int:
+    out = Path(args.output)
+    if out.suffix.lower() != ".npz":
+        raise GpuskinError(f"{out}: bake writes an .npz file")
+    files = [str(f) for f in args.files]
+    gltfs = [f for f in files if f.lower().endswith((".gltf", ".glb"))]
+    if gltfs:
+        if len(files) != 1:
+            raise GpuskinError(f"{gltfs[0]}: bake one glTF file at a time")
+        if not Path(gltfs[0]).exists():
+            raise GpuskinError(f"{gltfs[0]}: no such file")
+        arrays = bake_gltf(gltfs[0], args.frames, args.fps, args.skin or "smooth")
+    else:
+        from engine.commands._scene_args import scene_from_args
+
+        scene = scene_from_args(args)
+        arrays = bake_scene(scene, args.frames, args.skin)
+    write_npz_atomic(out, arrays)
+    f, v = arrays["positions"].shape[:2]
+    print(f"wrote {out} ({f} frames, {v} vertices, {arrays['triangles'].shape[0]} triangles)",
+          file=sys.stderr)
+    return 0
+
+
+def bake_scene(scene, frames: tuple[int, int, int], skin: str | None) -> dict[str, np.ndarray]:
+    """The arrays of ``gpuskin bake`` for a scene's characters (numpy path; statics are
+    not included). Frame k is the scene after k steps of its motions' frame time."""
+    from engine.skinning.autoweights import player_rest_frame, smooth_layout
+    from engine.skinning.cpu import CpuSkinner
+    from engine.skinning.weighted import WeightedSkinner
+
+    batches = scene.batches()
+    if not batches:
+        raise GpuskinError("bake: the scene has no animated character")
+    skin = skin or "rigid"
+    skinners: list = []
+    rest, tris = [], []
+    base = 0
+    for b in batches:
+        n = b.num_instances
+        if skin == "rigid":
+            lay = b.layout
+            skinners.append(CpuSkinner(lay, n))
+        else:
+            lay = smooth_layout(b.model, b.characters[0].motions[0],
+                                player_rest_frame(b.characters[0].player))
+            skinners.append(WeightedSkinner(lay, n, "dqs" if skin == "dqs" else "lbs",
+                                            name=b.model.source))
+        for _ in range(n):
+            rest.append(lay.rest_positions)
+            tris.append(lay.triangles.astype(np.int64) + base)
+            base += lay.num_vertices
+    a, stop, step = frames
+    wanted = list(range(a, stop, step))
+    ft = min(ch.player.motion.frame_time for ch in scene.characters)
+    positions = np.empty((len(wanted), base, 3), np.float32)
+    normals = np.empty_like(positions)
+    scene.rewind()
+    k = 0
+    for f, frame in enumerate(wanted):
+        while k < frame:
+            scene.next_frame()
+            k += 1
+        start = 0
+        for b, sk in zip(batches, skinners, strict=True):
+            pal = b.palettes()
+            if isinstance(sk, CpuSkinner):
+                sk.absolute(pal)
+            else:
+                sk.skin(pal)
+            v = sk.positions.shape[0] * sk.positions.shape[1]
+            positions[f, start:start + v] = sk.positions.reshape(-1, 3)
+            normals[f, start:start + v] = sk.normals.reshape(-1, 3)
+            start += v
+    return {"positions": positions, "normals": normals,
+            "rest_positions": np.concatenate(rest).astype(np.float32),
+            "triangles": np.concatenate(tris).astype(np.uint32),
+            "times": np.array(wanted, np.float64) * ft}

@@ -1,0 +1,123 @@
+"""``gpuskin bake``: arrays, times, atomic writing, and the pose the viewer shows."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from engine.cli import main
+from engine.commands.bake import bake_gltf, frame_range, write_npz_atomic
+from engine.formats.gltf import load_gltf
+
+DATA = Path(__file__).parent / "data" / "gltf"
+
+
+def test_frame_range_parses_and_refuses():
+    assert frame_range("0:10") == (0, 10, 1)
+    assert frame_range("5:20:5") == (5, 20, 5)
+    import argparse
+
+    for bad in ("3:3", "a:b", "1:2:0", "-1:4", "1"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            frame_range(bad)
+
+
+def test_gltf_bake_samples_the_clip_at_fps_and_matches_the_spec(tmp_path):
+    out = tmp_path / "simple.npz"
+    assert main(["bake", str(DATA / "SimpleSkin.gltf"), "--frames", "0:40:3", "--fps", "8",
+                 "-o", str(out)]) == 0
+    d = np.load(out)
+    assert set(d.files) == {"positions", "normals", "rest_positions", "triangles", "times"}
+    times = np.arange(0, 40, 3) / 8.0
+    np.testing.assert_allclose(d["times"], times)
+    assert d["positions"].shape == (len(times), 10, 3) and d["positions"].dtype == np.float32
+    assert d["normals"].shape == d["positions"].shape
+    asset = load_gltf(DATA / "SimpleSkin.gltf")
+    np.testing.assert_array_equal(d["triangles"], asset.model.triangles)
+    rest = asset.model.positions.astype(np.float64)
+    for f, t in enumerate(times):
+        sk = asset.skin_matrices(asset.clips[0], t)
+        m = np.einsum("vk,vkij->vij", asset.weights.astype(np.float64), sk[asset.joints])
+        ref = np.einsum("vij,vj->vi", m, np.c_[rest, np.ones(len(rest))])[:, :3]
+        assert np.abs(d["positions"][f] - ref).max() <= 1e-5
+    assert not [p for p in tmp_path.iterdir() if p.name != "simple.npz"]  # no temp left
+
+
+def test_gltf_bake_dqs_and_rigid_differ_from_lbs_where_weights_blend():
+    lbs = bake_gltf(str(DATA / "SimpleSkin.gltf"), (8, 9, 1), 8.0, "smooth")
+    dqs = bake_gltf(str(DATA / "SimpleSkin.gltf"), (8, 9, 1), 8.0, "dqs")
+    rigid = bake_gltf(str(DATA / "SimpleSkin.gltf"), (8, 9, 1), 8.0, "rigid")
+    # vertices 0, 1 (weight 1 on the root joint) agree; the blended middle ones do not
+    np.testing.assert_allclose(lbs["positions"][0, :2], dqs["positions"][0, :2], atol=1e-6)
+    assert np.abs(lbs["positions"][0, 4:6] - dqs["positions"][0, 4:6]).max() > 1e-3
+    assert np.abs(lbs["positions"][0, 4:6] - rigid["positions"][0, 4:6]).max() > 1e-3
+    # DQS keeps the strip's width (1) where LBS pinches it
+    w_dqs = np.linalg.norm(dqs["positions"][0, 4] - dqs["positions"][0, 5])
+    w_lbs = np.linalg.norm(lbs["positions"][0, 4] - lbs["positions"][0, 5])
+    assert w_dqs == pytest.approx(1.0, abs=1e-5)
+    assert w_lbs < 0.99
+
+
+def test_atomic_write_leaves_the_old_file_on_failure(tmp_path):
+    target = tmp_path / "x.npz"
+    write_npz_atomic(target, {"a": np.arange(3)})
+
+    class Boom:
+        def __array__(self, *a, **k):
+            raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError):
+        write_npz_atomic(target, {"a": Boom()})  # type: ignore[dict-item]
+    np.testing.assert_array_equal(np.load(target)["a"], np.arange(3))
+    assert [p.name for p in tmp_path.iterdir()] == ["x.npz"]
+
+
+def test_bad_arguments_are_one_line_and_exit_2(tmp_path, capsys):
+    assert main(["bake", str(DATA / "SimpleSkin.gltf"), "--frames", "0:4", "-o",
+                 str(tmp_path / "x.txt")]) == 2
+    assert "writes an .npz" in capsys.readouterr().err
+    assert main(["bake", str(tmp_path / "none.glb"), "--frames", "0:4", "-o",
+                 str(tmp_path / "x.npz")]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+@pytest.mark.gl
+def test_scene_bake_matches_the_viewers_gpu_pose(tmp_path, ctx):
+    from engine.commands.render import _step_to
+    from engine.demo import build_demo
+    from engine.gpu.render import SceneRenderer
+
+    demo = build_demo(detail=0.3)
+    exported = tmp_path / "demo"
+    from engine.demo import export_demo
+
+    export_demo(exported, demo)
+    out = tmp_path / "demo.npz"
+    assert main(["bake", str(exported / "scene.toml"), "--frames", "3:12:4", "-o",
+                 str(out)]) == 0
+    d = np.load(out)
+    from engine.scenefile import load_scene
+
+    scene = load_scene(exported / "scene.toml")
+    renderer = SceneRenderer(ctx, scene, (64, 64))
+    try:
+        for f, frame in enumerate(range(3, 12, 4)):
+            _step_to(scene, frame)
+            renderer.update("absolute")
+            gpu = np.concatenate([renderer.skin.read_positions(b).reshape(-1, 3)
+                                  for b in range(len(scene.batches()))])
+            extent = np.ptp(gpu, axis=0).max()
+            assert np.abs(d["positions"][f] - gpu).max() <= 1e-5 * extent
+    finally:
+        renderer.release()
+    smooth = tmp_path / "smooth.npz"
+    assert main(["bake", str(exported / "scene.toml"), "--frames", "0:12:6", "--skin",
+                 "smooth", "-o", str(smooth)]) == 0
+    from engine.skinning.autoweights import seam_gap
+
+    s = np.load(smooth)
+    assert s["positions"].shape[1] == s["rest_positions"].shape[0]
+    # per character (each its own rest copy), seams stay closed
+    assert seam_gap(s["rest_positions"][:1000], s["positions"][:, :1000]) <= 1e-6
