@@ -58,6 +58,21 @@ import numpy as np
 from engine.formats.model import Material, Model
 from engine.gpu import bindings
 from engine.gpu.camera import Camera
+from engine.gpu.culling import (
+    bounding_sphere,
+    closed_outward,
+    frustum_planes,
+    runs,
+    spheres_visible,
+)
+from engine.gpu.lod import (
+    HYSTERESIS,
+    LEVEL_KEEP,
+    THRESHOLDS_PX,
+    choose_level,
+    projected_height,
+    simplify_cluster,
+)
 from engine.gpu.shaders import program
 from engine.gpu.skin import DEFAULT_WORKGROUP_SIZE, FORMS, SkinPass, pack_normals
 from engine.gpu.textures import TextureCache
@@ -67,6 +82,12 @@ log = logging.getLogger(__name__)
 SKINNING_PATHS = ("gpu", "cpu")
 DEFAULT_SAMPLES = 4
 _DEFAULT_MATERIAL = Material("default")
+
+
+def _scale_of(m: np.ndarray) -> float:
+    """The largest axis scale of a (4, 4) affine matrix."""
+    a = np.asarray(m, np.float64)[:3, :3]
+    return float(np.sqrt((a * a).sum(axis=0).max()))
 
 
 def placement_matrix(placement: Any) -> np.ndarray:
@@ -83,15 +104,53 @@ def placement_matrix(placement: Any) -> np.ndarray:
 
 @dataclass
 class _Draw:
-    """One indexed draw: ``count`` indices from ``first`` of a VAO's index buffer."""
+    """One material draw over clusters ``clusters`` (contiguous in its VAO's indices).
+
+    Each frame the visible clusters' index runs are drawn; a run of adjacent
+    visible clusters is one range, so a part seen whole, on every instance of a
+    batch, is still one range.
+    """
 
     material: Material
-    first: int
-    count: int
+    vao: int
+    clusters: slice
+    cull: bool = False  # back faces culled (the part is closed and wound outward)
+    level: int = 0  # LOD level of these indices; -1: drawn at every level
     # transparent parts only: rest-space centroid and the palette slot that moves it
     centroid: np.ndarray | None = None
     matrix: int = -1  # index into the skin pass's palette staging, -1 = fixed
-    vao: int = 0
+
+
+class _Clusters:
+    """Build-time lists of clusters (index ranges) and of their bounding spheres.
+
+    A *sphere* belongs to one instance's part and palette slot (or one static
+    part and group); clusters of every LOD level of that piece share it.
+    """
+
+    def __init__(self) -> None:
+        self.first: list[int] = []
+        self.count: list[int] = []
+        self.sphere: list[int] = []
+        self.level: list[int] = []
+        self.instance: list[int] = []
+        self.centre: list[np.ndarray] = []
+        self.radius: list[float] = []
+        self.row: list[int] = []
+
+    def add_sphere(self, centre: np.ndarray, radius: float, row: int) -> int:
+        self.centre.append(np.asarray(centre, np.float64))
+        self.radius.append(float(radius))
+        self.row.append(int(row))
+        return len(self.centre) - 1
+
+    def add(self, first: int, count: int, sphere: int, level: int, instance: int) -> int:
+        self.first.append(int(first))
+        self.count.append(int(count))
+        self.sphere.append(int(sphere))
+        self.level.append(int(level))
+        self.instance.append(int(instance))
+        return len(self.first) - 1
 
 
 class SceneRenderer:
@@ -117,6 +176,8 @@ class SceneRenderer:
         workgroup_size: int = DEFAULT_WORKGROUP_SIZE,
         packed_normals: bool = False,
         slot_groups: bool = False,
+        culling: bool = True,
+        lod: bool = False,
     ) -> None:
         self.ctx = ctx
         self.scene = scene
@@ -151,13 +212,30 @@ class SceneRenderer:
         self.textures = TextureCache(ctx)
         defines = {"PACKED_NORMALS": int(packed_normals)}
         self._mesh = self._own(program(ctx, "raster/mesh.vert", "raster/mesh.frag", defines))
+        # The same program for materials with no texture: no sampling of a white one.
+        self._mesh_plain = self._own(program(ctx, "raster/mesh.vert", "raster/mesh.frag",
+                                             {**defines, "TEXTURED": 0}))
+        #: False: every material through the textured program (0.1's way), for comparison
+        self.shader_variants = True
         self._lines = self._own(program(ctx, "raster/lines.vert", "raster/lines.frag"))
-        self._vaos: list[moderngl.VertexArray] = []
+        self._vaos: list[moderngl.VertexArray] = []  # with the textured program
+        self._plain_vaos: list[moderngl.VertexArray] = []  # the same, untextured program
         self._opaque: list[_Draw] = []
         self._transparent: list[_Draw] = []
+        self._cl = _Clusters()
+        self._build_lod = bool(lod)
+        self._lod_cache: dict[tuple[int, int], list[list[np.ndarray]]] = {}
         self._build_skinned()
         for static in getattr(scene, "statics", []):
             self._build_static(static.model, placement_matrix(static.placement))
+        self._finish_clusters()
+        self._lod_cache.clear()
+        self.culling = bool(culling)
+        self.lod = self._build_lod
+        self.lod_thresholds = THRESHOLDS_PX
+        self.lod_hysteresis = HYSTERESIS
+        #: triangles of the last ``draw``: ``drawn`` of ``submitted`` (the full scene)
+        self.stats = {"drawn": 0, "submitted": self._full_triangles, "draws": 0}
         self._line_buffer: moderngl.Buffer | None = None
         self._line_vao: moderngl.VertexArray | None = None
         self._line_capacity = 0
@@ -165,6 +243,8 @@ class SceneRenderer:
         self._resolve: moderngl.Framebuffer | None = None
         self._cpu = None
         self._cpu_current = False
+        self._pose_palettes: np.ndarray | None = None  # (rows, 4, 4) of the pose drawn
+        self._absolute: np.ndarray | None = None
         self._incremental_ready = False
         self.size = (0, 0)
         self.resize(*size)
@@ -180,49 +260,37 @@ class SceneRenderer:
     def _fmt(self) -> str:
         return "3f u4" if self.packed_normals else "3f 3f"
 
-    def _add_parts(self, parts, materials, triangles, base_vertices, vao_index, first,
-                   mover=None) -> np.ndarray:
-        """Index data of every part for each instance ``base_vertices[i]``; records draws.
-
-        Part-major order, so one draw covers a part of all instances of a batch;
-        transparent parts get one draw per instance, for sorting. ``first`` is the
-        index these indices start at in the VAO's index buffer; ``mover(part, i)``
-        gives a transparent part's rest centroid and its palette matrix.
-        """
-        chunks = []
-        for part in parts:
-            if part.count == 0:
-                continue
-            tris = np.asarray(triangles[part.first:part.first + part.count], np.uint32)
-            material = materials.get(part.material, _DEFAULT_MATERIAL)
-            blocks = [tris + np.uint32(base) for base in base_vertices]
-            if material.transparent:
-                for i, block in enumerate(blocks):
-                    centroid, matrix = mover(part, i) if mover else (None, -1)
-                    self._transparent.append(
-                        _Draw(material, first, block.size, centroid, matrix, vao_index))
-                    first += block.size
-            else:
-                count = sum(b.size for b in blocks)
-                self._opaque.append(_Draw(material, first, count, vao=vao_index))
-                first += count
-            chunks.extend(blocks)
-        if not chunks:
-            return np.zeros(0, np.uint32)
-        return np.concatenate([c.reshape(-1) for c in chunks])
+    def _finish_clusters(self) -> None:
+        cl = self._cl
+        self._cl_first = np.asarray(cl.first, np.int64)
+        self._cl_count = np.asarray(cl.count, np.int64)
+        self._cl_sphere = np.asarray(cl.sphere, np.int64)
+        self._cl_level = np.asarray(cl.level, np.int64)
+        self._cl_instance = np.asarray(cl.instance, np.int64)
+        self._sp_centre = np.asarray(cl.centre, np.float64).reshape(-1, 3)
+        self._sp_radius = np.asarray(cl.radius, np.float64)
+        self._sp_row = np.asarray(cl.row, np.int64)
+        self._sp_skinned = np.flatnonzero(self._sp_row >= 0)
+        # the instance each sphere belongs to (for the instance's centre, for LOD)
+        owner = np.full(len(self._sp_radius), -1, np.int64)
+        owner[self._cl_sphere] = self._cl_instance
+        self._sp_owner = owner[self._sp_skinned]
+        self._num_instances = int(self._cl_instance.max()) + 1 if len(self._cl_instance) else 0
+        self._inst_level = np.zeros(self._num_instances, np.int64)
+        full = np.isin(self._cl_level, (-1, 0))
+        self._full_triangles = int(self._cl_count[full].sum()) // 3
+        self._cl = _Clusters()
 
     def _make_vao(self, vertex_buffer, uv_buffer, indices) -> int:
         if not indices.size:  # GL has no empty buffers; nothing will be drawn from it
             indices = np.zeros(3, np.uint32)
         ibo = self._own(self.ctx.buffer(indices.tobytes()))
-        vao = self._own(self.ctx.vertex_array(
-            self._mesh,
-            [(vertex_buffer, self._fmt(), "in_position", "in_normal"),
-             (uv_buffer, "2f", "in_uv")],
-            index_buffer=ibo,
-            index_element_size=4,
-        ))
-        self._vaos.append(vao)
+        for prog, vaos in ((self._mesh, self._vaos), (self._mesh_plain, self._plain_vaos)):
+            content = [(vertex_buffer, self._fmt(), "in_position", "in_normal")]
+            if "in_uv" in prog:  # the untextured program has no use for UVs
+                content.append((uv_buffer, "2f", "in_uv"))
+            vaos.append(self._own(self.ctx.vertex_array(
+                prog, content, index_buffer=ibo, index_element_size=4)))
         return len(self._vaos) - 1
 
     def _build_skinned(self) -> None:
@@ -232,25 +300,71 @@ class SceneRenderer:
         vao_index = len(self._vaos)
         first = 0
         palette_base = 0
+        instance_base = 0
         for b, batch in enumerate(self.batches):
             lay = batch.layout
             n = len(batch.characters)
             uvs.append(np.tile(np.asarray(lay.uvs, np.float32), (n, 1)))
             bases = [self.skin.batch_offsets[b] + i * lay.num_vertices for i in range(n)]
-
-            def mover(part, i, lay=lay, base=palette_base):
-                corners = lay.triangles[part.first:part.first + part.count].reshape(-1)
-                slot = int(np.bincount(lay.bone_index[corners]).argmax())
-                centroid = lay.rest_positions[corners].astype(np.float64).mean(axis=0)
-                return centroid, base + i * lay.num_slots + slot
-
-            chunk = self._add_parts(lay.parts, batch.materials, lay.triangles, bases,
-                                    vao_index, first, mover)
-            first += chunk.size
-            chunks.append(chunk)
+            # A mirrored instance turns its parts inside out: no culling for its batch.
+            upright = all(np.linalg.det(np.asarray(ch.G, np.float64)[:3, :3]) > 0
+                          for ch in batch.characters)
+            rest = lay.rest_positions
+            for part in lay.parts:
+                if part.count == 0:
+                    continue
+                tris = np.asarray(lay.triangles[part.first:part.first + part.count], np.int64)
+                material = batch.materials.get(part.material, _DEFAULT_MATERIAL)
+                slot_of = lay.bone_index[tris[:, 0]]
+                slots = np.unique(slot_of)
+                pieces = [tris[slot_of == s] for s in slots]
+                spheres = [[self._cl.add_sphere(*bounding_sphere(rest[piece.reshape(-1)]),
+                                                palette_base + i * lay.num_slots + int(s))
+                            for s, piece in zip(slots, pieces, strict=True)]
+                           for i in range(n)]
+                if material.transparent:
+                    corners = tris.reshape(-1)
+                    slot = int(np.bincount(lay.bone_index[corners]).argmax())
+                    centroid = rest[corners].astype(np.float64).mean(axis=0)
+                    for i in range(n):
+                        c0 = len(self._cl.first)
+                        for piece, sphere in zip(pieces, spheres[i], strict=True):
+                            self._cl.add(first, piece.size, sphere, -1, instance_base + i)
+                            chunks.append(piece + bases[i])
+                            first += piece.size
+                        self._transparent.append(_Draw(
+                            material, vao_index, slice(c0, len(self._cl.first)), level=-1,
+                            centroid=centroid, matrix=palette_base + i * lay.num_slots + slot))
+                    continue
+                levels = self._levels_of(lay, part, pieces)
+                for level, level_pieces in enumerate(levels):
+                    cull = upright and all(closed_outward(rest, q) for q in level_pieces)
+                    c0 = len(self._cl.first)
+                    for i in range(n):
+                        for piece, sphere in zip(level_pieces, spheres[i], strict=True):
+                            self._cl.add(first, piece.size, sphere, level, instance_base + i)
+                            chunks.append(piece.astype(np.uint32) + np.uint32(bases[i]))
+                            first += piece.size
+                    self._opaque.append(_Draw(material, vao_index,
+                                              slice(c0, len(self._cl.first)), cull, level))
             palette_base += n * lay.num_slots
+            instance_base += n
         uv = self._own(self.ctx.buffer(np.concatenate(uvs).tobytes()))
-        self._make_vao(self.skin.output, uv, np.concatenate(chunks))
+        indices = (np.concatenate([c.reshape(-1) for c in chunks]).astype(np.uint32)
+                   if chunks else np.zeros(0, np.uint32))
+        self._make_vao(self.skin.output, uv, indices)
+
+    def _levels_of(self, lay, part, pieces: list[np.ndarray]) -> list[list[np.ndarray]]:
+        """The part's pieces (one a palette slot) at every LOD level (level 0: as is)."""
+        if not self._build_lod:
+            return [pieces]
+        key = (id(lay), part.first)
+        if key not in self._lod_cache:
+            levels = [pieces]
+            for keep in LEVEL_KEEP[1:]:
+                levels.append([simplify_cluster(lay.rest_positions, q, keep) for q in pieces])
+            self._lod_cache[key] = levels
+        return self._lod_cache[key]
 
     def _build_static(self, model: Model, matrix: np.ndarray) -> None:
         p = model.positions.astype(np.float64) @ matrix[:3, :3].T + matrix[:3, 3]
@@ -267,13 +381,36 @@ class SceneRenderer:
         vbo = self._own(self.ctx.buffer(np.ascontiguousarray(data).tobytes()))
         uv = self._own(self.ctx.buffer(np.ascontiguousarray(model.uvs, np.float32).tobytes()))
         vao_index = len(self._vaos)
-
-        def mover(part, i):
-            corners = model.triangles[part.first:part.first + part.count].reshape(-1)
-            return p[corners].mean(axis=0), -1
-
-        indices = self._add_parts(model.parts, model.materials, model.triangles, [0],
-                                  vao_index, 0, mover)
+        chunks = []
+        first = 0
+        group_set = np.asarray(model.triangle_group_set)
+        for part in model.parts:
+            if part.count == 0:
+                continue
+            span = np.arange(part.first, part.first + part.count)
+            # One cluster per group of the part (a prop, a column), in file order.
+            groups = group_set[span]
+            order = np.argsort(groups, kind="stable")
+            tris = np.asarray(model.triangles, np.int64)[span[order]]
+            cuts = np.flatnonzero(np.diff(groups[order])) + 1
+            pieces = np.split(tris, cuts)
+            material = model.materials.get(part.material, _DEFAULT_MATERIAL)
+            c0 = len(self._cl.first)
+            for piece in pieces:
+                sphere = self._cl.add_sphere(*bounding_sphere(p[piece.reshape(-1)]), -1)
+                self._cl.add(first, piece.size, sphere, -1, -1)
+                chunks.append(piece)
+                first += piece.size
+            clusters = slice(c0, len(self._cl.first))
+            if material.transparent:
+                centroid = p[tris.reshape(-1)].mean(axis=0)
+                self._transparent.append(_Draw(material, vao_index, clusters, level=-1,
+                                               centroid=centroid))
+            else:
+                cull = all(closed_outward(p, q) for q in pieces)
+                self._opaque.append(_Draw(material, vao_index, clusters, cull, -1))
+        indices = (np.concatenate([c.reshape(-1) for c in chunks]).astype(np.uint32)
+                   if chunks else np.zeros(0, np.uint32))
         self._make_vao(vbo, uv, indices)
 
     # -- per frame ---------------------------------------------------------------
@@ -346,6 +483,19 @@ class SceneRenderer:
         for batch, view in zip(self.batches, views, strict=True):
             batch.palettes(form, out=view)
         self._skin_with(form)
+        if form == "absolute":
+            self._pose_palettes = self.skin.palette_staging
+        else:  # the staging holds frame-to-frame steps: culling needs the pose itself
+            if self._absolute is None:
+                self._absolute = np.zeros_like(self.skin.palette_staging)
+            start = 0
+            for batch in self.batches:
+                rows = batch.num_instances * batch.layout.num_slots
+                view = self._absolute[start:start + rows].reshape(
+                    batch.num_instances, batch.layout.num_slots, 4, 4)
+                batch.palettes("absolute", out=view)
+                start += rows
+            self._pose_palettes = self._absolute
 
     def _skin_with(self, form: str) -> None:
         if self.skinning == "gpu":
@@ -422,20 +572,25 @@ class SceneRenderer:
         w, h = fbo.viewport[2:] if fbo.viewport else fbo.size
         return w / max(h, 1)
 
-    def _set_material(self, m: Material) -> None:
-        prog = self._mesh
+    def _set_material(self, m: Material) -> list[moderngl.VertexArray]:
+        """Set ``m``'s uniforms and texture; returns the VAOs of the program it needs."""
+        tex = self.textures.get(m)
+        textured = tex is not None or not self.shader_variants
+        prog = self._mesh if textured else self._mesh_plain
         prog["ka"].value = tuple(m.ka)
         prog["kd"].value = tuple(m.kd)
         prog["ks"].value = tuple(m.ks)
         prog["ke"].value = tuple(m.ke)
         prog["ns"].value = float(m.ns)
         prog["opacity"].value = float(m.d)
-        tex = self.textures.get(m) or self.textures.white
-        tex.use(bindings.TEXTURE_DIFFUSE)
+        if textured:
+            (tex or self.textures.white).use(bindings.TEXTURE_DIFFUSE)
+            return self._vaos
+        return self._plain_vaos
 
     def _transparent_order(self) -> list[_Draw]:
         eye = self.camera.eye
-        staging = self.skin.palette_staging if self.skin is not None else None
+        staging = self._pose_palettes
 
         def depth(d: _Draw) -> float:
             c = np.asarray(d.centroid, np.float64)
@@ -445,6 +600,61 @@ class SceneRenderer:
             return float(np.dot(c - eye, c - eye))
 
         return sorted(self._transparent, key=depth, reverse=True)
+
+    def _render_runs(self, vao: moderngl.VertexArray, d: _Draw, starts: np.ndarray,
+                     stops: np.ndarray) -> tuple[int, int]:
+        """Draw the clusters ``starts[k]:stops[k]`` (relative to ``d.clusters``) of ``d``
+        with ``vao``; returns (indices drawn, draw calls)."""
+        c0 = d.clusters.start
+        total = 0
+        for a, b in zip(starts.tolist(), stops.tolist(), strict=True):
+            first = int(self._cl_first[c0 + a])
+            last = c0 + b - 1
+            count = int(self._cl_first[last] + self._cl_count[last]) - first
+            vao.render(moderngl.TRIANGLES, vertices=count, first=first)
+            total += count
+        return total, len(starts)
+
+    def _visible(self, vp: np.ndarray) -> np.ndarray:
+        """(C,) bool: the clusters to draw this frame (in view, at the instance's level)."""
+        n = len(self._cl_first)
+        centre = self._sp_centre
+        radius = self._sp_radius
+        staging = self._pose_palettes
+        if staging is not None and len(self._sp_skinned) and (self.culling or self.lod):
+            centre = centre.copy()
+            radius = radius.copy()
+            k = self._sp_skinned
+            m = staging[self._sp_row[k]].astype(np.float64)
+            centre[k] = np.einsum("kij,kj->ki", m[:, :3, :3], centre[k]) + m[:, :3, 3]
+            radius[k] = radius[k] * np.sqrt((m[:, :3, :3] ** 2).sum(axis=1).max(axis=1))
+        if self.culling:
+            sphere_in = spheres_visible(frustum_planes(vp), centre, radius)
+            visible = sphere_in[self._cl_sphere]
+        else:
+            visible = np.ones(n, bool)
+        level = np.zeros(self._num_instances + 1, np.int64)  # [-1]: statics
+        if self.lod and self._build_lod and self._num_instances:
+            level[:-1] = self._choose_levels(centre, radius)
+        return visible & ((self._cl_level == -1) | (self._cl_level == level[self._cl_instance]))
+
+    def _choose_levels(self, centre: np.ndarray, radius: np.ndarray) -> np.ndarray:
+        """(instances,) LOD level of each instance from its projected size, with hysteresis."""
+        k = self._sp_skinned
+        owner = self._sp_owner
+        count = np.maximum(np.bincount(owner, minlength=self._num_instances), 1)
+        mid = np.stack([np.bincount(owner, centre[k, a], self._num_instances)
+                        for a in range(3)], axis=1) / count[:, None]
+        reach = np.linalg.norm(centre[k] - mid[owner], axis=1) + radius[k]
+        r = np.zeros(self._num_instances)
+        np.maximum.at(r, owner, reach)
+        dist = np.linalg.norm(mid - self.camera.eye, axis=1)
+        size = projected_height(r, dist, self.camera.fov_y, self.size[1])
+        levels = len(LEVEL_KEEP)
+        self._inst_level = np.minimum(
+            choose_level(size, self._inst_level, self.lod_thresholds[:levels - 1],
+                         self.lod_hysteresis), levels - 1)
+        return self._inst_level
 
     def draw(self, framebuffer: moderngl.Framebuffer | None = None) -> None:
         """Draw the scene into ``framebuffer`` (default: the offscreen target)."""
@@ -456,34 +666,55 @@ class SceneRenderer:
         fbo.clear(*self.background, 1.0, depth=1.0)
         vp = self.camera.view_projection(self.size[0] / self.size[1])
         vp_bytes = vp.T.astype(np.float32).tobytes()
-        prog = self._mesh
-        prog["view_projection"].write(vp_bytes)
-        prog["eye"].value = tuple(self.camera.eye)
-        prog["light_position"].value = tuple(np.asarray(self.light_position, np.float64))
-        prog["light_color"].value = tuple(self.light_color)
-        prog["ambient_light"].value = tuple(self.ambient_light)
-        prog["diffuse_map"].value = bindings.TEXTURE_DIFFUSE
+        for prog in (self._mesh, self._mesh_plain):
+            prog["view_projection"].write(vp_bytes)
+            prog["eye"].value = tuple(self.camera.eye)
+            prog["light_position"].value = tuple(np.asarray(self.light_position, np.float64))
+            prog["light_color"].value = tuple(self.light_color)
+            prog["ambient_light"].value = tuple(self.ambient_light)
+        self._mesh["diffuse_map"].value = bindings.TEXTURE_DIFFUSE
 
+        visible = self._visible(vp)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
         ctx.depth_mask = True
         ctx.wireframe = self.wireframe
+        culling = None
+        material = None
+        drawn = draws = 0
         try:
             for d in self._opaque:
-                self._set_material(d.material)
-                self._vaos[d.vao].render(moderngl.TRIANGLES, vertices=d.count, first=d.first)
+                starts, stops = runs(visible[d.clusters])
+                if not len(starts):
+                    continue
+                cull = d.cull and self.culling and not self.wireframe
+                if cull is not culling:
+                    (ctx.enable if cull else ctx.disable)(moderngl.CULL_FACE)
+                    culling = cull
+                if d.material is not material:
+                    vaos = self._set_material(d.material)
+                    material = d.material
+                drawn_now, draws_now = self._render_runs(vaos[d.vao], d, starts, stops)
+                drawn += drawn_now
+                draws += draws_now
+            ctx.disable(moderngl.CULL_FACE)
             if self._transparent:
                 ctx.enable(moderngl.BLEND)
                 ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
                 ctx.depth_mask = False
                 for d in self._transparent_order():
-                    self._set_material(d.material)
-                    self._vaos[d.vao].render(moderngl.TRIANGLES, vertices=d.count,
-                                             first=d.first)
+                    starts, stops = runs(visible[d.clusters])
+                    if not len(starts):
+                        continue
+                    vaos = self._set_material(d.material)
+                    drawn_now, draws_now = self._render_runs(vaos[d.vao], d, starts, stops)
+                    drawn += drawn_now
+                    draws += draws_now
         finally:
             ctx.depth_mask = True
-            ctx.disable(moderngl.BLEND)
+            ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
             ctx.wireframe = False
+        self.stats = {"drawn": drawn // 3, "submitted": self._full_triangles, "draws": draws}
         self._draw_lines(vp_bytes)
 
     def _lines_data(self) -> tuple[np.ndarray, int]:

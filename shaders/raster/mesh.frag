@@ -2,6 +2,9 @@
 // Blinn-Phong with the MTL's Ka, Kd (times map_Kd), Ks, Ns, Ke and d, one point
 // light, in linear space; the result is encoded to sRGB here.
 #include "srgb.glsl"
+#ifndef TEXTURED
+#define TEXTURED 1  // 0: a material without map_Kd (its texture would be white)
+#endif
 
 in vec3 world_position;
 in vec3 world_normal;
@@ -32,7 +35,11 @@ void main() {
     vec3 l = to_light * inversesqrt(dist2);
     vec3 v = normalize(eye - world_position);
     vec3 h = normalize(l + v);
+#if TEXTURED
     vec4 tex = texture(diffuse_map, uv);
+#else
+    vec4 tex = vec4(1.0);
+#endif
     vec3 albedo = kd * tex.rgb;
     float lambert = max(dot(n, l), 0.0);
     float spec = lambert > 0.0 ? pow(max(dot(n, h), 0.0), max(ns, 1.0)) : 0.0;
