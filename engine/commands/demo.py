@@ -43,6 +43,14 @@ def register(subparsers) -> None:
                    help="write the demo's OBJ/MTL/BVH files and scene.toml to DIR and exit")
     p.add_argument("--detail", type=float, default=1.0, metavar="F",
                    help="tessellation factor (default 1.0: about 80k triangles)")
+    p.add_argument("--crowd", type=int, default=None, metavar="N",
+                   help="N of the demo's characters on a larger plaza instead of the demo "
+                        "(about 10,400 triangles each: 100 is about a million)")
+    p.add_argument("--lod", choices=("on", "off"), default=None,
+                   help="fewer triangles for far characters (default: on in a window, off "
+                        "headless, where every frame keeps full detail)")
+    p.add_argument("--dynamic-resolution", action="store_true",
+                   help="in a window, draw smaller and scale up while frames miss their budget")
     p.set_defaults(func=run)
 
 
@@ -53,7 +61,14 @@ def run(args: argparse.Namespace) -> int:
         raise GpuskinError(f"--frames: must be >= 1, got {args.frames}")
     if not 0.1 <= args.detail <= 4.0:
         raise GpuskinError(f"--detail: must be between 0.1 and 4, got {args.detail:g}")
-    demo = build_demo(detail=args.detail)
+    if args.crowd is not None and not 1 <= args.crowd <= 10_000:
+        raise GpuskinError(f"--crowd: must be between 1 and 10000, got {args.crowd}")
+    if args.crowd is not None:
+        from engine.demo.crowd import build_crowd
+
+        demo = build_crowd(args.crowd, detail=args.detail)
+    else:
+        demo = build_demo(detail=args.detail)
     if args.export is not None:
         path = export_demo(args.export, demo)
         files = sorted(p.name for p in Path(args.export).iterdir())
@@ -68,16 +83,20 @@ def run(args: argparse.Namespace) -> int:
 
         if display_available():
             try:
-                return _view(scene, demo, args.size or (1280, 720), args.frames)
+                return _view(scene, demo, args.size or (1280, 720), args.frames,
+                             lod=args.lod != "off", dynamic=args.dynamic_resolution)
             except ViewerError as exc:
                 print(f"demo: {exc}; rendering headless instead", file=sys.stderr)
         else:
             print("demo: no display; rendering headless instead", file=sys.stderr)
-    _headless(scene, demo, args.size or (640, 360), args.frames or 90, Path(args.output))
+    _headless(scene, demo, args.size or (640, 360), args.frames or 90, Path(args.output),
+              lod=args.lod == "on")
     return 0
 
 
 def _aim(renderer, demo) -> None:
+    import numpy as np
+
     from engine.demo import SKY
 
     renderer.background = SKY
@@ -85,13 +104,16 @@ def _aim(renderer, demo) -> None:
     cam = demo.spec.camera
     camera.look_at(cam.eye, cam.target, (0.0, 1.0, 0.0))
     camera.fov_y = cam.fov
-    camera.near, camera.far = 0.1, 150.0
+    camera.near = 0.1
+    camera.far = max(150.0, 4.0 * float(np.linalg.norm(np.subtract(cam.eye, cam.target))))
 
 
-def _view(scene, demo, size, frames: int | None) -> int:
+def _view(scene, demo, size, frames: int | None, *, lod: bool = True,
+          dynamic: bool = False) -> int:
     from engine.viewer import Viewer
 
-    with Viewer(scene, size=size, title="gpuskin demo", out=sys.stdout) as viewer:
+    with Viewer(scene, size=size, title="gpuskin demo", out=sys.stdout, lod=lod,
+                dynamic_resolution=dynamic) as viewer:
         _aim(viewer.renderer, demo)
         viewer.state.light = [float(v) for v in demo.spec.light]
         drawn = viewer.run(frames)
@@ -99,7 +121,7 @@ def _view(scene, demo, size, frames: int | None) -> int:
     return 0
 
 
-def _headless(scene, demo, size, frames: int, out_dir: Path) -> None:
+def _headless(scene, demo, size, frames: int, out_dir: Path, *, lod: bool = False) -> None:
     import numpy as np
     from PIL import Image
 
@@ -113,7 +135,7 @@ def _headless(scene, demo, size, frames: int, out_dir: Path) -> None:
     start = time.perf_counter()
     ctx = create_headless()
     try:
-        renderer = SceneRenderer(ctx, scene, size)
+        renderer = SceneRenderer(ctx, scene, size, lod=lod)
         try:
             _aim(renderer, demo)
             renderer.light_position = np.asarray(demo.spec.light, dtype=np.float64)

@@ -40,6 +40,8 @@ def register(subparsers) -> None:
     p.add_argument("--axes", action="store_true", help="draw the axes (X red, Y green, Z blue)")
     p.add_argument("--skeleton", action="store_true", help="draw the skeletons")
     p.add_argument("--samples", type=int, default=4, help="MSAA samples (default 4, 0 = off)")
+    p.add_argument("--lod", choices=("on", "off"), default="off",
+                   help="fewer triangles for far characters (default off: full detail)")
     p.set_defaults(func=run)
 
 
@@ -113,7 +115,8 @@ def run(args: argparse.Namespace) -> int:
     scene = scene_from_args(args)
     ctx = create_headless()
     try:
-        renderer = SceneRenderer(ctx, scene, args.size, samples=args.samples)
+        renderer = SceneRenderer(ctx, scene, args.size, samples=args.samples,
+                                 lod=args.lod == "on")
         try:
             renderer.show_axes = args.axes
             renderer.show_skeleton = args.skeleton

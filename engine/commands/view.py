@@ -35,9 +35,15 @@ def register(subparsers) -> None:
                    help="close the window after N frames (default: when the user quits)")
     p.add_argument("--seconds", type=float, default=None, metavar="S",
                    help="close the window after S seconds")
+    p.add_argument("--lod", choices=("on", "off"), default="on",
+                   help="fewer triangles for far characters (default on)")
+    p.add_argument("--dynamic-resolution", action="store_true",
+                   help="draw smaller and scale up while frames miss their budget (the title "
+                        "shows the scale)")
     p.add_argument("--report", action="store_true",
                    help="at the end print JSON: frames, resident memory and live GL objects "
-                        "after the first frame and at the end, GL error (for long-run checks)")
+                        "after the first frame and at the end, GL error, FPS and triangles drawn "
+                        "of submitted (for long-run checks)")
     p.set_defaults(func=run)
 
 
@@ -51,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
     scene = scene_from_args(args)
     print("gpuskin view: H lists the keys", file=sys.stderr)
     with Viewer(scene, size=args.size, title="gpuskin view", fps_limit=args.fps_limit,
-                screenshot_dir=args.screenshot_dir, out=sys.stdout) as viewer:
+                screenshot_dir=args.screenshot_dir, out=sys.stdout, lod=args.lod == "on",
+                dynamic_resolution=args.dynamic_resolution) as viewer:
         viewer.run(args.frames, max_seconds=args.seconds)
         report = viewer.report()
     if args.report:

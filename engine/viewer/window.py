@@ -36,6 +36,7 @@ from engine.viewer.controls import (
     help_text,
 )
 from engine.viewer.diagnostics import live_gl_objects, resident_memory
+from engine.viewer.dynres import DynamicResolution
 from engine.viewer.egl_current import SuspendedEGL
 from engine.viewer.timing import FpsMeter, FrameLimiter
 
@@ -72,6 +73,17 @@ BUTTON_NAMES: dict[int, str] = {
 #: An event for ``event_script``: ("key", name, mods), ("press", button, mods),
 #: ("release", button), ("move", x, y), ("scroll", dy) or ("resize", w, h).
 Event = tuple
+
+
+def _count(n: int) -> str:
+    """A triangle count for the title: 830, 83.1k, 1.04M."""
+    if n >= 1_000_000:
+        return f"{n / 1e6:.2f}M"
+    if n >= 10_000:
+        return f"{n / 1e3:.0f}k"
+    if n >= 1000:
+        return f"{n / 1e3:.1f}k"
+    return str(n)
 
 
 class ViewerError(GpuskinError):
@@ -124,6 +136,10 @@ class Viewer:
         fixed_dt: seconds of animation per frame; None = wall time between frames.
         clock, sleep: the time source and sleep used for pacing and the FPS meter.
         screenshot_dir: where ``S`` / ``F12`` write PNGs.
+        lod: draw far characters with fewer triangles (see :mod:`engine.gpu.lod`).
+        dynamic_resolution: when a frame misses the FPS limit's budget (60 fps when
+            unlimited), draw the next ones smaller and scale them up; the title
+            shows the scale while it is below 1.
         out: where ``H`` prints the key list and screenshots their paths (the
             CLI passes stdout); None prints nothing.
     """
@@ -140,6 +156,8 @@ class Viewer:
         sleep: Callable[[float], None] = time.sleep,
         screenshot_dir: str | os.PathLike = ".",
         out: TextIO | None = None,
+        lod: bool = True,
+        dynamic_resolution: bool = False,
     ) -> None:
         if len(size) != 2 or min(size) <= 0:
             raise ValueError(f"size must be (width, height) > 0, got {size!r}")
@@ -149,6 +167,8 @@ class Viewer:
         self.screenshot_dir = Path(screenshot_dir)
         self.out = out
         self.frames = 0
+        self.lod = bool(lod)
+        self.dynamic = DynamicResolution() if dynamic_resolution else None
         self._rss_start = resident_memory()
         self._gl_objects_start: dict[str, int] = {}
         self._started = clock()
@@ -220,7 +240,7 @@ class Viewer:
         log.info("window context: %s, %s", info["GL_RENDERER"], info["GL_VERSION"])
         fb = self._fb_size = self.framebuffer_size
         self.ctx.screen.viewport = (0, 0, *fb)
-        self.renderer = SceneRenderer(self.ctx, self.scene, fb)
+        self.renderer = SceneRenderer(self.ctx, self.scene, fb, lod=self.lod)
         # Aim at the pose the first frame shows (the renderer aims at the rest
         # pose, where a BVH's root often is not: CMU files stand at y = 0 in
         # the rest pose and walk at hip height).
@@ -240,6 +260,8 @@ class Viewer:
         if self._overlay is not None:
             self._overlay.release()
             self._overlay = None
+        if self.dynamic is not None:
+            self.dynamic.release()
         if self.renderer is not None:
             self.renderer.release()
             self.renderer = None
@@ -392,7 +414,10 @@ class Viewer:
         w, h = self._fb_size
         if w > 0 and h > 0:  # minimised: keep playing, draw nothing
             self.renderer.update()
-            self.renderer.draw(self.ctx.screen)
+            if self.dynamic is not None:
+                self.dynamic.draw(self.renderer, self.ctx, self._fb_size)
+            else:
+                self.renderer.draw(self.ctx.screen)
             if Request.SCREENSHOT in self._pending_after_draw:
                 self._pending_after_draw.remove(Request.SCREENSHOT)
                 self.screenshot()
@@ -409,6 +434,8 @@ class Viewer:
         # FPS and frame twice a second (not every frame: each is a round trip
         # to the window system).
         key = (s.fps_limit, s.speed, s.paused, s.skinning)
+        if self.dynamic is not None:
+            self.dynamic.frame_done(self._clock(), s.fps_limit)
         if self._meter.tick() or key != self._status_key:
             self._status_key = key
             self._update_status()
@@ -467,8 +494,12 @@ class Viewer:
             else:
                 frame = f"{int(player.frame) + 1}/{player.track.num_frames}"
         state = "paused" if s.paused else f"{s.speed:g}x"
+        stats = self.renderer.stats
+        tris = f"{_count(stats['drawn'])}/{_count(stats['submitted'])} tris"
+        if self.dynamic is not None and self.dynamic.scale < 1.0:
+            tris += f" | res {self.dynamic.scale:.0%}"
         return (f"{self._meter.fps:.0f} fps | frame {frame} | speed {state} | "
-                f"limit {s.fps_limit_text} | {s.skinning.upper()} skinning")
+                f"limit {s.fps_limit_text} | {s.skinning.upper()} skinning | {tris}")
 
     def _update_status(self) -> None:
         self._status = self.status_text()
@@ -526,9 +557,14 @@ class Viewer:
     def report(self) -> dict:
         """Frames run, seconds open (on the viewer's clock), resident memory (bytes)
         and live GL objects after the first frame and now, the pending GL error."""
+        stats = self.renderer.stats
         return {
             "frames": self.frames,
             "seconds": self._clock() - self._started,
+            "fps": self._meter.fps,
+            "triangles_drawn": stats["drawn"],
+            "triangles_submitted": stats["submitted"],
+            "lod": self.lod,
             "rss_start": self._rss_start,
             "rss_now": resident_memory(),
             "gl_objects_start": self._gl_objects_start,
