@@ -36,6 +36,9 @@ SCALE_POINTS = (10_000, 80_000, 320_000, 1_200_000, 2_000_000)
 SCALE_POINTS_QUICK = (10_000, 80_000, 320_000)
 #: The simulated frame step of the animated cases (60 Hz).
 FRAME_DT = 1.0 / 60.0
+#: Characters of the crowd of ``frame_crowd`` (about 1M triangles), and with ``--quick``.
+CROWD = 100
+CROWD_QUICK = 20
 
 
 @dataclass
@@ -66,6 +69,7 @@ class BenchEnv:
         workgroup_size: the compute pass's workgroup size (None: the engine's default).
         packed_normals: the GPU path's snorm 10:10:10:2 normals (fewer bytes moved).
         samples: MSAA samples of the frame cases (None: the renderer's default).
+        crowd: characters of ``frame_crowd``'s crowd (default by ``quick``).
     """
 
     def __init__(
@@ -78,7 +82,10 @@ class BenchEnv:
         workgroup_size: int | None = None,
         packed_normals: bool = False,
         samples: int | None = None,
+        crowd: int | None = None,
     ) -> None:
+        if crowd is not None and crowd < 1:
+            raise ValueError(f"crowd: must be >= 1 characters, got {crowd}")
         if samples is not None and samples < 0:
             raise ValueError(f"samples: must be >= 0, got {samples}")
         if len(size) != 2 or int(size[0]) < 1 or int(size[1]) < 1:
@@ -95,6 +102,7 @@ class BenchEnv:
         self.workgroup_size = workgroup_size
         self.packed_normals = bool(packed_normals)
         self.samples = samples
+        self.crowd = int(crowd) if crowd is not None else (CROWD_QUICK if quick else CROWD)
         self._scene: Any = None
         self._ctx: Any = None
         self._tmp: tempfile.TemporaryDirectory | None = None
@@ -397,6 +405,71 @@ def case_frame_static(env: BenchEnv) -> Batches:
     yield from _single(_frame_workload(env, "frame_static", None))
 
 
+def view_frame_workload(env: BenchEnv, scene: Any, name: str, *, naive: bool = False
+                        ) -> Iterator[Workload]:
+    """One viewer frame at ``env.size`` without MSAA, short of the swap: advance the
+    clock, pose and skin on the GPU, draw (culling and LOD on), finish. ``naive``: the
+    same frame drawn as 0.1 drew it: every triangle, no culling, one program for every
+    material (untextured ones sample a white texture)."""
+    from engine.gpu.render import SceneRenderer
+
+    ctx = env.ctx
+    r = SceneRenderer(ctx, scene, env.size, samples=0, lod=not naive,
+                      **env.skin_pass_kwargs())
+    if naive:
+        r.culling = r.lod = r.shader_variants = False
+    if not r.apply_scene_view(scene):  # the viewer's framing
+        r.camera.frame_bounds(*r.current_bounds())
+
+    def run() -> None:
+        scene.advance(FRAME_DT)
+        r.update()
+        r.draw()
+        ctx.finish()
+
+    try:
+        run()
+        yield Workload(name, run, extra={
+            "size": list(env.size), "samples": 0, "naive": naive,
+            "triangles": int(scene.num_triangles), "characters": len(scene.characters),
+            "triangles_submitted": r.stats["submitted"], "triangles_drawn": r.stats["drawn"],
+            "draws": r.stats["draws"]})
+    finally:
+        r.release()
+
+
+def case_frame_view(env: BenchEnv) -> Batches:
+    """A viewer frame at 1280x720, no MSAA, culling and LOD on (the swap left out)."""
+    yield from _single(view_frame_workload(env, env.scene, "frame_view"))
+
+
+def case_frame_naive(env: BenchEnv) -> Batches:
+    """The same frame drawn as 0.1 drew it: every triangle, no culling, in the same order."""
+    yield from _single(view_frame_workload(env, env.scene, "frame_naive", naive=True))
+
+
+def crowd_scene(n: int) -> Any:
+    """``gpuskin demo --crowd n`` as a scene, posed one step past the start."""
+    from engine.demo.crowd import build_crowd
+
+    scene = build_crowd(n).scene()
+    scene.advance(FRAME_DT)
+    return scene
+
+
+def case_frame_crowd(env: BenchEnv) -> Batches:
+    """frame_view and frame_naive on ``gpuskin demo --crowd 100`` (about 1M triangles)."""
+    scene = crowd_scene(env.crowd)
+    tag = f"crowd{env.crowd}"
+    gens = [view_frame_workload(env, scene, f"frame_view.{tag}"),
+            view_frame_workload(env, scene, f"frame_naive.{tag}", naive=True)]
+    try:
+        yield [next(g) for g in gens]
+    finally:
+        for g in gens:
+            g.close()
+
+
 def pose_workload(scene: Any, name: str) -> Workload:
     """Clock advance + every character's pose and absolute palette, per character."""
     batches = scene.batches()
@@ -555,6 +628,9 @@ CASES: dict[str, Case] = {
         Case("frame_gpu", case_frame_gpu, True, group="frame"),
         Case("frame_cpu", case_frame_cpu, True, group="frame"),
         Case("frame_static", case_frame_static, True, group="frame"),
+        Case("frame_view", case_frame_view, True, group="frame"),
+        Case("frame_naive", case_frame_naive, True, group="frame"),
+        Case("frame_crowd", case_frame_crowd, True),
         Case("pose", case_pose, False, group="skin"),
         # On its own: OpenBLAS's and torch's worker threads keep spinning for a while
         # after a multi-threaded product returns, and would slow the next workload.

@@ -24,6 +24,7 @@ RATIOS: tuple[tuple[str, str], ...] = (
     ("frame_gpu", "frame_static"),
     ("frame_cpu", "frame_static"),
     ("frame_cpu", "frame_gpu"),
+    ("frame_view", "frame_naive"),
     ("peer_lbs", "gpu_skin"),
     ("peer_lbs", "cpu_skin"),
     ("peer_lbs_torch", "gpu_skin"),
@@ -41,6 +42,7 @@ TARGETS: dict[str, tuple[str, float]] = {
     "gpu_skin/floor": ("<=", 1.5),
     "cpu_skin_upload/floor": ("<=", 2.5),
     "frame_gpu/frame_static": ("<=", 1.15),
+    "frame_view/frame_naive": ("<=", 0.4),
     "peer_lbs/gpu_skin": (">=", 5.0),
     "cpu_skin_upload/gpu_skin": (">", 1.0),
     "pose_us": ("<=", 20.0),
@@ -114,13 +116,22 @@ def scale_summary(results: dict[str, Result]) -> dict[str, Any]:
     return out
 
 
+def ratio_pairs(results: dict[str, Result]) -> list[tuple[str, str]]:
+    """:data:`RATIOS`, plus ``frame_view.<crowd>/frame_naive.<crowd>`` for the crowd run."""
+    pairs = list(RATIOS)
+    for name in results:
+        if name.startswith("frame_view."):
+            pairs.append((name, "frame_naive." + name[len("frame_view."):]))
+    return pairs
+
+
 def compute_ratios(results: dict[str, Result], scale: dict[str, Any] | None = None
                    ) -> dict[str, float]:
     """Every :data:`RATIOS` entry both of whose medians were measured; with ``scale``,
     also the ratios of the per-vertex slopes (``slope:gpu_skin/floor``...), which
     leave out the fixed per-frame cost that dominates small scenes."""
     out: dict[str, float] = {}
-    for num, den in RATIOS:
+    for num, den in ratio_pairs(results):
         r = ratio(results, num, den)
         if r is not None:
             out[f"{num}/{den}"] = r
@@ -234,7 +245,7 @@ def run(
     # estimate least touched by other processes (timeit's advice); compare the two.
     report["ratios_min"] = {
         f"{num}/{den}": col.results[num].min_ms / col.results[den].min_ms
-        for num, den in RATIOS
+        for num, den in ratio_pairs(col.results)
         if num in col.results and den in col.results and col.results[den].min_ms > 0
     }
     report["targets"] = check_targets(ratios, col.results, scale)

@@ -66,6 +66,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="compute workgroup size (default: the engine's)")
     p.add_argument("--packed-normals", action="store_true",
                    help="GPU path with snorm 10:10:10:2 normals (36 bytes a vertex, not 48)")
+    p.add_argument("--crowd", type=int, default=None, metavar="N",
+                   help="characters in frame_crowd's crowd (default 100, 20 with --quick)")
     p.add_argument("--samples", type=int, metavar="N",
                    help="MSAA samples of the frame cases (default: the renderer's, 4)")
     p.add_argument("--repeat", type=int, metavar="N",
@@ -97,6 +99,8 @@ def run(args: argparse.Namespace) -> int:
         unknown = [c for c in cases if c not in CASES]
         if unknown:
             raise GpuskinError(f"bench: unknown case {unknown[0]!r} (known: {', '.join(CASES)})")
+    if args.crowd is not None and not 1 <= args.crowd <= 10_000:
+        raise GpuskinError(f"bench: --crowd must be 1..10000, got {args.crowd}")
     if args.samples is not None and args.samples < 0:
         raise GpuskinError(f"bench: --samples must be >= 0, got {args.samples}")
     if args.workgroup_size is not None and not 1 <= args.workgroup_size <= 1024:
@@ -109,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
         workgroup_size=args.workgroup_size,
         packed_normals=args.packed_normals,
         samples=args.samples,
+        crowd=args.crowd,
     )
     collector = suite.collector_for(args.quick)
     if args.repeat is not None:
