@@ -779,6 +779,15 @@ class SceneRenderer:
         w, h = self.size
         return np.frombuffer(raw, np.uint8).reshape(h, w, 3)[::-1].copy()
 
+    def read_depth(self) -> np.ndarray:
+        """(H, W) float32 window-space depth in [0, 1] (1 = nothing drawn) of the last
+        :meth:`render_image`, top row first; only without MSAA (``samples=0``)."""
+        if self._target is None or self.samples:
+            raise ValueError("read_depth: needs a render_image() with samples=0 first")
+        raw = self._target.read(components=1, attachment=-1, dtype="f4", alignment=1)
+        w, h = self.size
+        return np.frombuffer(raw, np.float32).reshape(h, w)[::-1].copy()
+
     def release(self) -> None:
         """Free every GL object the renderer owns (safe to call twice)."""
         self._release_targets()
