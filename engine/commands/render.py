@@ -82,6 +82,15 @@ class Progress:
         self.stream.flush()
 
 
+def _step_to(scene, frame: int) -> None:
+    """Every player at frame ``frame`` of its clip counted from the clip's start (the
+    motions' own numbering, as ``gpuskin bake`` counts; ``phase`` and ``speed`` not
+    applied: :class:`_Clock` is how ``render`` poses a scene)."""
+    scene.rewind()
+    for _ in range(frame):
+        scene.next_frame()
+
+
 def _frame_time(scene) -> float:
     times = [ch.player.motion.frame_time for ch in scene.characters]
     return min(times) if times else 1 / 30
