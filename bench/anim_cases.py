@@ -91,8 +91,7 @@ def pose_all_frames(motion: Motion | None = None, repeat: int = 10) -> dict[str,
     world = median_time(lambda: pose.world_matrices(motion), repeat)
 
     def build() -> None:
-        t = Track(motion)
-        t.skin()
+        Track(motion)
 
     track = median_time(build, repeat)
     return {
@@ -117,7 +116,7 @@ def pose_palette(motion: Motion | None = None, characters: int = 64,
 
         def step(dt=dt) -> None:
             scene.advance(dt)
-            batch.palettes("absolute", out=out)
+            batch.palettes(out)
 
         res[f"{label}_us"] = median_time(step, repeat) / characters * 1e6
     return res
@@ -135,7 +134,7 @@ def cpu_skin(motion: Motion | None = None, vertices: int = 240_000, characters: 
     skinners, pals = [], []
     for b in scene.batches():
         skinners.append(CpuSkinner(b.layout, b.num_instances))
-        pals.append(b.palettes("absolute"))
+        pals.append(b.palettes())
     nv = sum(s.vertices.shape[0] * s.vertices.shape[1] for s in skinners)
     arrays = floor_arrays(nv)
 
@@ -169,12 +168,14 @@ def drift(motion: Motion | None = None, frames: int = 10_000) -> dict[str, float
 
     motion = load_cmu() if motion is None else motion
     scene = crowd_scene(motion, 1, 3 * 2 * motion.num_joints)
-    inc, ab = CpuSceneSkinner(scene), CpuSceneSkinner(scene)
+    # the seed's pure form: the drift it accumulates is what is measured
+    inc, ab = CpuSceneSkinner(scene, reanchor_every=None), CpuSceneSkinner(scene)
     for _ in range(frames):
         scene.advance(motion.frame_time)
         inc.skin("incremental")
-    (pi, ni), = inc.outputs()
-    (pa, na), = ab.skin("absolute")
+    (i,) = inc.outputs()
+    (a,) = ab.skin("absolute")
+    pi, ni, pa, na = i.positions, i.normals, a.positions, a.normals
     return {
         "frames": frames,
         "position_drift_of_extent": float(np.abs(pi - pa).max()) / scene.extent(),

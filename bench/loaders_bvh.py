@@ -7,7 +7,7 @@ tests/data/bvh, its 2752 frames tiled and perturbed to ~4500 frames, ~3.3 MB)
 into a temporary folder and prints the median of several runs of each:
 
 * ``gpuskin read``: ``engine.load_bvh(path)``;
-* ``gpuskin read+world``: ``engine.load_bvh(path).world_matrices()``, every
+* ``gpuskin read+world``: ``world_matrices(engine.load_bvh(path))``, every
   frame's (F, J, 4, 4) world matrices (only where engine.animation.pose exists);
 * ``pybvh read+positions``: ``pybvh.read_bvh_file(path).joint_positions()``,
   every frame's (F, J, 3) joint world positions;
@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from engine.animation import world_matrices
 from engine.benchmarks.collector import median_ms
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -78,7 +79,7 @@ def time_gpuskin_world(path: str, repeat: int = 9) -> float | None:
         return None
     import engine
 
-    return median_ms(lambda: engine.load_bvh(path).world_matrices(), repeat=repeat)
+    return median_ms(lambda: world_matrices(engine.load_bvh(path)), repeat=repeat)
 
 
 def gpuskin_positions(path: str) -> np.ndarray | None:
@@ -87,7 +88,7 @@ def gpuskin_positions(path: str) -> np.ndarray | None:
         return None
     import engine
 
-    return engine.load_bvh(path).world_matrices()[..., :3, 3]
+    return world_matrices(engine.load_bvh(path))[..., :3, 3]
 
 
 def _pybvh_positions(path: str) -> np.ndarray:

@@ -6,43 +6,58 @@
   binding, hence one :class:`~engine.skinning.layout.SkinLayout`: the GPU
   path uploads the layout once and one palette per character,
   ``palettes() -> (N, S, 4, 4) float32``.
-* :class:`Scene` owns them, steps playback and answers bounds.
-* :class:`PoseCache` (one per scene, shared by its batches) poses every
-  character whose playback state changed in one vectorised pass, whatever
-  model or motion it has, so a crowd costs a few microseconds a character.
-* :class:`CpuSceneSkinner` skins every batch with numpy.
+* :class:`Scene` owns them, steps playback and answers bounds. Asking any batch
+  for its palettes poses every character whose playback state or placement
+  changed in one vectorised pass (:func:`~engine.animation.track.compose_poses`),
+  whatever model or motion it has.
+* :class:`IncrementalPalettes` is one consumer's state for the seed's incremental
+  form; :class:`CpuSceneSkinner` skins every batch with numpy.
 
-Palette forms (see :mod:`engine.skinning.palette`): ``'absolute'``
-(``G · W · W_rest^-1``, applied to rest vertices, the default), ``'incremental'``
-(the seed's ``G · W_j · W_{j-1}^-1 · G^-1``, applied to the previous frame's
-vertices; each character remembers the pose its last incremental palette
-led to, so exactly one consumer should ask for incremental palettes), and
-``'rest'`` (the absolute palette of the rest pose: where incremental
-playback starts).
+Palette forms (:data:`~engine.skinning.palette.Form`): ``'absolute'``
+(``G · W · W_rest^-1``, applied to rest vertices) and ``'incremental'`` (the
+seed's ``G · W_j · W_{j-1}^-1 · G^-1``, applied to the previous frame's vertices).
+The incremental state belongs to the consumer that applies it (a renderer, a CPU
+skinner), never to the scene: two consumers cannot corrupt each other.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from engine.animation.autobind import bind_or_autobind
 from engine.animation.binding import Binding, bind
 from engine.animation.clock import Player
-from engine.animation.track import PoseBank, absolute_poses, pose_players
+from engine.animation.track import compose_poses
 from engine.animation.units import detect_unit_scale
+from engine.formats import load_bvh, load_obj
 from engine.formats.model import Material, Model
 from engine.formats.motion import Motion
 from engine.skinning.cpu import CpuSkinner
+from engine.skinning.incremental import REANCHOR_EVERY, IncrementalPalettes
 from engine.skinning.layout import SkinLayout
-from engine.skinning.palette import absolute_palette, incremental_palette
+from engine.skinning.palette import Form
 
 log = logging.getLogger(__name__)
 
-FORMS = ("absolute", "incremental", "rest")
+__all__ = [
+    "REANCHOR_EVERY",
+    "Character",
+    "CpuSceneSkinner",
+    "IncrementalPalettes",
+    "Placement",
+    "Scene",
+    "SkinBatch",
+    "SkinnedBatch",
+    "StaticInstance",
+    "ViewHint",
+    "euler_xyz",
+    "skin_scene_cpu",
+]
 
 
 def euler_xyz(degrees: Sequence[float]) -> np.ndarray:
@@ -142,29 +157,24 @@ class Character:
         self.unit_scale = float(unit_scale)
         self.name = name
         self._g_key: tuple | None = None
-        self.reset_incremental()
+        self._g = np.eye(4)
+        # The pose memo: (playback state, G) it was posed for, and its G · W · W_rest^-1.
+        self._posed: tuple[tuple, np.ndarray] | None = None
+        self._skin = np.empty((0, 4, 4))
 
     @property
     def G(self) -> np.ndarray:
-        """(4, 4) float64 world matrix: placement times the unit scale (read-only; cached
-        until the placement or unit scale changes)."""
+        """(4, 4) float64 world matrix: placement times the unit scale (read-only; one
+        array until the placement or unit scale changes)."""
         pl = self.placement
         key = (tuple(pl.position), tuple(pl.rotation), float(pl.scale), self.unit_scale)
         if key != self._g_key:
             g = pl.matrix()
             if self.unit_scale != 1.0:
                 g[:3, :3] *= self.unit_scale
-            g_inv = np.linalg.inv(g)
             g.flags.writeable = False
-            g_inv.flags.writeable = False
-            self._g_key, self._g, self._g_inv = key, g, g_inv
+            self._g_key, self._g = key, g
         return self._g
-
-    @property
-    def G_inverse(self) -> np.ndarray:
-        """(4, 4) float64 inverse of :attr:`G`."""
-        _ = self.G  # refreshes the cache
-        return self._g_inv
 
     @property
     def num_joints(self) -> int:
@@ -178,151 +188,47 @@ class Character:
         """(J, 4, 4) float64 ``W · W_rest^-1`` of the current pose."""
         return self.player.skin_matrices()
 
-    def palette(self, form: str = "absolute", out: np.ndarray | None = None) -> np.ndarray:
-        """(S, 4, 4) float32 palette of the current pose (see the module note for ``form``)."""
-        if form == "absolute":
-            return absolute_palette(self.G, self.player.skin_matrices(), out)
-        if form == "rest":
-            return absolute_palette(self.G, self.player.track.rest_skin, out)
-        if form == "incremental":
-            world = self.player.world_matrices()
-            g = self.G
-            out = incremental_palette(g, world, self._prev_inverse, out, self._prev_G)
-            # Rigid inverse: exact to rounding and cheaper than a general inverse.
-            self._prev_inverse = _rigid_inverse(world)
-            self._prev_G, self._prev_G_inv = g, self.G_inverse
-            return out
-        raise ValueError(f"form: expected one of {FORMS}, got {form!r}")
-
-    def reset_incremental(self) -> None:
-        """Incremental palettes restart from the rest pose at the current placement."""
-        self._prev_inverse = self.player.track.rest_inverse.copy()
-        self._prev_G, self._prev_G_inv = self.G, self.G_inverse
+    def palette(self, out: np.ndarray | None = None, *, rest: bool = False) -> np.ndarray:
+        """(S, 4, 4) float32 absolute palette ``[G · W · W_rest^-1 ..., G]`` of the current
+        pose (``rest``: of the rest pose, every slot G)."""
+        nj = self.num_joints
+        if out is None:
+            out = np.empty((nj + 1, 4, 4), np.float32)
+        g = self.G
+        if rest:
+            out[:] = g
+        else:
+            out[:nj] = g @ self.player.skin_matrices()
+            out[nj] = g
+        return out
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """World bounds of the rest-posed model."""
         return _transformed_bounds(self.model.positions, self.G)
 
 
-def _rigid_inverse(m: np.ndarray) -> np.ndarray:
-    from engine.animation.pose import rigid_inverse
+def _stale(c: Character) -> tuple[tuple, np.ndarray] | None:
+    """The (playback state, G) to pose ``c`` for, or None when its pose memo holds."""
+    key, g = c.player.state_key(), c.G
+    posed = c._posed
+    if posed is not None and posed[1] is g and posed[0] == key:
+        return None
+    return key, g
 
-    return rigid_inverse(m)
 
-
-class PoseCache:
-    """Current poses of a set of characters, computed together and kept until their
-    playback state changes.
-
-    Asking for any character's pose (re)poses every stale character of the set in
-    one vectorised pass (:func:`~engine.animation.track.pose_players`): the
-    batches of a scene share one cache, so characters of different models and
-    motions are still posed together.
-
-    Args:
-        characters: returns the characters to pose together.
-    """
-
-    def __init__(self, characters) -> None:
-        self._characters = characters
-        self._keys: dict[int, tuple] = {}
-        self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        # The absolute palettes (G folded in): per character its playback state and G
-        # when posed, and (palettes, placements, row) of the pass that posed it.
-        self._abs_keys: dict[int, tuple] = {}
-        self._abs: dict[int, tuple[np.ndarray, np.ndarray, int]] = {}
-        self._banks: dict[tuple, PoseBank] = {}
-        self._g_stacks: dict[tuple, tuple[list, np.ndarray]] = {}
-
-    def get(self, characters: Sequence[Character]) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Per character, ``(W, W · W_rest^-1)`` (J, 4, 4) float64 of its current pose."""
-        keys = self._keys
-        now = {id(c): c.player.state_key() for c in characters}
-        if any(keys.get(i) != k for i, k in now.items()):
-            stale = []
-            for c in self._characters():
-                k = now.get(id(c))
-                if k is None:
-                    k = c.player.state_key()
-                if keys.get(id(c)) != k:
-                    stale.append((c, k))
-            poses = pose_players([c.player for c, _ in stale])
-            for (c, k), pose in zip(stale, poses, strict=True):
-                self._poses[id(c)] = pose
-                keys[id(c)] = k
-        return [self._poses[id(c)] for c in characters]
-
-    def absolute(self, characters: Sequence[Character], out: np.ndarray) -> np.ndarray:
-        """Write the absolute palettes ``[G · W · W_rest^-1 ..., G]`` of ``characters``
-        into ``out`` (n, J + 1, 4, 4) float32 and return it.
-
-        Stale characters (playback state or placement changed) are posed together:
-        one :func:`~engine.animation.track.absolute_poses` pass per skeleton shape over
-        the concatenated tables of every motion they play.
-        """
-        keys = self._abs_keys
-        for c in characters:
-            k = keys.get(id(c))
-            if k is None or k[1] is not c.G or k[0] != c.player.state_key():
-                self._pose_absolute()
-                break
-        nj = out.shape[1] - 1
-        entries = [self._abs[id(c)] for c in characters]
-        pal, g, row = entries[0]
-        n = len(entries)
-        if all(e[0] is pal and e[2] == row + i for i, e in enumerate(entries)):
-            out[:, :nj] = pal[row : row + n]
-            out[:, nj] = g[row : row + n]
-        else:
-            for i, (p, gg, r) in enumerate(entries):
-                out[i, :nj] = p[r]
-                out[i, nj] = gg[r]
-        return out
-
-    def _pose_absolute(self) -> None:
-        keys = self._abs_keys
-        groups: dict[tuple, list] = {}
-        for c in self._characters():
-            state, g = c.player.state_key(), c.G
-            k = keys.get(id(c))
-            if k is not None and k[1] is g and k[0] == state:
-                continue
-            keys[id(c)] = (state, g)
-            p = c.player
-            pos = p.sample_position()
-            if pos is None:  # at rest or crossfading: on its own
-                self._abs[id(c)] = ((g @ p.skin_matrices())[None], g[None], 0)
-                continue
-            groups.setdefault(p.track.skeleton_key, []).append((c, pos, g))
-        for skel, items in groups.items():
-            chars = [it[0] for it in items]
-            players = [c.player for c in chars]
-            gs = [it[2] for it in items]
-            last = self._g_stacks.get(skel)
-            if last is not None and len(last[0]) == len(gs) and all(
-                    a is b for a, b in zip(last[0], gs, strict=True)):
-                g = last[1]  # the same placements as last time: no new stack
-            else:
-                g = np.stack(gs)
-                g.flags.writeable = False
-                self._g_stacks[skel] = (gs, g)
-            bank = self._banks.get(skel)
-            if bank is None or any(id(p.track) not in bank.index for p in players):
-                known = bank.tracks if bank is not None else []
-                new = {id(p.track): p.track for p in players
-                       if bank is None or id(p.track) not in bank.index}
-                bank = self._banks[skel] = PoseBank(known + list(new.values()))
-            pal = absolute_poses(bank, players, g, [it[1] for it in items])
-            for row, c in enumerate(chars):
-                self._abs[id(c)] = (pal, g, row)
-
-    def clear(self) -> None:
-        self._keys.clear()
-        self._poses.clear()
-        self._abs_keys.clear()
-        self._abs.clear()
-        self._banks.clear()
-        self._g_stacks.clear()
+def _pose(characters: Sequence[Character]) -> None:
+    """Refresh the pose memo of every character whose playback state or G changed,
+    all together (:func:`~engine.animation.track.compose_poses`)."""
+    stale = []
+    for c in characters:
+        memo = _stale(c)
+        if memo is not None:
+            stale.append((c, memo))
+    if not stale:
+        return
+    skins = compose_poses([c.player for c, _ in stale], np.stack([m[1] for _, m in stale]))
+    for (c, memo), skin in zip(stale, skins, strict=True):
+        c._posed, c._skin = memo, skin
 
 
 class SkinBatch:
@@ -335,14 +241,13 @@ class SkinBatch:
         characters: N characters, in the order of the palette rows.
     """
 
-    def __init__(
-        self, model: Model, binding: Binding, layout: SkinLayout, poses: PoseCache | None = None
-    ) -> None:
+    def __init__(self, model: Model, binding: Binding, layout: SkinLayout,
+                 pose: Callable[[], None] | None = None) -> None:
         self.model = model
         self.binding = binding
         self.layout = layout
         self.characters: list[Character] = []
-        self._poses = poses if poses is not None else PoseCache(lambda: self.characters)
+        self._pose = pose if pose is not None else lambda: _pose(self.characters)
 
     @property
     def materials(self) -> dict[str, Material]:
@@ -353,43 +258,59 @@ class SkinBatch:
     def num_instances(self) -> int:
         return len(self.characters)
 
-    def palettes(self, form: str = "absolute", out: np.ndarray | None = None) -> np.ndarray:
-        """(N, S, 4, 4) float32 palettes of every character's current pose.
+    def _out(self, out: np.ndarray | None) -> np.ndarray:
+        shape = (len(self.characters), self.layout.num_slots, 4, 4)
+        if out is None:
+            return np.empty(shape, np.float32)
+        if out.shape != shape or out.dtype != np.float32:
+            raise ValueError(f"out: expected {shape} float32, got {out.shape} {out.dtype}")
+        return out
+
+    def palettes(self, out: np.ndarray | None = None, *, rest: bool = False) -> np.ndarray:
+        """(N, S, 4, 4) float32 absolute palettes ``[G · W · W_rest^-1 ..., G]`` of every
+        character's current pose (``rest``: of the rest pose, where incremental
+        playback starts).
 
         ``out``: optional preallocated (N, S, 4, 4) float32.
         """
-        shape = (len(self.characters), self.layout.num_slots, 4, 4)
-        if out is None:
-            out = np.empty(shape, np.float32)
-        elif out.shape != shape or out.dtype != np.float32:
-            raise ValueError(f"out: expected {shape} float32, got {out.shape} {out.dtype}")
-        if form not in FORMS:
-            raise ValueError(f"form: expected one of {FORMS}, got {form!r}")
-        if form == "rest":
-            for i, ch in enumerate(self.characters):
-                ch.palette(form, out[i])
-            return out
-        if not self.characters:
-            return out
-        if form == "absolute":
-            return self._poses.absolute(self.characters, out)
+        out = self._out(out)
         nj = self.layout.num_joints
-        poses = self._poses.get(self.characters)
-        g = np.stack([c.G for c in self.characters])
-        world = np.stack([w for w, _ in poses])
-        prev_inv = np.stack([c._prev_inverse for c in self.characters])
-        g_prev_inv = np.stack([c._prev_G_inv for c in self.characters])
-        out[:, :nj] = g[:, None] @ (world @ prev_inv) @ g_prev_inv[:, None]
-        out[:, nj] = g @ g_prev_inv
-        inv = _rigid_inverse(world)
-        for k, c in enumerate(self.characters):
-            c._prev_inverse = inv[k]
-            c._prev_G, c._prev_G_inv = c.G, c.G_inverse
+        if rest:
+            for i, c in enumerate(self.characters):
+                out[i] = c.G
+            return out
+        if any(_stale(c) is not None for c in self.characters):
+            self._pose()
+        for i, c in enumerate(self.characters):
+            out[i, :nj] = c._skin
+            out[i, nj] = c._g
         return out
 
-    def reset_incremental(self) -> None:
-        for ch in self.characters:
-            ch.reset_incremental()
+    def transforms(self, *, rest: bool = False) -> np.ndarray:
+        """(N, S, 4, 4) float64 ``[G · W ..., G]`` of the current pose (``rest``: of the
+        rest pose): the incremental form's increments are their ratios from one frame
+        to the next."""
+        if not rest and any(_stale(c) is not None for c in self.characters):
+            self._pose()
+        nj = self.layout.num_joints
+        out = np.empty((len(self.characters), nj + 1, 4, 4))
+        for i, c in enumerate(self.characters):
+            out[i, :nj] = c.G @ c.player.rest_world if rest else c._skin @ c.player.rest_world
+            out[i, nj] = c.G
+        return out
+
+    def epochs(self) -> list[int]:
+        """Per character, its player's :attr:`~engine.animation.clock.Player.epoch`."""
+        return [c.player.epoch for c in self.characters]
+
+
+@dataclass(frozen=True)
+class ViewHint:
+    """Where a viewer or renderer starts looking from (world units, degrees)."""
+
+    eye: tuple[float, float, float] = (0.0, 1.0, 5.0)
+    target: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    fov: float = 45.0
 
 
 class Scene:
@@ -399,18 +320,22 @@ class Scene:
         characters: every character, in the order added.
         statics: every static instance, in the order added.
         speed: global playback speed factor (times each character's own).
+        view_hint: where a viewer starts looking from (a scene file's ``[camera]``),
+            or None to frame the scene.
+        light_hint: (3,) world position of the light (a scene file's ``[light]``),
+            or None for the renderer's default.
     """
 
     def __init__(self) -> None:
         self.characters: list[Character] = []
         self.statics: list[StaticInstance] = []
         self.speed = 1.0
+        self.view_hint: ViewHint | None = None
+        self.light_hint: tuple[float, float, float] | None = None
         self._version = 0
         self._batches: list[SkinBatch] | None = None
         self._layouts: dict[tuple, SkinLayout] = {}
         self._bindings: dict[tuple, Binding] = {}
-        self._pose_order: list[Character] = []
-        self._pose_cache = PoseCache(self._posing_order)
 
     @property
     def version(self) -> int:
@@ -422,11 +347,11 @@ class Scene:
         model: Model,
         motions: Motion | Sequence[Motion],
         placement: Placement | None = None,
+        *,
         speed: float = 1.0,
         phase: float = 0.0,
         mapping: dict[str, str | None] | None = None,
         binding: Binding | None = None,
-        *,
         mode: str = "loop",
         interpolate: bool = True,
         rest_frame: int | None = None,
@@ -510,18 +435,16 @@ class Scene:
             for ch in self.characters:
                 b = groups.get(id(ch.layout))
                 if b is None:
-                    b = groups[id(ch.layout)] = SkinBatch(
-                        ch.model, ch.binding, ch.layout, self._pose_cache
-                    )
+                    b = groups[id(ch.layout)] = SkinBatch(ch.model, ch.binding, ch.layout,
+                                                          self.pose)
                 b.characters.append(ch)
             self._batches = list(groups.values())
-            self._pose_order = [c for b in self._batches for c in b.characters]
         return self._batches
 
-    def _posing_order(self) -> list[Character]:
-        # Batch by batch, so that each batch's characters are one run of the pose rows.
-        self.batches()
-        return self._pose_order
+    def pose(self) -> None:
+        """Pose every character whose playback state or placement changed since it was
+        last posed, all in one vectorised pass (the batches' palettes read the result)."""
+        _pose(self.characters)
 
     # -- playback ------------------------------------------------------------------------
 
@@ -593,9 +516,6 @@ class Scene:
     ) -> Scene:
         """Every OBJ as a character playing all the BVHs (or as a static when there are none),
         side by side along X, ``spacing`` apart (default: 1.2 times the widest model)."""
-        from engine.animation.autobind import bind_or_autobind
-        from engine.formats import load_bvh, load_obj
-
         models = [load_obj(p) for p in obj_paths]
         motions = [load_bvh(p) for p in bvh_paths]
         scene = cls()
@@ -618,19 +538,37 @@ class Scene:
         return scene
 
 
+@dataclass
+class SkinnedBatch:
+    """One batch's CPU skinning result (world space, instance after instance).
+
+    Attributes:
+        batch: the batch.
+        positions: (N, V, 3) float32 skinned positions.
+        normals: (N, V, 3) float32 unit normals.
+    """
+
+    batch: SkinBatch
+    positions: np.ndarray
+    normals: np.ndarray
+
+
 class CpuSceneSkinner:
     """Skins a whole scene with numpy, batch by batch.
 
+    Args:
+        scene: the scene (rebuilt for its batches when characters are added).
+        reanchor_every: the incremental form's re-anchoring (see
+            :class:`IncrementalPalettes`; None: the seed's pure form).
+
     Attributes:
-        scene: the scene.
-        skinners: one :class:`CpuSkinner` per batch; ``skinners[b].positions`` /
-            ``.normals`` are (N, V, 3) float32 world-space results.
+        skinners: one :class:`CpuSkinner` per batch.
     """
 
-    def __init__(self, scene: Scene) -> None:
+    def __init__(self, scene: Scene, *, reanchor_every: int | None = REANCHOR_EVERY) -> None:
         self.scene = scene
+        self.reanchor_every = reanchor_every
         self._version = -1
-        self._incremental_ready = False
         self._build()
 
     def _build(self) -> None:
@@ -641,39 +579,48 @@ class CpuSceneSkinner:
             for b in self.batches
         ]
         self._version = self.scene.version
-        self._incremental_ready = False
+        self._incremental: IncrementalPalettes | None = None
 
-    def outputs(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Per batch, (positions, normals): (N, V, 3) float32 each."""
-        return [(s.positions, s.normals) for s in self.skinners]
+    def outputs(self) -> list[SkinnedBatch]:
+        """Per batch, the last result."""
+        return [SkinnedBatch(b, s.positions, s.normals)
+                for b, s in zip(self.batches, self.skinners, strict=True)]
 
     def reset_incremental(self) -> None:
         """Put every vertex at its rest pose, where incremental playback starts."""
-        for batch, sk, pal in zip(self.batches, self.skinners, self._palettes, strict=True):
-            batch.reset_incremental()
-            sk.absolute(batch.palettes("rest", out=pal))
-        self._incremental_ready = True
+        self._incremental = IncrementalPalettes(self.batches, reanchor_every=self.reanchor_every)
+        self._incremental.start(self._palettes)
+        for sk, pal in zip(self.skinners, self._palettes, strict=True):
+            sk.absolute(pal)
 
-    def skin(self, form: str = "absolute") -> list[tuple[np.ndarray, np.ndarray]]:
-        """Skin the current pose; returns :meth:`outputs`."""
+    def skin(self, form: Form = "absolute") -> list[SkinnedBatch]:
+        """Skin the current pose in ``form``; returns :meth:`outputs`.
+
+        The incremental form starts from the rest pose the first time (and after an
+        absolute call), then applies one increment per call, re-anchoring as
+        ``reanchor_every`` says.
+        """
+        if form not in ("absolute", "incremental"):
+            raise ValueError(f"form: expected 'absolute' or 'incremental', got {form!r}")
         if self.scene.version != self._version:
             self._build()
-        if form == "incremental" and not self._incremental_ready:
-            self.reset_incremental()
-        for batch, sk, pal in zip(self.batches, self.skinners, self._palettes, strict=True):
-            batch.palettes(form, out=pal)
+        if form == "incremental":
+            if self._incremental is None:
+                self.reset_incremental()
+            assert self._incremental is not None
+            form = self._incremental.next(self._palettes)
+        else:
+            self._incremental = None
+            for batch, pal in zip(self.batches, self._palettes, strict=True):
+                batch.palettes(pal)
+        for sk, pal in zip(self.skinners, self._palettes, strict=True):
             if form == "incremental":
                 sk.incremental(pal)
             else:
                 sk.absolute(pal)
-        if form != "incremental":
-            self._incremental_ready = False
         return self.outputs()
 
 
-def skin_scene_cpu(scene: Scene, form: str = "absolute") -> list[tuple[np.ndarray, np.ndarray]]:
-    """One-shot CPU skinning of ``scene`` (absolute or rest form): per batch (N, V, 3)
-    float32 positions and normals."""
-    if form == "incremental":
-        raise ValueError("form: use CpuSceneSkinner for incremental playback (it keeps state)")
-    return CpuSceneSkinner(scene).skin(form)
+def skin_scene_cpu(scene: Scene) -> list[SkinnedBatch]:
+    """One-shot CPU skinning of ``scene``'s current pose (absolute form)."""
+    return CpuSceneSkinner(scene).skin()

@@ -96,7 +96,8 @@ def test_auto_bound_mesh_skins_with_its_bones(arm_model):
     scene.add_character(arm_model, [motion], Placement(), binding=autobind(arm_model, motion),
                         interpolate=False)
     scene.next_frame()  # elbow turned 90 degrees about Z
-    ((pos, _),) = skin_scene_cpu(scene)
+    (res,) = skin_scene_cpu(scene)
+    pos = res.positions
     forearm = pos[0][scene.characters[0].layout.num_vertices // 2:]
     # The forearm box (x in [11, 19.5]) now points up from the elbow at (10, 0, 0).
     assert forearm[:, 0].min() == pytest.approx(9.0, abs=1e-4)

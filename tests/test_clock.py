@@ -249,7 +249,7 @@ def test_rest_frame_option(walk):
 
 
 def test_many_players_posed_together_equal_each_alone(walk, wave):
-    from engine.animation.track import Track, pose_players
+    from engine.animation.track import compose_poses
 
     players = [Player([walk, wave], speed=s, phase=ph) for s, ph in
                [(1, 0), (0.5, 0.3), (-1.3, 0.6), (1, 0.1), (2, 0.2), (1, 0.7)]]
@@ -258,22 +258,17 @@ def test_many_players_posed_together_equal_each_alone(walk, wave):
     players[3].switch(1, crossfade=0.3)
     players[4].switch(1)
     players[4].advance(0)
+    players.append(Player([walk, wave], mode="once", interpolate=False))
+    g = np.stack([np.eye(4)] * len(players))
+    g[:, :3, 3] = np.arange(3.0 * len(players)).reshape(-1, 3)
+    g[:, :3, :3] *= 1.5
     for _ in range(3):
         for p in players:
             p.advance(0.37 * FT)
-        for p, (w, s) in zip(players, pose_players(players), strict=True):
-            np.testing.assert_allclose(w, p.world_matrices(), atol=1e-12)
-            np.testing.assert_allclose(s, p.skin_matrices(), atol=1e-12)
-    # A crowd on one track, placements folded into the roots.
-    track = Track.of(walk)
-    pos = np.array([0.0, 1.5, 2.25, 3.5])
-    g = np.stack([np.eye(4)] * 4)
-    g[:, :3, 3] = np.arange(12).reshape(4, 3)
-    skins = track.poses_at(pos, G=g)
-    for k, f in enumerate(pos):
-        q = Player([walk])
-        q.advance(f * FT)
-        np.testing.assert_allclose(skins[k], g[k] @ q.skin_matrices(), atol=1e-12)
+        for k, (p, s) in enumerate(zip(players, compose_poses(players, g), strict=True)):
+            np.testing.assert_allclose(s, g[k] @ p.skin_matrices(), atol=1e-12)
+            np.testing.assert_allclose(p.skin_matrices() @ p.rest_world, p.world_matrices(),
+                                       atol=1e-12)
 
 
 def test_interpolated_pose_on_a_deep_tree_matches_the_joint_by_joint_hierarchy():

@@ -150,7 +150,8 @@ def test_export_round_trips(demo, scene, tmp_path):
         assert b.binding.unbound == []
     for s in (fresh, loaded):
         s.advance(0.7)
-    for (pa, _), (pb, _) in zip(skin_scene_cpu(fresh), skin_scene_cpu(loaded), strict=True):
+    for a, b in zip(skin_scene_cpu(fresh), skin_scene_cpu(loaded), strict=True):
+        pa, pb = a.positions, b.positions
         # Vertex order may differ after the OBJ round trip; the point sets may not.
         a = np.sort(pa.reshape(-1, 3).astype(np.float64), axis=0)
         b = np.sort(pb.reshape(-1, 3).astype(np.float64), axis=0)

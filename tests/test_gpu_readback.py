@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from anim_helpers import random_mesh_for, random_motion
@@ -40,7 +42,7 @@ def synthetic_scene(seed=7):
     amp = rng.uniform(5, 30, motion.num_channels)
     freq = rng.uniform(0.1, 0.8, motion.num_channels)
     phase = rng.uniform(0, 2 * np.pi, motion.num_channels)
-    motion.frames[:] = amp * np.sin(2 * np.pi * freq * t + phase)
+    motion = dataclasses.replace(motion, frames=amp * np.sin(2 * np.pi * freq * t + phase))
     model = random_mesh_for(motion, rng, tris_per_joint=20)
     other = random_mesh_for(motion, rng, tris_per_joint=5, extra_groups=())
     scene = Scene()
@@ -99,7 +101,8 @@ def test_renderer_update_and_cpu_switch_write_the_same_vbo(ctx, cmu_scene):
         for _ in range(40):
             cmu_scene.next_frame()
         renderer.update()
-        (p_cpu, n_cpu), = skin_scene_cpu(cmu_scene)
+        (cpu,) = skin_scene_cpu(cmu_scene)
+        p_cpu, n_cpu = cpu.positions, cpu.normals
         extent = cmu_scene.extent()
         assert np.abs(renderer.read_positions(0) - p_cpu).max() <= POSITION_TOLERANCE * extent
         renderer.skin.fill_output(0x7FC00000)
@@ -112,8 +115,11 @@ def test_renderer_update_and_cpu_switch_write_the_same_vbo(ctx, cmu_scene):
         cmu_scene.rewind()
 
 
-def test_renderer_incremental_follows_absolute_and_survives_a_path_flip(ctx, cmu_scene):
-    renderer = SceneRenderer(ctx, cmu_scene, (64, 48))
+@pytest.mark.parametrize("reanchor_every", [None, 25])
+def test_renderer_incremental_follows_absolute_and_survives_a_path_flip(ctx, cmu_scene,
+                                                                       reanchor_every):
+    # None: the seed's pure form; 25: re-anchored from the rest pose twice in the 60 frames.
+    renderer = SceneRenderer(ctx, cmu_scene, (64, 48), reanchor_every=reanchor_every)
     try:
         cmu_scene.rewind()
         batch = cmu_scene.batches()[0]
@@ -124,12 +130,11 @@ def test_renderer_incremental_follows_absolute_and_survives_a_path_flip(ctx, cmu
             renderer.skinning = "cpu" if 20 <= frame < 40 else "gpu"
             renderer.update("incremental")
         reference = CpuSkinner(batch.layout, batch.num_instances)
-        reference.absolute(batch.palettes("absolute"))
+        reference.absolute(batch.palettes())
         assert np.abs(renderer.read_positions(0) - reference.positions).max() <= 1e-5 * extent
     finally:
         renderer.release()
         cmu_scene.rewind()
-        cmu_scene.batches()[0].reset_incremental()
 
 
 @pytest.mark.parametrize("options", [{"slot_groups": True, "workgroup_size": 16},
@@ -149,11 +154,9 @@ def test_default_plan_covers_every_animation_through_the_rest_pose(ctx):
 
     rng = np.random.default_rng(11)
     walk = random_motion(rng, num_joints=6, num_frames=30)
-    wave = random_motion(rng, num_joints=6, num_frames=20)
-    wave.parents, wave.offsets, wave.channels = walk.parents, walk.offsets, walk.channels
-    wave.channel_start, wave.joint_names = walk.channel_start, walk.joint_names
-    wave.frames = rng.uniform(-40, 40, (20, walk.num_channels))
-    walk.frames = rng.uniform(-40, 40, (30, walk.num_channels))
+    random_motion(rng, num_joints=6, num_frames=20)  # keeps the generator's sequence
+    wave = dataclasses.replace(walk, frames=rng.uniform(-40, 40, (20, walk.num_channels)))
+    walk = dataclasses.replace(walk, frames=rng.uniform(-40, 40, (30, walk.num_channels)))
     scene = Scene()
     model = random_mesh_for(walk, rng, extra_groups=())
     for pl in placements(2, 6.0):

@@ -25,12 +25,22 @@ def test_stack_traversal_agrees_with_vectorised(rnd_motion):
         assert err < 1e-12, f"frame {f}: max |W I - 1| = {err:.3g}"
 
 
-def test_motion_world_matrices_delegates_and_caches(rnd_motion):
-    w = rnd_motion.world_matrices()
+def test_motion_is_frozen_and_world_matrices_are_a_function_of_it(rnd_motion):
+    import dataclasses
+
+    w = pose.world_matrices(rnd_motion)
     assert w.shape == (rnd_motion.num_frames, rnd_motion.num_joints, 4, 4)
     assert w.dtype == np.float64
-    np.testing.assert_array_equal(w, pose.world_matrices(rnd_motion))
-    assert rnd_motion.world_matrices() is w
+    with pytest.raises(ValueError, match="read-only"):
+        rnd_motion.frames[0, 0] = 1.0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        rnd_motion.frames = np.zeros_like(rnd_motion.frames)  # type: ignore[misc]
+    source = np.array(rnd_motion.frames)
+    edited = dataclasses.replace(rnd_motion, frames=source)
+    source[:] = 0.0  # the caller's array: the motion holds its own copy
+    np.testing.assert_array_equal(pose.world_matrices(edited), w)
+    moved = dataclasses.replace(rnd_motion, frames=rnd_motion.frames + 10.0)
+    assert not np.allclose(pose.world_matrices(moved), w)
 
 
 def test_rotation_order_is_file_order():
@@ -67,7 +77,7 @@ def test_rest_pose_is_offsets_only():
     rest = pose.rest_world_matrices(m)
     np.testing.assert_array_equal(rest[:, :3, :3], np.broadcast_to(np.eye(3), (2, 3, 3)))
     np.testing.assert_array_equal(rest[:, :3, 3], [[0, 1, 0], [0, 3, 0]])
-    np.testing.assert_array_equal(pose.rest_world_matrices(m, frame=0), m.world_matrices()[0])
+    np.testing.assert_array_equal(pose.rest_world_matrices(m, frame=0), pose.world_matrices(m)[0])
 
 
 def test_two_bone_arm_closed_form():
@@ -87,7 +97,7 @@ def test_local_matrices_frame_selection(rnd_motion):
 
 
 def test_rigid_inverse(rnd_motion):
-    w = rnd_motion.world_matrices()
+    w = pose.world_matrices(rnd_motion)
     np.testing.assert_allclose(pose.rigid_inverse(w), np.linalg.inv(w), atol=1e-12)
 
 
@@ -151,7 +161,7 @@ def test_cmu_world_positions_match_reference(data_dir):
 
     m = load_bvh(data_dir / "bvh" / "cmu_01_01.bvh")
     assert m.num_joints == 31 and m.num_frames == 2752
-    w = m.world_matrices()
+    w = pose.world_matrices(m)
     for f in (0, 1, 700, 1999, 2751):
         ref = _reference_positions(m, f)
         np.testing.assert_allclose(w[f, :, :3, 3], ref, rtol=0, atol=1e-9, err_msg=f"frame {f}")
@@ -165,7 +175,7 @@ def test_stack_increments_telescope(rnd_motion):
     acc = np.eye(4)
     for f in range(1, 4):
         acc = pose.stack_increments(rnd_motion, f - 1, f) @ acc
-    w = rnd_motion.world_matrices()
+    w = pose.world_matrices(rnd_motion)
     np.testing.assert_allclose(acc, w[3] @ np.linalg.inv(w[0]), atol=1e-11)
 
 

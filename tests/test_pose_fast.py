@@ -1,7 +1,10 @@
-"""The vectorised world matrices (closed-form Euler matrices, level-batched 3x4
-hierarchy) against the plain joint-by-joint composition and the seed's stack."""
+"""The one posing route (quaternions, a level-batched hierarchy) against the plain
+joint-by-joint composition and the seed's stack; the crowd composer against each
+player alone."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -18,19 +21,18 @@ def _reference(motion, frames=None):
 def test_world_matrices_equal_the_joint_by_joint_hierarchy(seed):
     rng = np.random.default_rng(seed)
     m = random_motion(rng, num_joints=int(rng.integers(2, 30)), num_frames=7)
-    # Angles past +-180 degrees and exactly +-180 (tan of the half angle is huge there).
-    m.frames[:] = rng.uniform(-400, 400, m.frames.shape)
-    m.frames[0] = 180.0
-    m.frames[1] = -180.0
-    m.frames[2] = 90.0
+    # Angles past +-180 degrees and exactly +-180 and 90.
+    frames = rng.uniform(-400, 400, m.frames.shape)
+    frames[0], frames[1], frames[2] = 180.0, -180.0, 90.0
+    m = dataclasses.replace(m, frames=frames)
     np.testing.assert_allclose(pose.world_matrices(m), _reference(m), rtol=0, atol=1e-12)
 
 
 def test_world_matrices_over_many_chunks_and_frame_selections(monkeypatch):
     m = random_motion(np.random.default_rng(7), num_joints=14, num_frames=53)
-    m.frames[:] = np.random.default_rng(8).uniform(-200, 200, m.frames.shape)
+    m = dataclasses.replace(m, frames=np.random.default_rng(8).uniform(-200, 200, m.frames.shape))
     ref = _reference(m)
-    monkeypatch.setattr(pose, "FRAME_CHUNK", 8)  # 6 full chunks and a short one
+    monkeypatch.setattr(pose, "CHUNK_BYTES", 8 * 14 * 128)  # 6 full chunks and a short one
     np.testing.assert_allclose(pose.world_matrices(m), ref, rtol=0, atol=1e-12)
     np.testing.assert_allclose(pose.world_matrices(m, 5), ref[5:6], rtol=0, atol=1e-12)
     np.testing.assert_allclose(pose.world_matrices(m, slice(3, 30)), ref[3:30], atol=1e-12)
@@ -57,23 +59,7 @@ def test_orders_scattered_through_the_levels_and_repeated_axes():
         np.testing.assert_allclose(pose.world_matrices(m)[f], w, rtol=0, atol=1e-12)
 
 
-def test_euler_polynomials_are_the_matrix_products():
-    rng = np.random.default_rng(5)
-    for axes in [(0, 1, 2), (2, 0, 1), (1, 0, 1), (2,), (), (0, 0, 0)]:
-        ang = rng.uniform(-3, 3, len(axes))
-        val = {("c", q): np.cos(a) for q, a in enumerate(ang)}
-        val.update({("s", q): np.sin(a) for q, a in enumerate(ang)})
-        got = np.zeros((3, 3))
-        for (i, k), terms in pose.euler_polynomials(axes).items():
-            got[i, k] = sum(coef * np.prod([val[v] for v in mono]) for mono, coef in
-                            terms.items())
-        ref = np.eye(3)
-        for ax, a in zip(axes, ang, strict=True):
-            ref = ref @ pose.axis_rotations(np.array(ax), np.degrees(a))
-        np.testing.assert_allclose(got, ref, atol=1e-15, err_msg=str(axes))
-
-
-# -- the per-frame crowd path: slerp_rows, rotations_into, PoseBank / absolute_poses -----------
+# -- the per-frame crowd path: slerp_rows, rotations_into, compose_poses -------------------
 
 
 def _unit(rng, shape):
@@ -113,9 +99,9 @@ def _skeleton_motions(seed, count=3):
     return out
 
 
-def test_absolute_poses_equal_each_player_alone():
+def test_composed_poses_equal_each_player_alone():
     from engine.animation.clock import Player
-    from engine.animation.track import PoseBank, absolute_poses
+    from engine.animation.track import compose_poses
 
     motions = _skeleton_motions(2)
     players = []
@@ -128,7 +114,6 @@ def test_absolute_poses_equal_each_player_alone():
         players.append(p)
     players[2].root_motion = False
     players[3].interpolate = False
-    bank = PoseBank([p.track for p in players[:1]] + [t for t in players[0].tracks[1:]])
     rng = np.random.default_rng(4)
     g = np.stack([np.eye(4)] * len(players))
     g[:, :3, :3] = [pose.axis_rotations(np.array(1), a) * s for a, s in
@@ -138,40 +123,45 @@ def test_absolute_poses_equal_each_player_alone():
     for step in range(7):
         for p in players:
             p.advance(0.05 * (0.37 if step % 3 else 1.0))
-        pos = [p.sample_position() for p in players]
-        whole_seen += sum(float(x).is_integer() for x in pos)
-        between_seen += sum(not float(x).is_integer() for x in pos)
-        got = absolute_poses(bank, players, g, pos if step % 2 else None)
+        weights = [p.sample_frames()[2] for p in players]
+        whole_seen += sum(w == 0.0 for w in weights)
+        between_seen += sum(w != 0.0 for w in weights)
+        got = compose_poses(players, g)
         for k, p in enumerate(players):
             np.testing.assert_allclose(got[k], g[k] @ p.skin_matrices(), rtol=0, atol=1e-12,
                                        err_msg=f"step {step}, player {k}")
     assert whole_seen and between_seen
 
 
-def test_absolute_poses_with_a_rest_frame_rest_pose():
-    # A rest frame with rotations: W_rest^-1 is no translation, the general product.
+def test_composed_poses_with_a_rest_frame_rest_pose():
+    # A rest frame with rotations: W_rest^-1 is no translation.
     from engine.animation.clock import Player
-    from engine.animation.track import PoseBank, absolute_poses
+    from engine.animation.track import compose_poses
 
     motions = _skeleton_motions(5, count=2)
     players = [Player(motions, rest_frame=1, phase=ph) for ph in (0.1, 0.55)]
     players[1].switch(1)
     players[1].advance(0.013)
-    bank = PoseBank(players[0].tracks)
-    assert not bank.rest_is_translation
+    assert not np.allclose(players[0].rest_world[:, :3, :3], np.eye(3))
     g = np.stack([np.eye(4), np.diag([2.0, 2.0, 2.0, 1.0])])
-    got = absolute_poses(bank, players, g)
+    got = compose_poses(players, g)
     for k, p in enumerate(players):
         np.testing.assert_allclose(got[k], g[k] @ p.skin_matrices(), rtol=0, atol=1e-12)
 
 
-def test_pose_bank_checks_one_skeleton():
-    from engine.animation.track import PoseBank, Track
+def test_composed_poses_of_different_skeletons_in_one_call():
+    from engine.animation.clock import Player
+    from engine.animation.track import compose_poses
 
     a = _skeleton_motions(1, count=1)[0]
     b = random_motion(np.random.default_rng(9), num_joints=5, num_frames=3)
-    with pytest.raises(ValueError, match="tracks"):
-        PoseBank([Track(a), Track(b)])
+    players = [Player([a], phase=0.3), Player([b], phase=0.45), Player([a], phase=0.8)]
+    g = np.stack([np.eye(4)] * 3)
+    g[:, :3, 3] = [[1, 0, 0], [0, 2, 0], [0, 0, 3]]
+    got = compose_poses(players, g)
+    assert [x.shape[0] for x in got] == [11, 5, 11]
+    for k, p in enumerate(players):
+        np.testing.assert_allclose(got[k], g[k] @ p.skin_matrices(), rtol=0, atol=1e-12)
 
 
 def test_scene_absolute_palettes_follow_every_change():
@@ -204,22 +194,19 @@ def test_scene_absolute_palettes_follow_every_change():
             chars[1].player.play()
         scene.advance(0.05 * 0.41)
         for b in batches:
-            pal = b.palettes("absolute")
+            pal = b.palettes()
             nj = b.layout.num_joints
             for i, c in enumerate(b.characters):
                 want = c.G @ c.player.skin_matrices()
                 np.testing.assert_allclose(pal[i, :nj], want.astype(np.float32), rtol=0,
                                            atol=1e-5, err_msg=f"step {step}, {c.name}")
                 np.testing.assert_array_equal(pal[i, nj], c.G.astype(np.float32))
-                arr, _, row = b._poses._abs[id(c)]
-                np.testing.assert_allclose(arr[row], want, rtol=0, atol=1e-12)
 
 
-def test_absolute_poses_of_tracks_with_different_rest_positions():
-    # One tree, different OFFSETs per motion: the folded rest pose is per track
-    # (and an OFFSET that differs between motions makes that joint's translation move).
+def test_composed_poses_of_tracks_with_different_rest_positions():
+    # One tree, different OFFSETs per motion: the rest pose is per track.
     from engine.animation.clock import Player
-    from engine.animation.track import PoseBank, absolute_poses
+    from engine.animation.track import compose_poses
 
     base = _skeleton_motions(6, count=2)
     shifted = make_motion(base[1].joint_names, base[1].parents, base[1].offsets * 1.5 + 0.25,
@@ -231,12 +218,10 @@ def test_absolute_poses_of_tracks_with_different_rest_positions():
         p.advance(0.0)  # leaves the switch's rest pose
     players[1].advance(0.013)
     players[2].advance(0.33)  # frame 6.6 of 7: blends the last frame into the first
-    assert int(players[2].sample_position()) == players[2].track.num_frames - 1
-    bank = PoseBank(players[0].tracks)
-    assert bank.rest_is_translation and not bank.fold_shared
+    assert players[2].sample_frames()[:2] == (players[2].track.num_frames - 1, 0)
     g = np.stack([np.eye(4)] * 4)
     g[:, :3, 3] = np.arange(12.0).reshape(4, 3)
-    got = absolute_poses(bank, players, g)
+    got = compose_poses(players, g)
     for k, p in enumerate(players):
-        assert not float(p.sample_position()).is_integer()
+        assert p.sample_frames()[2] != 0.0
         np.testing.assert_allclose(got[k], g[k] @ p.skin_matrices(), rtol=0, atol=1e-12)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from anim_helpers import arm_model, arm_motion, make_motion, segmented_model
 
+from engine.animation.pose import world_matrices
 from engine.animation.units import (
     detect_unit_scale,
     rest_height,
@@ -16,6 +17,7 @@ from engine.animation.units import (
 )
 from engine.scene import (
     CpuSceneSkinner,
+    IncrementalPalettes,
     Placement,
     Scene,
     StaticInstance,
@@ -81,31 +83,84 @@ def test_palettes_absolute_and_rest(walk):
     (batch, _) = scene.batches()
     pal = batch.palettes()
     assert pal.shape == (1, 3, 4, 4) and pal.dtype == np.float32
-    w = walk.world_matrices()[1]
+    w = world_matrices(walk)[1]
     rest_inv = np.linalg.inv(ch.player.rest_world)
     np.testing.assert_allclose(pal[0, :2], pl.matrix() @ w @ rest_inv, atol=1e-6)
     np.testing.assert_allclose(pal[0, 2], pl.matrix(), atol=1e-7)
     out = np.zeros_like(pal)
-    assert batch.palettes("rest", out=out) is out
+    assert batch.palettes(out, rest=True) is out
     np.testing.assert_allclose(out[0], np.broadcast_to(pl.matrix(), (3, 4, 4)), atol=1e-7)
     with pytest.raises(ValueError, match="out"):
         batch.palettes(out=np.zeros((2, 3, 4, 4), np.float32))
-    with pytest.raises(ValueError, match="form"):
-        batch.palettes("relative")
 
 
 def test_incremental_palettes_chain_to_absolute(walk):
     scene = Scene()
     ch = scene.add_character(arm_model(), [walk], Placement((0, 0, 2), (0, 0, 30)))
     (batch,) = scene.batches()
-    acc = batch.palettes("rest")[0].astype(np.float64)
+    inc = IncrementalPalettes([batch], reanchor_every=None)
+    pal = [np.empty((1, 3, 4, 4), np.float32)]
+    inc.start(pal)
+    acc = pal[0][0].astype(np.float64)
     for _ in range(5):
         scene.advance(FT)
-        acc = batch.palettes("incremental")[0].astype(np.float64) @ acc
-        np.testing.assert_allclose(acc, ch.palette("absolute"), atol=1e-5)
-    batch.reset_incremental()  # the vertices are back at G · rest
-    np.testing.assert_allclose(batch.palettes("incremental")[0] @ ch.G, ch.palette("absolute"),
-                               atol=1e-5)
+        assert inc.next(pal) == "incremental"
+        acc = pal[0][0].astype(np.float64) @ acc
+        np.testing.assert_allclose(acc, ch.palette(), atol=1e-5)
+    inc.start(pal)  # the vertices are back at G · rest
+    inc.next(pal)
+    np.testing.assert_allclose(pal[0][0] @ ch.G, ch.palette(), atol=1e-5)
+
+
+def test_incremental_consumers_own_their_state(walk):
+    # Two consumers of one scene: each chains to the absolute pose on its own.
+    scene = Scene()
+    scene.add_character(arm_model(), [walk], Placement((1, 0, 0)))
+    batches = scene.batches()
+    a, b = (IncrementalPalettes(batches, reanchor_every=None) for _ in range(2))
+    pa, pb = [np.empty((1, 3, 4, 4), np.float32)], [np.empty((1, 3, 4, 4), np.float32)]
+    a.start(pa)
+    b.start(pb)
+    acc_a, acc_b = pa[0].astype(np.float64), pb[0].astype(np.float64)
+    for step in range(3):
+        scene.advance(0.4 * FT)
+        a.next(pa)
+        acc_a = pa[0].astype(np.float64) @ acc_a
+        if step % 2 == 0:  # b is asked every other frame only
+            b.next(pb)
+            acc_b = pb[0].astype(np.float64) @ acc_b
+    scene.advance(0.0)
+    b.next(pb)
+    acc_b = pb[0].astype(np.float64) @ acc_b
+    want = batches[0].palettes()
+    np.testing.assert_allclose(acc_a, want, atol=1e-5)
+    np.testing.assert_allclose(acc_b, want, atol=1e-5)
+
+
+def test_incremental_reanchors_at_loop_wraps_and_every_n_frames(walk):
+    scene = Scene()
+    ch = scene.add_character(arm_model(), [walk], Placement((0, 1, 0)))
+    batches = scene.batches()
+    pal = [np.empty((1, 3, 4, 4), np.float32)]
+    every = IncrementalPalettes(batches, reanchor_every=2)
+    pure = IncrementalPalettes(batches, reanchor_every=None)
+    pure_pal = [np.empty_like(pal[0])]
+    every.start(pal)
+    pure.start(pure_pal)
+    forms, pure_forms = [], []
+    for _ in range(9):
+        scene.advance(FT)
+        forms.append(every.next(pal))
+        pure_forms.append(pure.next(pure_pal))
+        if forms[-1] == "absolute":  # re-anchored: the palette is the absolute one
+            np.testing.assert_array_equal(pal[0][0], ch.palette())
+    assert pure_forms == ["incremental"] * 9
+    # 4 frames a loop at one frame a step: the loop wraps at steps 4 and 8.
+    assert forms == ["incremental", "incremental", "absolute",  # after 2 increments
+                     "absolute",  # the loop wraps (frame 3 -> 0)
+                     "incremental", "incremental", "absolute", "absolute", "incremental"]
+    with pytest.raises(ValueError, match="reanchor_every"):
+        IncrementalPalettes(batches, reanchor_every=0)
 
 
 def test_scene_playback_controls(walk, wave):
@@ -122,7 +177,7 @@ def test_scene_playback_controls(walk, wave):
     scene.next_animation()
     assert a.player.index == 1 and a.player.at_rest
     scene.advance(FT)
-    np.testing.assert_array_equal(a.world_matrices(), wave.world_matrices()[0])
+    np.testing.assert_array_equal(a.world_matrices(), world_matrices(wave)[0])
     scene.next_animation(crossfade=FT)
     assert a.player.fading and a.player.index == 0
 
@@ -143,20 +198,34 @@ def test_cpu_scene_skinner_follows_the_scene(walk):
     pl = Placement((0, 5, 0))
     scene.add_character(arm_model(), [walk], pl)
     sk = CpuSceneSkinner(scene)
-    (pos, nrm), = sk.skin()
-    assert pos.shape == (1, 6, 3) and pos.dtype == np.float32
+    (res,) = sk.skin()
+    assert res.positions.shape == (1, 6, 3) and res.positions.dtype == np.float32
+    assert res.normals.shape == (1, 6, 3) and res.batch is scene.batches()[0]
     rest = scene.batches()[0].layout.rest_positions
-    np.testing.assert_allclose(pos[0], rest + [0, 5, 0], atol=1e-6)
+    np.testing.assert_allclose(res.positions[0], rest + [0, 5, 0], atol=1e-6)
     scene.add_character(arm_model(), [walk])
     outs = sk.skin()  # rebuilt for the new batch
     assert len(outs) == 2
-    np.testing.assert_allclose(outs[1][0][0], scene.batches()[1].layout.rest_positions)
+    np.testing.assert_allclose(outs[1].positions[0], scene.batches()[1].layout.rest_positions)
     one_shot = skin_scene_cpu(scene)
-    for (p1, n1), (p2, n2) in zip(one_shot, outs, strict=True):
-        np.testing.assert_array_equal(p1, p2)
-        np.testing.assert_array_equal(n1, n2)
+    for a, b in zip(one_shot, outs, strict=True):
+        np.testing.assert_array_equal(a.positions, b.positions)
+        np.testing.assert_array_equal(a.normals, b.normals)
     with pytest.raises(ValueError, match="form"):
-        skin_scene_cpu(scene, "incremental")
+        sk.skin("rest")  # type: ignore[arg-type]
+
+
+def test_cpu_scene_skinner_incremental_stays_near_absolute(walk):
+    scene = Scene()
+    scene.add_character(arm_model(), [walk], Placement((0, 5, 0), (0, 30, 0)))
+    inc = CpuSceneSkinner(scene, reanchor_every=2)
+    ab = CpuSceneSkinner(scene)
+    for _ in range(7):
+        scene.advance(0.3 * FT)
+        (i,) = inc.skin("incremental")
+        (a,) = ab.skin("absolute")
+        np.testing.assert_allclose(i.positions, a.positions, atol=1e-5)
+        np.testing.assert_allclose(i.normals, a.normals, atol=1e-5)
 
 
 def test_explicit_binding_and_mapping(walk):
@@ -229,7 +298,7 @@ def test_unit_detection_and_scaling(data_dir):
     s = scale_motion(m, 0.01)
     np.testing.assert_allclose(s.offsets[1], [0, 1.7, 0])
     np.testing.assert_allclose(s.frames[0], [0.03, 0.85, 0.04, 10])  # rotations unchanged
-    np.testing.assert_allclose(s.world_matrices()[0, :, :3, 3], m.world_matrices()[0, :, :3, 3]
+    np.testing.assert_allclose(world_matrices(s)[0, :, :3, 3], world_matrices(m)[0, :, :3, 3]
                                * 0.01)
     assert m.offsets[1, 1] == 170  # the original is untouched
     scene = Scene()
@@ -242,8 +311,8 @@ def test_unit_detection_and_scaling(data_dir):
 def test_without_root_motion():
     m = tall(2)
     fixed = without_root_motion(m)
-    np.testing.assert_allclose(fixed.world_matrices()[0, 0, :3, 3], [0, 1, 0])
-    np.testing.assert_allclose(m.world_matrices()[0, 0, :3, 3], [3, 1, 4])
+    np.testing.assert_allclose(world_matrices(fixed)[0, 0, :3, 3], [0, 1, 0])
+    np.testing.assert_allclose(world_matrices(m)[0, 0, :3, 3], [3, 1, 4])
 
 
 def test_batched_palettes_equal_per_character(walk, wave):
@@ -262,18 +331,21 @@ def test_batched_palettes_equal_per_character(walk, wave):
         if step == 2:
             chars[4].player.switch(1, crossfade=0.25)
         scene.advance(0.37 * FT)
-        pal = batch.palettes("absolute")
+        pal = batch.palettes()
         for i, ch in enumerate(chars):
-            np.testing.assert_allclose(pal[i], ch.palette("absolute"), atol=1e-6,
+            np.testing.assert_allclose(pal[i], ch.palette(), atol=1e-6,
                                        err_msg=f"character {i}, step {step}")
     # Incremental: the batch's products chain to each character's absolute palette.
-    batch.reset_incremental()
-    acc = np.broadcast_to(batch.palettes("rest").astype(np.float64), (5, 3, 4, 4)).copy()
+    inc = IncrementalPalettes([batch], reanchor_every=None)
+    out = [np.empty((5, 3, 4, 4), np.float32)]
+    inc.start(out)
+    acc = out[0].astype(np.float64)
     for _ in range(4):
         scene.advance(0.29 * FT)
-        acc = batch.palettes("incremental").astype(np.float64) @ acc
+        inc.next(out)
+        acc = out[0].astype(np.float64) @ acc
         for i, ch in enumerate(chars):
-            np.testing.assert_allclose(acc[i], ch.palette("absolute"), atol=1e-5)
+            np.testing.assert_allclose(acc[i], ch.palette(), atol=1e-5)
 
 
 def test_pose_cache_follows_players_driven_directly(walk, wave):

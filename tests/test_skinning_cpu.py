@@ -90,7 +90,8 @@ def test_multi_instance_matches_float64_reference():
     sk = CpuSceneSkinner(scene)
     extent = scene.extent()
     for _ in range(3):
-        (pos, nrm), = sk.skin("absolute")
+        (res,) = sk.skin("absolute")
+        pos, nrm = res.positions, res.normals
         for i, ch in enumerate(batch.characters):
             rp, rn = reference_absolute(batch.layout, ch.G, ch.world_matrices(),
                                         rest_world_matrices(motion))
@@ -108,8 +109,9 @@ def test_incremental_agrees_with_absolute_at_frame_one():
     scene.add_character(model, [motion], Placement((1, 2, 3), (30, 0, 0), 1.0))
     scene.advance(motion.frame_time)  # frame 1
     inc = CpuSceneSkinner(scene)
-    (p_inc, n_inc), = inc.skin("incremental")  # rest -> frame 1 in one increment
-    (p_abs, n_abs), = CpuSceneSkinner(scene).skin("absolute")
+    (i,) = inc.skin("incremental")  # rest -> frame 1 in one increment
+    (a,) = CpuSceneSkinner(scene).skin("absolute")
+    p_inc, n_inc, p_abs, n_abs = i.positions, i.normals, a.positions, a.normals
     np.testing.assert_allclose(p_inc, p_abs, atol=1e-5 * scene.extent())
     np.testing.assert_allclose(n_inc, n_abs, atol=1e-5)
 
@@ -123,18 +125,29 @@ def test_incremental_drift_over_10000_frames(data_dir):
     model = random_mesh_for(motion, rng, tris_per_joint=2, extra_groups=())
     scene = Scene()
     ch = scene.add_character(model, [motion], Placement((20, 0, 10), (0, 35, 0)))
-    inc, ab = CpuSceneSkinner(scene), CpuSceneSkinner(scene)
+    # The seed's pure form, and the default one that re-anchors from the rest pose.
+    inc, ab = CpuSceneSkinner(scene, reanchor_every=None), CpuSceneSkinner(scene)
+    anchored = CpuSceneSkinner(scene)
     extent = scene.extent()
-    for _ in range(10_000):
+    worst_anchored = 0.0
+    for f in range(10_000):
         scene.advance(motion.frame_time)
         inc.skin("incremental")
-    (p_inc, n_inc), = inc.outputs()
-    (p_abs, n_abs), = ab.skin("absolute")
+        (an,) = anchored.skin("incremental")
+        if f % 97 == 0 or f > 9_900:
+            (a,) = ab.skin("absolute")
+            worst_anchored = max(worst_anchored,
+                                 float(np.abs(an.positions - a.positions).max()) / extent)
+    (i,) = inc.outputs()
+    (a,) = ab.skin("absolute")
+    p_inc, n_inc, p_abs, n_abs = i.positions, i.normals, a.positions, a.normals
     drift = float(np.abs(p_inc - p_abs).max()) / extent
     ndrift = float(np.abs(n_inc - n_abs).max())
     # Incremental float32 playback accumulates rounding; the absolute form does not.
     assert 0 < drift < 1e-3, f"incremental drift after 10,000 frames: {drift:.3g} of the extent"
     assert ndrift < 1e-2, f"incremental normal drift after 10,000 frames: {ndrift:.3g}"
+    # Re-anchored every REANCHOR_EVERY frames and at every loop wrap, it stays bounded.
+    assert worst_anchored < 1e-5 and worst_anchored < drift / 10, (worst_anchored, drift)
     rp, rn = reference_absolute(ch.layout, ch.G, ch.world_matrices(), rest_world_matrices(motion))
     # Exact to float32 rounding of the coordinates (a few ulps of the largest one).
     ulps = float(np.abs(p_abs[0] - rp).max()) / (np.finfo(np.float32).eps * np.abs(rp).max())

@@ -19,8 +19,8 @@ moderngl-window's timers; :class:`Player` plays a character's animations:
 * between frames rotations are slerped and translations interpolated
   linearly (``interpolate=False`` snaps to the frame below).
 
-On a whole frame (or with ``interpolate=False``) the pose is a table lookup
-into the motion's :class:`~engine.animation.track.Track`.
+Every pose is read from the motion's :class:`~engine.animation.track.Track`
+through its one sampler (two frames and a weight).
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from engine.animation import quat
-from engine.animation.track import Track
+from engine.animation.track import Track, frame_pair
 from engine.formats.motion import Motion
 
 MODES = ("loop", "once", "pingpong")
@@ -116,6 +116,9 @@ class Player:
         self.index = 0
         self.time = 0.0
         self.at_rest = False
+        #: Bumped at every discontinuity of playback (a loop wrap, a switch, a rewind,
+        #: the rest pose): where an incremental consumer re-anchors.
+        self.epoch = 0
         self._leave_rest_on_advance = False
         self._fade: tuple[int | None, float, float, float] | None = None
         if phase:
@@ -195,6 +198,9 @@ class Player:
         if self.at_rest:
             return
         step = float(dt) * self.speed
+        period = self._period(self.track)
+        if self.mode != "once" and period > 0 and not 0.0 <= self.time + step < period:
+            self.epoch += 1
         self.time = self._wrap(self.track, self.time + step)
         if self._fade is not None:
             src, src_time, elapsed, length = self._fade
@@ -209,6 +215,12 @@ class Player:
         ft = self.track.frame_time
         if ft <= 0:
             return
+        before = self.time
+        self._step_frame(ft)
+        if self.time < before:
+            self.epoch += 1
+
+    def _step_frame(self, ft: float) -> None:
         if self.mode == "pingpong":
             self.time = self._wrap(self.track, (math.floor(self.time / ft + _SNAP) + 1) * ft)
         else:
@@ -219,12 +231,14 @@ class Player:
         self.time = 0.0
         self.at_rest = self._leave_rest_on_advance = False
         self._fade = None
+        self.epoch += 1
 
     def rest_pose(self) -> None:
         """Hold the rest pose until :meth:`play` (or rewind, next_frame, switch)."""
         self.at_rest = True
         self._leave_rest_on_advance = False
         self._fade = None
+        self.epoch += 1
 
     def play(self) -> None:
         """Leave the rest pose, carrying on from where playback was."""
@@ -251,6 +265,7 @@ class Player:
             self._leave_rest_on_advance = True
         self.index = index
         self.time = 0.0
+        self.epoch += 1
 
     def next_animation(self, crossfade: float = 0.0) -> None:
         """Switch to the next animation in the list (wrapping)."""
@@ -258,45 +273,36 @@ class Player:
 
     # -- the pose ------------------------------------------------------------------------
 
-    def _local(self, src: int | None, t: float) -> tuple[np.ndarray, np.ndarray]:
-        if src is None:
-            tr = self.track
-            return tr.rest_quats, tr.rest_trans
-        tr = self.tracks[src]
-        pos = self._position(tr, t)
-        if not self.interpolate:
-            pos = math.floor(pos)
-        return tr.sample_local(pos, self.root_motion, self.mode == "loop")
-
-    def _table_frame(self) -> int | None:
-        """The frame index when the pose is a plain table entry, else None."""
-        if self._fade is not None or self.track.num_frames == 0:
-            return None
-        pos = self.frame
-        if not self.interpolate:
-            return min(int(math.floor(pos)), self.track.num_frames - 1)
-        f = int(pos)
-        return f if f == pos and f < self.track.num_frames else None
+    def _position_in(self, track: Track, t: float) -> float:
+        pos = self._position(track, t)
+        return float(math.floor(pos)) if not self.interpolate else pos
 
     def state_key(self) -> tuple:
         """Hashable playback state: equal keys mean the same pose (for pose caches)."""
         return (self.index, self.time, self.at_rest, self._fade, self.root_motion,
                 self.interpolate, self.mode)
 
-    def sample_position(self) -> float | None:
-        """The frame position to sample the current track at, when the pose is a plain
-        sample of it (not at rest, not fading); else None. Lets many players be
-        posed in one vectorised call (:func:`engine.animation.track.pose_players`)."""
-        if self.at_rest or self._fade is not None or self.track.num_frames == 0:
+    def sample_frames(self) -> tuple[int, int, float] | None:
+        """``(f0, f1, weight)`` of the current track when the pose is a plain sample
+        of it (:func:`~engine.animation.track.frame_pair`); None at rest or while
+        crossfading. Lets many players be posed together
+        (:func:`~engine.animation.track.compose_poses`)."""
+        tr = self.track
+        if self.at_rest or self._fade is not None or tr.num_frames == 0:
             return None
-        pos = self.frame
-        return float(math.floor(pos)) if not self.interpolate else pos
+        return frame_pair(self._position_in(tr, self.time), tr.num_frames, self.mode == "loop")
 
     def blend_weight(self) -> float:
         """Weight of the new animation in a crossfade (1 when not fading)."""
         if self._fade is None:
             return 1.0
         return min(self._fade[2] / self._fade[3], 1.0)
+
+    def _local(self, src: int | None, t: float) -> tuple[np.ndarray, np.ndarray]:
+        if src is None:
+            return self.track.rest_quats, self.track.rest_trans
+        tr = self.tracks[src]
+        return tr.sample(self._position_in(tr, t), self.root_motion, self.mode == "loop")
 
     def local_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Current local pose: (J, 4) float64 quaternions ``(w, x, y, z)``, (J, 3) translations."""
@@ -315,16 +321,10 @@ class Player:
         """(J, 4, 4) float64 world matrices W of the current pose (file units)."""
         if self.at_rest:
             return self.track.rest_world
-        f = self._table_frame()
-        if f is not None:
-            return self.track.world(self.root_motion)[f]
-        return self.track.world_from_local(*self.local_pose())
+        return self.track.skeleton.world_from_local(*self.local_pose())
 
     def skin_matrices(self) -> np.ndarray:
         """(J, 4, 4) float64 ``W · W_rest^-1``: the absolute skinning matrices before G."""
         if self.at_rest:
-            return self.track.rest_skin
-        f = self._table_frame()
-        if f is not None:
-            return self.track.skin(self.root_motion)[f]
-        return self.track.skin_from_world(self.track.world_from_local(*self.local_pose()))
+            return np.broadcast_to(np.eye(4), (self.num_joints, 4, 4))
+        return self.world_matrices() @ self.track.rest_inverse

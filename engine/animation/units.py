@@ -63,7 +63,6 @@ def scale_motion(motion: Motion, factor: float) -> Motion:
         offsets=np.asarray(motion.offsets, dtype=np.float64) * factor,
         end_site_offsets=np.asarray(motion.end_site_offsets, dtype=np.float64) * factor,
         frames=frames,
-        _world_cache=None,
     )
 
 
@@ -76,4 +75,4 @@ def without_root_motion(motion: Motion) -> Motion:
         for i, name in enumerate(motion.channels[j]):
             if name in ("Xposition", "Zposition"):
                 frames[:, start + i] = motion.offsets[j][0 if name[0] == "X" else 2]
-    return dataclasses.replace(motion, frames=frames, _world_cache=None)
+    return dataclasses.replace(motion, frames=frames)

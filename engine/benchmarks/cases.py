@@ -208,7 +208,7 @@ def instanced_scene(base: Any, min_triangles: int) -> Any:
 
 def _palettes(scene: Any) -> list[np.ndarray]:
     """Per batch, the (N, S, 4, 4) float32 absolute palettes of the scene's current pose."""
-    return [b.palettes("absolute") for b in scene.batches()]
+    return [b.palettes() for b in scene.batches()]
 
 
 def label(n: int) -> str:
@@ -283,7 +283,7 @@ def gpu_error(sp: Any, scene: Any) -> float:
     worst = 0.0
     for b, batch in enumerate(scene.batches()):
         sk = CpuSkinner(batch.layout, batch.num_instances)
-        sk.absolute(batch.palettes("absolute"))
+        sk.absolute(batch.palettes())
         worst = max(worst, float(np.abs(sp.read_positions(b) - sk.positions).max()))
     return worst / max(scene.extent(), 1e-12)
 
@@ -406,7 +406,7 @@ def pose_workload(scene: Any, name: str) -> Workload:
     def run() -> None:
         scene.advance(FRAME_DT)
         for b, out in zip(batches, outs, strict=True):
-            b.palettes("absolute", out=out)
+            b.palettes(out)
 
     return Workload(name, run, per=n, extra={"characters": n, "interpolate": True})
 

@@ -192,11 +192,12 @@ def bvh_loaders(path: str | os.PathLike) -> dict[str, Callable[[], object]]:
       positions). bvhio's per-frame ``loadPose`` takes seconds here, so it is not run.
     """
     import engine
+    from engine.animation import world_matrices
 
     path = str(path)
 
     def gpuskin_world() -> object:
-        return engine.load_bvh(path).world_matrices()
+        return world_matrices(engine.load_bvh(path))
 
     out: dict[str, Callable[[], object]] = {
         "gpuskin": lambda: engine.load_bvh(path),

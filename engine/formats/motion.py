@@ -1,4 +1,9 @@
-"""CPU-side motion data: what the BVH parser returns. Flat numpy arrays, no GL."""
+"""CPU-side motion data: what the BVH parser returns. Flat numpy arrays, no GL.
+
+A :class:`Motion` is immutable: the dataclass is frozen and its arrays are
+read-only copies, so whatever is derived from a motion (the animation layer's
+tables) can never go stale. Make a changed motion with :func:`dataclasses.replace`.
+"""
 
 from __future__ import annotations
 
@@ -9,13 +14,33 @@ import numpy as np
 #: The six channel names, normalised to this spelling whatever case the file used.
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 
+# (attribute, dtype, trailing shape) of each array field.
+_ARRAYS = (
+    ("parents", np.int32, ()),
+    ("offsets", np.float64, (3,)),
+    ("channel_start", np.int64, ()),
+    ("frames", np.float64, None),
+    ("end_site_parents", np.int32, ()),
+    ("end_site_offsets", np.float64, (3,)),
+)
 
-@dataclass
+
+def _frozen(value: object, dtype: type, tail: tuple[int, ...] | None) -> np.ndarray:
+    a = np.asarray(value, dtype=dtype)
+    if a.flags.writeable or a.base is not None:
+        a = a.copy()  # a read-only copy of the caller's data: later edits to theirs can't leak
+    if tail is not None:
+        a = a.reshape((-1, *tail))
+    a.flags.writeable = False
+    return a
+
+
+@dataclass(frozen=True, eq=False)
 class Motion:
     """A BVH skeleton and its frames.
 
     Joints are in parents-first order (a joint's parent always has a smaller
-    index), End Sites excluded.
+    index), End Sites excluded. Equality and hashing are by identity.
 
     Attributes:
         joint_names: (J,) names as written (spaces, ``.``, ``:``, ``-`` kept).
@@ -42,7 +67,16 @@ class Motion:
     end_site_parents: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
     end_site_offsets: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     source: str = "<motion>"
-    _world_cache: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        for name, dtype, tail in _ARRAYS:
+            object.__setattr__(self, name, _frozen(getattr(self, name), dtype, tail))
+        if self.frames.ndim != 2:
+            width = sum(len(c) for c in self.channels)
+            object.__setattr__(self, "frames", _frozen(self.frames, np.float64, (width,)))
+        object.__setattr__(self, "joint_names", list(self.joint_names))
+        object.__setattr__(self, "channels", [tuple(c) for c in self.channels])
+        object.__setattr__(self, "frame_time", float(self.frame_time))
 
     @property
     def num_joints(self) -> int:
@@ -54,7 +88,7 @@ class Motion:
 
     @property
     def num_channels(self) -> int:
-        return int(self.frames.shape[1]) if self.frames.ndim == 2 else 0
+        return int(self.frames.shape[1])
 
     @property
     def duration(self) -> float:
@@ -67,14 +101,3 @@ class Motion:
             return self.joint_names.index(name)
         except ValueError:
             raise KeyError(name) from None
-
-    def world_matrices(self) -> np.ndarray:
-        """(F, J, 4, 4) float64 world matrices W = P · B of every joint, every frame.
-
-        Computed once (vectorised over frames) and cached; file units.
-        """
-        if self._world_cache is None:
-            from engine.animation.pose import world_matrices
-
-            self._world_cache = world_matrices(self)
-        return self._world_cache

@@ -59,8 +59,10 @@ from engine.formats.model import Material, Model
 from engine.gpu import bindings
 from engine.gpu.camera import Camera
 from engine.gpu.shaders import program
-from engine.gpu.skin import DEFAULT_WORKGROUP_SIZE, FORMS, SkinPass, pack_normals
+from engine.gpu.skin import DEFAULT_WORKGROUP_SIZE, SkinPass, pack_normals
 from engine.gpu.textures import TextureCache
+from engine.skinning.incremental import REANCHOR_EVERY, IncrementalPalettes
+from engine.skinning.palette import FORMS, Form
 
 log = logging.getLogger(__name__)
 
@@ -105,6 +107,8 @@ class SceneRenderer:
         workgroup_size: the compute pass's ``WORKGROUP_SIZE``.
         packed_normals: snorm 10:10:10:2 normals in the skinned VBO.
         slot_groups: workgroups aligned to palette slots (see :mod:`engine.gpu.skin`).
+        reanchor_every: the incremental form re-anchors from the rest pose at every
+            loop wrap and at least every this many frames; None: the seed's pure form.
     """
 
     def __init__(
@@ -117,6 +121,7 @@ class SceneRenderer:
         workgroup_size: int = DEFAULT_WORKGROUP_SIZE,
         packed_normals: bool = False,
         slot_groups: bool = False,
+        reanchor_every: int | None = REANCHOR_EVERY,
     ) -> None:
         self.ctx = ctx
         self.scene = scene
@@ -135,6 +140,8 @@ class SceneRenderer:
         self.show_skeleton = False
         self.wireframe = False
         self.skinning = "gpu"
+        #: The incremental form's re-anchoring (see :class:`IncrementalPalettes`).
+        self.reanchor_every = reanchor_every
         self._objects: list[Any] = []
 
         self.batches = list(scene.batches())
@@ -165,7 +172,7 @@ class SceneRenderer:
         self._resolve: moderngl.Framebuffer | None = None
         self._cpu = None
         self._cpu_current = False
-        self._incremental_ready = False
+        self._incremental: IncrementalPalettes | None = None
         self.size = (0, 0)
         self.resize(*size)
         if self.skin is not None:
@@ -316,13 +323,14 @@ class SceneRenderer:
                 self._resolve = self._target
         return self._target
 
-    def update(self, form: str = "absolute") -> None:
+    def update(self, form: Form = "absolute") -> None:
         """Skin every batch for the scene's current pose, on the GPU or the CPU
         (``skinning``), into the VBO the draw reads.
 
         ``form="incremental"`` starts from the rest pose the first time (and after
-        any absolute update); the scene's characters keep the incremental state,
-        so only this renderer should ask them for incremental palettes.
+        any absolute update), then applies one increment per call; this renderer
+        owns that state (:class:`~engine.scene.IncrementalPalettes`, re-anchored as
+        ``reanchor_every`` says).
         """
         if form not in FORMS:
             raise ValueError(f"form: expected one of {FORMS}, got {form!r}")
@@ -335,16 +343,17 @@ class SceneRenderer:
         if self.skin is None:
             return
         views = self.skin.palette_views()
-        if form == "incremental" and not self._incremental_ready:
-            for batch, view in zip(self.batches, views, strict=True):
-                batch.reset_incremental()
-                batch.palettes("rest", out=view)
-            self._skin_with("absolute")
-            self._incremental_ready = True
-        if form != "incremental":
-            self._incremental_ready = False
+        if form == "incremental":
+            if self._incremental is None:
+                self._incremental = IncrementalPalettes(self.batches,
+                                                        reanchor_every=self.reanchor_every)
+                self._incremental.start(views)
+                self._skin_with("absolute")
+            self._skin_with(self._incremental.next(views))
+            return
+        self._incremental = None
         for batch, view in zip(self.batches, views, strict=True):
-            batch.palettes(form, out=view)
+            batch.palettes(view)
         self._skin_with(form)
 
     def _skin_with(self, form: str) -> None:

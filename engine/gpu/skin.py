@@ -37,11 +37,11 @@ import numpy as np
 from engine.gpu import bindings
 from engine.gpu.shaders import compute_shader
 from engine.skinning.layout import SkinLayout
+from engine.skinning.palette import FORMS
 
 log = logging.getLogger(__name__)
 
 DEFAULT_WORKGROUP_SIZE = 64
-FORMS = ("absolute", "incremental")
 
 #: moderngl's cap on one dispatch dimension is 65535 workgroups; larger scenes use y.
 _MAX_GROUPS_X = 65535

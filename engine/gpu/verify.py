@@ -119,6 +119,7 @@ def compare(
     rewound. ``progress(done, total)`` is called once a frame.
     """
     from engine.skinning.cpu import CpuSkinner
+    from engine.skinning.incremental import IncrementalPalettes
 
     batches = scene.batches()
     if frames is not None and int(frames) < 1:
@@ -147,11 +148,12 @@ def compare(
         for form in forms:
             result = FormResult(form, frames)
             _restart(scene, start_animation)
+            # The seed's pure form (never re-anchored): its drift is what is measured.
+            incremental = IncrementalPalettes(batches, reanchor_every=None)
             if form == "incremental":
                 result.drift = result.drift_normals = 0.0
-                for batch, sk, view in zip(batches, cpu, views, strict=True):
-                    batch.reset_incremental()
-                    batch.palettes("rest", out=view)
+                incremental.start(views)
+                for sk, view in zip(cpu, views, strict=True):
                     sk.absolute(view)
                 skin.run(form="absolute")
             for frame, step in enumerate(steps):
@@ -159,11 +161,15 @@ def compare(
                     scene.next_frame()
                 elif step == "switch":  # the seed's way: through the rest pose
                     scene.next_animation()
+                if form == "incremental":
+                    incremental.next(views)
+                else:
+                    for batch, view in zip(batches, views, strict=True):
+                        batch.palettes(view)
                 for b, batch in enumerate(batches):
-                    batch.palettes(form, out=views[b])
                     if form == "incremental":
                         cpu[b].incremental(views[b])
-                        batch.palettes("absolute", out=absolute[b])
+                        batch.palettes(absolute[b])
                         reference[b].absolute(absolute[b])
                     else:
                         cpu[b].absolute(views[b])
@@ -189,8 +195,6 @@ def compare(
     finally:
         skin.release()
         _restart(scene, start_animation)
-        for batch in batches:
-            batch.reset_incremental()
     return report
 
 

@@ -2,14 +2,24 @@
 
 from engine.skinning.cpu import CpuSkinner, skin
 from engine.skinning.layout import SkinLayout, build_layout
-from engine.skinning.palette import absolute_palette, incremental_palette, normal_matrices
+from engine.skinning.palette import (
+    FORMS,
+    Form,
+    absolute_palette,
+    incremental_palette,
+    increments,
+    normal_matrices,
+)
 
 __all__ = [
+    "FORMS",
+    "Form",
     "CpuSkinner",
     "SkinLayout",
     "absolute_palette",
     "build_layout",
     "incremental_palette",
+    "increments",
     "normal_matrices",
     "skin",
 ]

@@ -8,7 +8,8 @@ joint). Matrices act on column vectors.
 * **incremental** (the seed's), applied to the previous frame's skinned
   vertices: ``M_L = W_j · W_{j-1}^-1`` per bone, ``M_G = G · M_L · G^-1``,
   static slot identity. Where the placement moves between the two frames the
-  increment is ``G_j · M_L · G_{j-1}^-1`` (the seed's formula when G is fixed).
+  increment is ``G_j · M_L · G_{j-1}^-1`` (the seed's formula when G is fixed):
+  :func:`increments`, the ratio of two frames' transforms ``[G · W_j ..., G]``.
 
 Products are formed in float64 and rounded to float32 once, on the write into
 the caller's preallocated palette.
@@ -16,7 +17,15 @@ the caller's preallocated palette.
 
 from __future__ import annotations
 
+from typing import Literal, get_args
+
 import numpy as np
+
+#: How a palette is applied: ``'absolute'`` to the rest-pose vertices,
+#: ``'incremental'`` to the previous frame's (the seed's form).
+Form = Literal["absolute", "incremental"]
+#: The members of :data:`Form`, for argument checks.
+FORMS: tuple[Form, ...] = get_args(Form)
 
 
 def _check_out(out: np.ndarray, num_joints: int, name: str = "out") -> None:
@@ -48,6 +57,28 @@ def absolute_palette(
     return out
 
 
+def increments(
+    current: np.ndarray, previous_inverse: np.ndarray, out: np.ndarray | None = None
+) -> np.ndarray:
+    """The incremental form's palette: ``current · previous_inverse`` slot by slot.
+
+    With ``current = [G · W_j ..., G]`` the transforms of this frame and
+    ``previous_inverse`` the inverses of the last frame's, this is the seed's
+    ``G · W_j · W_{j-1}^-1 · G_{j-1}^-1`` and the static slot's ``G · G_{j-1}^-1``:
+    the one place the increments are formed.
+
+    Args:
+        current: (..., S, 4, 4) float64.
+        previous_inverse: (..., S, 4, 4) float64.
+        out: optional (..., S, 4, 4) float32 to write into.
+    """
+    if out is None:
+        out = np.empty(current.shape, np.float32)
+    _check_out(out, current.shape[-3] - 1)
+    out[...] = current @ previous_inverse
+    return out
+
+
 def incremental_palette(
     G: np.ndarray,
     world: np.ndarray,
@@ -55,27 +86,25 @@ def incremental_palette(
     out: np.ndarray | None = None,
     G_previous: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The seed's per-frame increment ``[G · W_j · W_{j-1}^-1 · G^-1 ..., I]``.
+    """The seed's per-frame increment ``[G · W_j · W_{j-1}^-1 · G^-1 ..., I]`` (:func:`increments`).
 
     Args:
-        G: (4, 4) float64 placement now.
-        world: (J, 4, 4) float64 world matrices W_j of the new pose.
-        previous_inverse: (J, 4, 4) float64 ``W_{j-1}^-1`` of the pose the
+        G: (..., 4, 4) float64 placement now.
+        world: (..., J, 4, 4) float64 world matrices W_j of the new pose.
+        previous_inverse: (..., J, 4, 4) float64 ``W_{j-1}^-1`` of the pose the
             vertices are in now (``W_rest^-1`` before the first increment).
-        out: optional (J + 1, 4, 4) float32 to write into.
+        out: optional (..., J + 1, 4, 4) float32 to write into.
         G_previous: the placement the vertices are in now (default ``G``).
 
     Returns:
-        (J + 1, 4, 4) float32.
+        (..., J + 1, 4, 4) float32.
     """
-    nj = world.shape[-3]
-    if out is None:
-        out = np.empty((nj + 1, 4, 4), np.float32)
-    _check_out(out, nj)
+    G = np.asarray(G, dtype=np.float64)
     g_prev_inv = np.linalg.inv(G if G_previous is None else G_previous)
-    out[:nj] = G @ (world @ previous_inverse) @ g_prev_inv
-    out[nj] = G @ g_prev_inv
-    return out
+    current = np.concatenate([G[..., None, :, :] @ world, G[..., None, :, :]], axis=-3)
+    prev_inv = np.concatenate([previous_inverse @ g_prev_inv[..., None, :, :],
+                               g_prev_inv[..., None, :, :]], axis=-3)
+    return increments(current, prev_inv, out)
 
 
 def normal_matrices(palette: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
