@@ -7,8 +7,16 @@ The pipeline, data flowing one way::
           --(engine.skinning: numpy | engine.gpu: compute pass)--> skinned vertices
           --(engine.gpu: raster pass)--> pixels (window, PNG, video)
 
-Only :mod:`engine.gpu` (and the viewer) import moderngl / glfw.
+Only :mod:`engine.gpu` (and the viewer) import moderngl / glfw: importing
+``engine`` does not; ``engine.SceneRenderer`` and ``engine.create_headless``
+import the GPU layer when first asked for.
+
+    from engine import CpuSceneSkinner, Placement, Scene, load_bvh, load_obj
 """
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
 
 from engine.formats import (
     GpuskinError,
@@ -25,10 +33,32 @@ from engine.formats import (
     parse_mtl,
     parse_obj,
 )
+from engine.scene import CpuSceneSkinner, Placement, Scene
+from engine.scenefile import load_scene
+
+if TYPE_CHECKING:
+    from engine.gpu.context import create_headless
+    from engine.gpu.render import SceneRenderer
 
 __version__ = "0.1.0"
 
+# The GPU names, imported on first use (they import moderngl).
+_LAZY = {"SceneRenderer": "engine.gpu.render", "create_headless": "engine.gpu.context"}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'engine' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
 __all__ = [
+    "CpuSceneSkinner",
     "GpuskinError",
     "LoadWarning",
     "Material",
@@ -36,10 +66,15 @@ __all__ = [
     "Motion",
     "ParseError",
     "Part",
+    "Placement",
+    "Scene",
+    "SceneRenderer",
     "__version__",
+    "create_headless",
     "load_bvh",
     "load_mtl",
     "load_obj",
+    "load_scene",
     "parse_bvh",
     "parse_mtl",
     "parse_obj",

@@ -39,7 +39,7 @@ from engine.formats.model import Material, Model
 from engine.formats.motion import Motion
 from engine.skinning.cpu import CpuSkinner
 from engine.skinning.incremental import REANCHOR_EVERY, IncrementalPalettes
-from engine.skinning.layout import SkinLayout
+from engine.skinning.layout import SkinLayout, build_layout
 from engine.skinning.palette import Form
 
 log = logging.getLogger(__name__)
@@ -390,7 +390,7 @@ class Scene:
         lkey = (id(model),) + binding.key()
         layout = self._layouts.get(lkey)
         if layout is None:
-            layout = binding.layout(model)
+            layout = build_layout(model, binding.triangle_slot, binding.num_joints)
             self._layouts[lkey] = layout
         if unit_scale == "auto":
             unit_scale = detect_unit_scale(motions[0])

@@ -214,7 +214,7 @@ class SceneSpec:
             models, motions: the loaded files by name (default: :meth:`load` them).
         """
         from engine.animation.autobind import autobind, bind_or_autobind
-        from engine.scene import Placement, Scene
+        from engine.scene import Placement, Scene, ViewHint
 
         if models is None or motions is None:
             loaded_models, loaded_motions = self.load()
@@ -228,7 +228,7 @@ class SceneSpec:
             if inst.model is None:
                 key = inst.motions[0]
                 if key not in bone_meshes:
-                    from engine.demo.bonemesh import bone_mesh
+                    from engine.animation.bonemesh import bone_mesh
 
                     bone_meshes[key] = bone_mesh(mots[0])
                 model = bone_meshes[key]
@@ -259,7 +259,9 @@ class SceneSpec:
                 raise self._error(where, f"[[instance]] {exc}") from None
         for st in self.statics:
             scene.add_static(models[st.model], Placement(st.position, st.rotation, st.scale))
-        scene.view_hint = self.camera  # read by the viewer and the demo, when present
+        if self.camera is not None:  # read by the viewer and the demo
+            cam = self.camera
+            scene.view_hint = ViewHint(cam.eye, cam.target, cam.fov)
         scene.light_hint = self.light
         return scene
 

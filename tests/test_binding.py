@@ -11,6 +11,7 @@ from anim_helpers import make_motion, segmented_model
 
 from engine import LoadWarning
 from engine.animation.binding import Binding, bind, normalise_name
+from engine.skinning.layout import build_layout
 
 TRI = [[[0, 0, 0], [1, 0, 0], [0, 1, 0]]]
 
@@ -113,13 +114,14 @@ def test_binding_from_triangle_slot_and_layout():
     b = Binding.from_triangle_slot(np.array([1, -1, 0]), 2, how="nearest bone")
     np.testing.assert_array_equal(b.triangle_slot, [1, 2, 0])
     assert b.note == "nearest bone" and "nearest bone" in b.report()
-    lay = b.layout(model)
+    lay = build_layout(model, b.triangle_slot, b.num_joints)
     assert lay.num_slots == 3
     np.testing.assert_array_equal(lay.bone_ranges, [[0, 3], [3, 6], [6, 9]])
     with pytest.raises(ValueError, match="triangle_slot"):
         Binding.from_triangle_slot(np.array([3]), 2)
-    with pytest.raises(ValueError, match="model"):
-        Binding.from_triangle_slot(np.array([0]), 2).layout(model)
+    with pytest.raises(ValueError, match="triangle_slot"):
+        b = Binding.from_triangle_slot(np.array([0]), 2)
+        build_layout(model, b.triangle_slot, b.num_joints)
 
 
 def test_real_obj_binds_by_normalised_names(data_dir):

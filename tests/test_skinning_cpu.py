@@ -10,6 +10,7 @@ from engine.animation.binding import bind
 from engine.animation.pose import rest_world_matrices, world_matrices
 from engine.scene import CpuSceneSkinner, Placement, Scene
 from engine.skinning.cpu import CpuSkinner, skin
+from engine.skinning.layout import build_layout
 from engine.skinning.palette import absolute_palette, incremental_palette, normal_matrices
 
 
@@ -31,7 +32,7 @@ def skinned(model, motion, frame, G=None):
     G = np.eye(4) if G is None else G
     with pytest.warns(UserWarning):  # 'base' stays rigid
         b = bind(model, motion)
-    lay = b.layout(model)
+    lay = build_layout(model, b.triangle_slot, b.num_joints)
     w = world_matrices(motion)[frame]
     pal = absolute_palette(G, w @ np.linalg.inv(rest_world_matrices(motion)))
     p, n = skin(lay, pal)
@@ -175,7 +176,8 @@ def test_palette_forms_static_slot():
 def test_skinner_checks_and_no_reallocation():
     motion = random_motion(np.random.default_rng(8), num_joints=3, num_frames=2)
     model = random_mesh_for(motion, np.random.default_rng(9), extra_groups=())
-    lay = bind(model, motion).layout(model)
+    b = bind(model, motion)
+    lay = build_layout(model, b.triangle_slot, b.num_joints)
     sk = CpuSkinner(lay, 2)
     assert sk.vertices.shape == (2, lay.num_vertices, 6)
     assert np.shares_memory(sk.positions, sk.vertices)

@@ -28,7 +28,6 @@ import numpy as np
 from engine.formats.errors import LoadWarning
 from engine.formats.model import Model
 from engine.formats.motion import Motion
-from engine.skinning.layout import SkinLayout, build_layout
 
 _PUNCT = re.compile(r"[\s_.\-]+")
 
@@ -98,14 +97,6 @@ class Binding:
         """Hashable identity: equal keys mean the same skin layout for the same model."""
         return (self.num_joints, self.triangle_slot.tobytes())
 
-    def layout(self, model: Model) -> SkinLayout:
-        """The model laid out for skinning under this binding."""
-        if self.triangle_slot.shape[0] != model.num_triangles:
-            raise ValueError(
-                f"model: {model.num_triangles} triangles, binding has {self.triangle_slot.shape[0]}"
-            )
-        return build_layout(model, self.triangle_slot, self.num_joints)
-
     def triangles_per_slot(self) -> np.ndarray:
         """(J + 1,) int64 triangle count of each slot."""
         return np.bincount(self.triangle_slot, minlength=self.num_joints + 1)
@@ -167,11 +158,12 @@ def bind(model: Model, motion: Motion, mapping: dict[str, str | None] | None = N
     unbound: list[str] = []
     for group in model.groups:
         if group in mapping:
-            if mapping[group] is None:
+            target = mapping[group]
+            if target is None:
                 unbound.append(group)
                 how[group] = "mapping"
                 continue
-            group_joint[group], how[group] = exact[mapping[group]], "mapping"
+            group_joint[group], how[group] = exact[target], "mapping"
         elif group in exact:
             group_joint[group], how[group] = exact[group], "exact"
         elif normalise_name(group) in norm:

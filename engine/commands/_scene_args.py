@@ -77,14 +77,7 @@ def scene_from_args(args: argparse.Namespace):
 
 
 def _bone_mesh_scene(bvhs: list[str], unit_scale: float | str):
+    from engine.demo.bonemesh import bone_mesh_scene
     from engine.formats import load_bvh
 
-    try:
-        from engine.demo.bones import bone_mesh_scene
-    except ImportError:
-        bone_mesh_scene = None
-    motions = [load_bvh(p) for p in bvhs]
-    if bone_mesh_scene is not None:
-        return bone_mesh_scene(motions, unit_scale=unit_scale)
-    raise GpuskinError(f"{bvhs[0]}: a BVH without an OBJ needs the bone-mesh generator "
-                       f"(engine.demo.bones), which this build lacks; give an OBJ too")
+    return bone_mesh_scene([load_bvh(p) for p in bvhs], unit_scale=unit_scale)
