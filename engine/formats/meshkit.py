@@ -185,7 +185,10 @@ def box(center, size, *, rotation=None) -> Piece:
         ((0, 4, 5, 1), (0, -1, 0)), ((2, 3, 7, 6), (0, 1, 0)),
         ((0, 2, 6, 4), (0, 0, -1)), ((1, 5, 7, 3), (0, 0, 1)),
     ]
-    pos, nrm, uvs, tris = [], [], [], []
+    pos: list[np.ndarray] = []
+    nrm: list[tuple[int, int, int]] = []
+    uvs: list[tuple[float, float]] = []
+    tris: list[tuple[int, int, int]] = []
     for f, (quad, n) in enumerate(faces):
         pos.extend(corners[list(quad)])
         nrm.extend([n] * 4)

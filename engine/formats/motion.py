@@ -26,7 +26,7 @@ _ARRAYS = (
 
 
 def _frozen(value: object, dtype: type, tail: tuple[int, ...] | None) -> np.ndarray:
-    a = np.asarray(value, dtype=dtype)
+    a: np.ndarray = np.asarray(value, dtype=dtype)
     if a.flags.writeable or a.base is not None:
         a = a.copy()  # a read-only copy of the caller's data: later edits to theirs can't leak
     if tail is not None:
