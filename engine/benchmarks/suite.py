@@ -24,6 +24,7 @@ RATIOS: tuple[tuple[str, str], ...] = (
     ("frame_gpu", "frame_static"),
     ("frame_cpu", "frame_static"),
     ("frame_cpu", "frame_gpu"),
+    ("frame_view", "frame_naive"),
     ("peer_lbs", "gpu_skin"),
     ("peer_lbs", "cpu_skin"),
     ("peer_lbs_torch", "gpu_skin"),
@@ -33,6 +34,12 @@ RATIOS: tuple[tuple[str, str], ...] = (
     ("load_bvh.bvhio", "load_bvh"),
     ("load_bvh.pybvh", "load_bvh"),
     ("load_bvh.pybvh+positions", "load_bvh.gpuskin+world"),
+    ("gpu_skin", "gpu_copy"),
+    ("gpu_skin_lbs4", "gpu_copy"),
+    ("gpu_skin_dqs4", "gpu_copy"),
+    ("gpu_skin_lbs4", "gpu_skin"),
+    ("cpu_skin_lbs4", "cpu_skin"),
+    ("peer_lbs4", "cpu_skin_lbs4"),
 )
 
 #: The issue's targets: key -> (comparison, bound). Ratio keys, plus ``pose_us``
@@ -41,11 +48,15 @@ TARGETS: dict[str, tuple[str, float]] = {
     "gpu_skin/floor": ("<=", 1.5),
     "cpu_skin_upload/floor": ("<=", 2.5),
     "frame_gpu/frame_static": ("<=", 1.15),
+    "frame_view/frame_naive": ("<=", 0.4),
     "peer_lbs/gpu_skin": (">=", 5.0),
     "cpu_skin_upload/gpu_skin": (">", 1.0),
     "pose_us": ("<=", 20.0),
     "scale.gpu_skin.r2": (">=", 0.99),
     "scale.cpu_skin.r2": (">=", 0.99),
+    "gpu_skin/gpu_copy": ("<=", 1.2),
+    "gpu_skin_lbs4/gpu_copy": ("<=", 1.5),
+    "peer_lbs4/cpu_skin_lbs4": (">=", 3.0),
 }
 
 DEFAULT_ORDER = tuple(CASES)
@@ -114,13 +125,22 @@ def scale_summary(results: dict[str, Result]) -> dict[str, Any]:
     return out
 
 
+def ratio_pairs(results: dict[str, Result]) -> list[tuple[str, str]]:
+    """:data:`RATIOS`, plus ``frame_view.<crowd>/frame_naive.<crowd>`` for the crowd run."""
+    pairs = list(RATIOS)
+    for name in results:
+        if name.startswith("frame_view."):
+            pairs.append((name, "frame_naive." + name[len("frame_view."):]))
+    return pairs
+
+
 def compute_ratios(results: dict[str, Result], scale: dict[str, Any] | None = None
                    ) -> dict[str, float]:
     """Every :data:`RATIOS` entry both of whose medians were measured; with ``scale``,
     also the ratios of the per-vertex slopes (``slope:gpu_skin/floor``...), which
     leave out the fixed per-frame cost that dominates small scenes."""
     out: dict[str, float] = {}
-    for num, den in RATIOS:
+    for num, den in ratio_pairs(results):
         r = ratio(results, num, den)
         if r is not None:
             out[f"{num}/{den}"] = r
@@ -234,7 +254,7 @@ def run(
     # estimate least touched by other processes (timeit's advice); compare the two.
     report["ratios_min"] = {
         f"{num}/{den}": col.results[num].min_ms / col.results[den].min_ms
-        for num, den in RATIOS
+        for num, den in ratio_pairs(col.results)
         if num in col.results and den in col.results and col.results[den].min_ms > 0
     }
     report["targets"] = check_targets(ratios, col.results, scale)
