@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import logging
 import time
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -275,7 +276,7 @@ def seam_gap(rest_positions: np.ndarray, posed: np.ndarray, extent: float | None
 
 
 def smooth_layout(model: Model, motion: Motion, rest_frame: int | None = None,
-                  **options: float) -> WeightedLayout:
+                  **options: Any) -> WeightedLayout:
     """``model``'s :class:`~engine.skinning.weighted.WeightedLayout` with bone-heat weights
     for ``motion``'s skeleton, at the rest pose the character plays from (``rest_frame``:
     None for the BVH rest pose, or a frame index)."""
