@@ -45,7 +45,8 @@ def local_cluster(workers: int | None = None, *, dashboard: bool = False,
         return LocalCluster(
             n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
             dashboard_address="127.0.0.1:0" if dashboard else None,
-            silence_logs=logging.ERROR if quiet else logging.WARNING, env=env,
+            silence_logs=logging.CRITICAL if quiet else logging.WARNING, env=env,
+            preload=["engine.batch.worker"],
         )
 
 
