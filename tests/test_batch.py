@@ -146,6 +146,8 @@ def test_options_no_input_could_run_with_are_refused_before_any_task(library):
         Batch("check", [library], size=(10, 10))
     with pytest.raises(GpuskinError, match="--out"):
         Batch("render", [library])
+    with pytest.raises(GpuskinError, match="--frames A:B"):
+        Batch("bake", [library], out="o")
     with pytest.raises(GpuskinError, match="--ext"):
         Batch("render", [library], out="o", frames=(0, 4), ext=".png")
     with pytest.raises(GpuskinError, match="no such file"):
@@ -280,6 +282,25 @@ def test_render_writes_each_image_under_its_relative_name(library, client, tmp_p
         pixels = np.asarray(image).reshape(-1, 3)
         assert (pixels != pixels[0]).any()  # something was drawn on the background
     assert sorted(p.name for p in out.iterdir()) == ["jump.png", "wave.png"]
+
+
+def test_bake_writes_the_arrays_gpuskin_bake_writes_alone(library, client, data_dir, tmp_path):
+    gltf = data_dir / "gltf" / "SimpleSkin.gltf"
+    inputs = [library / "walk.bvh", library / "more" / "wave.bvh", gltf]
+    out = tmp_path / "baked"
+    results = {Path(r.path).name: r for r in
+               run("bake", inputs, client, out=out, frames=(0, 6, 2), fps=24.0)}
+    assert sorted(p.name for p in out.rglob("*.npz")) == ["SimpleSkin.npz", "walk.npz", "wave.npz"]
+    for clip in inputs:
+        r = results[clip.name]
+        assert r.status == "ok" and r.figures["frames"] == 3, r
+        alone = tmp_path / f"alone-{clip.stem}.npz"
+        assert main(["bake", str(clip), "--frames", "0:6:2", "--fps", "24", "-o",
+                     str(alone)]) == 0
+        with np.load(r.output) as batch, np.load(alone) as single:
+            assert sorted(batch.files) == sorted(single.files)
+            for key in single.files:
+                np.testing.assert_array_equal(batch[key], single[key], err_msg=key)
 
 
 # ------------------------------------------------------------------- the command

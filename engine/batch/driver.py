@@ -22,7 +22,7 @@ OPTIONS: dict[str, frozenset[str]] = {
                         "spacing"}),
     "render": frozenset({"frame", "frames", "size", "fps", "form", "axes", "skeleton",
                          "samples", "unit_scale", "spacing", "ext"}),
-    "bake": frozenset({"unit_scale", "spacing"}),
+    "bake": frozenset({"frames", "fps", "skin", "unit_scale", "spacing"}),
     "info": frozenset(),
 }
 STATUSES = ("ok", "failed", "error")
@@ -94,8 +94,8 @@ class Batch:
             if not os.path.isfile(model):
                 raise GpuskinError(f"{model}: no such file")
             options["model"] = model
-        if kind == "render" and out is None:
-            raise GpuskinError("batch render: give --out DIR for the images and videos")
+        if kind in ("render", "bake") and out is None:
+            raise GpuskinError(f"batch {kind}: give --out DIR for what it writes")
         self.kind, self.model, self.force, self.options = kind, model, force, options
         self.out = None if out is None else os.fspath(out)
         self.inputs: list[Input]
@@ -241,6 +241,17 @@ def _validate(kind: str | tasks.KindFunction, options: dict[str, Any]) -> None:
     frames = options.get("frames")
     if kind == "check" and frames is not None and int(frames) < 1:
         raise GpuskinError(f"--frames: must be >= 1, got {frames}")
+    if kind == "bake":
+        from engine.commands.bake import SKINS
+
+        if frames is None:
+            raise GpuskinError("batch bake: --frames A:B[:STEP] is required")
+        a, b, step = (tuple(frames) + (1,))[:3]
+        if a < 0 or b <= a or step < 1:
+            raise GpuskinError(f"--frames: need 0 <= A < B and STEP >= 1, got {frames}")
+        options["frames"] = (a, b, step)
+        if options.get("skin") not in (None, *SKINS):
+            raise GpuskinError(f"--skin: expected one of {', '.join(SKINS)}")
     if kind == "render":
         from engine.commands.render import IMAGE, VIDEO
 

@@ -104,8 +104,8 @@ def discover(
 
 
 def output_suffix(kind: str) -> str:
-    """``.check.json``, ``.info.json``, ``.png`` ... by kind."""
-    return {"render": ".png", "bake": ".bake"}.get(kind, f".{kind}.json")
+    """``.check.json``, ``.info.json``, ``.png``, ``.npz`` by kind."""
+    return {"render": ".png", "bake": ".npz"}.get(kind, f".{kind}.json")
 
 
 def is_fresh(output: str, sources: Iterable[str | None]) -> bool:

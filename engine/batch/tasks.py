@@ -208,7 +208,26 @@ def render(path: str, output: str | None, options: dict[str, Any]) -> dict[str, 
 
 
 def bake(path: str, output: str | None, options: dict[str, Any]) -> dict[str, Any]:
-    raise GpuskinError("batch bake: not available in this build (no engine.commands.bake)")
+    """``gpuskin bake PATH --frames A:B[:STEP] -o OUTPUT`` for one input (numpy path)."""
+    from engine.commands import bake as cmd
+
+    if output is None:
+        raise GpuskinError("bake needs --out DIR")
+    frames = tuple(options["frames"])
+    if path.lower().endswith((".gltf", ".glb")):
+        if not os.path.exists(path):
+            raise GpuskinError(f"{path}: no such file")
+        arrays = cmd.bake_gltf(path, frames, float(options.get("fps") or 30.0),
+                               options.get("skin") or "smooth")
+    else:
+        from engine.commands._scene_args import scene_from_args
+
+        arrays = cmd.bake_scene(scene_from_args(_scene_args(path, options)), frames,
+                                options.get("skin"))
+    cmd.write_npz_atomic(Path(output), arrays)
+    f, v = arrays["positions"].shape[:2]
+    return {"output": output, "frames": int(f), "vertices": int(v),
+            "triangles": int(arrays["triangles"].shape[0])}
 
 
 KINDS: dict[str, KindFunction] = {"check": check, "render": render, "bake": bake, "info": info}

@@ -77,7 +77,16 @@ def register(subparsers) -> None:
     r.add_argument("--skeleton", action="store_true")
     r.add_argument("--samples", type=int, default=4)
 
-    kinds.add_parser("bake", parents=[common, scene], help="gpuskin bake on each input")
+    from engine.commands.bake import SKINS, frame_range
+
+    b = kinds.add_parser("bake", parents=[common, scene],
+                         help="gpuskin bake on each input into --out DIR (.npz)")
+    b.add_argument("--frames", type=frame_range, required=True, metavar="A:B[:STEP]",
+                   help="frames A to B-1, every STEP-th")
+    b.add_argument("--fps", type=float, default=30.0,
+                   help="sampling rate of a glTF animation (default 30)")
+    b.add_argument("--skin", choices=SKINS, default=None,
+                   help="rigid, smooth or dqs (default: rigid for OBJ + BVH, smooth for glTF)")
     kinds.add_parser("info", parents=[common], help="gpuskin info on each input")
     p.set_defaults(func=run)
 
@@ -99,8 +108,6 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.scheduler:
         raise GpuskinError("--workers sizes the local cluster; with --scheduler the "
                            "cluster's own workers run the tasks")
-    if args.kind == "bake":
-        _require_bake()
     try:
         import distributed  # noqa: F401  (it sets its loggers' levels when imported)
     except ImportError:
@@ -170,13 +177,6 @@ class _Connection:
             self.cluster.close()
 
 
-def _require_bake() -> None:
-    import importlib.util
-
-    if importlib.util.find_spec("engine.commands.bake") is None:
-        raise GpuskinError("batch bake: not available: this build has no `gpuskin bake`")
-
-
 def _summary(result) -> str:
     """The result's key figures in a few words."""
     f = result.figures
@@ -193,6 +193,8 @@ def _summary(result) -> str:
         return f"{f.get('vertices', '?')} vertices, {f.get('triangles', '?')} triangles"
     if f.get("type") == "mtl":
         return f"{len(f.get('materials', []))} materials"
+    if "vertices" in f and "frames" in f:  # bake
+        return f"{f['frames']} frames of {f['vertices']} vertices -> {result.output}"
     return result.output or ""
 
 
