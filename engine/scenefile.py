@@ -195,8 +195,8 @@ class SceneSpec:
             if name not in used_motions:
                 warnings.warn(f"{self.source}:{self.line_of('motions', name)}: motion {name!r} "
                               f"is never played", LoadWarning, stacklevel=3)
-        models: dict[str, Model] = {}
-        motions: dict[str, Motion] = {}
+        models: dict[str, Any] = {}
+        motions: dict[str, Any] = {}
         for table, files, loader, out in (("models", self.models, load_obj, models),
                                           ("motions", self.motions, load_bvh, motions)):
             for name, rel in files.items():
@@ -445,7 +445,8 @@ class _Checker:
     def vec3(self, value: Any, path: tuple, what: str) -> tuple[float, float, float]:
         if not isinstance(value, list) or len(value) != 3:
             self.fail(path, f"{what} must be an array of 3 numbers, got {_show(value)}")
-        return tuple(self.number(v, path + (i,), f"{what}[{i}]") for i, v in enumerate(value))
+        x, y, z = (self.number(v, path + (i,), f"{what}[{i}]") for i, v in enumerate(value))
+        return x, y, z
 
     def choice(self, value: Any, path: tuple, what: str, options: tuple) -> str:
         if value not in options:
@@ -456,7 +457,7 @@ class _Checker:
     def files(self, data: Any, table: str, key: str) -> dict[str, str]:
         out = {}
         for name, value in self.table(data, (table,), f"[{table}]").items():
-            path = (table, name)
+            path: tuple = (table, name)
             if isinstance(value, dict):
                 self.keys(value, path, (key,), f"{table}.{name}:")
                 if key not in value:
@@ -479,8 +480,8 @@ class _Checker:
             self.fail(path, f"no {table[:-1]} named {name!r}{hint}")
         return name
 
-    def placement(self, t: dict, path: tuple) -> dict:
-        out = {}
+    def placement(self, t: dict, path: tuple) -> dict[str, Any]:
+        out: dict[str, Any] = {}
         if "position" in t:
             out["position"] = self.vec3(t["position"], path + ("position",), "position")
         if "rotation" in t:

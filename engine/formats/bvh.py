@@ -30,11 +30,13 @@ Decisions where the format is silent (see the tests for each):
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import os
 import re
 import warnings
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -116,7 +118,7 @@ class _Tokens:
         self._line = 1
         self._line_pos = 0
 
-    @property
+    @functools.cached_property
     def eof_line(self) -> int:
         """The line of the last non-blank character: where "end of file" is reported."""
         content_end = len(self.text.rstrip())
@@ -133,24 +135,25 @@ class _Tokens:
         self._line_pos = pos
         return self._line
 
-    def next(self) -> tuple[str | None, int | None]:
-        """The next token and its line; (None, None) at the end of the text."""
+    def next(self) -> tuple[str | None, int]:
+        """The next token and its line; (None, :attr:`eof_line`) at the end of the text."""
         m = _TOKEN.search(self.text, self.pos)
         if m is None:
             self.pos = len(self.text)
-            return None, None
+            return None, self.eof_line
         self.pos = m.end()
         return m.group(), self._line_at(m.start())
 
-    def peek(self) -> tuple[str | None, int | None]:
+    def peek(self) -> tuple[str | None, int]:
         m = _TOKEN.search(self.text, self.pos)
         if m is None:
-            return None, None
+            return None, self.eof_line
         return m.group(), self._line_at(m.start())
 
     def rest_of_line(self) -> str:
         """The raw text after the last token up to a brace or the end of the line, stripped."""
         m = _UP_TO_BRACE_OR_EOL.match(self.text, self.pos)
+        assert m is not None  # (the pattern matches the empty string)
         self.pos = m.end()
         return m.group().strip()
 
@@ -326,7 +329,7 @@ def _read_hierarchy(tz: _Tokens) -> tuple[_Skeleton, int]:
         top = stack[-1]
         if up == "JOINT":
             stack.append(_open_joint(tz, sk, "JOINT", line, top))
-        elif up in ("END", "ENDSITE"):
+        elif up in ("END", "ENDSITE") and tok is not None:
             _read_end_site(tz, sk, tok, line, top)
         elif tok == "}":
             stack.pop()
@@ -373,7 +376,8 @@ def _rows_careful(tz: _Tokens, block: str, first_line: int, num_channels: int) -
     for i, raw in enumerate(block.split("\n")):
         # A long line is walked token by token, so a 50 MB row costs no list of
         # millions of strings (only the values a frame can hold are kept).
-        tokens = raw.split() if len(raw) < 65536 else (m.group() for m in _WORD.finditer(raw))
+        tokens: Iterable[str] = raw.split() if len(raw) < 65536 else (
+            m.group() for m in _WORD.finditer(raw))
         line, frame = first_line + i, len(rows) + 1
         values = []
         count = 0
@@ -446,9 +450,8 @@ def _read_motion(tz: _Tokens, motion_line: int, num_channels: int) -> tuple[floa
         # the check above bounds by the lines present.
         rows = np.zeros((min(declared, block.count("\n") + 1), 0))
     else:
-        rows = _rows_fast(block, num_channels)
-        if rows is None:
-            rows = _rows_careful(tz, block, first_line, num_channels)
+        fast = _rows_fast(block, num_channels)
+        rows = fast if fast is not None else _rows_careful(tz, block, first_line, num_channels)
         if rows.shape[0] != declared:
             warnings.warn(
                 f"{tz.source}:{frames_line}: Frames: says {declared} but the file has "

@@ -111,19 +111,20 @@ class _Text:
         arr = self.arr
         # A few comments are found with bytes.find (on the bytes, not the
         # bytearray: many times faster); many with one numpy pass.
-        hashes, h = [], data.find(b"#")
-        while h >= 0 and len(hashes) < 4096:
-            hashes.append(h)
+        found: list[int] = []
+        h = data.find(b"#")
+        while h >= 0 and len(found) < 4096:
+            found.append(h)
             h = data.find(b"#", h + 1)
-        hashes = np.array(hashes, np.int64) if h < 0 else np.flatnonzero(arr == 35)
+        hashes = np.array(found, np.int64) if h < 0 else np.flatnonzero(arr == 35)
         hashes = hashes[hashes > 0]
         inline = hashes[_is_blank(arr[hashes - 1])]
         done = -1
-        for h in inline.tolist():
-            if h < done:
+        for at in inline.tolist():
+            if at < done:
                 continue
-            end = data.find(b"\n", h)
-            self._writable()[h:end] = b" " * (end - h)
+            end = data.find(b"\n", at)
+            self._writable()[at:end] = b" " * (end - at)
             done = end
 
     def _skip_blanks(self, starts: np.ndarray) -> np.ndarray:

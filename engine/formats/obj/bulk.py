@@ -41,7 +41,7 @@ def _fast_floats(data: bytes, offsets: np.ndarray, kw: bytes, lo: int, hi: int,
             vals = _fromstring_floats(block, a, offsets, len(kw))
         if vals is None or vals.size != total:
             vals = None  # spaces miscounted (two in a row, a trailing one): count tokens
-    if vals is None:
+    if vals is None or counts is None:
         for k in range(len(kw)):
             a[offsets + k] = 32
         if bytes(block).translate(None, _FLOAT_CHARS):
@@ -54,10 +54,10 @@ def _fast_floats(data: bytes, offsets: np.ndarray, kw: bytes, lo: int, hi: int,
         vals = _fromstring_floats(block, a, offsets, 0)
         if vals is None or vals.size != ts.size:
             return None
-    if not (np.abs(vals) <= _F32_MAX).all():
+    if not bool((np.abs(vals) <= _F32_MAX).all()):
         return None  # also NaN / inf
     c = int(counts[0])
-    if (counts == c).all():
+    if bool((counts == c).all()):
         out = vals.reshape(n, c)
         return out if c >= need else np.pad(out, ((0, 0), (0, need - c)))
     width = max(int(counts.max()), need)
