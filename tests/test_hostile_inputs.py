@@ -204,6 +204,16 @@ def test_large_faces_triangulate_to_n_minus_2_triangles_covering_the_polygon(con
         assert tri[:, 0].tolist() == [0] * tri.shape[0]  # the fan, as ear clipping gives
 
 
+def test_a_gently_concave_large_face_is_not_fanned():
+    a = np.linspace(0.0, np.pi, 3000)
+    p = np.r_[np.c_[np.cos(a), np.sin(a)], np.c_[0.9 * np.cos(a[::-1]), 0.5 * np.sin(a[::-1])]]
+    p = np.c_[p, np.zeros(len(p))]
+    tri = triangulate_polygon(p)
+    a, b, c = p[tri[:, 0]], p[tri[:, 1]], p[tri[:, 2]]
+    assert (np.cross(b - a, c - a)[:, 2] > -1e-15).all()
+    assert _area(p, tri) == pytest.approx(_polygon_area(p), rel=1e-9)
+
+
 def test_large_faces_match_ear_clipping_where_both_apply():
     p = _star(EAR_CLIP_MAX + 1, convex=True)
     assert triangulate_polygon(p).tolist() == [list(t) for t in ear_clip(p)]

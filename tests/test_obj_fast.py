@@ -116,3 +116,15 @@ def test_statement_codes_match_the_obvious_reading(lines):
     text = objbuffer._Text(data, "codes.obj")
     want = [_reference_code(line) for line in data.split(b"\n")[:-1]]
     assert text.codes.tolist() == want
+
+
+def test_faces_read_in_chunks_give_the_same_model(monkeypatch):
+    text = _grid_obj(12, "{i}/{i}/{i}", shared=False)
+    whole = outcome(text.encode())
+    monkeypatch.setattr(objbuild, "_FACE_CHUNK", 7)
+    assert outcome(text.encode()) == whole
+    assert outcome(text.encode(), fast=False) == whole
+    # A 0 index in a later chunk is still found and named.
+    bad = text.replace("\nf ", "\nf 0/0/0 ", 40)
+    assert outcome(bad.encode())[0] == "error"
+    assert outcome(bad.encode()) == outcome(bad.encode(), fast=False)

@@ -60,6 +60,10 @@ def triangulate(pos: np.ndarray, cv: np.ndarray, counts: np.ndarray) -> np.ndarr
 #: Polygons up to this many corners are ear-clipped here; larger ones are cut
 #: by the convex test or by earcut, whose cost grows as n log n, not n².
 EAR_CLIP_MAX = 64
+#: Radians the boundary of a large polygon may turn back, in all, and the
+#: polygon still count as convex (3 degrees: the wiggle of a 100k-corner
+#: circle written with 6 decimals is under 1).
+CONVEX_TOLERANCE = 0.05
 
 
 def triangulate_polygon(points: np.ndarray) -> np.ndarray:
@@ -84,15 +88,16 @@ def triangulate_polygon(points: np.ndarray) -> np.ndarray:
     if xy is None:
         return fan
     d = np.roll(xy, -1, axis=0) - xy  # edge k runs from corner k to k + 1
-    turn = d[:, 0] * np.roll(d[:, 1], -1) - d[:, 1] * np.roll(d[:, 0], -1)
-    scale = float(np.ptp(xy, axis=0).max()) or 1.0
-    if (turn > 1e-12 * scale * scale).all():
-        # Every corner turns left; the turning angles then add up to 2π exactly
-        # when the boundary winds once (a star polygon winds more).
-        angle = np.arctan2(d[:, 1], d[:, 0])
-        step = np.mod(np.roll(angle, -1) - angle, 2 * np.pi)
-        if abs(float(step.sum()) - 2 * np.pi) < 1e-6:
-            return fan
+    angle = np.arctan2(d[:, 1], d[:, 0])
+    step = np.mod(np.roll(angle, -1) - angle + np.pi, 2 * np.pi) - np.pi  # turn at k + 1
+    # Convex: the heading never falls back by more than CONVEX_TOLERANCE below
+    # its running maximum (which absorbs the wiggle of coordinates rounded to
+    # few decimals, not a concave stretch, however gently curved), and the
+    # boundary winds once (a star polygon that only turns left winds more).
+    heading = np.cumsum(step)
+    if abs(float(heading[-1]) - 2 * np.pi) < 1e-6 and float(
+            (np.maximum.accumulate(heading) - heading).max()) < CONVEX_TOLERANCE:
+        return fan
     import mapbox_earcut
 
     got = mapbox_earcut.triangulate_float64(np.ascontiguousarray(xy),

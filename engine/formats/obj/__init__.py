@@ -151,6 +151,7 @@ def load_obj(path: str | os.PathLike, *, load_materials: bool = True,
     raises ``FileNotFoundError``. See :func:`parse_obj` for the result.
     """
     source = os.fspath(path)
-    data = check_text(read_bytes(source), source)
     base = os.path.dirname(os.path.abspath(source))
-    return _build(_Text(data, source), base, load_materials, None, fast)
+    # No name holds the bytes here, so the reader can drop them once read.
+    return _build(_Text(check_text(read_bytes(source), source), source), base,
+                  load_materials, None, fast)

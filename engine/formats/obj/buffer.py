@@ -63,19 +63,28 @@ class _Text:
             data += b"\n"
         self.buf: bytes | bytearray = data  # a bytearray once something is blanked
         self.arr = np.frombuffer(self.buf, np.uint8)
-        self.newlines = _find_byte(self.arr, 10)
+        # Offsets fit int32 below 2 GiB: half the memory of a table per line.
+        self.offset_type = np.int32 if self.arr.size < 2**31 - 1 else np.int64
+        self.newlines = _find_byte(self.arr, 10).astype(self.offset_type)
         changed = False
         if b"\\" in data:
             changed = self._join_continuations(data)
         if b"#" in data:
             self._blank_inline_comments(data)
-        nl = _find_byte(self.arr, 10) if changed else self.newlines
+        nl = _find_byte(self.arr, 10).astype(self.offset_type) if changed else self.newlines
         self.ends = nl
-        starts = np.empty(nl.size, np.int64)
+        starts = np.empty(nl.size, self.offset_type)
         starts[0] = 0
         starts[1:] = nl[:-1] + 1
         self.starts = self._skip_blanks(starts)
         self.codes = self._classify()
+
+    def release(self) -> None:
+        """Drop the file's bytes and the statement table once everything is read;
+        :meth:`line` and :meth:`stmt_line` keep working."""
+        self.buf = b""
+        self.arr = np.empty(0, np.uint8)
+        self.codes = np.empty(0, np.int8)
 
     def _writable(self) -> bytearray:
         if not isinstance(self.buf, bytearray):

@@ -90,10 +90,7 @@ def _read_faces(text: _Text, fast: bool = True) -> _Faces:
     got: _Corners | None = None
     err: _Error | None = None
     if fast:
-        got = _canonical_faces(text.gather_block(idx), idx.size)
-        if got is None:
-            block, offsets = text.gather(idx)
-            got = _fast_faces(block, offsets, canonical=False)
+        got = _bulk_faces(text, idx)
         if got is not None and got.zero_face >= 0:
             # A 0 index: the reference path names it; the faces after it do not matter.
             stmt = int(idx[got.zero_face])
@@ -107,6 +104,38 @@ def _read_faces(text: _Text, fast: bool = True) -> _Faces:
         got, err = _slow_faces(text, idx)
         idx = idx[: got.counts.size]
     return _drop_short(idx, got, err)
+
+
+#: Faces read by the bulk readers at a time: each chunk's text and numbers are
+#: temporaries, so the peak is the corner table, not several copies of the text.
+_FACE_CHUNK = 1 << 16
+
+
+def _bulk_faces(text: _Text, idx: np.ndarray) -> _Corners | None:
+    """Every face through the bulk readers, a chunk at a time, or None when one
+    declines (or holds an index beyond int32). Corner columns are int32."""
+    counts: list[np.ndarray] = []
+    cols: list[list[np.ndarray]] = []
+    for a in range(0, idx.size, _FACE_CHUNK):
+        sub = idx[a : a + _FACE_CHUNK]
+        got = _canonical_faces(text.gather_block(sub), sub.size)
+        if got is None:
+            block, offsets = text.gather(sub)
+            got = _fast_faces(block, offsets, canonical=False)
+        if got is None:
+            return None
+        if got.zero_face >= 0:
+            z = np.zeros(0, np.int64)
+            return _Corners(z, z, z, z, a + got.zero_face)
+        wide = (got.v, got.t, got.n)
+        if any(w.size and (int(w.max()) >= 2**31 or int(w.min()) <= -(2**31)) for w in wide):
+            return None  # (beyond int32: out of range anyway; the reference path says so)
+        counts.append(got.counts)
+        cols.append([w.astype(np.int32) for w in wide])
+    if len(cols) == 1:
+        return _Corners(counts[0], cols[0][0], cols[0][1], cols[0][2])
+    v, t, n = (np.concatenate([c[k] for c in cols]) for k in range(3))
+    return _Corners(np.concatenate(counts), v, t, n)
 
 
 def _drop_short(idx: np.ndarray, corners: _Corners, err: _Error | None) -> _Faces:
@@ -325,19 +354,24 @@ def _build(text: _Text, base_dir: str | None, load_materials: bool,
 
     counts = corners.counts
     cv, e1, _ = _resolve(corners.v, idx_v, "v", counts, idx_f)
+    corners.v = np.empty(0, np.int64)  # (memory: the raw columns go as soon as read)
     ct, e2, no_vt = _resolve(corners.t, idx_t, "vt", counts, idx_f)
+    corners.t = corners.v
     cn, e3, no_vn = _resolve(corners.n, idx_n, "vn", counts, idx_f)
+    short = faces.short
+    del corners, faces
     errors += [e for e in (e1, e2, e3) if e]
     if errors:
         first = min(errors, key=lambda e: e.stmt)
         raise ParseError(source, text.stmt_line(first.stmt), first.message)
     st = _read_statements(text)
+    text.release()  # the file's bytes; line numbers stay
     _warn_skipped(text, st)
     st.names.warn(stacklevel=3)
-    if faces.short.size:
-        n = faces.short.size
+    if short.size:
+        n = short.size
         what = "1 face has" if n == 1 else f"{n} faces have"
-        warnings.warn(f"{source}:{text.stmt_line(int(faces.short[0]))}: {what} fewer than 3 "
+        warnings.warn(f"{source}:{text.stmt_line(int(short[0]))}: {what} fewer than 3 "
                       "vertices; skipped", LoadWarning, stacklevel=3)
     for face, kind, done in ((no_vn, "vn", "normals are computed"),
                              (no_vt, "vt", "texture coordinates are 0")):
@@ -407,6 +441,7 @@ def _build(text: _Text, base_dir: str | None, load_materials: bool,
     uniq, inverse = _unique_vertices(corner_set, cv, ct, cn,
                                      [max(len(group_sets), 1), idx_v.size, idx_t.size,
                                       idx_n.size], fast)
+    del cv, ct, cn, corner_set  # (memory: the per-corner columns are done)
     kv, kt, kn = uniq[:, 1], uniq[:, 2], uniq[:, 3]
     positions = pos[kv]
     has_t = kt >= 0
@@ -423,6 +458,7 @@ def _build(text: _Text, base_dir: str | None, load_materials: bool,
     elif has_n.any():
         normals[has_n], ok[has_n] = _normalise(vals_n[kn[has_n], :3])
     triangles = inverse[tri_corner]
+    del inverse, tri_corner
     if not ok.all():
         normals[~ok] = _smooth_normals(positions, triangles, uniq)[~ok]
 

@@ -265,6 +265,7 @@ def _canonical_faces(data: bytes, n: int) -> _Corners | None:
         return None
     counts = (np.diff(lines, prepend=-1) - 2) // (k + 1)
     total = int(counts.sum())
+    del skel, sk, lines  # (memory: the numbers below are the peak)
     try:
         vals = np.fromstring(data.translate(_F_SLASH_TO_SPACE), dtype=np.int64, sep=" ")
     except ValueError:

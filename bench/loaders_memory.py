@@ -1,0 +1,125 @@
+"""Peak memory of loading a big OBJ, as a ratio to the file's size; and the time
+of triangulating one very large face, as a ratio to the same corners given as
+triangles.
+
+Run ``python bench/loaders_memory.py [--patches N] [--json]`` from the
+repository root. It writes the generated OBJ of ``bench/loaders_obj.py``
+(``--patches 44``: ~13 MB; ``--patches 300``: ~90 MB) into a temporary
+folder, then loads it in a fresh child process per loader and reads the
+child's peak resident set (``VmHWM``, the high-water mark ``ru_maxrss``
+reports, but reset by exec) before and after the load: the ratio is
+``(peak - peak before the load) / file size``. tinyobjloader is
+measured the same way when it is installed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from engine.benchmarks.collector import median_ms
+from engine.benchmarks.loaders import write_big_obj
+
+# The peak resident set of this process image: VmHWM, which exec resets (the
+# getrusage ru_maxrss of a child keeps the high-water mark of the parent it
+# was forked from).
+_CHILD = """
+import sys, warnings
+import numpy as np
+def hwm():
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) * 1024
+{imports}
+before = hwm()
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")
+    result = {load}
+print(before, hwm())
+"""
+
+LOADERS = {
+    "gpuskin": ("import engine", "engine.load_obj(sys.argv[1])"),
+    "tinyobjloader": (
+        "import tinyobjloader\nr = tinyobjloader.ObjReader()\n"
+        "c = tinyobjloader.ObjReaderConfig()\nc.triangulate = True",
+        "r.ParseFromFile(sys.argv[1], c)"),
+}
+
+
+def peak_memory(path: Path, loader: str) -> dict[str, float] | None:
+    """Bytes resident before the load and at its peak, in a fresh process; None
+    when the loader is not installed."""
+    imports, load = LOADERS[loader]
+    code = _CHILD.format(imports=imports, load=load)
+    got = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True,
+                         text=True, env={"OPENBLAS_NUM_THREADS": "1", "PATH": ""})
+    if got.returncode != 0:
+        if "ModuleNotFoundError" in got.stderr:
+            return None
+        raise RuntimeError(got.stderr)
+    before, after = (float(v) for v in got.stdout.split())
+    size = path.stat().st_size
+    return {"before_mb": before / 1e6, "peak_mb": after / 1e6,
+            "ratio": (after - before) / size}
+
+
+def big_face_ms(n: int = 100_000) -> dict[str, float]:
+    """Median ms of parse_obj on one concave face of n corners, on one convex
+    face, and on the same corners as n - 2 triangles (the baseline)."""
+    import engine
+
+    t = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    out: dict[str, float] = {}
+    # Radius 1000 so that %.6f rounding leaves the convex one convex.
+    for name, r in (("concave", 1000.0 + 400.0 * (np.arange(n) % 2)),
+                    ("convex", np.full(n, 1000.0))):
+        verts = "".join(f"v {x:.6f} {y:.6f} 0\n" for x, y in zip(r * np.cos(t), r * np.sin(t),
+                                                                strict=True))
+        face = "f " + " ".join(map(str, range(1, n + 1))) + "\n"
+        tris = "".join(f"f 1 {i} {i + 1}\n" for i in range(2, n))
+        out[f"{name}_face_ms"] = median_ms(lambda v=verts, f=face: engine.parse_obj(v + f),
+                                           repeat=5)
+        if name == "convex":
+            out["triangles_ms"] = median_ms(lambda v=verts, f=tris: engine.parse_obj(v + f),
+                                            repeat=5)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--patches", type=int, default=44, help="grid patches (44: ~13 MB)")
+    p.add_argument("--json", action="store_true")
+    args = p.parse_args(argv)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "big.obj"
+        counts = write_big_obj(path, patches=args.patches)
+        size_mb = path.stat().st_size / 1e6
+        memory = {name: peak_memory(path, name) for name in LOADERS}
+    faces = big_face_ms()
+    if args.json:
+        print(json.dumps({"file_mb": size_mb, **counts, "memory": memory, "big_face": faces},
+                         indent=2))
+        return 0
+    print(f"OBJ {size_mb:.1f} MB, {counts['faces']} faces ({counts['triangles']} triangles)")
+    print(f"{'loader':<16}{'before MB':>10}{'peak MB':>10}{'(peak-before)/file':>20}")
+    for name, m in memory.items():
+        if m is None:
+            print(f"{name:<16}{'not installed':>10}")
+        else:
+            print(f"{name:<16}{m['before_mb']:>10.0f}{m['peak_mb']:>10.0f}{m['ratio']:>19.2f}x")
+    base = faces["triangles_ms"]
+    print("one face of 100k corners (median ms, and / the same corners as 99,998 triangles):")
+    for key in ("convex_face_ms", "concave_face_ms", "triangles_ms"):
+        print(f"  {key[:-3]:<16}{faces[key]:>8.1f} ms  {faces[key] / base:>5.2f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
