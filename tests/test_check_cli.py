@@ -112,17 +112,16 @@ def test_check_obj_and_bvh_pair_passes(data_dir, capsys):
 def test_a_wrong_increment_both_paths_share_is_caught_by_the_drift_bound(cmu_files,
                                                                          monkeypatch, capsys):
     """Agreement cannot see an error both paths make; the drift bound does."""
-    from engine.scene import SkinBatch
+    from engine.skinning import incremental
 
-    original = SkinBatch.palettes
+    original = incremental.increments
 
-    def scaled(self, form="absolute", out=None):
-        out = original(self, form, out)
-        if form == "incremental":
-            out[..., :3, :3] *= np.float32(1 + 1e-5)  # not rigid any more
+    def scaled(*args, **kwargs):
+        out = original(*args, **kwargs)
+        out[..., :3, :3] *= np.float32(1 + 1e-5)  # not rigid any more
         return out
 
-    monkeypatch.setattr(SkinBatch, "palettes", scaled)
+    monkeypatch.setattr(incremental, "increments", scaled)
     assert main(["check", *cmu_files, "--frames", "200", "--form", "incremental",
                  "--json"]) == 1
     result = json.loads(capsys.readouterr().out)["results"][0]
@@ -152,8 +151,12 @@ def test_check_fails_on_an_injected_shader_bug(cmu_files, monkeypatch, tmp_path,
 
 
 def test_nan_in_the_motion_is_a_failure_with_frame_and_vertex(monkeypatch, data_dir, capsys):
+    import dataclasses
+
     motion = load_bvh(data_dir / "bvh" / "cmu_01_01.bvh")
-    motion.frames[7, 4] = np.nan
+    frames = np.array(motion.frames)
+    frames[7, 4] = np.nan
+    motion = dataclasses.replace(motion, frames=frames)
     model = joint_boxes_model(motion, 2.0)
 
     def scene_from_args(args):

@@ -37,6 +37,7 @@ import numpy as np
 from engine.gpu import bindings
 from engine.gpu.shaders import compute_shader
 from engine.skinning.layout import SkinLayout
+from engine.skinning.palette import FORMS
 from engine.skinning.weighted import (
     METHODS,
     WeightedLayout,
@@ -48,7 +49,6 @@ from engine.skinning.weighted import (
 log = logging.getLogger(__name__)
 
 DEFAULT_WORKGROUP_SIZE = 64
-FORMS = ("absolute", "incremental")
 
 #: bit 16 of a workgroup's vertex count: its instance is skinned with dual quaternions.
 DQS_FLAG = 0x10000

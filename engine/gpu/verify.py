@@ -227,6 +227,7 @@ def compare(
     rewound. ``progress(done, total)`` is called once a frame.
     """
     from engine.skinning.cpu import CpuSkinner
+    from engine.skinning.incremental import IncrementalPalettes
 
     batches = scene.batches()
     if frames is not None and int(frames) < 1:
@@ -269,10 +270,10 @@ def compare(
             ndrift = np.zeros((frames, instances)) if incremental else None
             _restart(scene, start_animation)
             state: list[tuple[np.ndarray, np.ndarray]] = []
+            # The seed's pure form (never re-anchored): its drift is what is measured.
+            increments = IncrementalPalettes(batches, reanchor_every=None)
             if incremental:
-                for batch, view in zip(batches, views, strict=True):
-                    batch.reset_incremental()
-                    batch.palettes("rest", out=view)
+                increments.start(views)
                 skin.run(form="absolute")
                 state = [(skin.read_positions(b), skin.read_normals(b))
                          for b in range(len(batches))]
@@ -282,14 +283,18 @@ def compare(
                     scene.next_frame()
                 elif step == "switch":  # the seed's way: through the rest pose
                     scene.next_animation()
+                if incremental:
+                    increments.next(views)
+                else:
+                    for batch, view in zip(batches, views, strict=True):
+                        batch.palettes(view)
                 for b, batch in enumerate(batches):
-                    batch.palettes(form, out=views[b])
                     if incremental:
                         # One step from the state the GPU is in.
                         cpu[b].positions[...] = state[b][0]
                         cpu[b].normals[...] = state[b][1]
                         cpu[b].incremental(views[b])
-                        batch.palettes("absolute", out=absolute[b])
+                        batch.palettes(absolute[b])
                         reference[b].absolute(absolute[b])
                     else:
                         cpu[b].absolute(views[b])
@@ -365,8 +370,6 @@ def compare(
     finally:
         skin.release()
         _restart(scene, start_animation)
-        for batch in batches:
-            batch.reset_incremental()
     return report
 
 
