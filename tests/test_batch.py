@@ -196,6 +196,34 @@ def test_results_are_those_of_the_subcommand_on_each_input_alone(library, client
         assert summarized[name].figures == json.loads(capsys.readouterr().out)
 
 
+def test_relative_paths_are_the_clients_on_every_worker(library, client, monkeypatch):
+    monkeypatch.chdir(library)  # after the workers started elsewhere
+    got = {r.path: r for r in run("info", ["walk.bvh", "bad"], client)}
+    assert got["walk.bvh"].figures["path"] == "walk.bvh"
+    broken = got[os.path.join("bad", "broken.bvh")]
+    assert broken.message.startswith(os.path.join("bad", "broken.bvh") + f":{BROKEN_LINE}: ")
+    away = tasks.execute("info", "walk.bvh", None, {}, cwd=str(library / "absent"))
+    assert away["status"] == "error" and "give absolute paths" in away["message"]
+
+
+@pytest.mark.gl
+def test_with_a_model_every_clip_plays_on_it_as_check_would_alone(library, client, tmp_path,
+                                                                  capsys):
+    model = tmp_path / "tri.obj"  # one triangle per group, groups named after demo joints
+    rows = []
+    for k, (group, y) in enumerate((("Hips", 98), ("Spine", 107), ("Head", 150))):  # cm
+        rows += [f"g {group}", f"v 0 {y} 0", f"v 10 {y} 0", f"v 0 {y + 10} 5",
+                 f"f {3 * k + 1} {3 * k + 2} {3 * k + 3}"]
+    model.write_text("\n".join(rows) + "\n")
+    results = list(run("check", [library], client, model=str(model), frames=FRAMES))
+    assert len(results) == 5  # the model is not an input of its own
+    walk = next(r for r in results if r.path.endswith("walk.bvh"))
+    assert walk.status == "ok" and walk.figures["vertices"] == 9
+    capsys.readouterr()
+    assert main(["check", str(model), walk.path, "--frames", str(FRAMES), "--json"]) == 0
+    assert walk.figures == json.loads(capsys.readouterr().out)
+
+
 @pytest.mark.gl
 def test_a_killed_worker_loses_nothing_and_an_input_killing_two_is_skipped(tmp_path, client):
     """``crash.bvh`` kills the worker that first runs it (Dask runs it again on

@@ -153,6 +153,7 @@ class Batch:
         from distributed import as_completed
 
         batch = uuid.uuid4().hex[:8]
+        cwd = os.getcwd()
         name = self.kind if isinstance(self.kind, str) else "task"
         waiting = deque(enumerate(todo))
         running: dict[Any, Input] = {}
@@ -164,8 +165,8 @@ class Batch:
             while waiting and len(running) < slots_now:
                 i, inp = waiting.popleft()
                 future = client.submit(tasks.execute, self.kind, inp.path, inp.output,
-                                       self.options, key=f"gpuskin-{name}-{batch}-{i}",
-                                       pure=False)
+                                       self.options, cwd,
+                                       key=f"gpuskin-{name}-{batch}-{i}", pure=False)
                 running[future] = inp
                 flow.add(future)
 

@@ -61,8 +61,12 @@ def worker_name() -> str:
 
 
 def execute(kind: str | KindFunction, path: str, output: str | None,
-            options: dict[str, Any]) -> dict[str, Any]:
+            options: dict[str, Any], cwd: str | None = None) -> dict[str, Any]:
     """Run ``kind`` on ``path`` (writing ``output`` atomically when given).
+
+    Relative paths are taken from ``cwd`` (the client's folder), so that messages and
+    figures name the files as the user did; a worker without that folder (another
+    machine) can only take absolute paths.
 
     Returns ``{"path", "status", "figures", "message", "warnings", "time", "worker",
     "output"}``.
@@ -75,7 +79,7 @@ def execute(kind: str | KindFunction, path: str, output: str | None,
         warnings.simplefilter("always", LoadWarning)
         try:
             # The subcommands' own progress bars and "wrote ..." lines stay here.
-            with contextlib.redirect_stderr(io.StringIO()):
+            with _inside(cwd, path, output), contextlib.redirect_stderr(io.StringIO()):
                 figures = fn(path, output, options)
             result["figures"] = figures
             if figures.get("ok") is False:
@@ -95,6 +99,19 @@ def execute(kind: str | KindFunction, path: str, output: str | None,
     result["time"] = time.perf_counter() - start
     result["worker"] = worker_name()
     return result
+
+
+def _inside(cwd: str | None, *paths: str | None) -> contextlib.AbstractContextManager:
+    """In ``cwd`` (a worker has one thread: the process's folder is the task's)."""
+    if cwd is None or os.getcwd() == cwd:
+        return contextlib.nullcontext()
+    if os.path.isdir(cwd):
+        return contextlib.chdir(cwd)
+    relative = [p for p in paths if p and not os.path.isabs(p)]
+    if relative:
+        raise GpuskinError(f"{relative[0]}: a relative path, and this worker has no folder "
+                           f"{cwd}; give absolute paths on a cluster")
+    return contextlib.nullcontext()
 
 
 def _placed(path: str, exc: Exception) -> str:
