@@ -230,6 +230,7 @@ class SceneRenderer:
             self._build_static(static.model, placement_matrix(static.placement))
         self._finish_clusters()
         self._lod_cache.clear()
+        self._opaque_by_state = sorted(self._opaque, key=lambda d: not d.cull)
         self.culling = bool(culling)
         self.lod = self._build_lod
         self.lod_thresholds = THRESHOLDS_PX
@@ -683,7 +684,10 @@ class SceneRenderer:
         material = None
         drawn = draws = 0
         try:
-            for d in self._opaque:
+            # Culling: closed parts first, open ones (ground planes, mostly behind
+            # the rest) after them, so depth rejects more of their pixels and
+            # CULL_FACE changes once. Without culling, 0.1's order.
+            for d in self._opaque_by_state if self.culling else self._opaque:
                 starts, stops = runs(visible[d.clusters])
                 if not len(starts):
                     continue
