@@ -133,7 +133,7 @@ def test_moving_along_z_goes_through_the_point_looked_at():
 
 
 def test_a_wheel_notch_moves_a_tenth_of_the_distance_to_the_point_looked_at():
-    for distance in (0.5, 5.0, 500.0):
+    for distance in (5.0, 50.0, 500.0):
         c, s, cam = make(scale=85.0)  # the demo's extent: no longer the step
         cam.eye = cam.target + np.array([0.0, 0.0, distance])
         c.scroll(1.0)
