@@ -272,7 +272,8 @@ def test_resize_updates_the_size_that_scales_drags():
     assert s.size == (400, 300)
     eye0 = cam.eye.copy()
     drag(c, "right", (10, 100), (10, 70))  # 30 px of a 300 px window
-    assert np.linalg.norm(cam.eye - eye0) == pytest.approx(30 * 2 * s.scale / 300)
+    # 4 moves of 7.5 px, each 2 * 7.5 / 300 of the distance left (5 at first)
+    assert np.linalg.norm(cam.eye - eye0) == pytest.approx(5.0 - 5.0 * (1 - 15 / 300) ** 4)
 
 
 def test_help_lists_every_seed_control_and_every_key():
