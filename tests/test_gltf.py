@@ -376,3 +376,17 @@ def test_warnings_are_one_line_per_kind(tmp_path: Path) -> None:
     msgs = [str(r.message) for r in rec if "skipped" in str(r.message)]
     assert len(msgs) == 2  # one per mode, each its own kind
     assert asset.model.num_triangles == 12
+
+
+def test_info_summarises_a_gltf(capsys) -> None:
+    from engine.cli import main
+
+    assert main(["info", str(DATA / "SimpleSkin.gltf"), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["type"] == "gltf" and s["vertices"] == 10 and s["triangles"] == 8
+    assert s["skins"] == 1 and s["joints"] == ["node1", "node2"]
+    assert s["influences"]["per_vertex_max"] == 2
+    assert s["animations"] == [{"name": "animation0", "channels": 1, "duration": 5.5,
+                                "interpolation": ["LINEAR"]}]
+    assert main(["info", str(DATA / "SimpleSkin.gltf")]) == 0
+    assert "glTF 2.0" in capsys.readouterr().out

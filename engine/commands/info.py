@@ -20,7 +20,7 @@ from engine.formats.errors import GpuskinError
 from engine.formats.model import Material, Model
 from engine.formats.motion import Motion
 
-KINDS = (".obj", ".mtl", ".bvh")
+KINDS = (".obj", ".mtl", ".bvh", ".gltf", ".glb")
 #: The text form lists this many joints (the JSON form lists all of them).
 MAX_LISTED_JOINTS = 200
 #: Deeper joints are not indented further; their depth is written instead.
@@ -30,12 +30,12 @@ MAX_INDENT = 24
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "info",
-        help="summarise an OBJ, MTL or BVH file",
+        help="summarise an OBJ, MTL, BVH or glTF file",
         description="Print what an OBJ (vertices, triangles, groups, materials, parts, bounds), "
         "MTL (materials, their values and textures) or BVH (joints, channel orders, End Sites, "
         "frames, frame time) file holds. The type is taken from the extension.",
     )
-    p.add_argument("path", help="a .obj, .mtl or .bvh file")
+    p.add_argument("path", help="a .obj, .mtl, .bvh, .gltf or .glb file")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.set_defaults(func=run)
 
@@ -66,12 +66,16 @@ def summarize(path: str) -> dict[str, Any]:
     ext = os.path.splitext(path)[1].lower()
     if ext not in KINDS:
         raise GpuskinError(f"{path}: unknown file type {ext or '(none)'!r}; "
-                           "expected .obj, .mtl or .bvh")
+                           "expected .obj, .mtl, .bvh, .gltf or .glb")
     try:
         if ext == ".bvh":
             return summarize_bvh(engine.load_bvh(path), path)
         if ext == ".obj":
             return summarize_obj(engine.load_obj(path), path)
+        if ext in (".gltf", ".glb"):
+            from engine.formats.gltf import load_gltf
+
+            return summarize_gltf(load_gltf(path), path)
         return summarize_mtl(engine.load_mtl(path), path)
     except (FileNotFoundError, IsADirectoryError):
         raise
@@ -218,6 +222,41 @@ def _format_obj(s: dict[str, Any]) -> list[str]:
     return out
 
 
+# ---------------------------------------------------------------------------- glTF
+
+
+def summarize_gltf(asset: Any, path: str) -> dict[str, Any]:
+    s = summarize_obj(asset.model, path)
+    used = asset.weights > 0
+    s.update({
+        "type": "gltf",
+        "nodes": asset.num_nodes,
+        "skins": asset.skins,
+        "joints": list(dict.fromkeys(asset.palette_names)),
+        "influences": {"per_vertex_max": int(used.sum(axis=1).max(initial=0)),
+                       "slots": asset.num_influences},
+        "animations": [{"name": c.name, "channels": len(c.channels),
+                        "duration": round(c.duration, 6),
+                        "interpolation": sorted({ch.interpolation for ch in c.channels})}
+                       for c in asset.clips],
+    })
+    return s
+
+
+def _format_gltf(s: dict[str, Any]) -> list[str]:
+    out = _format_obj(s)
+    out[0] = f"{s['path']}: glTF 2.0"
+    out += [f"  nodes:     {s['nodes']}",
+            f"  skins:     {s['skins']} ({len(s['joints'])} joints; up to "
+            f"{s['influences']['per_vertex_max']} influences a vertex)"]
+    if s["joints"]:
+        out.append(f"    {', '.join(s['joints'][:MAX_LISTED_JOINTS])}")
+    out.append(f"  animations: {len(s['animations'])}")
+    out += [f"    {a['name']}: {a['channels']} channels, {a['duration']:g} s, "
+            f"{'/'.join(a['interpolation'])}" for a in s["animations"]]
+    return out
+
+
 # ---------------------------------------------------------------------------- MTL
 
 
@@ -262,5 +301,6 @@ def _format_mtl(s: dict[str, Any]) -> list[str]:
 def format_text(summary: dict[str, Any]) -> str:
     """The human-readable form of a :func:`summarize` result."""
     kind = summary["type"]
-    lines = {"bvh": _format_bvh, "obj": _format_obj, "mtl": _format_mtl}[kind](summary)
+    lines = {"bvh": _format_bvh, "obj": _format_obj, "mtl": _format_mtl,
+             "gltf": _format_gltf}[kind](summary)
     return "\n".join(lines)
