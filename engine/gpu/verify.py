@@ -200,3 +200,89 @@ def _restart(scene, animations: list[int]) -> None:
         if ch.player.index != index:
             ch.player.switch(index)
         ch.player.rewind()
+
+
+@dataclass
+class WeightedResult:
+    """GPU against numpy for weighted skinning (``gpuskin check --skin smooth|dqs``).
+
+    Attributes:
+        method: "lbs" or "dqs".
+        frames: frames compared.
+        position_error: max |GPU - numpy| / extent.
+        normal_error: max |GPU - numpy| of the normals.
+        worst_frame: the frame where ``position_error`` was reached.
+        seam_gap: the largest distance, relative to the extent, between posed vertices
+            that coincide at rest (0 when no seam opens), over both paths.
+    """
+
+    method: str
+    frames: int
+    position_error: float = 0.0
+    normal_error: float = 0.0
+    worst_frame: int = 0
+    seam_gap: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return (self.position_error <= POSITION_TOLERANCE
+                and self.normal_error <= NORMAL_TOLERANCE
+                and self.seam_gap <= POSITION_TOLERANCE)
+
+
+def compare_weighted(ctx: moderngl.Context, scene, frames: int | None, method: str,
+                     layouts: Sequence | None = None, *,
+                     progress: Callable[[int, int], None] | None = None,
+                     **skin_options) -> tuple[CheckReport, WeightedResult]:
+    """Skin ``frames`` frames of ``scene`` with weighted ``layouts`` (default: bone-heat
+    weights per batch) on the GPU and with numpy, compare them and measure the seam gap.
+    The scene is left rewound."""
+    from engine.skinning.autoweights import player_rest_frame, seam_gap, smooth_layout
+    from engine.skinning.weighted import WeightedSkinner
+
+    batches = scene.batches()
+    if layouts is None:
+        layouts = [smooth_layout(b.model, b.characters[0].motions[0],
+                                 player_rest_frame(b.characters[0].player)) for b in batches]
+    steps = _plan(scene, frames)
+    extent = scene.extent() or 1.0
+    report = CheckReport(extent=extent,
+                         vertices=sum(lay.num_vertices * b.num_instances
+                                      for lay, b in zip(layouts, batches, strict=True)),
+                         instances=sum(b.num_instances for b in batches))
+    result = WeightedResult(method, len(steps))
+    if not batches:
+        return report, result
+    skin = SkinPass(ctx, list(layouts), [b.num_instances for b in batches],
+                    methods=[method] * len(batches), **skin_options)
+    cpu = [WeightedSkinner(lay, b.num_instances, method, name=b.model.source)
+           for lay, b in zip(layouts, batches, strict=True)]
+    views = skin.palette_views()
+    start_animation = [ch.player.index for ch in scene.characters]
+    try:
+        _restart(scene, start_animation)
+        for frame, step in enumerate(steps):
+            if step == "next":
+                scene.next_frame()
+            elif step == "switch":
+                scene.next_animation()
+            for b, batch in enumerate(batches):
+                views[b][...] = batch.palettes()
+                cpu[b].skin(views[b])
+            skin.run(form="absolute")
+            for b, lay in enumerate(layouts):
+                gp, gn = skin.read_positions(b), skin.read_normals(b)
+                err = float(np.abs(gp - cpu[b].positions).max(initial=0.0)) / extent
+                if err > result.position_error:
+                    result.position_error, result.worst_frame = err, frame
+                result.normal_error = max(result.normal_error,
+                                          float(np.abs(gn - cpu[b].normals).max(initial=0.0)))
+                for posed in (gp, cpu[b].positions):
+                    result.seam_gap = max(result.seam_gap,
+                                          seam_gap(lay.rest_positions, posed, extent))
+            if progress is not None:
+                progress(frame + 1, len(steps))
+    finally:
+        skin.release()
+        _restart(scene, start_animation)
+    return report, result
