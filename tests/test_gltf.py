@@ -390,3 +390,36 @@ def test_info_summarises_a_gltf(capsys) -> None:
                                 "interpolation": ["LINEAR"]}]
     assert main(["info", str(DATA / "SimpleSkin.gltf")]) == 0
     assert "glTF 2.0" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("how", ["datauri"])
+def test_gltf_motion_poses_the_engine_like_the_spec(tmp_path: Path, how: str) -> None:
+    from engine.animation.pose import world_matrices
+    from engine.skinning.gltf_bind import euler_zyx_degrees, gltf_layout, gltf_motion
+    from engine.skinning.weighted import skin_weighted
+
+    doc, blob, _ = two_bone_doc(tmp_path)
+    asset = load_gltf(write(doc, blob, tmp_path / "two.gltf", how))
+    motion = gltf_motion(asset, fps=20.0)
+    assert motion.num_frames == 21 and motion.frame_time == pytest.approx(0.05)
+    world = world_matrices(motion)  # W_rest = I: the skin matrices themselves
+    layout = gltf_layout(asset)
+    for f in (0, 7, 13, 20):
+        sk = asset.skin_matrices(asset.clips[0], f * 0.05)
+        np.testing.assert_allclose(world[f], sk, atol=1e-9)
+        pal = np.concatenate([world[f], np.eye(4)[None]]).astype(np.float32)
+        p, _ = skin_weighted(layout, pal)
+        m = np.einsum("vk,vkij->vij", asset.weights.astype(np.float64), sk[asset.joints])
+        ref = np.einsum("vij,vj->vi", m, np.c_[asset.model.positions,
+                                               np.ones(asset.model.num_vertices)])[:, :3]
+        assert np.abs(p - ref).max() <= 1e-5
+    rng = np.random.default_rng(0)
+    from test_weighted import random_rigid
+
+    for _ in range(20):
+        r = random_rigid(rng)[:3, :3]
+        z, y, x = np.radians(euler_zyx_degrees(r))
+        rz = np.array([[np.cos(z), -np.sin(z), 0], [np.sin(z), np.cos(z), 0], [0, 0, 1]])
+        ry = np.array([[np.cos(y), 0, np.sin(y)], [0, 1, 0], [-np.sin(y), 0, np.cos(y)]])
+        rx = np.array([[1, 0, 0], [0, np.cos(x), -np.sin(x)], [0, np.sin(x), np.cos(x)]])
+        np.testing.assert_allclose(rz @ ry @ rx, r, atol=1e-9)
