@@ -283,7 +283,7 @@ def smooth_layout(model: Model, motion: Motion, rest_frame: int | None = None,
     from engine.skinning.weighted import build_weighted_layout
 
     joints, weights = auto_weights(model, motion, rest_world_matrices(motion, rest_frame),
-                                   **options)
+                                   **options)  # type: ignore[arg-type]
     return build_weighted_layout(model, joints, weights, motion.num_joints)
 
 
