@@ -27,6 +27,7 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -325,6 +326,10 @@ class PoseCache:
         self._g_stacks.clear()
 
 
+#: How a character is skinned (``Scene.add_character(skin=...)``).
+SKINS = ("rigid", "smooth", "dqs")
+
+
 class SkinBatch:
     """Characters sharing one model and binding, hence one layout.
 
@@ -353,6 +358,16 @@ class SkinBatch:
     def num_instances(self) -> int:
         return len(self.characters)
 
+    @property
+    def weighted(self) -> bool:
+        """Whether the layout blends weights (smooth, dqs, glTF skins)."""
+        return hasattr(self.layout, "weights")
+
+    @property
+    def method(self) -> str | None:
+        """``"lbs"`` or ``"dqs"`` for a weighted batch, None for a rigid one."""
+        return getattr(self.layout, "method", None) if self.weighted else None
+
     def palettes(self, form: str = "absolute", out: np.ndarray | None = None) -> np.ndarray:
         """(N, S, 4, 4) float32 palettes of every character's current pose.
 
@@ -371,7 +386,8 @@ class SkinBatch:
             return out
         if not self.characters:
             return out
-        if form == "absolute":
+        if form == "absolute" or self.weighted:
+            # weighted layouts have no incremental form: always the pose itself
             return self._poses.absolute(self.characters, out)
         nj = self.layout.num_joints
         poses = self._poses.get(self.characters)
@@ -433,6 +449,8 @@ class Scene:
         root_motion: bool = True,
         unit_scale: float | str = 1.0,
         name: str = "",
+        skin: str = "rigid",
+        layout: SkinLayout | None = None,
     ) -> Character:
         """Add a character: ``model`` bound to the skeleton of ``motions``.
 
@@ -444,7 +462,14 @@ class Scene:
             binding: a ready binding (e.g. nearest-bone), instead of binding by name.
             mode, interpolate, rest_frame, root_motion: see :class:`Player`.
             unit_scale: a number, or ``'auto'`` (0.01 for centimetre skeletons).
+            skin: ``"rigid"`` (each triangle follows its group's joint), ``"smooth"``
+                (automatic bone-heat weights, linear blend) or ``"dqs"`` (the same
+                weights, dual quaternions); see :mod:`engine.skinning.autoweights`.
+            layout: a ready layout (e.g. a glTF skin's weighted layout) instead of one
+                made from the binding; ``skin`` then picks its blend method.
         """
+        if skin not in SKINS:
+            raise ValueError(f"skin: expected one of {SKINS}, got {skin!r}")
         if isinstance(motions, Motion):
             motions = [motions]
         motions = list(motions)
@@ -454,7 +479,12 @@ class Scene:
             key = (id(model), tuple(motions[0].joint_names), tuple(sorted((mapping or {}).items(),
                                                                           key=str)))
             binding = self._bindings.get(key)
-            if binding is None:
+            if binding is None and (skin != "rigid" or layout is not None):
+                # weights, not groups, drive a smooth character: no group binding to report
+                binding = Binding(triangle_slot=np.full(model.num_triangles,
+                                                        motions[0].num_joints, np.int32),
+                                  num_joints=motions[0].num_joints, note="weights")
+            elif binding is None:
                 binding = bind(model, motions[0], mapping)
                 self._bindings[key] = binding
         if binding.num_joints != motions[0].num_joints:
@@ -462,10 +492,26 @@ class Scene:
                 f"binding: made for {binding.num_joints} joints, motion has "
                 f"{motions[0].num_joints}"
             )
-        lkey = (id(model),) + binding.key()
-        layout = self._layouts.get(lkey)
+        lkey = (id(model),) + binding.key() + (skin, rest_frame)
+        if layout is not None:
+            from engine.skinning.weighted import WeightedLayout
+
+            if isinstance(layout, WeightedLayout) and skin != "rigid":
+                lkey = (id(layout), skin)
+                layout = self._layouts.setdefault(
+                    lkey, layout.with_method("dqs" if skin == "dqs" else "lbs"))
+        else:
+            layout = self._layouts.get(lkey)
         if layout is None:
-            layout = binding.layout(model)
+            if skin == "rigid":
+                layout = binding.layout(model)
+            else:
+                from engine.skinning.autoweights import smooth_layout
+
+                smooth = self._layouts.get(lkey[:-2] + ("smooth", rest_frame))
+                if smooth is None:
+                    smooth = smooth_layout(model, motions[0], rest_frame)
+                layout = smooth.with_method("dqs" if skin == "dqs" else "lbs")  # type: ignore[attr-defined]
             self._layouts[lkey] = layout
         if unit_scale == "auto":
             unit_scale = detect_unit_scale(motions[0])
@@ -582,6 +628,24 @@ class Scene:
             s.model.num_vertices for s in self.statics
         )
 
+    def add_gltf(self, asset: Any, placement: Placement | None = None, *,
+                 skin: str = "smooth", fps: float = 30.0, name: str = "") -> list[Character]:
+        """Add a glTF file's skinned meshes as one character per animation set: its weighted
+        layout (``skin``: ``"smooth"`` LBS, ``"dqs"``, or ``"rigid"`` = heaviest influence)
+        played by its clips, each sampled at ``fps`` (see :mod:`engine.skinning.gltf_bind`).
+        A file without animations stands in its rest pose."""
+        from engine.animation.binding import Binding
+        from engine.skinning.gltf_bind import gltf_layout, gltf_motion
+
+        layout = gltf_layout(asset, "rigid" if skin == "rigid" else "smooth")
+        clips = asset.clips or [None]
+        motions = [gltf_motion(asset, c, fps) for c in clips]
+        binding = Binding(triangle_slot=np.zeros(asset.model.num_triangles, np.int32),
+                          num_joints=motions[0].num_joints, note="glTF skin")
+        return [self.add_character(asset.model, motions, placement, binding=binding,
+                                   layout=layout, skin="dqs" if skin == "dqs" else "smooth",
+                                   name=name or asset.source)]
+
     @classmethod
     def from_files(
         cls,
@@ -590,9 +654,11 @@ class Scene:
         *,
         spacing: float | None = None,
         unit_scale: float | str = 1.0,
+        skin: str = "rigid",
     ) -> Scene:
         """Every OBJ as a character playing all the BVHs (or as a static when there are none),
-        side by side along X, ``spacing`` apart (default: 1.2 times the widest model)."""
+        side by side along X, ``spacing`` apart (default: 1.2 times the widest model);
+        ``skin`` as in :meth:`add_character`."""
         from engine.animation.autobind import bind_or_autobind
         from engine.formats import load_bvh, load_obj
 
@@ -611,8 +677,9 @@ class Scene:
             if motions:
                 # An OBJ whose groups match no joint follows the nearest bones
                 # instead of standing rigid (with a warning that says so).
-                binding = bind_or_autobind(m, motions[0])
-                scene.add_character(m, motions, pl, unit_scale=unit_scale, binding=binding)
+                binding = bind_or_autobind(m, motions[0]) if skin == "rigid" else None
+                scene.add_character(m, motions, pl, unit_scale=unit_scale, binding=binding,
+                                    skin=skin)
             else:
                 scene.add_static(m, pl)
         return scene

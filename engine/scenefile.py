@@ -43,6 +43,9 @@ renderer's; metres by convention). A complete example (every key shown; only
                                     # (a model none of whose groups match is bound as "auto",
                                     # with a warning); "auto": each triangle follows the
                                     # nearest bone of the rest pose
+    skin = "rigid"                  # "rigid": each triangle follows its joint; "smooth":
+                                    # automatic (bone heat) weights, linear blend; "dqs":
+                                    # the same weights by dual quaternions
     [instance.mapping]              # optional: explicit OBJ group -> joint names;
     "Bip01 L Thigh" = "LeftUpLeg"   # a group mapped to "" stays rigid with the model
 
@@ -130,6 +133,7 @@ class InstanceSpec:
     root_motion: bool = True
     bind: str = "names"
     mapping: dict[str, str | None] | None = None
+    skin: str = "rigid"
     line: int = 0
 
 
@@ -240,7 +244,7 @@ class SceneSpec:
             bkey = (id(model), inst.motions[0], inst.bind,
                     tuple(sorted((inst.mapping or {}).items(), key=str)))
             binding = bindings.get(bkey)
-            if binding is None:
+            if binding is None and inst.skin == "rigid":
                 try:
                     binding = (autobind(model, mots[0]) if inst.bind == "auto"
                                else bind_or_autobind(model, mots[0], inst.mapping))
@@ -254,7 +258,7 @@ class SceneSpec:
                     model, mots, placement, speed=inst.speed, phase=inst.phase,
                     binding=binding, mode=inst.mode,
                     root_motion=inst.root_motion, unit_scale=inst.unit_scale,
-                    name=inst.name or inst.model or inst.motions[0],
+                    name=inst.name or inst.model or inst.motions[0], skin=inst.skin,
                 )
             except ValueError as exc:
                 where: tuple = ("instance", k, "mapping") if "mapping" in str(exc) else (
@@ -384,10 +388,12 @@ def _check_nesting(text: str, source: str) -> None:
 MAX_VALUE = 1e9
 _TOP = ("camera", "light", "models", "motions", "instance", "static")
 _INSTANCE_KEYS = ("name", "model", "motion", "motions", "position", "rotation", "scale",
-                  "unit_scale", "speed", "phase", "mode", "root_motion", "bind", "mapping")
+                  "unit_scale", "speed", "phase", "mode", "root_motion", "bind", "mapping",
+                  "skin")
 _STATIC_KEYS = ("name", "model", "position", "rotation", "scale")
 _MODES = ("loop", "once", "pingpong")
 _BINDS = ("names", "auto")
+_SKINS = ("rigid", "smooth", "dqs")
 _TYPE_NAMES = {str: "a string", bool: "true or false", dict: "a table", list: "an array",
                int: "an integer", float: "a number"}
 
@@ -559,6 +565,8 @@ class _Checker:
             inst.mode = self.choice(t["mode"], path + ("mode",), "mode", _MODES)
         if "bind" in t:
             inst.bind = self.choice(t["bind"], path + ("bind",), "bind", _BINDS)
+        if "skin" in t:
+            inst.skin = self.choice(t["skin"], path + ("skin",), "skin", _SKINS)
         if "root_motion" in t:
             if not isinstance(t["root_motion"], bool):
                 self.fail(path + ("root_motion",),
@@ -810,7 +818,7 @@ def format_scene(spec: SceneSpec, *, header: str = "") -> str:
             out.append(f"model = {_val(inst.model)}")
         out.append(f"motions = {_val(inst.motions)}")
         for key in ("position", "rotation", "scale", "unit_scale", "speed", "phase", "mode",
-                    "root_motion", "bind"):
+                    "root_motion", "bind", "skin"):
             value = getattr(inst, key)
             if key in ("position", "rotation") or value != getattr(default, key):
                 out.append(f"{key} = {_val(value)}")

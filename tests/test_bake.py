@@ -113,8 +113,11 @@ def test_scene_bake_matches_the_viewers_gpu_pose(tmp_path, ctx):
     finally:
         renderer.release()
     smooth = tmp_path / "smooth.npz"
-    assert main(["bake", str(exported / "scene.toml"), "--frames", "0:12:6", "--skin",
-                 "smooth", "-o", str(smooth)]) == 0
+    toml = (exported / "scene.toml").read_text()
+    (exported / "smooth.toml").write_text(toml.replace("[[instance]]\n",
+                                                        "[[instance]]\nskin = \"smooth\"\n"))
+    assert main(["bake", str(exported / "smooth.toml"), "--frames", "0:12:6", "-o",
+                 str(smooth)]) == 0
     from engine.skinning.autoweights import seam_gap
 
     s = np.load(smooth)

@@ -23,8 +23,10 @@ def tube_files(monkeypatch):
 
     def scene_from_args(args):
         scene = Scene()
-        scene.add_character(model, motion, Placement((0, 0, 0)))
-        scene.add_character(model, motion, Placement((0, 0, 5), scale=2.0), phase=0.5)
+        skin = args.skin or "rigid"
+        scene.add_character(model, motion, Placement((0, 0, 0)), skin=skin)
+        scene.add_character(model, motion, Placement((0, 0, 5), scale=2.0), phase=0.5,
+                            skin=skin)
         return scene
 
     monkeypatch.setattr("engine.commands._scene_args.scene_from_args", scene_from_args)

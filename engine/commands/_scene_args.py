@@ -35,6 +35,11 @@ def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--spacing", type=float, default=None, metavar="D",
                         help="distance between characters built from files (default: 1.2 "
                              "times the widest model)")
+    parser.add_argument("--skin", choices=("rigid", "smooth", "dqs"), default=None,
+                        help="characters built from files: rigid (OBJ groups follow their "
+                             "joints; the default for OBJ + BVH), smooth (automatic weights, "
+                             "linear blend; the default for glTF) or dqs (dual quaternions); "
+                             "a scene file says it per [[instance]]")
 
 
 def _unit_scale(text: str) -> float | str:
@@ -56,24 +61,53 @@ def scene_from_args(args: argparse.Namespace):
         if not Path(f).exists() and not Path(f).is_symlink():  # a loop: the loader says so
             raise GpuskinError(f"{f}: no such file")
     tomls = [f for f in files if f.lower().endswith(".toml")]
+    skin = getattr(args, "skin", None)
     if tomls:
         if len(files) != 1:
             raise GpuskinError(f"{tomls[0]}: give one scene file, or OBJ and BVH files, not both")
+        if skin is not None:
+            raise GpuskinError(f"--skin: {tomls[0]} sets skin = \"...\" per [[instance]]; "
+                               "--skin is for characters built from files")
         from engine.scenefile import load_scene
 
         return load_scene(tomls[0])
     objs = [f for f in files if f.lower().endswith(".obj")]
     bvhs = [f for f in files if f.lower().endswith(".bvh")]
-    other = [f for f in files if f not in objs and f not in bvhs]
+    gltfs = [f for f in files if f.lower().endswith((".gltf", ".glb"))]
+    other = [f for f in files if f not in objs and f not in bvhs and f not in gltfs]
     if other:
-        raise GpuskinError(f"{other[0]}: not a .toml, .obj or .bvh file")
+        raise GpuskinError(f"{other[0]}: not a .toml, .obj or .bvh file, nor a .gltf or .glb")
     unit_scale = _unit_scale(getattr(args, "unit_scale", "auto"))
     spacing = getattr(args, "spacing", None)
     from engine.scene import Scene
 
+    if gltfs:
+        if objs or bvhs:
+            raise GpuskinError(f"{gltfs[0]}: give glTF files on their own (their animations "
+                               "play them), not with OBJ or BVH files")
+        return _gltf_scene(gltfs, skin or "smooth", spacing)
     if objs:
-        return Scene.from_files(objs, bvhs, spacing=spacing, unit_scale=unit_scale)
+        return Scene.from_files(objs, bvhs, spacing=spacing, unit_scale=unit_scale,
+                                skin=skin or "rigid")
     return _bone_mesh_scene(bvhs, unit_scale)
+
+
+def _gltf_scene(paths: list[str], skin: str, spacing: float | None):
+    """Each glTF file as a character playing its animations, side by side along X."""
+    import numpy as np
+
+    from engine.formats.gltf import load_gltf
+    from engine.scene import Placement, Scene
+
+    assets = [load_gltf(p) for p in paths]
+    if spacing is None:
+        widths = [float(np.ptp(a.model.positions[:, 0])) if a.model.num_vertices else 1.0
+                  for a in assets]
+        spacing = 1.2 * max(widths, default=1.0)
+    scene = Scene()
+    for i, asset in enumerate(assets):
+        scene.add_gltf(asset, Placement(position=(i * spacing, 0.0, 0.0)), skin=skin)
+    return scene
 
 
 def _bone_mesh_scene(bvhs: list[str], unit_scale: float | str):

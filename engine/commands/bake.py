@@ -8,8 +8,10 @@
 * ``rest_positions`` (V, 3) float32 and ``triangles`` (T, 3) uint32;
 * ``times`` (F,) float64, seconds of scene time.
 
-A glTF file's first animation is sampled at ``--fps`` (default 30) from time 0; a
-scene's frames are its motions' frames (the ``render --frame`` numbering). The numpy
+A glTF file's first animation is sampled at ``--fps`` (default 30) from time 0, with
+its weights (``--skin smooth``, the default: linear blend; ``dqs``; ``rigid``: the
+heaviest influence alone); a scene's frames are its motions' frames (the ``render
+--frame`` numbering), each character skinned as the scene or ``--skin`` says. The numpy
 path computes the vertices; the file is written to a temporary name in the target
 folder and renamed, so a half-written file never carries the final name.
 """
@@ -44,10 +46,6 @@ def register(subparsers) -> None:
                    help="frames A to B-1, every STEP-th (default 1)")
     p.add_argument("--fps", type=float, default=30.0,
                    help="sampling rate of a glTF animation (default 30)")
-    p.add_argument("--skin", choices=SKINS, default=None,
-                   help="rigid, smooth (automatic weights, linear blend) or dqs (dual "
-                        "quaternions); default: the scene's, rigid for OBJ + BVH, smooth for "
-                        "glTF")
     p.set_defaults(func=run)
 
 
@@ -134,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
         from engine.commands._scene_args import scene_from_args
 
         scene = scene_from_args(args)
-        arrays = bake_scene(scene, args.frames, args.skin)
+        arrays = bake_scene(scene, args.frames)
     write_npz_atomic(out, arrays)
     f, v = arrays["positions"].shape[:2]
     print(f"wrote {out} ({f} frames, {v} vertices, {arrays['triangles'].shape[0]} triangles)",
@@ -142,34 +140,23 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def bake_scene(scene, frames: tuple[int, int, int], skin: str | None) -> dict[str, np.ndarray]:
-    """The arrays of ``gpuskin bake`` for a scene's characters (numpy path; statics are
-    not included). Frame k is the scene after k steps of its motions' frame time."""
-    from engine.skinning.autoweights import player_rest_frame, smooth_layout
+def bake_scene(scene, frames: tuple[int, int, int]) -> dict[str, np.ndarray]:
+    """The arrays of ``gpuskin bake`` for a scene's characters, each skinned as the scene
+    says (rigid, smooth, dqs), on the numpy path; statics are not included. Frame k is the
+    scene after k steps of its motions' frame time."""
     from engine.skinning.cpu import CpuSkinner
-    from engine.skinning.weighted import WeightedSkinner
 
     batches = scene.batches()
     if not batches:
         raise GpuskinError("bake: the scene has no animated character")
-    skin = skin or "rigid"
-    skinners: list = []
+    skinners = [CpuSkinner(b.layout, b.num_instances) for b in batches]
     rest, tris = [], []
     base = 0
     for b in batches:
-        n = b.num_instances
-        if skin == "rigid":
-            lay = b.layout
-            skinners.append(CpuSkinner(lay, n))
-        else:
-            lay = smooth_layout(b.model, b.characters[0].motions[0],
-                                player_rest_frame(b.characters[0].player))
-            skinners.append(WeightedSkinner(lay, n, "dqs" if skin == "dqs" else "lbs",
-                                            name=b.model.source))
-        for _ in range(n):
-            rest.append(lay.rest_positions)
-            tris.append(lay.triangles.astype(np.int64) + base)
-            base += lay.num_vertices
+        for _ in range(b.num_instances):
+            rest.append(b.layout.rest_positions)
+            tris.append(b.layout.triangles.astype(np.int64) + base)
+            base += b.layout.num_vertices
     a, stop, step = frames
     wanted = list(range(a, stop, step))
     ft = min(ch.player.motion.frame_time for ch in scene.characters)
@@ -183,11 +170,7 @@ def bake_scene(scene, frames: tuple[int, int, int], skin: str | None) -> dict[st
             k += 1
         start = 0
         for b, sk in zip(batches, skinners, strict=True):
-            pal = b.palettes()
-            if isinstance(sk, CpuSkinner):
-                sk.absolute(pal)
-            else:
-                sk.skin(pal)
+            sk.absolute(b.palettes())
             v = sk.positions.shape[0] * sk.positions.shape[1]
             positions[f, start:start + v] = sk.positions.reshape(-1, 3)
             normals[f, start:start + v] = sk.normals.reshape(-1, 3)

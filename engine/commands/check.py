@@ -32,10 +32,6 @@ def register(subparsers) -> None:
                    help="compute workgroup size (default: the engine's)")
     p.add_argument("--packed-normals", action="store_true",
                    help="check the snorm 10:10:10:2 normal layout")
-    p.add_argument("--skin", choices=("rigid", "smooth", "dqs"), default="rigid",
-                   help="rigid (default), or automatic weights skinned by linear blend "
-                        "(smooth) or dual quaternions (dqs): then the absolute form is "
-                        "compared and the seam gap reported")
     p.set_defaults(func=run)
 
 
@@ -49,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     if args.frames is not None and args.frames < 1:
         raise GpuskinError(f"--frames: must be >= 1, got {args.frames}")
     scene = scene_from_args(args)
-    if args.skin != "rigid":
+    if any(b.weighted for b in scene.batches()):
         return _run_weighted(args, scene)
     forms = ("absolute", "incremental") if args.form == "both" else (args.form,)
     options = {"packed_normals": args.packed_normals}
@@ -87,7 +83,6 @@ def _run_weighted(args: argparse.Namespace, scene) -> int:
     from engine.gpu.context import create_headless, describe
     from engine.gpu.verify import compare_weighted, default_frames
 
-    method = "dqs" if args.skin == "dqs" else "lbs"
     options = {}
     if args.workgroup_size is not None:
         options["workgroup_size"] = args.workgroup_size
@@ -95,8 +90,7 @@ def _run_weighted(args: argparse.Namespace, scene) -> int:
     try:
         progress = None if args.json else Progress(args.frames or default_frames(scene),
                                                    "check")
-        report, r = compare_weighted(ctx, scene, args.frames, method, progress=progress,
-                                     **options)
+        report, r = compare_weighted(ctx, scene, args.frames, progress=progress, **options)
         device = describe(ctx)
     finally:
         ctx.release()
@@ -112,7 +106,7 @@ def _run_weighted(args: argparse.Namespace, scene) -> int:
     else:
         print(f"{device['renderer']}: {report.instances} instances, {report.vertices} vertices, "
               f"extent {report.extent:.4g}")
-        print(f"{args.skin:<12} {r.frames} frames  positions {r.position_error:.3e} of extent"
+        print(f"{r.method:<12} {r.frames} frames  positions {r.position_error:.3e} of extent"
               f" (worst at frame {r.worst_frame})  normals {r.normal_error:.3e}  seam_gap "
               f"{r.seam_gap:.3e}" + ("" if ok else "  DISAGREE"))
         print("ok: GPU and CPU agree, seams closed" if ok else

@@ -41,6 +41,9 @@ def register(subparsers) -> None:
                         f"{CLIP} and {STILL})")
     p.add_argument("--export", default=None, metavar="DIR",
                    help="write the demo's OBJ/MTL/BVH files and scene.toml to DIR and exit")
+    p.add_argument("--skin", choices=("rigid", "smooth", "dqs"), default="rigid",
+                   help="rigid (each body part follows its joint: the seed's way), smooth "
+                        "(automatic weights, linear blend) or dqs (dual quaternions)")
     p.add_argument("--detail", type=float, default=1.0, metavar="F",
                    help="tessellation factor (default 1.0: about 80k triangles)")
     p.add_argument("--crowd", type=int, default=None, metavar="N",
@@ -69,6 +72,8 @@ def run(args: argparse.Namespace) -> int:
         demo = build_crowd(args.crowd, detail=args.detail)
     else:
         demo = build_demo(detail=args.detail)
+    for inst in demo.spec.instances:
+        inst.skin = args.skin
     if args.export is not None:
         path = export_demo(args.export, demo)
         files = sorted(p.name for p in Path(args.export).iterdir())

@@ -153,6 +153,11 @@ class _Clusters:
         return len(self.first) - 1
 
 
+def _sphere(rest: np.ndarray, piece: np.ndarray, weighted: bool) -> tuple[np.ndarray, float]:
+    centre, radius = bounding_sphere(rest[piece.reshape(-1)])
+    return centre, (1e30 if weighted else radius)
+
+
 class SceneRenderer:
     """Draws a :class:`engine.scene.Scene` with the GPU path; see the module docstring.
 
@@ -207,6 +212,7 @@ class SceneRenderer:
             workgroup_size=workgroup_size,
             packed_normals=packed_normals,
             slot_groups=slot_groups,
+            names=[b.model.source for b in self.batches],
         ) if self.batches else None
         self.packed_normals = packed_normals
         self.textures = TextureCache(ctx)
@@ -310,6 +316,8 @@ class SceneRenderer:
             upright = all(np.linalg.det(np.asarray(ch.G, np.float64)[:3, :3]) > 0
                           for ch in batch.characters)
             rest = lay.rest_positions
+            # Blended vertices leave their heaviest slot's sphere: never culled, no LOD.
+            weighted = hasattr(lay, "weights")
             for part in lay.parts:
                 if part.count == 0:
                     continue
@@ -318,7 +326,7 @@ class SceneRenderer:
                 slot_of = lay.bone_index[tris[:, 0]]
                 slots = np.unique(slot_of)
                 pieces = [tris[slot_of == s] for s in slots]
-                spheres = [[self._cl.add_sphere(*bounding_sphere(rest[piece.reshape(-1)]),
+                spheres = [[self._cl.add_sphere(*_sphere(rest, piece, weighted),
                                                 palette_base + i * lay.num_slots + int(s))
                             for s, piece in zip(slots, pieces, strict=True)]
                            for i in range(n)]
@@ -471,6 +479,8 @@ class SceneRenderer:
                              "was built; build a new SceneRenderer")
         if self.skin is None:
             return
+        if self.skin.weighted:  # weighted layouts have no incremental form (SkinPass)
+            form = "absolute"
         views = self.skin.palette_views()
         if form == "incremental" and not self._incremental_ready:
             for batch, view in zip(self.batches, views, strict=True):

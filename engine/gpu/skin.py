@@ -110,10 +110,11 @@ class SkinPass:
         packed_normals: store normals as snorm 10:10:10:2 (fewer bytes, ~1e-3 error).
         slot_groups: workgroups split at slot boundaries (see the module docstring).
         methods: per batch ``"lbs"`` or ``"dqs"`` for :class:`WeightedLayout` batches
-            (default LBS). When any batch is weighted the pass compiles the weighted
-            variant (``WEIGHTED 1``) and rigid batches in it get one weight-1 influence;
-            an all-rigid pass keeps the one-slot shader. Weighted passes skin the
-            absolute form only (``dispatch("incremental")`` runs the absolute one).
+            (default: each layout's ``method``). When any batch is weighted the pass
+            compiles the weighted variant (``WEIGHTED 1``) and rigid batches in it get
+            one weight-1 influence; an all-rigid pass keeps the one-slot shader.
+            Weighted passes skin the absolute form only (``dispatch("incremental")``
+            runs the absolute one).
     """
 
     def __init__(
@@ -141,7 +142,8 @@ class SkinPass:
         self.packed_normals = bool(packed_normals)
         self.slot_groups = bool(slot_groups)
         self.weighted = any(isinstance(lay, WeightedLayout) for lay in self.layouts)
-        self.methods = [str(m) for m in (methods or ["lbs"] * len(self.layouts))]
+        self.methods = [str(m) for m in (methods or [getattr(lay, "method", "lbs")
+                                                      for lay in self.layouts])]
         if len(self.methods) != len(self.layouts) or any(m not in METHODS for m in
                                                          self.methods):
             raise ValueError(f"methods: expected {len(self.layouts)} of {METHODS}, got "

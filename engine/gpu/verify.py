@@ -230,20 +230,22 @@ class WeightedResult:
                 and self.seam_gap <= POSITION_TOLERANCE)
 
 
-def compare_weighted(ctx: moderngl.Context, scene, frames: int | None, method: str,
+def compare_weighted(ctx: moderngl.Context, scene, frames: int | None,
                      layouts: Sequence | None = None, *,
                      progress: Callable[[int, int], None] | None = None,
                      **skin_options) -> tuple[CheckReport, WeightedResult]:
-    """Skin ``frames`` frames of ``scene`` with weighted ``layouts`` (default: bone-heat
-    weights per batch) on the GPU and with numpy, compare them and measure the seam gap.
-    The scene is left rewound."""
-    from engine.skinning.autoweights import player_rest_frame, seam_gap, smooth_layout
-    from engine.skinning.weighted import WeightedSkinner
+    """Skin ``frames`` frames of ``scene`` in the absolute form with its batches' layouts
+    (weighted ones blended by their own method) on the GPU and with numpy, compare them
+    and measure the seam gap of the weighted ones. The scene is left rewound."""
+    from engine.skinning.autoweights import seam_gap
+    from engine.skinning.cpu import CpuSkinner
 
     batches = scene.batches()
     if layouts is None:
-        layouts = [smooth_layout(b.model, b.characters[0].motions[0],
-                                 player_rest_frame(b.characters[0].player)) for b in batches]
+        layouts = [b.layout for b in batches]
+    methods = sorted({getattr(lay, "method", "rigid") for lay in layouts
+                      if hasattr(lay, "weights")})
+    method = "+".join(methods) or "rigid"
     steps = _plan(scene, frames)
     extent = scene.extent() or 1.0
     report = CheckReport(extent=extent,
@@ -254,9 +256,8 @@ def compare_weighted(ctx: moderngl.Context, scene, frames: int | None, method: s
     if not batches:
         return report, result
     skin = SkinPass(ctx, list(layouts), [b.num_instances for b in batches],
-                    methods=[method] * len(batches), **skin_options)
-    cpu = [WeightedSkinner(lay, b.num_instances, method, name=b.model.source)
-           for lay, b in zip(layouts, batches, strict=True)]
+                    names=[b.model.source for b in batches], **skin_options)
+    cpu = [CpuSkinner(lay, b.num_instances) for lay, b in zip(layouts, batches, strict=True)]
     views = skin.palette_views()
     start_animation = [ch.player.index for ch in scene.characters]
     try:
@@ -268,7 +269,7 @@ def compare_weighted(ctx: moderngl.Context, scene, frames: int | None, method: s
                 scene.next_animation()
             for b, batch in enumerate(batches):
                 views[b][...] = batch.palettes()
-                cpu[b].skin(views[b])
+                cpu[b].absolute(views[b])
             skin.run(form="absolute")
             for b, lay in enumerate(layouts):
                 gp, gn = skin.read_positions(b), skin.read_normals(b)
@@ -277,6 +278,8 @@ def compare_weighted(ctx: moderngl.Context, scene, frames: int | None, method: s
                     result.position_error, result.worst_frame = err, frame
                 result.normal_error = max(result.normal_error,
                                           float(np.abs(gn - cpu[b].normals).max(initial=0.0)))
+                if not hasattr(lay, "weights"):
+                    continue  # a rigid layout splits vertices by slot: seams are its own
                 for posed in (gp, cpu[b].positions):
                     result.seam_gap = max(result.seam_gap,
                                           seam_gap(lay.rest_positions, posed, extent))

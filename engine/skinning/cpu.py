@@ -52,6 +52,11 @@ class CpuSkinner:
         self.vertices = np.zeros((num_instances, nv, 6), np.float32)
         self.positions = self.vertices[..., :3]
         self.normals = self.vertices[..., 3:]
+        from engine.skinning.weighted import WeightedLayout, WeightedSkinner
+
+        # A weighted layout is blended (LBS or DQS) by its own skinner, into these arrays.
+        self._weighted = (WeightedSkinner(layout, num_instances, out=self.vertices)
+                          if isinstance(layout, WeightedLayout) else None)
         self._rest = np.empty((nv, 7), np.float32)
         self._rest[:, :3] = layout.rest_positions
         self._rest[:, 3:6] = layout.rest_normals
@@ -77,6 +82,9 @@ class CpuSkinner:
     def absolute(self, palettes: np.ndarray) -> None:
         """Skin the rest pose with absolute palettes (N, S, 4, 4) float32 into ``vertices``."""
         pal = self._palettes(palettes)
+        if self._weighted is not None:
+            self._weighted.skin(pal)
+            return
         m = self._m
         m[..., :3, :3] = np.swapaxes(pal[..., :3, :3], -1, -2)
         m[..., 3:6, 3:6] = np.swapaxes(normal_matrices(pal), -1, -2)
@@ -94,6 +102,9 @@ class CpuSkinner:
         caller may overwrite it (e.g. with GPU results) between frames.
         """
         pal = self._palettes(increments)
+        if self._weighted is not None:  # no incremental form: its palettes are absolute
+            self._weighted.skin(pal)
+            return
         m = self._inc
         rt = np.swapaxes(pal[..., :3, :3], -1, -2)
         m[..., :3, :3] = rt

@@ -44,6 +44,12 @@ class WeightedLayout(SkinLayout):
     Attributes (beyond :class:`SkinLayout`'s):
         joints: (V, K) uint32 palette slots (slot ``num_joints`` is static).
         weights: (V, K) float32, rows summing to 1, unused influences 0.
+        method: ``"lbs"`` or ``"dqs"``, how both paths blend this layout
+            (:meth:`with_method` shares the arrays under another method).
+
+    Weighted layouts have no incremental form: a blend of frame-to-frame steps is not
+    the blend of the poses, so they are always skinned from the rest pose with
+    absolute palettes.
 
     ``bone_index`` holds each vertex's heaviest slot (informational); vertices
     are not sorted by slot, so ``bone_ranges`` is the whole range for slot 0
@@ -52,10 +58,19 @@ class WeightedLayout(SkinLayout):
 
     joints: np.ndarray
     weights: np.ndarray
+    method: str = "lbs"
 
     @property
     def num_influences(self) -> int:
         return int(self.joints.shape[1])
+
+    def with_method(self, method: str) -> WeightedLayout:
+        """The same layout (arrays shared) blended by ``method``."""
+        if method not in METHODS:
+            raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
+        from dataclasses import replace
+
+        return self if method == self.method else replace(self, method=method)
 
 
 def build_weighted_layout(model: Model, joints: np.ndarray, weights: np.ndarray,
@@ -234,7 +249,9 @@ class WeightedSkinner:
     """
 
     def __init__(self, layout: WeightedLayout, num_instances: int = 1,
-                 method: str = "lbs", name: str = "model") -> None:
+                 method: str | None = None, name: str = "model",
+                 out: np.ndarray | None = None) -> None:
+        method = layout.method if method is None else method
         if method not in METHODS:
             raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
         if num_instances < 1:
@@ -242,7 +259,10 @@ class WeightedSkinner:
         self.layout, self.num_instances, self.method, self.name = (
             layout, int(num_instances), method, name)
         nv, ns, k = layout.num_vertices, layout.num_slots, layout.num_influences
-        self.vertices = np.zeros((num_instances, nv, 6), np.float32)
+        if out is not None and (out.shape != (num_instances, nv, 6) or out.dtype != np.float32):
+            raise ValueError(f"out: expected ({num_instances}, {nv}, 6) float32, got "
+                             f"{out.shape} {out.dtype}")
+        self.vertices = np.zeros((num_instances, nv, 6), np.float32) if out is None else out
         self.positions = self.vertices[..., :3]
         self.normals = self.vertices[..., 3:]
         j = layout.joints.astype(np.int64)
@@ -326,7 +346,7 @@ def dqs_blend(dq: np.ndarray, joints: np.ndarray, weights: np.ndarray, points: n
 
 
 def skin_weighted(layout: WeightedLayout, palettes: np.ndarray,
-                  method: str = "lbs") -> tuple[np.ndarray, np.ndarray]:
+                  method: str | None = None) -> tuple[np.ndarray, np.ndarray]:
     """One-shot weighted skinning of (N, S, 4, 4) or (S, 4, 4) palettes.
 
     Returns:
