@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from anim_helpers import make_motion
@@ -38,9 +40,8 @@ def chain_motion(frames):
     """Three joints along +x, 1 unit apart, Z rotations, an End Site 1 unit further."""
     m = make_motion(["A", "B", "C"], [-1, 0, 1], [[0, 0, 0], [1, 0, 0], [1, 0, 0]],
                     [("Zrotation",), ("Zrotation",), ("Zrotation",)], frames)
-    m.end_site_parents = np.array([2], np.int32)
-    m.end_site_offsets = np.array([[1.0, 0.0, 0.0]])
-    return m
+    return dataclasses.replace(m, end_site_parents=np.array([2], np.int32),
+                               end_site_offsets=np.array([[1.0, 0.0, 0.0]]))
 
 
 def skin_palettes(motion, frames) -> np.ndarray:

@@ -146,6 +146,8 @@ def test_options_no_input_could_run_with_are_refused_before_any_task(library):
         Batch("check", [library], size=(10, 10))
     with pytest.raises(GpuskinError, match="--out"):
         Batch("render", [library])
+    with pytest.raises(GpuskinError, match="--frames A:B"):
+        Batch("bake", [library], out="o")
     with pytest.raises(GpuskinError, match="--ext"):
         Batch("render", [library], out="o", frames=(0, 4), ext=".png")
     with pytest.raises(GpuskinError, match="no such file"):
@@ -192,6 +194,34 @@ def test_results_are_those_of_the_subcommand_on_each_input_alone(library, client
         assert checked[name].figures == json.loads(capsys.readouterr().out)
         assert main(["info", str(clip), "--json"]) == 0
         assert summarized[name].figures == json.loads(capsys.readouterr().out)
+
+
+def test_relative_paths_are_the_clients_on_every_worker(library, client, monkeypatch):
+    monkeypatch.chdir(library)  # after the workers started elsewhere
+    got = {r.path: r for r in run("info", ["walk.bvh", "bad"], client)}
+    assert got["walk.bvh"].figures["path"] == "walk.bvh"
+    broken = got[os.path.join("bad", "broken.bvh")]
+    assert broken.message.startswith(os.path.join("bad", "broken.bvh") + f":{BROKEN_LINE}: ")
+    away = tasks.execute("info", "walk.bvh", None, {}, cwd=str(library / "absent"))
+    assert away["status"] == "error" and "give absolute paths" in away["message"]
+
+
+@pytest.mark.gl
+def test_with_a_model_every_clip_plays_on_it_as_check_would_alone(library, client, tmp_path,
+                                                                  capsys):
+    model = tmp_path / "tri.obj"  # one triangle per group, groups named after demo joints
+    rows = []
+    for k, (group, y) in enumerate((("Hips", 98), ("Spine", 107), ("Head", 150))):  # cm
+        rows += [f"g {group}", f"v 0 {y} 0", f"v 10 {y} 0", f"v 0 {y + 10} 5",
+                 f"f {3 * k + 1} {3 * k + 2} {3 * k + 3}"]
+    model.write_text("\n".join(rows) + "\n")
+    results = list(run("check", [library], client, model=str(model), frames=FRAMES))
+    assert len(results) == 5  # the model is not an input of its own
+    walk = next(r for r in results if r.path.endswith("walk.bvh"))
+    assert walk.status == "ok" and walk.figures["vertices"] == 9
+    capsys.readouterr()
+    assert main(["check", str(model), walk.path, "--frames", str(FRAMES), "--json"]) == 0
+    assert walk.figures == json.loads(capsys.readouterr().out)
 
 
 @pytest.mark.gl
@@ -280,6 +310,25 @@ def test_render_writes_each_image_under_its_relative_name(library, client, tmp_p
         pixels = np.asarray(image).reshape(-1, 3)
         assert (pixels != pixels[0]).any()  # something was drawn on the background
     assert sorted(p.name for p in out.iterdir()) == ["jump.png", "wave.png"]
+
+
+def test_bake_writes_the_arrays_gpuskin_bake_writes_alone(library, client, data_dir, tmp_path):
+    gltf = data_dir / "gltf" / "SimpleSkin.gltf"
+    inputs = [library / "walk.bvh", library / "more" / "wave.bvh", gltf]
+    out = tmp_path / "baked"
+    results = {Path(r.path).name: r for r in
+               run("bake", inputs, client, out=out, frames=(0, 6, 2), fps=24.0)}
+    assert sorted(p.name for p in out.rglob("*.npz")) == ["SimpleSkin.npz", "walk.npz", "wave.npz"]
+    for clip in inputs:
+        r = results[clip.name]
+        assert r.status == "ok" and r.figures["frames"] == 3, r
+        alone = tmp_path / f"alone-{clip.stem}.npz"
+        assert main(["bake", str(clip), "--frames", "0:6:2", "--fps", "24", "-o",
+                     str(alone)]) == 0
+        with np.load(r.output) as batch, np.load(alone) as single:
+            assert sorted(batch.files) == sorted(single.files)
+            for key in single.files:
+                np.testing.assert_array_equal(batch[key], single[key], err_msg=key)
 
 
 # ------------------------------------------------------------------- the command

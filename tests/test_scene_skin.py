@@ -41,10 +41,10 @@ def test_cpu_scene_skinner_blends_weighted_batches_in_both_forms():
     cpu = CpuSceneSkinner(scene)
     for _ in range(2):
         scene.next_frame()
-    absolute = [p.copy() for p, _ in cpu.skin("absolute")]
+    absolute = [r.positions.copy() for r in cpu.skin("absolute")]
     for b, batch in enumerate(scene.batches()[1:], start=1):
         ref = WeightedSkinner(batch.layout, batch.num_instances)
-        ref.skin(batch.palettes("absolute"))
+        ref.skin(batch.palettes())
         np.testing.assert_array_equal(absolute[b], ref.positions)
     # incremental playback leaves weighted batches on their absolute pose (no drift)
     scene.rewind()
@@ -52,10 +52,10 @@ def test_cpu_scene_skinner_blends_weighted_batches_in_both_forms():
     for _ in range(2):
         scene.next_frame()
         out = cpu.skin("incremental")
-    out = [p.copy() for p, _ in out]
+    out = [r.positions.copy() for r in out]
     now = CpuSceneSkinner(scene).skin("absolute")
     for b in (1, 2):
-        np.testing.assert_allclose(out[b], now[b][0], atol=1e-6)
+        np.testing.assert_allclose(out[b], now[b].positions, atol=1e-6)
 
 
 @pytest.mark.gl
@@ -74,8 +74,8 @@ def test_renderer_skins_mixed_batches_like_numpy(ctx, form):
             renderer.update(form)
         cpu = CpuSceneSkinner(scene).skin("absolute")
         extent = scene.extent()
-        for b, (p, _) in enumerate(cpu):
-            assert np.abs(renderer.skin.read_positions(b) - p).max() <= 1e-5 * extent
+        for b, r in enumerate(cpu):
+            assert np.abs(renderer.skin.read_positions(b) - r.positions).max() <= 1e-5 * extent
         image = renderer.render_image()
         assert image.std() > 1.0  # something was drawn
     finally:

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import logging
 import time
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -275,7 +276,7 @@ def seam_gap(rest_positions: np.ndarray, posed: np.ndarray, extent: float | None
 
 
 def smooth_layout(model: Model, motion: Motion, rest_frame: int | None = None,
-                  **options: float) -> WeightedLayout:
+                  **options: Any) -> WeightedLayout:
     """``model``'s :class:`~engine.skinning.weighted.WeightedLayout` with bone-heat weights
     for ``motion``'s skeleton, at the rest pose the character plays from (``rest_frame``:
     None for the BVH rest pose, or a frame index)."""
@@ -283,7 +284,7 @@ def smooth_layout(model: Model, motion: Motion, rest_frame: int | None = None,
     from engine.skinning.weighted import build_weighted_layout
 
     joints, weights = auto_weights(model, motion, rest_world_matrices(motion, rest_frame),
-                                   **options)  # type: ignore[arg-type]
+                                   **options)
     return build_weighted_layout(model, joints, weights, motion.num_joints)
 
 
