@@ -140,23 +140,41 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def bake_scene(scene, frames: tuple[int, int, int]) -> dict[str, np.ndarray]:
-    """The arrays of ``gpuskin bake`` for a scene's characters, each skinned as the scene
-    says (rigid, smooth, dqs), on the numpy path; statics are not included. Frame k is the
-    scene after k steps of its motions' frame time."""
+def _layout_for(batch, skin: str | None):
+    """The layout ``batch`` is baked with: its own, or for ``skin`` smooth/dqs the
+    bone-heat weights of a rigid batch (a weighted batch keeps its weights)."""
+    if skin is None or skin == "rigid":
+        return batch.layout
+    from engine.skinning.autoweights import player_rest_frame, smooth_layout
+
+    lay = batch.layout if batch.weighted else smooth_layout(
+        batch.model, batch.characters[0].motions[0],
+        player_rest_frame(batch.characters[0].player))
+    return lay.with_method("dqs" if skin == "dqs" else "lbs")
+
+
+def bake_scene(scene, frames: tuple[int, int, int],
+               skin: str | None = None) -> dict[str, np.ndarray]:
+    """The arrays of ``gpuskin bake`` for a scene's characters on the numpy path, each
+    skinned as the scene says (rigid, smooth, dqs) or as ``skin`` overrides; statics are
+    not included. Frame k is the scene after k steps of its motions' frame time."""
     from engine.skinning.cpu import CpuSkinner
 
     batches = scene.batches()
     if not batches:
         raise GpuskinError("bake: the scene has no animated character")
-    skinners = [CpuSkinner(b.layout, b.num_instances) for b in batches]
+    if skin is not None and skin not in SKINS:
+        raise GpuskinError(f"--skin: expected one of {', '.join(SKINS)}, got {skin!r}")
+    layouts = [_layout_for(b, skin) for b in batches]
+    skinners = [CpuSkinner(lay, b.num_instances)
+                for lay, b in zip(layouts, batches, strict=True)]
     rest, tris = [], []
     base = 0
-    for b in batches:
+    for b, lay in zip(batches, layouts, strict=True):
         for _ in range(b.num_instances):
-            rest.append(b.layout.rest_positions)
-            tris.append(b.layout.triangles.astype(np.int64) + base)
-            base += b.layout.num_vertices
+            rest.append(lay.rest_positions)
+            tris.append(lay.triangles.astype(np.int64) + base)
+            base += lay.num_vertices
     a, stop, step = frames
     wanted = list(range(a, stop, step))
     ft = min(ch.player.motion.frame_time for ch in scene.characters)
