@@ -262,6 +262,35 @@ def test_a_killed_worker_loses_nothing_and_an_input_killing_two_is_skipped(tmp_p
     client.wait_for_workers(2, timeout=120)  # the nannies restart the killed workers
 
 
+def test_a_worker_killed_from_outside_mid_batch_loses_nothing(tmp_path, client):
+    """SIGKILL (the OOM killer's way) to a worker that is running a task."""
+    import signal
+
+    for i in range(6):
+        (tmp_path / f"c{i}.bvh").write_text("not read")
+
+    def slow(path, output, options):
+        import os as _os
+        import time as _time
+
+        _time.sleep(0.4)
+        return {"pid": _os.getpid()}
+
+    pids = client.run(os.getpid)
+    killed = None
+    results = []
+    for r in run(slow, [tmp_path], client):
+        results.append(r)
+        busy = [w for w, keys in client.processing().items() if keys and w in pids]
+        if killed is None and busy:
+            killed = pids[busy[0]]
+            os.kill(killed, signal.SIGKILL)
+    assert killed is not None
+    assert sorted(Path(r.path).name for r in results) == [f"c{i}.bvh" for i in range(6)]
+    assert all(r.status == "ok" for r in results), results
+    client.wait_for_workers(2, timeout=120)
+
+
 @pytest.mark.gl
 def test_a_rerun_resumes_an_interrupted_batch(library, client, tmp_path):
     out = tmp_path / "out"
