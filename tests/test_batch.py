@@ -183,6 +183,25 @@ def test_one_result_per_input_the_broken_one_with_its_line(library, client):
 
 
 @pytest.mark.gl
+def test_each_worker_makes_its_gl_context_once(library, client):
+    def context(path, output, options):
+        import os as _os
+
+        from engine.batch import tasks as _tasks
+
+        return {"pid": _os.getpid(), "context": id(_tasks.gl_context()),
+                "made": len(_tasks._contexts)}
+
+    results = list(run(context, [library], client))
+    results += list(run(context, [library], client))
+    by_pid: dict[int, set[int]] = {}
+    for r in results:
+        by_pid.setdefault(r.figures["pid"], set()).add(r.figures["context"])
+        assert r.figures["made"] == 1  # one thread, one context
+    assert all(len(ids) == 1 for ids in by_pid.values()), by_pid
+
+
+@pytest.mark.gl
 def test_results_are_those_of_the_subcommand_on_each_input_alone(library, client, capsys):
     clips = [library / "walk.bvh", library / "more" / "wave.bvh"]
     checked = _by_name(list(run("check", clips, client, frames=FRAMES)), library)
