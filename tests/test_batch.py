@@ -358,6 +358,11 @@ def test_render_writes_each_image_under_its_relative_name(library, client, tmp_p
         pixels = np.asarray(image).reshape(-1, 3)
         assert (pixels != pixels[0]).any()  # something was drawn on the background
     assert sorted(p.name for p in out.iterdir()) == ["jump.png", "wave.png"]
+    alone = tmp_path / "alone.png"
+    assert main(["render", str(library / "more" / "wave.bvh"), "--frame", "3", "--size",
+                 "64x48", "--samples", "0", "-o", str(alone)]) == 0
+    np.testing.assert_array_equal(np.asarray(Image.open(out / "wave.png")),
+                                  np.asarray(Image.open(alone)))
 
 
 def test_bake_writes_the_arrays_gpuskin_bake_writes_alone(library, client, data_dir, tmp_path):
