@@ -26,6 +26,7 @@ import logging
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -41,6 +42,9 @@ from engine.skinning.cpu import CpuSkinner
 from engine.skinning.incremental import REANCHOR_EVERY, IncrementalPalettes
 from engine.skinning.layout import SkinLayout, build_layout
 from engine.skinning.palette import Form
+
+if TYPE_CHECKING:
+    from engine.skinning.protocols import SkinnableScene
 
 log = logging.getLogger(__name__)
 
@@ -219,11 +223,7 @@ def _stale(c: Character) -> tuple[tuple, np.ndarray] | None:
 def _pose(characters: Sequence[Character]) -> None:
     """Refresh the pose memo of every character whose playback state or G changed,
     all together (:func:`~engine.animation.track.compose_poses`)."""
-    stale = []
-    for c in characters:
-        memo = _stale(c)
-        if memo is not None:
-            stale.append((c, memo))
+    stale = [(c, m) for c in characters if (m := _stale(c)) is not None]
     if not stale:
         return
     skins = compose_poses([c.player for c, _ in stale], np.stack([m[1] for _, m in stale]))
@@ -619,6 +619,11 @@ class CpuSceneSkinner:
             else:
                 sk.absolute(pal)
         return self.outputs()
+
+
+if TYPE_CHECKING:  # Scene is what the renderers read (engine.skinning.protocols)
+    def _is_skinnable(scene: Scene) -> SkinnableScene:
+        return scene
 
 
 def skin_scene_cpu(scene: Scene) -> list[SkinnedBatch]:

@@ -201,9 +201,14 @@ def test_local_quaternions_are_the_local_rotations(rnd_motion):
     q = pose.local_quaternions(rnd_motion)
     np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1.0, atol=1e-14)
     np.testing.assert_allclose(quat.to_matrices(q), pose.local_rotations(rnd_motion), atol=1e-14)
-    # and the same as the Hamilton products of the single-axis quaternions
-    rot_col, rot_axis, _ = pose._channel_tables(rnd_motion)
-    angles = pose._gather(rnd_motion.frames, rot_col)
-    qa = quat.axis_quaternions(rot_axis[None], angles)
-    ref = quat.multiply(quat.multiply(qa[:, :, 0], qa[:, :, 1]), qa[:, :, 2])
-    np.testing.assert_allclose(q, ref, atol=1e-15)
+    # and the Hamilton product of the joint's single-axis quaternions, in file order
+    for f in range(rnd_motion.num_frames):
+        for j, chans in enumerate(rnd_motion.channels):
+            ref = np.array([1.0, 0.0, 0.0, 0.0])
+            for i, name in enumerate(chans):
+                if name.endswith("rotation"):
+                    half = math.radians(rnd_motion.frames[f, rnd_motion.channel_start[j] + i]) / 2
+                    axis = np.zeros(4)
+                    axis[0], axis[1 + "XYZ".index(name[0])] = math.cos(half), math.sin(half)
+                    ref = quat.multiply(ref, axis)
+            np.testing.assert_allclose(q[f, j], ref, atol=1e-15, err_msg=f"{f}, {j}")

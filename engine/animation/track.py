@@ -147,7 +147,7 @@ def _compose_group(players: Sequence[Player], G: np.ndarray) -> np.ndarray:
     q01 = np.empty((2, n, nj, 4))
     t01 = np.empty((2, n, nj, 3))
     w = np.zeros((n, 1))
-    rest_inverse = np.empty((n, nj, 4, 4))
+    rest_inverse = []
     for k, p in enumerate(players):
         tr = p.track
         s = p.sample_frames()
@@ -157,10 +157,10 @@ def _compose_group(players: Sequence[Player], G: np.ndarray) -> np.ndarray:
             f0, f1, w[k, 0] = s
             q01[0, k], t01[0, k] = tr.local(f0, p.root_motion)
             q01[1, k], t01[1, k] = tr.local(f1, p.root_motion)
-        rest_inverse[k] = tr.rest_inverse
+        rest_inverse.append(tr.rest_inverse)
     q = quat.slerp_rows(q01, w)
     t = t01[1] - t01[0]
     t *= w[..., None]
     t += t01[0]
     world = track.skeleton.world_from_local(q, t, G)
-    return np.matmul(world, rest_inverse, out=world)
+    return np.matmul(world, np.stack(rest_inverse), out=world)

@@ -78,6 +78,7 @@ from engine.gpu.skin import DEFAULT_WORKGROUP_SIZE, SkinPass, pack_normals
 from engine.gpu.textures import TextureCache
 from engine.skinning.incremental import REANCHOR_EVERY, IncrementalPalettes
 from engine.skinning.palette import FORMS, Form
+from engine.skinning.protocols import SkinnableScene
 
 log = logging.getLogger(__name__)
 
@@ -173,7 +174,7 @@ class SceneRenderer:
     def __init__(
         self,
         ctx: moderngl.Context,
-        scene: Any,
+        scene: SkinnableScene,
         size: tuple[int, int] = (960, 540),
         *,
         samples: int = DEFAULT_SAMPLES,
@@ -528,7 +529,7 @@ class SceneRenderer:
             self.skin.write_vertices(b, sk.positions, sk.normals)
         self._cpu_current = True
 
-    def apply_scene_view(self, scene) -> bool:
+    def apply_scene_view(self, scene: SkinnableScene) -> bool:
         """Start from the camera and light a scene file gives (``[camera]``,
         ``[light]``, kept on the scene as ``view_hint`` / ``light_hint``).
 

@@ -17,31 +17,15 @@ skins from the rest pose again through the absolute form, which is exact;
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Protocol
 
 import numpy as np
 
 from engine.skinning.palette import Form, increments
+from engine.skinning.protocols import PosedBatch
 
 #: Frames between re-anchors at most (about two seconds at 60 Hz): the drift stays
 #: that of at most this many float32 products.
 REANCHOR_EVERY = 120
-
-
-class PosedBatch(Protocol):
-    """What the incremental form reads of a batch of instances sharing one layout."""
-
-    def palettes(self, out: np.ndarray | None = None, *, rest: bool = False) -> np.ndarray:
-        """(N, S, 4, 4) float32 absolute palettes of the current (or rest) pose."""
-        ...
-
-    def transforms(self, *, rest: bool = False) -> np.ndarray:
-        """(N, S, 4, 4) float64 ``[G · W ..., G]`` of the current (or rest) pose."""
-        ...
-
-    def epochs(self) -> list[int]:
-        """Per instance, a counter bumped at every jump of its playback."""
-        ...
 
 
 class IncrementalPalettes:
