@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 import warnings
 from collections.abc import Sequence
 
@@ -188,6 +189,10 @@ def _resolve(raw: np.ndarray, idx_kind: np.ndarray, kind: str, counts: np.ndarra
     return res, _Error(int(idx_f[face]), msg), -1
 
 
+#: A word of an ``mtllib`` line, where a backslash escapes a space.
+_ESCAPED_WORD = re.compile(r"(?:\\[ \t]|\S)+")
+
+
 def _load_libraries(text: _Text, st: _State, base_dir: str) -> dict[str, Material]:
     """The materials of every ``mtllib``, each library read once.
 
@@ -204,12 +209,14 @@ def _load_libraries(text: _Text, st: _State, base_dir: str) -> dict[str, Materia
             continue
         names = [whole]
         if not os.path.isfile(os.path.join(base_dir, clean_path(whole))):
-            unescaped = whole.replace("\\ ", " ")
-            if unescaped != whole and os.path.isfile(os.path.join(base_dir, unescaped)):
-                names = [unescaped]
-                moved.append((line, whole, unescaped))
-            else:
-                names = whole.split()
+            names = []
+            for m in _ESCAPED_WORD.finditer(whole):
+                word = m.group()
+                unescaped = word.replace("\\ ", " ")
+                if unescaped != word and os.path.isfile(os.path.join(base_dir, unescaped)):
+                    moved.append((line, word, unescaped))
+                    word = unescaped
+                names.append(word)
         for name in names:
             path = os.path.normpath(os.path.join(base_dir, clean_path(name)))
             if not os.path.isfile(path):
