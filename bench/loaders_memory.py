@@ -53,13 +53,17 @@ LOADERS = {
 }
 
 
-def peak_memory(path: Path, loader: str) -> dict[str, float] | None:
+def peak_memory(path: Path, loader: str, src: str | None = None) -> dict[str, float] | None:
     """Bytes resident before the load and at its peak, in a fresh process; None
-    when the loader is not installed."""
+    when the loader is not installed. ``src``: a source tree whose ``engine``
+    to load instead of the installed one (to compare two versions in one run)."""
     imports, load = LOADERS[loader]
     code = _CHILD.format(imports=imports, load=load)
+    env = {"OPENBLAS_NUM_THREADS": "1", "PATH": ""}
+    if src is not None:
+        env["PYTHONPATH"] = src
     got = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True,
-                         text=True, env={"OPENBLAS_NUM_THREADS": "1", "PATH": ""})
+                         text=True, env=env)
     if got.returncode != 0:
         if "ModuleNotFoundError" in got.stderr:
             return None
@@ -68,6 +72,21 @@ def peak_memory(path: Path, loader: str) -> dict[str, float] | None:
     size = path.stat().st_size
     return {"before_mb": before / 1e6, "peak_mb": after / 1e6,
             "ratio": (after - before) / size}
+
+
+def _relative_faces(path: Path) -> None:
+    """Rewrite the faces of a generated OBJ with negative (relative) indices."""
+    out = []
+    nv = 0
+    with open(path) as f:
+        for line in f:
+            if line.startswith("v "):
+                nv += 1
+            elif line.startswith("f "):
+                line = "f " + " ".join("/".join(str(int(i) - nv - 1) for i in c.split("/"))
+                                       for c in line.split()[1:]) + "\n"
+            out.append(line)
+    path.write_text("".join(out))
 
 
 def big_face_ms(n: int = 100_000) -> dict[str, float]:
@@ -96,24 +115,40 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--patches", type=int, default=44, help="grid patches (44: ~13 MB)")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--layout", choices=("plain", "relative"), default="plain",
+                   help="relative: faces with negative indices, the layout the bulk reader "
+                        "reads byte by byte (not by its exporter shortcut)")
+    p.add_argument("--compare-src", metavar="DIR",
+                   help="also measure the engine package of another source tree (e.g. an "
+                        "older version exported with git archive)")
+    p.add_argument("--memory-only", action="store_true", help="skip the large-face timing")
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "big.obj"
         counts = write_big_obj(path, patches=args.patches)
+        if args.layout == "relative":
+            _relative_faces(path)
         size_mb = path.stat().st_size / 1e6
         memory = {name: peak_memory(path, name) for name in LOADERS}
-    faces = big_face_ms()
+        if args.compare_src:
+            memory[f"gpuskin ({args.compare_src})"] = peak_memory(path, "gpuskin",
+                                                                  args.compare_src)
+    faces = {} if args.memory_only else big_face_ms()
     if args.json:
         print(json.dumps({"file_mb": size_mb, **counts, "memory": memory, "big_face": faces},
                          indent=2))
         return 0
-    print(f"OBJ {size_mb:.1f} MB, {counts['faces']} faces ({counts['triangles']} triangles)")
+    print(f"OBJ {size_mb:.1f} MB ({args.layout} faces), {counts['faces']} faces "
+          f"({counts['triangles']} triangles)")
     print(f"{'loader':<16}{'before MB':>10}{'peak MB':>10}{'(peak-before)/file':>20}")
     for name, m in memory.items():
         if m is None:
             print(f"{name:<16}{'not installed':>10}")
         else:
             print(f"{name:<16}{m['before_mb']:>10.0f}{m['peak_mb']:>10.0f}{m['ratio']:>19.2f}x")
+    print("(peak - before) / file size; before = resident after the imports")
+    if not faces:
+        return 0
     base = faces["triangles_ms"]
     print("one face of 100k corners (median ms, and / the same corners as 99,998 triangles):")
     for key in ("convex_face_ms", "concave_face_ms", "triangles_ms"):

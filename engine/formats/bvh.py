@@ -25,7 +25,15 @@ Decisions where the format is silent (see the tests for each):
 - ``Frame Time:`` must be a positive number. Zero is accepted only for a file
   of at most one frame (exporters write it for a single pose), with a warning,
   and read as 1/30 s.
-- Values must be finite decimal numbers (``nan``, ``inf``, hexadecimal are errors).
+- Values must be finite decimal numbers (``nan``, ``inf``, hexadecimal are errors)
+  of at most :data:`MAX_VALUE` (1e9) in magnitude, OFFSET and channels alike:
+  rotations are bounded whatever their angle, so no world position can then
+  overflow, and a file whose forward kinematics would is refused at the line
+  of the value, before anything is evaluated. An OFFSET line is refused at its
+  fifth number, and a data row far longer than a frame is read token by token
+  (bounded memory).
+- Text: see :mod:`engine.formats.text` (UTF-8 or Windows-1252 with a warning,
+  a trailing DOS Ctrl-Z ignored, UTF-16 and binary data refused at line 1).
 """
 
 from __future__ import annotations
@@ -84,7 +92,7 @@ def load_bvh(path: str | os.PathLike[str]) -> Motion:
     """Read a BVH file.
 
     The bytes must be UTF-8 (a BOM is allowed) or plain ASCII; a file that is
-    not UTF-8 but holds no control bytes is read as Latin-1 with a
+    not UTF-8 but holds no control bytes is read as Windows-1252 with a
     :class:`LoadWarning`. UTF-16 and binary files raise :class:`ParseError` at line 1.
 
     Returns:

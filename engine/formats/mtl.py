@@ -23,8 +23,13 @@ What is read, per ``newmtl`` block (keywords in any letter case):
 
 Comments run from a ``#`` that begins a token to the end of the line; a ``\\``
 at the end of a line continues the statement on the next one. A later
-``newmtl`` with a name already defined replaces it (with a warning).
-Malformed values raise :class:`ParseError` with the MTL's path and line.
+``newmtl`` with a name already defined replaces it (with a warning); a
+``newmtl`` without a name (Blender 2.6 wrote these) defines ``(unnamed)``, and
+names and file names that are not UTF-8 are read as Windows-1252, each with
+one warning per file. A texture not where ``map_Kd`` says (an absolute Windows
+path, say) is looked for by its file name beside the MTL, then beside the OBJ
+(:func:`check_textures`). Malformed values raise :class:`ParseError` with the
+MTL's path and line.
 """
 
 from __future__ import annotations

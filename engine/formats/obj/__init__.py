@@ -17,8 +17,9 @@ Statements
   vertex 1 or 3 is reflex (or collinear) in the quad's plane, then along 1-3;
   larger polygons are ear-clipped in their best-fit (Newell) plane, so concave
   ones come out right, and degenerate ones still give ``n - 2`` triangles
-  without looping. A convex polygon gives the fan from its first corner, as in
-  most tools. Winding is kept.
+  without looping (beyond 64 corners: the fan when convex, else earcut; see
+  :mod:`engine.formats.geometry`). A convex polygon gives the fan from its
+  first corner, as in most tools. Winding is kept.
 - ``g a b ...``: the faces that follow belong to every named group (``g``
   alone: to ``default``). Faces before any ``g`` are in ``default``. The
   statement's name tuple is a *group set*: ``Model.group_sets`` lists those
@@ -63,14 +64,26 @@ Triangles are ordered by material (stable: file order within one), materials
 in order of first use, so each :class:`Part` is one run; ``Model.groups``
 indexes the triangles after that sort.
 
+Accepted with a warning
+-----------------------
+What real exporters write and tinyobjloader, assimp or Blender read sensibly
+is read the same way, with one :class:`LoadWarning` per kind of problem (with
+a count): faces of fewer than 3 corners are skipped; names that are not UTF-8
+are read as Windows-1252; ``usemtl`` without a name uses the library's
+unnamed material (``(unnamed)``) or the default; ``vn``/``vt`` references in
+a file that has no ``vn``/``vt`` at all are dropped (normals are computed);
+an ``mtllib`` name not found as written is tried with its backslash-escaped
+spaces read as spaces, then by its file name beside the OBJ (textures: beside
+the MTL, then beside the OBJ). A DOS Ctrl-Z after the last line is ignored.
+
 Errors
 ------
-A bad number, an index that is 0 or out of range, a face with fewer than 3
-corners, bad vertex references, a continuation at the end of the file, a
-UTF-16 or binary file raise :class:`ParseError` naming the line where the
-statement begins; the first such error in the file wins, and no partial model
-is ever returned. An empty file (or one without faces) is a valid empty Model.
-Names must be UTF-8; other bytes are only allowed in comments.
+A bad number (``3.1+e2`` included), an index that is 0 or out of range (also
+one of thousands of digits, quoted as written), bad vertex references, a
+continuation at the end of the file, a UTF-16 or binary file raise
+:class:`ParseError` naming the line where the statement begins; the first
+such error in the file wins, and no partial model is ever returned. An empty
+file (or one without faces) is a valid empty Model.
 
 Speed
 -----

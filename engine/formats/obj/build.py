@@ -109,7 +109,7 @@ def _read_faces(text: _Text, fast: bool = True) -> _Faces:
 
 #: Faces read by the bulk readers at a time: each chunk's text and numbers are
 #: temporaries, so the peak is the corner table, not several copies of the text.
-_FACE_CHUNK = 1 << 16
+_FACE_CHUNK = 1 << 14
 
 
 def _bulk_faces(text: _Text, idx: np.ndarray) -> _Corners | None:
@@ -171,11 +171,19 @@ def _resolve(raw: np.ndarray, idx_kind: np.ndarray, kind: str, counts: np.ndarra
             return res, None, -1
         bad = res >= total
     else:
-        face_of = np.repeat(np.arange(counts.size), counts)
-        before = np.searchsorted(idx_kind, idx_f)[face_of] if lo < 0 else 0
-        res = np.where(raw > 0, raw - 1, before + raw)
-        res[raw == 0] = -1
-        bad = (raw != 0) & ((res < 0) | (res >= total))
+        # In the corners' own dtype (int32 from the bulk readers) and in place:
+        # one array per corner, not five.
+        if lo < 0:
+            res = np.repeat(np.searchsorted(idx_kind, idx_f).astype(raw.dtype), counts)
+            res += raw
+        else:
+            res = np.zeros_like(raw)
+        positive = raw > 0
+        np.subtract(raw, 1, out=res, where=positive)
+        absent = raw == 0
+        res[absent] = -1
+        bad = ~absent & ((res < 0) | (res >= total))
+        del positive, absent
         if not bad.any():
             return res, None, -1
     c = int(np.argmax(bad))
