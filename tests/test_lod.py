@@ -205,3 +205,35 @@ def test_offline_rendering_keeps_full_detail_unless_asked(ctx):
 def test_thresholds_are_ordered_for_the_default_levels():
     assert len(THRESHOLDS_PX) == len(LEVEL_KEEP) - 1
     assert list(THRESHOLDS_PX) == sorted(THRESHOLDS_PX, reverse=True)
+
+
+@pytest.mark.gl
+def test_dense_closed_props_get_levels_and_boxes_and_the_ground_keep_theirs(ctx):
+    from engine.demo import build_demo
+    from engine.gpu.render import SceneRenderer
+    from engine.scene import Scene
+
+    demo = build_demo()
+    scene = Scene()
+    scene.add_static(demo.models["props"])
+    scene.add_static(demo.models["ground"])
+    r = SceneRenderer(ctx, scene, (320, 180), samples=0, lod=True)
+    try:
+        levels = {d.material.name: set() for d in r._opaque}
+        for d in r._opaque:
+            levels[d.material.name].add(d.level)
+        assert levels["marble"] == {0, 1, 2}  # columns, fountain: dense and closed
+        for name in ("tile_light", "tile_dark", "lawn"):
+            assert levels[name] == {-1}, name  # open: never simplified
+        assert levels["wood_dark"] == {-1}  # crate boards: boxes of 12 triangles
+        r.camera.near, r.camera.far = 0.1, 5000.0
+        r.camera.look_at((0.0, 60.0, 900.0), (0.0, 1.0, 0.0))
+        r.lod = False
+        r.render_image()
+        full = r.stats["drawn"]
+        assert full == r.stats["submitted"]  # all of it in view
+        r.lod = True
+        r.render_image()
+        assert r.stats["drawn"] < 0.6 * full
+    finally:
+        r.release()

@@ -8,6 +8,11 @@ cluster's own vertices (the original vertex nearest the collapsed position), so
 a level is only an index buffer: the compute pass, its vertices and their
 palette slots are the same at every level.
 
+Static models get levels too, for their dense closed pieces (a column, the
+fountain: at least ``STATIC_LOD_MIN`` triangles of one group and material),
+each group choosing its own level; open pieces (a ground plane) and small ones
+(a box) are drawn as they are at every level.
+
 The level of an instance follows its projected size (the height in pixels of
 its bounding sphere): :func:`choose_level` moves to a coarser level only once
 the size is ``hysteresis`` below a threshold, and back only once it is that

@@ -84,6 +84,9 @@ log = logging.getLogger(__name__)
 SKINNING_PATHS = ("gpu", "cpu")
 DEFAULT_SAMPLES = 4
 _DEFAULT_MATERIAL = Material("default")
+#: Static pieces (a group's triangles of one material) with fewer triangles than this
+#: keep full detail at every LOD level (boxes and boards would only lose their shape).
+STATIC_LOD_MIN = 200
 
 
 def _scale_of(m: np.ndarray) -> float:
@@ -231,6 +234,7 @@ class SceneRenderer:
         self._transparent: list[_Draw] = []
         self._cl = _Clusters()
         self._build_lod = bool(lod)
+        self._next_instance = 0  # LOD instances: characters, then static props
         self._lod_cache: dict[tuple[int, int], list[list[np.ndarray]]] = {}
         self._build_skinned()
         for static in getattr(scene, "statics", []):
@@ -282,7 +286,8 @@ class SceneRenderer:
         # the instance each sphere belongs to (for the instance's centre, for LOD)
         owner = np.full(len(self._sp_radius), -1, np.int64)
         owner[self._cl_sphere] = self._cl_instance
-        self._sp_owner = owner[self._sp_skinned]
+        self._sp_owned = np.flatnonzero(owner >= 0)
+        self._sp_owner = owner[self._sp_owned]
         self._num_instances = int(self._cl_instance.max()) + 1 if len(self._cl_instance) else 0
         self._inst_level = np.zeros(self._num_instances, np.int64)
         full = np.isin(self._cl_level, (-1, 0))
@@ -357,6 +362,7 @@ class SceneRenderer:
                                               slice(c0, len(self._cl.first)), cull, level))
             palette_base += n * lay.num_slots
             instance_base += n
+        self._next_instance = instance_base
         uv = self._own(self.ctx.buffer(np.concatenate(uvs).tobytes()))
         indices = (np.concatenate([c.reshape(-1) for c in chunks]).astype(np.uint32)
                    if chunks else np.zeros(0, np.uint32))
@@ -392,6 +398,7 @@ class SceneRenderer:
         chunks = []
         first = 0
         group_set = np.asarray(model.triangle_group_set)
+        lod_of_group: dict[int, int] = {}
         for part in model.parts:
             if part.count == 0:
                 continue
@@ -403,6 +410,18 @@ class SceneRenderer:
             cuts = np.flatnonzero(np.diff(groups[order])) + 1
             pieces = np.split(tris, cuts)
             material = model.materials.get(part.material, _DEFAULT_MATERIAL)
+            piece_groups = groups[order][np.r_[0, cuts]]
+            if self._build_lod and not material.transparent:
+                # Dense closed pieces (a column, the fountain) get levels of their own,
+                # chosen per group; the rest is drawn as it is at every level.
+                dense = [len(q) >= STATIC_LOD_MIN and closed_outward(p, q) for q in pieces]
+                first = self._static_levels(
+                    p, [q for q, d in zip(pieces, dense, strict=True) if d],
+                    [g for g, d in zip(piece_groups, dense, strict=True) if d],
+                    material, vao_index, first, chunks, lod_of_group)
+                pieces = [q for q, d in zip(pieces, dense, strict=True) if not d]
+                if not pieces:
+                    continue
             c0 = len(self._cl.first)
             for piece in pieces:
                 sphere = self._cl.add_sphere(*bounding_sphere(p[piece.reshape(-1)]), -1)
@@ -420,6 +439,31 @@ class SceneRenderer:
         indices = (np.concatenate([c.reshape(-1) for c in chunks]).astype(np.uint32)
                    if chunks else np.zeros(0, np.uint32))
         self._make_vao(vbo, uv, indices)
+
+    def _static_levels(self, p: np.ndarray, pieces: list[np.ndarray], groups: list[int],
+                       material: Material, vao_index: int, first: int, chunks: list,
+                       lod_of_group: dict[int, int]) -> int:
+        """Clusters and draws of static ``pieces`` at every LOD level; returns ``first``."""
+        if not pieces:
+            return first
+        spheres = []
+        for q, g in zip(pieces, groups, strict=True):
+            if int(g) not in lod_of_group:
+                lod_of_group[int(g)] = self._next_instance
+                self._next_instance += 1
+            spheres.append((self._cl.add_sphere(*bounding_sphere(p[q.reshape(-1)]), -1),
+                            lod_of_group[int(g)]))
+        for level, keep in enumerate(LEVEL_KEEP):
+            level_pieces = [simplify_cluster(p, q, keep) for q in pieces]
+            c0 = len(self._cl.first)
+            for q, (sphere, inst) in zip(level_pieces, spheres, strict=True):
+                self._cl.add(first, q.size, sphere, level, inst)
+                chunks.append(q)
+                first += q.size
+            cull = all(closed_outward(p, q) for q in level_pieces)
+            self._opaque.append(_Draw(material, vao_index, slice(c0, len(self._cl.first)),
+                                      cull, level))
+        return first
 
     # -- per frame ---------------------------------------------------------------
 
@@ -651,7 +695,7 @@ class SceneRenderer:
 
     def _choose_levels(self, centre: np.ndarray, radius: np.ndarray) -> np.ndarray:
         """(instances,) LOD level of each instance from its projected size, with hysteresis."""
-        k = self._sp_skinned
+        k = self._sp_owned
         owner = self._sp_owner
         count = np.maximum(np.bincount(owner, minlength=self._num_instances), 1)
         mid = np.stack([np.bincount(owner, centre[k, a], self._num_instances)
