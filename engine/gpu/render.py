@@ -74,14 +74,20 @@ from engine.gpu.lod import (
     simplify_cluster,
 )
 from engine.gpu.shaders import program
-from engine.gpu.skin import DEFAULT_WORKGROUP_SIZE, FORMS, SkinPass, pack_normals
+from engine.gpu.skin import DEFAULT_WORKGROUP_SIZE, SkinPass, pack_normals
 from engine.gpu.textures import TextureCache
+from engine.skinning.incremental import REANCHOR_EVERY, IncrementalPalettes
+from engine.skinning.palette import FORMS, Form
+from engine.skinning.protocols import SkinnableScene
 
 log = logging.getLogger(__name__)
 
 SKINNING_PATHS = ("gpu", "cpu")
 DEFAULT_SAMPLES = 4
 _DEFAULT_MATERIAL = Material("default")
+#: Static pieces (a group's triangles of one material) with fewer triangles than this
+#: keep full detail at every LOD level (boxes and boards would only lose their shape).
+STATIC_LOD_MIN = 200
 
 
 def _scale_of(m: np.ndarray) -> float:
@@ -164,12 +170,14 @@ class SceneRenderer:
         workgroup_size: the compute pass's ``WORKGROUP_SIZE``.
         packed_normals: snorm 10:10:10:2 normals in the skinned VBO.
         slot_groups: workgroups aligned to palette slots (see :mod:`engine.gpu.skin`).
+        reanchor_every: the incremental form re-anchors from the rest pose at every
+            loop wrap and at least every this many frames; None: the seed's pure form.
     """
 
     def __init__(
         self,
         ctx: moderngl.Context,
-        scene: Any,
+        scene: SkinnableScene,
         size: tuple[int, int] = (960, 540),
         *,
         samples: int = DEFAULT_SAMPLES,
@@ -178,6 +186,7 @@ class SceneRenderer:
         slot_groups: bool = False,
         culling: bool = True,
         lod: bool = False,
+        reanchor_every: int | None = REANCHOR_EVERY,
     ) -> None:
         self.ctx = ctx
         self.scene = scene
@@ -196,6 +205,8 @@ class SceneRenderer:
         self.show_skeleton = False
         self.wireframe = False
         self.skinning = "gpu"
+        #: The incremental form's re-anchoring (see :class:`IncrementalPalettes`).
+        self.reanchor_every = reanchor_every
         self._objects: list[Any] = []
 
         self.batches = list(scene.batches())
@@ -224,12 +235,14 @@ class SceneRenderer:
         self._transparent: list[_Draw] = []
         self._cl = _Clusters()
         self._build_lod = bool(lod)
+        self._next_instance = 0  # LOD instances: characters, then static props
         self._lod_cache: dict[tuple[int, int], list[list[np.ndarray]]] = {}
         self._build_skinned()
         for static in getattr(scene, "statics", []):
             self._build_static(static.model, placement_matrix(static.placement))
         self._finish_clusters()
         self._lod_cache.clear()
+        self._opaque_by_state = sorted(self._opaque, key=lambda d: not d.cull)
         self.culling = bool(culling)
         self.lod = self._build_lod
         self.lod_thresholds = THRESHOLDS_PX
@@ -243,9 +256,9 @@ class SceneRenderer:
         self._resolve: moderngl.Framebuffer | None = None
         self._cpu = None
         self._cpu_current = False
+        self._incremental: IncrementalPalettes | None = None
         self._pose_palettes: np.ndarray | None = None  # (rows, 4, 4) of the pose drawn
         self._absolute: np.ndarray | None = None
-        self._incremental_ready = False
         self.size = (0, 0)
         self.resize(*size)
         if self.skin is not None:
@@ -274,7 +287,8 @@ class SceneRenderer:
         # the instance each sphere belongs to (for the instance's centre, for LOD)
         owner = np.full(len(self._sp_radius), -1, np.int64)
         owner[self._cl_sphere] = self._cl_instance
-        self._sp_owner = owner[self._sp_skinned]
+        self._sp_owned = np.flatnonzero(owner >= 0)
+        self._sp_owner = owner[self._sp_owned]
         self._num_instances = int(self._cl_instance.max()) + 1 if len(self._cl_instance) else 0
         self._inst_level = np.zeros(self._num_instances, np.int64)
         full = np.isin(self._cl_level, (-1, 0))
@@ -349,6 +363,7 @@ class SceneRenderer:
                                               slice(c0, len(self._cl.first)), cull, level))
             palette_base += n * lay.num_slots
             instance_base += n
+        self._next_instance = instance_base
         uv = self._own(self.ctx.buffer(np.concatenate(uvs).tobytes()))
         indices = (np.concatenate([c.reshape(-1) for c in chunks]).astype(np.uint32)
                    if chunks else np.zeros(0, np.uint32))
@@ -384,6 +399,7 @@ class SceneRenderer:
         chunks = []
         first = 0
         group_set = np.asarray(model.triangle_group_set)
+        lod_of_group: dict[int, int] = {}
         for part in model.parts:
             if part.count == 0:
                 continue
@@ -395,6 +411,18 @@ class SceneRenderer:
             cuts = np.flatnonzero(np.diff(groups[order])) + 1
             pieces = np.split(tris, cuts)
             material = model.materials.get(part.material, _DEFAULT_MATERIAL)
+            piece_groups = groups[order][np.r_[0, cuts]]
+            if self._build_lod and not material.transparent:
+                # Dense closed pieces (a column, the fountain) get levels of their own,
+                # chosen per group; the rest is drawn as it is at every level.
+                dense = [len(q) >= STATIC_LOD_MIN and closed_outward(p, q) for q in pieces]
+                first = self._static_levels(
+                    p, [q for q, d in zip(pieces, dense, strict=True) if d],
+                    [g for g, d in zip(piece_groups, dense, strict=True) if d],
+                    material, vao_index, first, chunks, lod_of_group)
+                pieces = [q for q, d in zip(pieces, dense, strict=True) if not d]
+                if not pieces:
+                    continue
             c0 = len(self._cl.first)
             for piece in pieces:
                 sphere = self._cl.add_sphere(*bounding_sphere(p[piece.reshape(-1)]), -1)
@@ -412,6 +440,31 @@ class SceneRenderer:
         indices = (np.concatenate([c.reshape(-1) for c in chunks]).astype(np.uint32)
                    if chunks else np.zeros(0, np.uint32))
         self._make_vao(vbo, uv, indices)
+
+    def _static_levels(self, p: np.ndarray, pieces: list[np.ndarray], groups: list[int],
+                       material: Material, vao_index: int, first: int, chunks: list,
+                       lod_of_group: dict[int, int]) -> int:
+        """Clusters and draws of static ``pieces`` at every LOD level; returns ``first``."""
+        if not pieces:
+            return first
+        spheres = []
+        for q, g in zip(pieces, groups, strict=True):
+            if int(g) not in lod_of_group:
+                lod_of_group[int(g)] = self._next_instance
+                self._next_instance += 1
+            spheres.append((self._cl.add_sphere(*bounding_sphere(p[q.reshape(-1)]), -1),
+                            lod_of_group[int(g)]))
+        for level, keep in enumerate(LEVEL_KEEP):
+            level_pieces = [simplify_cluster(p, q, keep) for q in pieces]
+            c0 = len(self._cl.first)
+            for q, (sphere, inst) in zip(level_pieces, spheres, strict=True):
+                self._cl.add(first, q.size, sphere, level, inst)
+                chunks.append(q)
+                first += q.size
+            cull = all(closed_outward(p, q) for q in level_pieces)
+            self._opaque.append(_Draw(material, vao_index, slice(c0, len(self._cl.first)),
+                                      cull, level))
+        return first
 
     # -- per frame ---------------------------------------------------------------
 
@@ -453,13 +506,14 @@ class SceneRenderer:
                 self._resolve = self._target
         return self._target
 
-    def update(self, form: str = "absolute") -> None:
+    def update(self, form: Form = "absolute") -> None:
         """Skin every batch for the scene's current pose, on the GPU or the CPU
         (``skinning``), into the VBO the draw reads.
 
         ``form="incremental"`` starts from the rest pose the first time (and after
-        any absolute update); the scene's characters keep the incremental state,
-        so only this renderer should ask them for incremental palettes.
+        any absolute update), then applies one increment per call; this renderer
+        owns that state (:class:`~engine.scene.IncrementalPalettes`, re-anchored as
+        ``reanchor_every`` says).
         """
         if form not in FORMS:
             raise ValueError(f"form: expected one of {FORMS}, got {form!r}")
@@ -472,18 +526,20 @@ class SceneRenderer:
         if self.skin is None:
             return
         views = self.skin.palette_views()
-        if form == "incremental" and not self._incremental_ready:
+        applied: Form = form
+        if form == "incremental":
+            if self._incremental is None:
+                self._incremental = IncrementalPalettes(self.batches,
+                                                        reanchor_every=self.reanchor_every)
+                self._incremental.start(views)
+                self._skin_with("absolute")
+            applied = self._incremental.next(views)
+        else:
+            self._incremental = None
             for batch, view in zip(self.batches, views, strict=True):
-                batch.reset_incremental()
-                batch.palettes("rest", out=view)
-            self._skin_with("absolute")
-            self._incremental_ready = True
-        if form != "incremental":
-            self._incremental_ready = False
-        for batch, view in zip(self.batches, views, strict=True):
-            batch.palettes(form, out=view)
-        self._skin_with(form)
-        if form == "absolute":
+                batch.palettes(view)
+        self._skin_with(applied)
+        if applied == "absolute":
             self._pose_palettes = self.skin.palette_staging
         else:  # the staging holds frame-to-frame steps: culling needs the pose itself
             if self._absolute is None:
@@ -493,7 +549,7 @@ class SceneRenderer:
                 rows = batch.num_instances * batch.layout.num_slots
                 view = self._absolute[start:start + rows].reshape(
                     batch.num_instances, batch.layout.num_slots, 4, 4)
-                batch.palettes("absolute", out=view)
+                batch.palettes(view)
                 start += rows
             self._pose_palettes = self._absolute
 
@@ -518,7 +574,7 @@ class SceneRenderer:
             self.skin.write_vertices(b, sk.positions, sk.normals)
         self._cpu_current = True
 
-    def apply_scene_view(self, scene) -> bool:
+    def apply_scene_view(self, scene: SkinnableScene) -> bool:
         """Start from the camera and light a scene file gives (``[camera]``,
         ``[light]``, kept on the scene as ``view_hint`` / ``light_hint``).
 
@@ -640,7 +696,7 @@ class SceneRenderer:
 
     def _choose_levels(self, centre: np.ndarray, radius: np.ndarray) -> np.ndarray:
         """(instances,) LOD level of each instance from its projected size, with hysteresis."""
-        k = self._sp_skinned
+        k = self._sp_owned
         owner = self._sp_owner
         count = np.maximum(np.bincount(owner, minlength=self._num_instances), 1)
         mid = np.stack([np.bincount(owner, centre[k, a], self._num_instances)
@@ -683,7 +739,10 @@ class SceneRenderer:
         material = None
         drawn = draws = 0
         try:
-            for d in self._opaque:
+            # Culling: closed parts first, open ones (ground planes, mostly behind
+            # the rest) after them, so depth rejects more of their pixels and
+            # CULL_FACE changes once. Without culling, 0.1's order.
+            for d in self._opaque_by_state if self.culling else self._opaque:
                 starts, stops = runs(visible[d.clusters])
                 if not len(starts):
                     continue
