@@ -183,6 +183,25 @@ def test_one_result_per_input_the_broken_one_with_its_line(library, client):
 
 
 @pytest.mark.gl
+def test_each_worker_makes_its_gl_context_once(library, client):
+    def context(path, output, options):
+        import os as _os
+
+        from engine.batch import tasks as _tasks
+
+        return {"pid": _os.getpid(), "context": id(_tasks.gl_context()),
+                "made": len(_tasks._contexts)}
+
+    results = list(run(context, [library], client))
+    results += list(run(context, [library], client))
+    by_pid: dict[int, set[int]] = {}
+    for r in results:
+        by_pid.setdefault(r.figures["pid"], set()).add(r.figures["context"])
+        assert r.figures["made"] == 1  # one thread, one context
+    assert all(len(ids) == 1 for ids in by_pid.values()), by_pid
+
+
+@pytest.mark.gl
 def test_results_are_those_of_the_subcommand_on_each_input_alone(library, client, capsys):
     clips = [library / "walk.bvh", library / "more" / "wave.bvh"]
     checked = _by_name(list(run("check", clips, client, frames=FRAMES)), library)
@@ -262,6 +281,35 @@ def test_a_killed_worker_loses_nothing_and_an_input_killing_two_is_skipped(tmp_p
     client.wait_for_workers(2, timeout=120)  # the nannies restart the killed workers
 
 
+def test_a_worker_killed_from_outside_mid_batch_loses_nothing(tmp_path, client):
+    """SIGKILL (the OOM killer's way) to a worker that is running a task."""
+    import signal
+
+    for i in range(6):
+        (tmp_path / f"c{i}.bvh").write_text("not read")
+
+    def slow(path, output, options):
+        import os as _os
+        import time as _time
+
+        _time.sleep(0.4)
+        return {"pid": _os.getpid()}
+
+    pids = client.run(os.getpid)
+    killed = None
+    results = []
+    for r in run(slow, [tmp_path], client):
+        results.append(r)
+        busy = [w for w, keys in client.processing().items() if keys and w in pids]
+        if killed is None and busy:
+            killed = pids[busy[0]]
+            os.kill(killed, signal.SIGKILL)
+    assert killed is not None
+    assert sorted(Path(r.path).name for r in results) == [f"c{i}.bvh" for i in range(6)]
+    assert all(r.status == "ok" for r in results), results
+    client.wait_for_workers(2, timeout=120)
+
+
 @pytest.mark.gl
 def test_a_rerun_resumes_an_interrupted_batch(library, client, tmp_path):
     out = tmp_path / "out"
@@ -310,6 +358,11 @@ def test_render_writes_each_image_under_its_relative_name(library, client, tmp_p
         pixels = np.asarray(image).reshape(-1, 3)
         assert (pixels != pixels[0]).any()  # something was drawn on the background
     assert sorted(p.name for p in out.iterdir()) == ["jump.png", "wave.png"]
+    alone = tmp_path / "alone.png"
+    assert main(["render", str(library / "more" / "wave.bvh"), "--frame", "3", "--size",
+                 "64x48", "--samples", "0", "-o", str(alone)]) == 0
+    np.testing.assert_array_equal(np.asarray(Image.open(out / "wave.png")),
+                                  np.asarray(Image.open(alone)))
 
 
 def test_bake_writes_the_arrays_gpuskin_bake_writes_alone(library, client, data_dir, tmp_path):

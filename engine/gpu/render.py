@@ -78,12 +78,16 @@ from engine.gpu.skin import DEFAULT_WORKGROUP_SIZE, SkinPass, pack_normals
 from engine.gpu.textures import TextureCache
 from engine.skinning.incremental import REANCHOR_EVERY, IncrementalPalettes
 from engine.skinning.palette import FORMS, Form
+from engine.skinning.protocols import SkinnableScene
 
 log = logging.getLogger(__name__)
 
 SKINNING_PATHS = ("gpu", "cpu")
 DEFAULT_SAMPLES = 4
 _DEFAULT_MATERIAL = Material("default")
+#: Static pieces (a group's triangles of one material) with fewer triangles than this
+#: keep full detail at every LOD level (boxes and boards would only lose their shape).
+STATIC_LOD_MIN = 200
 
 
 def _scale_of(m: np.ndarray) -> float:
@@ -155,6 +159,11 @@ class _Clusters:
         return len(self.first) - 1
 
 
+def _sphere(rest: np.ndarray, piece: np.ndarray, weighted: bool) -> tuple[np.ndarray, float]:
+    centre, radius = bounding_sphere(rest[piece.reshape(-1)])
+    return centre, (1e30 if weighted else radius)
+
+
 class SceneRenderer:
     """Draws a :class:`engine.scene.Scene` with the GPU path; see the module docstring.
 
@@ -173,7 +182,7 @@ class SceneRenderer:
     def __init__(
         self,
         ctx: moderngl.Context,
-        scene: Any,
+        scene: SkinnableScene,
         size: tuple[int, int] = (960, 540),
         *,
         samples: int = DEFAULT_SAMPLES,
@@ -214,6 +223,7 @@ class SceneRenderer:
             workgroup_size=workgroup_size,
             packed_normals=packed_normals,
             slot_groups=slot_groups,
+            names=[b.model.source for b in self.batches],
         ) if self.batches else None
         self.packed_normals = packed_normals
         self.textures = TextureCache(ctx)
@@ -231,6 +241,7 @@ class SceneRenderer:
         self._transparent: list[_Draw] = []
         self._cl = _Clusters()
         self._build_lod = bool(lod)
+        self._next_instance = 0  # LOD instances: characters, then static props
         self._lod_cache: dict[tuple[int, int], list[list[np.ndarray]]] = {}
         self._build_skinned()
         for static in getattr(scene, "statics", []):
@@ -282,7 +293,8 @@ class SceneRenderer:
         # the instance each sphere belongs to (for the instance's centre, for LOD)
         owner = np.full(len(self._sp_radius), -1, np.int64)
         owner[self._cl_sphere] = self._cl_instance
-        self._sp_owner = owner[self._sp_skinned]
+        self._sp_owned = np.flatnonzero(owner >= 0)
+        self._sp_owner = owner[self._sp_owned]
         self._num_instances = int(self._cl_instance.max()) + 1 if len(self._cl_instance) else 0
         self._inst_level = np.zeros(self._num_instances, np.int64)
         full = np.isin(self._cl_level, (-1, 0))
@@ -318,6 +330,8 @@ class SceneRenderer:
             upright = all(np.linalg.det(np.asarray(ch.G, np.float64)[:3, :3]) > 0
                           for ch in batch.characters)
             rest = lay.rest_positions
+            # Blended vertices leave their heaviest slot's sphere: never culled, no LOD.
+            weighted = hasattr(lay, "weights")
             for part in lay.parts:
                 if part.count == 0:
                     continue
@@ -326,7 +340,7 @@ class SceneRenderer:
                 slot_of = lay.bone_index[tris[:, 0]]
                 slots = np.unique(slot_of)
                 pieces = [tris[slot_of == s] for s in slots]
-                spheres = [[self._cl.add_sphere(*bounding_sphere(rest[piece.reshape(-1)]),
+                spheres = [[self._cl.add_sphere(*_sphere(rest, piece, weighted),
                                                 palette_base + i * lay.num_slots + int(s))
                             for s, piece in zip(slots, pieces, strict=True)]
                            for i in range(n)]
@@ -357,6 +371,7 @@ class SceneRenderer:
                                               slice(c0, len(self._cl.first)), cull, level))
             palette_base += n * lay.num_slots
             instance_base += n
+        self._next_instance = instance_base
         uv = self._own(self.ctx.buffer(np.concatenate(uvs).tobytes()))
         indices = (np.concatenate([c.reshape(-1) for c in chunks]).astype(np.uint32)
                    if chunks else np.zeros(0, np.uint32))
@@ -392,6 +407,7 @@ class SceneRenderer:
         chunks = []
         first = 0
         group_set = np.asarray(model.triangle_group_set)
+        lod_of_group: dict[int, int] = {}
         for part in model.parts:
             if part.count == 0:
                 continue
@@ -403,6 +419,18 @@ class SceneRenderer:
             cuts = np.flatnonzero(np.diff(groups[order])) + 1
             pieces = np.split(tris, cuts)
             material = model.materials.get(part.material, _DEFAULT_MATERIAL)
+            piece_groups = groups[order][np.r_[0, cuts]]
+            if self._build_lod and not material.transparent:
+                # Dense closed pieces (a column, the fountain) get levels of their own,
+                # chosen per group; the rest is drawn as it is at every level.
+                dense = [len(q) >= STATIC_LOD_MIN and closed_outward(p, q) for q in pieces]
+                first = self._static_levels(
+                    p, [q for q, d in zip(pieces, dense, strict=True) if d],
+                    [g for g, d in zip(piece_groups, dense, strict=True) if d],
+                    material, vao_index, first, chunks, lod_of_group)
+                pieces = [q for q, d in zip(pieces, dense, strict=True) if not d]
+                if not pieces:
+                    continue
             c0 = len(self._cl.first)
             for piece in pieces:
                 sphere = self._cl.add_sphere(*bounding_sphere(p[piece.reshape(-1)]), -1)
@@ -420,6 +448,31 @@ class SceneRenderer:
         indices = (np.concatenate([c.reshape(-1) for c in chunks]).astype(np.uint32)
                    if chunks else np.zeros(0, np.uint32))
         self._make_vao(vbo, uv, indices)
+
+    def _static_levels(self, p: np.ndarray, pieces: list[np.ndarray], groups: list[int],
+                       material: Material, vao_index: int, first: int, chunks: list,
+                       lod_of_group: dict[int, int]) -> int:
+        """Clusters and draws of static ``pieces`` at every LOD level; returns ``first``."""
+        if not pieces:
+            return first
+        spheres = []
+        for q, g in zip(pieces, groups, strict=True):
+            if int(g) not in lod_of_group:
+                lod_of_group[int(g)] = self._next_instance
+                self._next_instance += 1
+            spheres.append((self._cl.add_sphere(*bounding_sphere(p[q.reshape(-1)]), -1),
+                            lod_of_group[int(g)]))
+        for level, keep in enumerate(LEVEL_KEEP):
+            level_pieces = [simplify_cluster(p, q, keep) for q in pieces]
+            c0 = len(self._cl.first)
+            for q, (sphere, inst) in zip(level_pieces, spheres, strict=True):
+                self._cl.add(first, q.size, sphere, level, inst)
+                chunks.append(q)
+                first += q.size
+            cull = all(closed_outward(p, q) for q in level_pieces)
+            self._opaque.append(_Draw(material, vao_index, slice(c0, len(self._cl.first)),
+                                      cull, level))
+        return first
 
     # -- per frame ---------------------------------------------------------------
 
@@ -480,6 +533,8 @@ class SceneRenderer:
                              "was built; build a new SceneRenderer")
         if self.skin is None:
             return
+        if self.skin.weighted:  # weighted layouts have no incremental form (SkinPass)
+            form = "absolute"
         views = self.skin.palette_views()
         applied: Form = form
         if form == "incremental":
@@ -529,7 +584,7 @@ class SceneRenderer:
             self.skin.write_vertices(b, sk.positions, sk.normals)
         self._cpu_current = True
 
-    def apply_scene_view(self, scene) -> bool:
+    def apply_scene_view(self, scene: SkinnableScene) -> bool:
         """Start from the camera and light a scene file gives (``[camera]``,
         ``[light]``, kept on the scene as ``view_hint`` / ``light_hint``).
 
@@ -651,7 +706,7 @@ class SceneRenderer:
 
     def _choose_levels(self, centre: np.ndarray, radius: np.ndarray) -> np.ndarray:
         """(instances,) LOD level of each instance from its projected size, with hysteresis."""
-        k = self._sp_skinned
+        k = self._sp_owned
         owner = self._sp_owner
         count = np.maximum(np.bincount(owner, minlength=self._num_instances), 1)
         mid = np.stack([np.bincount(owner, centre[k, a], self._num_instances)

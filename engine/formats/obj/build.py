@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 import warnings
 from collections.abc import Sequence
 
@@ -108,7 +109,7 @@ def _read_faces(text: _Text, fast: bool = True) -> _Faces:
 
 #: Faces read by the bulk readers at a time: each chunk's text and numbers are
 #: temporaries, so the peak is the corner table, not several copies of the text.
-_FACE_CHUNK = 1 << 16
+_FACE_CHUNK = 1 << 14
 
 
 def _bulk_faces(text: _Text, idx: np.ndarray) -> _Corners | None:
@@ -170,11 +171,19 @@ def _resolve(raw: np.ndarray, idx_kind: np.ndarray, kind: str, counts: np.ndarra
             return res, None, -1
         bad = res >= total
     else:
-        face_of = np.repeat(np.arange(counts.size), counts)
-        before = np.searchsorted(idx_kind, idx_f)[face_of] if lo < 0 else 0
-        res = np.where(raw > 0, raw - 1, before + raw)
-        res[raw == 0] = -1
-        bad = (raw != 0) & ((res < 0) | (res >= total))
+        # In the corners' own dtype (int32 from the bulk readers) and in place:
+        # one array per corner, not five.
+        if lo < 0:
+            res = np.repeat(np.searchsorted(idx_kind, idx_f).astype(raw.dtype), counts)
+            res += raw
+        else:
+            res = np.zeros_like(raw)
+        positive = raw > 0
+        np.subtract(raw, 1, out=res, where=positive)
+        absent = raw == 0
+        res[absent] = -1
+        bad = ~absent & ((res < 0) | (res >= total))
+        del positive, absent
         if not bad.any():
             return res, None, -1
     c = int(np.argmax(bad))
@@ -186,6 +195,10 @@ def _resolve(raw: np.ndarray, idx_kind: np.ndarray, kind: str, counts: np.ndarra
         n_before = int(np.searchsorted(idx_kind, idx_f[face]))
         msg = f"f: {kind} index {r} is out of range: there are {n_before} {kind} before this line"
     return res, _Error(int(idx_f[face]), msg), -1
+
+
+#: A word of an ``mtllib`` line, where a backslash escapes a space.
+_ESCAPED_WORD = re.compile(r"(?:\\[ \t]|\S)+")
 
 
 def _load_libraries(text: _Text, st: _State, base_dir: str) -> dict[str, Material]:
@@ -204,12 +217,14 @@ def _load_libraries(text: _Text, st: _State, base_dir: str) -> dict[str, Materia
             continue
         names = [whole]
         if not os.path.isfile(os.path.join(base_dir, clean_path(whole))):
-            unescaped = whole.replace("\\ ", " ")
-            if unescaped != whole and os.path.isfile(os.path.join(base_dir, unescaped)):
-                names = [unescaped]
-                moved.append((line, whole, unescaped))
-            else:
-                names = whole.split()
+            names = []
+            for m in _ESCAPED_WORD.finditer(whole):
+                word = m.group()
+                unescaped = word.replace("\\ ", " ")
+                if unescaped != word and os.path.isfile(os.path.join(base_dir, unescaped)):
+                    moved.append((line, word, unescaped))
+                    word = unescaped
+                names.append(word)
         for name in names:
             path = os.path.normpath(os.path.join(base_dir, clean_path(name)))
             if not os.path.isfile(path):
