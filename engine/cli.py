@@ -65,10 +65,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"gpuskin: {exc}" if not _has_place(exc) else str(exc), file=sys.stderr)
         return 2
     except FileNotFoundError as exc:
-        print(f"{exc.filename}: no such file", file=sys.stderr)
+        print(f"gpuskin: {exc.filename}: no such file", file=sys.stderr)
         return 2
     except IsADirectoryError as exc:
-        print(f"{exc.filename}: is a directory", file=sys.stderr)
+        print(f"gpuskin: {exc.filename}: is a directory", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130

@@ -110,7 +110,10 @@ def test_bvh_alone_plays_on_a_bone_mesh_through_the_scene_arguments(data_dir):
     scene = scene_from_args(parser.parse_args([str(data_dir / "bvh" / "cmu_01_01.bvh")]))
     (ch,) = scene.characters
     assert ch.binding.unbound == [] and np.all(ch.binding.triangles_per_slot()[-1] == 0)
-    assert ch.unit_scale == 1.0  # CMU units stay as they are
+    # CMU's unit is no known one: unit_scale auto brings it to a person's height
+    from engine.animation.units import HUMAN_HEIGHT, rest_height
+
+    assert ch.unit_scale * rest_height(ch.motions[0]) == pytest.approx(HUMAN_HEIGHT)
 
 
 def test_bone_mesh_scene_groups_motions_by_skeleton(cmu, mixamo):

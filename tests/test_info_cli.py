@@ -171,7 +171,7 @@ def test_missing_file_is_one_line_exit_2(tmp_path: Path, capsys):
     path = tmp_path / "nope.bvh"
     status, out, err = run_info(capsys, str(path), "--json")
     assert (status, out) == (2, "")
-    assert err == f"{path}: no such file\n"
+    assert err == f"gpuskin: {path}: no such file\n"
 
 
 def test_unknown_extension_is_one_line_exit_2(tmp_path: Path, capsys):

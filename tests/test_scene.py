@@ -292,7 +292,9 @@ def test_unit_detection_and_scaling(data_dir):
     assert detect_unit_scale(tall(1.8)) == 1.0
     cmu = load_bvh(data_dir / "bvh" / "cmu_01_01.bvh")
     mixamo = load_bvh(data_dir / "bvh" / "mixamo_freebvh.bvh")
-    assert 20 < rest_height(cmu) < 30 and detect_unit_scale(cmu) == 1.0
+    # CMU's unit is no known one: brought to a person's height
+    assert 20 < rest_height(cmu) < 30
+    assert rest_height(cmu) * detect_unit_scale(cmu) == pytest.approx(1.7)
     assert rest_height(mixamo) > 100 and detect_unit_scale(mixamo) == 0.01
     m = tall(170)
     s = scale_motion(m, 0.01)

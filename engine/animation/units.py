@@ -1,8 +1,11 @@
 """Units and root motion.
 
 BVH files carry no unit. CMU conversions are in roughly inches / 0.45 (a man
-is about 17 units tall), Mixamo and most DCC exports in centimetres (about
-170). :func:`detect_unit_scale` guesses from the rest-pose height;
+is about 17-25 units tall), Mixamo and most DCC exports in centimetres (about
+170). :func:`detect_unit_scale` guesses from the rest-pose height and brings
+human skeletons to a common height (metres and centimetres exactly, anything
+else to :data:`HUMAN_HEIGHT`); :func:`size_mismatch` tells a model that does
+not fit its skeleton;
 :func:`scale_motion` rescales a motion (OFFSETs, position channels, End
 Sites; rotations are unit-free).
 
@@ -20,9 +23,18 @@ import numpy as np
 from engine.animation import pose
 from engine.formats.motion import Motion
 
-#: Rest heights above this many units are taken to be centimetres (CMU files, at about
-#: 25 units, and metre files stay as they are).
+#: Rest heights above this many units are taken to be centimetres, up to
+#: :data:`CENTIMETRE_MAX` (a person is 100-300 cm; more is millimetres or worse).
 CENTIMETRE_THRESHOLD = 100.0
+CENTIMETRE_MAX = 300.0
+#: Rest heights up to this many units are kept as they are (metres, or a small
+#: skeleton that is no person).
+METRE_MAX = 3.0
+#: The height ``unit_scale auto`` brings a skeleton in no known unit to (metres): CMU
+#: conversions (about 17-25 units), inches, millimetres ...
+HUMAN_HEIGHT = 1.7
+#: A model and its skeleton more than this many times apart in height are warned about.
+SIZE_MISMATCH = 3.0
 
 
 def rest_joint_positions(motion: Motion) -> np.ndarray:
@@ -44,8 +56,37 @@ def rest_height(motion: Motion) -> float:
 
 
 def detect_unit_scale(motion: Motion, threshold: float = CENTIMETRE_THRESHOLD) -> float:
-    """0.01 when the skeleton looks like centimetres (rest height > ``threshold``), else 1.0."""
-    return 0.01 if rest_height(motion) > threshold else 1.0
+    """The scale that brings ``motion``'s skeleton to metres, by its rest height ``h``:
+
+    * 1.0 for ``h`` up to :data:`METRE_MAX` (metres, kept exact);
+    * 0.01 for ``h`` from ``threshold`` to :data:`CENTIMETRE_MAX` (centimetres, exact);
+    * else ``HUMAN_HEIGHT / h``: a skeleton in no known unit (a CMU conversion at
+      about 25 units, inches, millimetres) stands :data:`HUMAN_HEIGHT` m tall, so
+      human skeletons from any source come out at a common height;
+    * 1.0 for a flat or empty skeleton (no height to go by).
+
+    So CMU 01_01 (about 25 units tall) beside a centimetre Mixamo skeleton both
+    stand about 1.7 m tall, not 15x apart.
+    """
+    h = rest_height(motion)
+    if not h > 0 or not np.isfinite(h):
+        return 1.0
+    if h <= METRE_MAX:
+        return 1.0
+    if threshold < h <= CENTIMETRE_MAX:
+        return 0.01
+    return HUMAN_HEIGHT / h
+
+
+def size_mismatch(model_height: float, skeleton_height: float,
+                  factor: float = SIZE_MISMATCH) -> bool:
+    """True when a model and the skeleton it is bound to differ in height by more than
+    ``factor`` (either way), in the same (file) units: a sign of a unit mix-up, which
+    makes the mesh fly apart from its bones."""
+    if not (model_height > 0 and skeleton_height > 0):
+        return False
+    ratio = model_height / skeleton_height
+    return ratio > factor or ratio < 1.0 / factor
 
 
 def scale_motion(motion: Motion, factor: float) -> Motion:

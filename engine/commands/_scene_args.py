@@ -88,8 +88,11 @@ def scene_from_args(args: argparse.Namespace):
         return _gltf_scene(gltfs, skin or "smooth", spacing)
     if objs:
         _same_skeletons(bvhs)
-        return Scene.from_files(objs, bvhs, spacing=spacing, unit_scale=unit_scale,
-                                skin=skin or "rigid")
+        scene = Scene.from_files(objs, bvhs, spacing=spacing, unit_scale=unit_scale,
+                                 skin=skin or "rigid")
+        if bvhs:
+            _warn_size_mismatch(scene, objs, bvhs[0])
+        return scene
     return _bone_mesh_scene(bvhs, unit_scale)
 
 
@@ -125,6 +128,27 @@ def _gltf_scene(paths: list[str], skin: str, spacing: float | None):
     for i, asset in enumerate(assets):
         scene.add_gltf(asset, Placement(position=(i * spacing, 0.0, 0.0)), skin=skin)
     return scene
+
+
+def _warn_size_mismatch(scene, objs: list[str], bvh: str) -> None:
+    """One warning per model more than 3x taller or shorter than its skeleton (same
+    file units: a unit mix-up, and the mesh flies off its bones), with both sizes."""
+    import warnings
+
+    import numpy as np
+
+    from engine.animation.units import SIZE_MISMATCH, rest_height, size_mismatch
+    from engine.formats.errors import LoadWarning
+
+    for path, ch in zip(objs, scene.characters, strict=False):
+        p = ch.model.positions
+        model_h = float(np.ptp(p[:, 1])) if len(p) else 0.0
+        skel_h = rest_height(ch.motions[0])
+        if size_mismatch(model_h, skel_h):
+            warnings.warn(LoadWarning(
+                f"{path}: the model is {model_h:.4g} units tall, its skeleton {skel_h:.4g} "
+                f"({bvh}), more than {SIZE_MISMATCH:g}x apart: are they in the same unit? "
+                f"(scale the OBJ, or it will not follow its bones)"), stacklevel=2)
 
 
 def _bone_mesh_scene(bvhs: list[str], unit_scale: float | str):

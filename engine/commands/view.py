@@ -48,9 +48,15 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from engine.commands._scene_args import scene_from_args
+    from engine.formats.errors import GpuskinError
     from engine.viewer.window import Viewer, ViewerError, display_available, no_display_message
 
+    for f in args.files:  # a missing file is the first thing to say
+        if not Path(f).exists():
+            raise GpuskinError(f"{f}: no such file")
     # Before loading: no point parsing a large scene only to fail on the window.
     if not display_available():
         raise ViewerError(no_display_message())

@@ -355,6 +355,16 @@ def find_file(written: str, folders: list[str | None]) -> tuple[str, str] | None
     return None
 
 
+#: Texture paths :func:`check_textures` has warned about as missing: the GPU layer
+#: does not warn about them a second time when it finds no file to upload.
+_REPORTED_MISSING: set[str] = set()
+
+
+def reported_missing(path: str) -> bool:
+    """Whether :func:`check_textures` has warned that texture ``path`` is missing."""
+    return path in _REPORTED_MISSING
+
+
 def check_textures(materials: dict[str, Material], source: str,
                    obj_dir: str | None = None) -> None:
     """Find each material's ``map_kd`` file; warn (LoadWarning) for those that are
@@ -376,6 +386,7 @@ def check_textures(materials: dict[str, Material], source: str,
             moved.append((mat.map_kd or "", os.path.basename(found[0]), found[1]))
             mat.map_kd = os.path.relpath(found[0], mat.base_dir)
             continue
+        _REPORTED_MISSING.add(path)
         warnings.warn(f"{source}: material '{mat.name}': texture '{mat.map_kd}' "
                       f"not found ({path})", LoadWarning, stacklevel=3)
     if moved:

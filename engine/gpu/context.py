@@ -66,5 +66,30 @@ def describe(ctx: moderngl.Context) -> dict[str, str]:
         "renderer": ctx.info.get("GL_RENDERER", "?"),
         "vendor": ctx.info.get("GL_VENDOR", "?"),
         "version": ctx.info.get("GL_VERSION", "?"),
-        "glsl": ctx.info.get("GL_SHADING_LANGUAGE_VERSION", "?"),
+        "glsl": ctx.info.get("GL_SHADING_LANGUAGE_VERSION") or glsl_version(ctx),
     }
+
+
+#: glGetString's name for the shading language version.
+GL_SHADING_LANGUAGE_VERSION = 0x8B8C
+
+
+def glsl_version(ctx: moderngl.Context) -> str:
+    """The context's GLSL version string, e.g. "4.50" (moderngl's ``info`` lacks it):
+    glGetString through the GL library's dispatch (the context is current), else the
+    version every GL >= 3.3 core context has, its GL version (4.5 -> "4.50")."""
+    import ctypes
+
+    for name in ("libOpenGL.so.0", "libGL.so.1"):
+        try:
+            lib = ctypes.CDLL(name)
+        except OSError:
+            continue
+        get = lib.glGetString
+        get.restype = ctypes.c_char_p
+        get.argtypes = [ctypes.c_uint]
+        value = get(GL_SHADING_LANGUAGE_VERSION)
+        if value:
+            return value.decode("ascii", "replace").strip()
+    code = int(getattr(ctx, "version_code", 0))
+    return f"{code // 100}.{code % 100:02d}" if code >= 330 else "?"

@@ -10,6 +10,7 @@ left, so rows are flipped on upload. A ``map_Kd`` that cannot be read gives an
 from __future__ import annotations
 
 import logging
+import os
 import warnings
 
 import moderngl
@@ -17,6 +18,7 @@ import numpy as np
 
 from engine.formats.errors import LoadWarning
 from engine.formats.model import Material
+from engine.formats.mtl import reported_missing
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +62,9 @@ class TextureCache:
         path = material.texture_path()
         if path is None:
             return None
+        if path not in self._by_path and not os.path.exists(path) and reported_missing(path):
+            # The MTL reader has warned about the missing file already: once is enough.
+            self._by_path[path] = None
         if path not in self._by_path:
             try:
                 self._by_path[path] = self._upload(decode_image(path))
