@@ -550,17 +550,21 @@ class Scene:
         )
 
     def add_gltf(self, asset: Any, placement: Placement | None = None, *,
-                 skin: str = "smooth", fps: float = 30.0, name: str = "") -> list[Character]:
-        """Add a glTF file's skinned meshes as one character per animation set: its weighted
-        layout (``skin``: ``"smooth"`` LBS, ``"dqs"``, or ``"rigid"`` = heaviest influence)
-        played by its clips, each sampled at ``fps`` (see :mod:`engine.skinning.gltf_bind`).
-        A file without animations stands in its rest pose."""
-        from engine.animation.binding import Binding
-        from engine.skinning.gltf_bind import gltf_layout, gltf_motion
+                 skin: str = "smooth", fps: float = 30.0, name: str = "",
+                 motions: Sequence[Motion] = ()) -> list[Character]:
+        """Add a glTF file's skinned meshes as a character: its weighted layout (``skin``:
+        ``"smooth"`` LBS, ``"dqs"``, or ``"rigid"`` = heaviest influence) played by its
+        clips, each sampled at ``fps``, or by BVH ``motions`` retargeted onto its skin by
+        joint name (see :mod:`engine.skinning.gltf_bind`). A file without animations
+        stands in its rest pose."""
+        from engine.skinning.gltf_bind import gltf_layout, gltf_motion, retarget_motion
 
         layout = gltf_layout(asset, "rigid" if skin == "rigid" else "smooth")
-        clips = asset.clips or [None]
-        motions = [gltf_motion(asset, c, fps) for c in clips]
+        if motions:
+            played = [retarget_motion(asset, m) for m in motions]
+        else:
+            played = [gltf_motion(asset, c, fps) for c in (asset.clips or [None])]
+        motions = played
         binding = Binding(triangle_slot=np.zeros(asset.model.num_triangles, np.int32),
                           num_joints=motions[0].num_joints, note="glTF skin")
         return [self.add_character(asset.model, motions, placement, binding=binding,

@@ -423,3 +423,64 @@ def test_gltf_motion_poses_the_engine_like_the_spec(tmp_path: Path, how: str) ->
         ry = np.array([[np.cos(y), 0, np.sin(y)], [0, 1, 0], [-np.sin(y), 0, np.cos(y)]])
         rx = np.array([[1, 0, 0], [0, np.cos(x), -np.sin(x)], [0, np.sin(x), np.cos(x)]])
         np.testing.assert_allclose(rz @ ry @ rx, r, atol=1e-9)
+
+
+def retarget_doc() -> dict:
+    """A glTF chain a -> B -> C (names to normalise) under a scaled armature, three
+    vertices each bound to one joint at world x = 0.5, 1.5, 2.5."""
+    b = Builder()
+    pos = np.array([[0.5, 0, 0], [1.5, 0, 0], [2.5, 0.1, 0]], np.float32)
+    a_pos = b.accessor(pos, "VEC3", 5126)
+    b.accessors[a_pos].update(min=pos.min(0).tolist(), max=pos.max(0).tolist())
+    a_j = b.accessor(np.array([[0, 0, 0, 0], [1, 0, 0, 0], [2, 0, 0, 0]], np.uint8), "VEC4",
+                     5121)
+    a_w = b.accessor(np.tile(np.float32([1, 0, 0, 0]), (3, 1)), "VEC4", 5126)
+    a_i = b.accessor(np.array([0, 1, 2], np.uint16), "SCALAR", 5123)
+    nodes = [{"name": "Armature", "scale": [0.5, 0.5, 0.5], "children": [1]},
+             {"name": "mixamorig:a", "children": [2]},
+             {"name": "b", "translation": [2, 0, 0], "children": [3]},
+             {"name": "C_", "translation": [2, 0, 0]},
+             {"name": "mesh", "mesh": 0, "skin": 0}]
+    worlds = [node_world({"nodes": nodes}, i) for i in (1, 2, 3)]
+    ibm = np.array([np.linalg.inv(w) for w in worlds])
+    a_ibm = b.accessor(np.swapaxes(ibm, 1, 2).astype(np.float32), "MAT4", 5126)
+    return {"asset": {"version": "2.0"}, "scenes": [{"nodes": [0, 4]}], "nodes": nodes,
+            "meshes": [{"primitives": [{"attributes": {"POSITION": a_pos, "JOINTS_0": a_j,
+                                                       "WEIGHTS_0": a_w}, "indices": a_i}]}],
+            "skins": [{"joints": [1, 2, 3], "inverseBindMatrices": a_ibm}],
+            "accessors": b.accessors, "bufferViews": b.views,
+            "buffers": [{"byteLength": len(b.blob), "uri": "data:application/octet-stream;"
+                         "base64," + base64.b64encode(bytes(b.blob)).decode()}]}
+
+
+def test_bvh_retargeted_onto_a_gltf_skin_by_normalised_names() -> None:
+    from anim_helpers import make_motion
+
+    from engine.animation.pose import world_matrices
+    from engine.skinning.gltf_bind import gltf_layout, retarget_motion
+    from engine.skinning.weighted import skin_weighted
+
+    asset = parse_gltf(json.dumps(retarget_doc()).encode(), source="chain.gltf")
+    # a BVH chain twice as long (2-unit bones), root moving 2 units in x at frame 2
+    bvh = make_motion(["A", "B", "C"], [-1, 0, 1], [[0, 0, 0], [2, 0, 0], [2, 0, 0]],
+                      [("Xposition", "Yposition", "Zposition", "Zrotation"), ("Zrotation",),
+                       ("Zrotation",)],
+                      [[0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 90, 0], [2, 0, 0, 0, 90, 0]])
+    motion = retarget_motion(asset, bvh)
+    assert motion.num_frames == 3 and motion.num_joints == 3
+    layout = gltf_layout(asset)
+    world = world_matrices(motion)
+    posed = []
+    for f in range(3):
+        pal = np.concatenate([world[f], np.eye(4)[None]]).astype(np.float32)
+        posed.append(skin_weighted(layout, pal)[0])
+    np.testing.assert_allclose(posed[0], asset.model.positions, atol=1e-6)  # rest = bind
+    # B (at world x = 1) turns 90 degrees about z: C's vertex (2.5, 0.1) -> (0.9, 1.5)
+    np.testing.assert_allclose(posed[1][0], (0.5, 0, 0), atol=1e-6)
+    np.testing.assert_allclose(posed[1][1], (1.0, 0.5, 0), atol=1e-6)
+    np.testing.assert_allclose(posed[1][2], (0.9, 1.5, 0), atol=1e-6)
+    # the root's 2 BVH units move the half-size glTF skeleton by 1
+    np.testing.assert_allclose(posed[2] - posed[1], np.tile([1.0, 0, 0], (3, 1)), atol=1e-6)
+    with pytest.raises(ValueError, match="fewer than two"):
+        retarget_motion(asset, make_motion(["X", "Y"], [-1, 0], [[0, 0, 0], [1, 0, 0]],
+                                           [("Zrotation",), ()], [[0]]))

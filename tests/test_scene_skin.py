@@ -155,3 +155,49 @@ def test_gltf_character_plays_like_the_baked_clip(ctx, tmp_path):
     assert main(["render", str(DATA / "SimpleSkin.gltf"), "--frame", "30", "--size", "64x48",
                  "-o", str(tmp_path / "g.png")]) == 0
     assert (tmp_path / "g.png").stat().st_size > 0
+
+
+def test_gltf_with_a_bvh_from_the_command_line(tmp_path):
+    """``gpuskin bake skin.gltf walk.bvh``: the BVH retargeted onto the skin by name."""
+    import json as _json
+
+    from test_gltf import retarget_doc
+
+    (tmp_path / "chain.gltf").write_text(_json.dumps(retarget_doc()))
+    (tmp_path / "chain.bvh").write_text("""HIERARCHY
+ROOT A
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation
+  JOINT B
+  {
+    OFFSET 2 0 0
+    CHANNELS 3 Zrotation Yrotation Xrotation
+    JOINT C
+    {
+      OFFSET 2 0 0
+      CHANNELS 3 Zrotation Yrotation Xrotation
+      End Site
+      {
+        OFFSET 1 0 0
+      }
+    }
+  }
+}
+MOTION
+Frames: 2
+Frame Time: 0.04
+0 0 0 0 0 0 0 0 0 0 0 0
+0 0 0 0 0 0 90 0 0 0 0 0
+""")
+    out = tmp_path / "r.npz"
+    assert main(["bake", str(tmp_path / "chain.gltf"), str(tmp_path / "chain.bvh"),
+                 "--frames", "0:2", "-o", str(out)]) == 0
+    d = np.load(out)
+    np.testing.assert_allclose(d["times"], [0.0, 0.04])
+    np.testing.assert_allclose(d["positions"][1, 2], (0.9, 1.5, 0), atol=1e-5)
+    bad = tmp_path / "other.bvh"
+    bad.write_text((tmp_path / "chain.bvh").read_text().replace("ROOT A", "ROOT X")
+                   .replace("JOINT B", "JOINT Y").replace("JOINT C", "JOINT Z"))
+    assert main(["bake", str(tmp_path / "chain.gltf"), str(bad), "--frames", "0:2", "-o",
+                 str(out)]) == 2

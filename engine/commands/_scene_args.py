@@ -82,31 +82,38 @@ def scene_from_args(args: argparse.Namespace):
     from engine.scene import Scene
 
     if gltfs:
-        if objs or bvhs:
-            raise GpuskinError(f"{gltfs[0]}: give glTF files on their own (their animations "
-                               "play them), not with OBJ or BVH files")
-        return _gltf_scene(gltfs, skin or "smooth", spacing)
+        if objs:
+            raise GpuskinError(f"{gltfs[0]}: give glTF files with BVH files (retargeted onto "
+                               "their skins by joint name) or on their own, not with OBJ files")
+        return _gltf_scene(gltfs, bvhs, skin or "smooth", spacing)
     if objs:
         return Scene.from_files(objs, bvhs, spacing=spacing, unit_scale=unit_scale,
                                 skin=skin or "rigid")
     return _bone_mesh_scene(bvhs, unit_scale)
 
 
-def _gltf_scene(paths: list[str], skin: str, spacing: float | None):
-    """Each glTF file as a character playing its animations, side by side along X."""
+def _gltf_scene(paths: list[str], bvhs: list[str], skin: str, spacing: float | None):
+    """Each glTF file as a character playing its animations (or the BVHs, retargeted by
+    joint name), side by side along X."""
     import numpy as np
 
+    from engine.formats import load_bvh
     from engine.formats.gltf import load_gltf
     from engine.scene import Placement, Scene
 
     assets = [load_gltf(p) for p in paths]
+    motions = [load_bvh(p) for p in bvhs]
     if spacing is None:
         widths = [float(np.ptp(a.model.positions[:, 0])) if a.model.num_vertices else 1.0
                   for a in assets]
         spacing = 1.2 * max(widths, default=1.0)
     scene = Scene()
     for i, asset in enumerate(assets):
-        scene.add_gltf(asset, Placement(position=(i * spacing, 0.0, 0.0)), skin=skin)
+        try:
+            scene.add_gltf(asset, Placement(position=(i * spacing, 0.0, 0.0)), skin=skin,
+                           motions=motions)
+        except ValueError as exc:  # no joint names in common
+            raise GpuskinError(str(exc)) from None
     return scene
 
 

@@ -122,9 +122,7 @@ def run(args: argparse.Namespace) -> int:
         raise GpuskinError(f"{out}: bake writes an .npz file")
     files = [str(f) for f in args.files]
     gltfs = [f for f in files if f.lower().endswith((".gltf", ".glb"))]
-    if gltfs:
-        if len(files) != 1:
-            raise GpuskinError(f"{gltfs[0]}: bake one glTF file at a time")
+    if gltfs and len(files) == 1:
         if not Path(gltfs[0]).exists():
             raise GpuskinError(f"{gltfs[0]}: no such file")
         arrays = bake_gltf(gltfs[0], args.frames, args.fps, args.skin or "smooth")

@@ -106,3 +106,90 @@ def gltf_layout(asset: GltfAsset, skin: str = "smooth") -> WeightedLayout:
         w = np.ones((len(j), 1), np.float32)
     return build_weighted_layout(asset.model, j, w, asset.palette_nodes.shape[0],
                                  max_influences=8 if j.shape[1] > 4 else 4)
+
+
+def retarget_motion(asset: GltfAsset, motion: Motion) -> Motion:
+    """A BVH motion driving ``asset``'s skin: a flat motion as :func:`gltf_motion` makes,
+    one frame per BVH frame.
+
+    Method: joints are matched by normalised name (letter case, ``mixamorig:``-style
+    prefixes and ``_ - . space`` ignored). Each matched glTF node turns, in world space,
+    by its BVH joint's rotation relative to the BVH rest pose,
+    ``dR = R_bvh(t) R_bvh_rest^-1``, about its own rest position carried along by its
+    parent: ``D_n(t) = [dR, p_n(t) - dR p_n_rest]`` with ``p_n(t) = D_parent(t) p_n_rest``,
+    and ``W_n(t) = D_n(t) W_rest_n``. Unmatched nodes move with their parent. The root's
+    displacement from the BVH rest is scaled by the ratio of the two skeletons' sizes
+    (the largest extent of the matched joints at rest: the height, standing).
+    The glTF keeps its own bone lengths and its rest pose's scale.
+
+    Where it stops: both rest poses must face the same way in the same axes (a T pose
+    against an A pose shows as that difference in every frame); different proportions
+    slide the feet (the root displacement is only scaled); glTF joints with no BVH match
+    do not move on their own; BVH joints with no match are dropped.
+
+    Raises:
+        ValueError: fewer than two joints match.
+    """
+    from engine.animation.binding import normalise_name
+    from engine.animation.pose import rest_world_matrices, world_matrices
+
+    by_name = {normalise_name(n): j for j, n in enumerate(motion.joint_names)}
+    joint_nodes = sorted(set(int(n) for n in asset.palette_nodes))
+    match = {n: by_name[normalise_name(asset.node_names[n])] for n in range(asset.num_nodes)
+             if normalise_name(asset.node_names[n]) in by_name}
+    if len([n for n in match if n in joint_nodes]) < 2:
+        raise ValueError(f"{asset.source}: fewer than two skin joints match a joint of "
+                         f"{motion.source} by name")
+    rest_bvh = rest_world_matrices(motion)
+    world_bvh = world_matrices(motion)  # (F, J, 4, 4)
+    rest_g = asset.world_matrices()  # (N, 4, 4) rest world, with any scale
+    p_rest = rest_g[:, :3, 3]
+    # root displacement scale: the matched joints' extents (the height, for a standing
+    # skeleton)
+    mg = np.array([p_rest[n] for n in match])
+    mb = np.array([rest_bvh[j, :3, 3] for j in match.values()])
+    h_g, h_b = float(np.ptp(mg, axis=0).max()), float(np.ptp(mb, axis=0).max())
+    scale = h_g / h_b if h_b > 1e-12 and h_g > 1e-12 else 1.0
+    roots = [n for n in asset.node_order.tolist()
+             if n in match and not _has_matched_ancestor(asset, n, match)]
+    f = motion.num_frames
+    rb = rest_bvh[:, :3, :3]
+    d = np.tile(np.eye(4), (f, asset.num_nodes, 1, 1))
+    for n in asset.node_order.tolist():
+        parent = int(asset.node_parents[n])
+        dp = d[:, parent] if parent >= 0 else np.tile(np.eye(4), (f, 1, 1))
+        pos = dp[:, :3, :3] @ p_rest[n] + dp[:, :3, 3]  # carried by the parent
+        if n in match:
+            j = match[n]
+            dr = world_bvh[:, j, :3, :3] @ rb[j].T
+            if n in roots:
+                pos = pos + scale * (world_bvh[:, j, :3, 3] - rest_bvh[j, :3, 3])
+            d[:, n, :3, :3] = dr
+            d[:, n, :3, 3] = pos - dr @ p_rest[n]
+        else:
+            d[:, n] = dp
+            d[:, n, :3, 3] = dp[:, :3, 3]
+    nodes = asset.palette_nodes
+    mats = d[:, nodes] @ (rest_g[nodes] @ asset.inverse_bind)[None]
+    rigid, scaled = rigid_part(mats)
+    if scaled:
+        warnings.warn(f"{asset.source}: joint matrices with scale; the retargeted motion "
+                      "keeps their rotation and translation only", LoadWarning, stacklevel=2)
+    p = nodes.shape[0]
+    frames = np.empty((f, p, 6))
+    frames[..., :3] = rigid[..., :3, 3]
+    frames[..., 3:] = euler_zyx_degrees(rigid[..., :3, :3])
+    return Motion(
+        joint_names=[f"{asset.palette_names[k]}#{k}" for k in range(p)],
+        parents=np.full(p, -1, np.int32), offsets=np.zeros((p, 3)), channels=[_CHANNELS] * p,
+        channel_start=np.arange(p, dtype=np.int64) * 6, frame_time=motion.frame_time,
+        frames=frames.reshape(f, p * 6), source=f"{motion.source} on {asset.source}")
+
+
+def _has_matched_ancestor(asset: GltfAsset, n: int, match: dict[int, int]) -> bool:
+    p = int(asset.node_parents[n])
+    while p >= 0:
+        if p in match:
+            return True
+        p = int(asset.node_parents[p])
+    return False
