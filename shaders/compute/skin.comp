@@ -169,7 +169,11 @@ void main() {
     if ((g.y & DQS_FLAG) == 0u) {
         mat3x4 m = w[0] * load_matrix(g.w + slot[0]);
         for (int k = 1; k < INFLUENCES; ++k) {
-            m += w[k] * load_matrix(g.w + slot[k]);
+            // Most vertices use two or three influences: skip the loads of the others
+            // (on llvmpipe an SSBO load costs a loop over the active lanes).
+            if (w[k] > 0.0) {
+                m += w[k] * load_matrix(g.w + slot[k]);
+            }
         }
         p = vec3(dot(m[0], v), dot(m[1], v), dot(m[2], v));
         nn = vec3(dot(m[0].xyz, n), dot(m[1].xyz, n), dot(m[2].xyz, n));
