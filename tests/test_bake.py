@@ -124,3 +124,21 @@ def test_scene_bake_matches_the_viewers_gpu_pose(tmp_path, ctx):
     assert s["positions"].shape[1] == s["rest_positions"].shape[0]
     # per character (each its own rest copy), seams stay closed
     assert seam_gap(s["rest_positions"][:1000], s["positions"][:, :1000]) <= 1e-6
+
+
+def test_obj_sequence_one_file_a_frame(tmp_path):
+    from engine.formats import load_obj
+
+    pattern = tmp_path / "seq" / "frame_%03d.obj"
+    assert main(["bake", str(DATA / "SimpleSkin.gltf"), "--frames", "0:9:4", "-o",
+                 str(pattern)]) == 0
+    files = sorted(p.name for p in (tmp_path / "seq").iterdir())
+    assert files == ["frame_000.obj", "frame_001.obj", "frame_002.obj"]
+    arrays = bake_gltf(str(DATA / "SimpleSkin.gltf"), (0, 9, 4), 30.0)
+    model = load_obj(tmp_path / "seq" / "frame_002.obj")
+    assert model.num_triangles == 8
+    got = np.sort(model.positions.round(4), axis=0)
+    np.testing.assert_allclose(got, np.sort(arrays["positions"][2].round(4), axis=0),
+                               atol=1e-4)
+    assert main(["bake", str(DATA / "SimpleSkin.gltf"), "--frames", "0:2", "-o",
+                 str(tmp_path / "plain.obj")]) == 2

@@ -41,7 +41,8 @@ def register(subparsers) -> None:
                     "rest positions, triangles and times to an .npz file.",
     )
     add_scene_arguments(p)
-    p.add_argument("-o", "--output", required=True, metavar="OUT.npz", help="the .npz to write")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.npz",
+                   help="the .npz to write, or DIR/frame_%%04d.obj for one OBJ a frame")
     p.add_argument("--frames", type=frame_range, required=True, metavar="A:B[:STEP]",
                    help="frames A to B-1, every STEP-th (default 1)")
     p.add_argument("--fps", type=float, default=30.0,
@@ -116,10 +117,46 @@ def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
             "triangles": layout.triangles.copy(), "times": times}
 
 
+def write_obj_sequence(pattern: str, arrays: dict[str, np.ndarray]) -> list[Path]:
+    """One OBJ a frame (``v``, ``vn``, ``f v//vn``), named by ``pattern % frame_index``,
+    each written under a temporary name and renamed."""
+    tri = arrays["triangles"].astype(np.int64) + 1
+    faces = "".join(f"f {a}//{a} {b}//{b} {c}//{c}\n" for a, b, c in tri.tolist())
+    written = []
+    for f in range(arrays["positions"].shape[0]):
+        path = Path(pattern % f)
+        folder = path.parent if str(path.parent) else Path(".")
+        folder.mkdir(parents=True, exist_ok=True)
+        body = [f"# gpuskin bake: frame {f}, t = {arrays['times'][f]:.6f} s\n"]
+        body += [f"v {x:.6g} {y:.6g} {z:.6g}\n" for x, y, z in arrays["positions"][f].tolist()]
+        body += [f"vn {x:.6g} {y:.6g} {z:.6g}\n" for x, y, z in arrays["normals"][f].tolist()]
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+        try:
+            with os.fdopen(fd, "w") as fh:
+                fh.write("".join(body) + faces)
+            os.replace(tmp, path)
+        except BaseException:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+            raise
+        written.append(path)
+    return written
+
+
 def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
-    if out.suffix.lower() != ".npz":
-        raise GpuskinError(f"{out}: bake writes an .npz file")
+    sequence = out.suffix.lower() == ".obj"
+    if sequence:
+        try:
+            if str(out) % 0 == str(out) % 1:
+                raise TypeError
+        except (TypeError, ValueError):
+            raise GpuskinError(f"{out}: an OBJ sequence needs a frame number pattern, e.g. "
+                               "out/frame_%04d.obj") from None
+    elif out.suffix.lower() != ".npz":
+        raise GpuskinError(f"{out}: bake writes an .npz file (or DIR/frame_%04d.obj)")
     files = [str(f) for f in args.files]
     gltfs = [f for f in files if f.lower().endswith((".gltf", ".glb"))]
     if gltfs and len(files) == 1:
@@ -131,7 +168,10 @@ def run(args: argparse.Namespace) -> int:
 
         scene = scene_from_args(args)
         arrays = bake_scene(scene, args.frames)
-    write_npz_atomic(out, arrays)
+    if sequence:
+        write_obj_sequence(str(out), arrays)
+    else:
+        write_npz_atomic(out, arrays)
     f, v = arrays["positions"].shape[:2]
     print(f"wrote {out} ({f} frames, {v} vertices, {arrays['triangles'].shape[0]} triangles)",
           file=sys.stderr)
