@@ -334,8 +334,8 @@ class Scene:
         self.light_hint: tuple[float, float, float] | None = None
         self._version = 0
         self._batches: list[SkinBatch] | None = None
-        self._layouts: dict[tuple, SkinLayout] = {}
-        self._bindings: dict[tuple, Binding] = {}
+        # Per model (held here, so compared by identity): its bindings and layouts.
+        self._models: list[tuple[Model, dict[tuple, Binding], dict[tuple, SkinLayout]]] = []
 
     @property
     def version(self) -> int:
@@ -375,23 +375,21 @@ class Scene:
         motions = list(motions)
         if not motions:
             raise ValueError("motions: need at least one motion")
+        bindings, layouts = self._model_caches(model)
         if binding is None:
-            key = (id(model), tuple(motions[0].joint_names), tuple(sorted((mapping or {}).items(),
-                                                                          key=str)))
-            binding = self._bindings.get(key)
+            key = (tuple(motions[0].joint_names), tuple(sorted((mapping or {}).items(), key=str)))
+            binding = bindings.get(key)
             if binding is None:
-                binding = bind(model, motions[0], mapping)
-                self._bindings[key] = binding
+                binding = bindings[key] = bind(model, motions[0], mapping)
         if binding.num_joints != motions[0].num_joints:
             raise ValueError(
                 f"binding: made for {binding.num_joints} joints, motion has "
                 f"{motions[0].num_joints}"
             )
-        lkey = (id(model),) + binding.key()
-        layout = self._layouts.get(lkey)
+        layout = layouts.get(binding.key())
         if layout is None:
             layout = build_layout(model, binding.triangle_slot, binding.num_joints)
-            self._layouts[lkey] = layout
+            layouts[binding.key()] = layout
         if unit_scale == "auto":
             unit_scale = detect_unit_scale(motions[0])
         player = Player(
@@ -417,6 +415,14 @@ class Scene:
         self._changed()
         return ch
 
+    def _model_caches(self, model: Model) -> tuple[dict[tuple, Binding],
+                                                   dict[tuple, SkinLayout]]:
+        for m, bindings, layouts in self._models:
+            if m is model:
+                return bindings, layouts
+        self._models.append((model, {}, {}))
+        return self._models[-1][1], self._models[-1][2]
+
     def add_static(self, model: Model, placement: Placement | None = None) -> StaticInstance:
         """Add a model that does not animate."""
         st = StaticInstance(model, placement if placement is not None else Placement())
@@ -431,7 +437,7 @@ class Scene:
     def batches(self) -> list[SkinBatch]:
         """Characters grouped by shared layout, in order of first appearance (cached)."""
         if self._batches is None:
-            groups: dict[int, SkinBatch] = {}
+            groups: dict[int, SkinBatch] = {}  # by layout; the layouts live on meanwhile
             for ch in self.characters:
                 b = groups.get(id(ch.layout))
                 if b is None:

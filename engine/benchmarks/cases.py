@@ -488,14 +488,14 @@ def case_pose(env: BenchEnv) -> Batches:
     """Pose lookup + palette build, per character per frame (clock advance included).
 
     ``pose`` is the engine's default playback (slerp between frames); ``pose_table``
-    reads the precomputed frame table instead (``interpolate=False``).
+    snaps to whole frames instead (``interpolate=False``), through the same route.
     """
     scene = env.scene
     slerped = pose_workload(scene, "pose")
     run = slerped.fn
     n = int(slerped.per)
-    # The same with frame-table lookups (no slerp: each frame's matrices were built at
-    # load), the seed's way of stepping frames. The switch is inside the call, so that
+    # The same on whole frames (the weight is 0), the seed's way of stepping frames.
+    # The switch is inside the call, so that
     # ``pose`` keeps slerping when the two are sampled in alternation.
     players = [ch.player for ch in scene.characters]
 
