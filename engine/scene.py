@@ -613,8 +613,10 @@ class CpuSceneSkinner:
         if form == "incremental":
             if self._incremental is None:
                 self.reset_incremental()
-            assert self._incremental is not None
-            form = self._incremental.next(self._palettes)
+            incremental = self._incremental
+            if incremental is None:  # reset_incremental() always sets it
+                raise RuntimeError("incremental state missing")
+            form = incremental.next(self._palettes)
         else:
             self._incremental = None
             for batch, pal in zip(self.batches, self._palettes, strict=True):

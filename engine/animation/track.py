@@ -37,6 +37,19 @@ TABLE_BYTES = 256 << 20
 _TRACKS: weakref.WeakKeyDictionary[Motion, dict[int | None, Track]] = weakref.WeakKeyDictionary()
 
 
+class _Rest:
+    """A BVH rest pose's read-only matrices, shared by the motions of one skeleton and
+    OFFSETs (so a crowd composes them with one broadcast product)."""
+
+    def __init__(self, motion: Motion) -> None:
+        self.world = _readonly(pose.rest_world_matrices(motion))
+        self.inverse = _readonly(pose.rigid_inverse(self.world))
+
+
+# By (tree, OFFSETs): read-only contents, so sharing them cannot go stale.
+_RESTS: weakref.WeakValueDictionary[tuple, _Rest] = weakref.WeakValueDictionary()
+
+
 def _readonly(a: np.ndarray) -> np.ndarray:
     a.flags.writeable = False
     return a
@@ -76,8 +89,16 @@ class Track:
         if self.num_frames * self.num_joints * 56 <= TABLE_BYTES:
             self.quats = _readonly(pose.local_quaternions(motion))
             self.trans = _readonly(pose.local_translations(motion))
-        self.rest_world = _readonly(pose.rest_world_matrices(motion, rest_frame))
-        self.rest_inverse = _readonly(pose.rigid_inverse(self.rest_world))
+        if rest_frame is None:
+            key = (self.skeleton.key, motion.offsets.tobytes())
+            rest = _RESTS.get(key)
+            if rest is None:
+                rest = _RESTS[key] = _Rest(motion)
+            self._rest = rest
+            self.rest_world, self.rest_inverse = rest.world, rest.inverse
+        else:
+            self.rest_world = _readonly(pose.rest_world_matrices(motion, rest_frame))
+            self.rest_inverse = _readonly(pose.rigid_inverse(self.rest_world))
         if rest_frame is None:
             q = np.zeros((self.num_joints, 4))
             q[:, 0] = 1.0
@@ -163,4 +184,5 @@ def _compose_group(players: Sequence[Player], G: np.ndarray) -> np.ndarray:
     t *= w[..., None]
     t += t01[0]
     world = track.skeleton.world_from_local(q, t, G)
-    return np.matmul(world, np.stack(rest_inverse), out=world)
+    shared = all(r is rest_inverse[0] for r in rest_inverse)
+    return np.matmul(world, rest_inverse[0] if shared else np.stack(rest_inverse), out=world)
