@@ -592,12 +592,15 @@ class CpuSceneSkinner:
         return [SkinnedBatch(b, s.positions, s.normals)
                 for b, s in zip(self.batches, self.skinners, strict=True)]
 
-    def reset_incremental(self) -> None:
-        """Put every vertex at its rest pose, where incremental playback starts."""
-        self._incremental = IncrementalPalettes(self.batches, reanchor_every=self.reanchor_every)
-        self._incremental.start(self._palettes)
+    def reset_incremental(self) -> IncrementalPalettes:
+        """Put every vertex at its rest pose, where incremental playback starts; returns
+        the new incremental state."""
+        incremental = IncrementalPalettes(self.batches, reanchor_every=self.reanchor_every)
+        incremental.start(self._palettes)
         for sk, pal in zip(self.skinners, self._palettes, strict=True):
             sk.absolute(pal)
+        self._incremental = incremental
+        return incremental
 
     def skin(self, form: Form = "absolute") -> list[SkinnedBatch]:
         """Skin the current pose in ``form``; returns :meth:`outputs`.
@@ -611,11 +614,7 @@ class CpuSceneSkinner:
         if self.scene.version != self._version:
             self._build()
         if form == "incremental":
-            if self._incremental is None:
-                self.reset_incremental()
-            incremental = self._incremental
-            if incremental is None:  # reset_incremental() always sets it
-                raise RuntimeError("incremental state missing")
+            incremental = self._incremental or self.reset_incremental()
             form = incremental.next(self._palettes)
         else:
             self._incremental = None
