@@ -348,8 +348,10 @@ class Scene:
         self.light_hint: tuple[float, float, float] | None = None
         self._version = 0
         self._batches: list[SkinBatch] | None = None
-        self._layouts: dict[tuple, SkinLayout] = {}
-        self._bindings: dict[tuple, Binding] = {}
+        # Per model (held here, so compared by identity): its bindings and layouts.
+        self._models: list[tuple[Model, dict[tuple, Binding], dict[tuple, SkinLayout]]] = []
+        # Given weighted layouts, with the blend method's copy of each.
+        self._given_layouts: dict[tuple, list[tuple[SkinLayout, SkinLayout]]] = {}
 
     @property
     def version(self) -> int:
@@ -398,44 +400,48 @@ class Scene:
         motions = list(motions)
         if not motions:
             raise ValueError("motions: need at least one motion")
+        bindings, layouts = self._model_caches(model)
         if binding is None:
-            key = (id(model), tuple(motions[0].joint_names), tuple(sorted((mapping or {}).items(),
-                                                                          key=str)))
-            binding = self._bindings.get(key)
+            key = (tuple(motions[0].joint_names), tuple(sorted((mapping or {}).items(), key=str)))
+            binding = bindings.get(key)
             if binding is None and (skin != "rigid" or layout is not None):
                 # weights, not groups, drive a smooth character: no group binding to report
                 binding = Binding(triangle_slot=np.full(model.num_triangles,
                                                         motions[0].num_joints, np.int32),
                                   num_joints=motions[0].num_joints, note="weights")
             elif binding is None:
-                binding = bind(model, motions[0], mapping)
-                self._bindings[key] = binding
+                binding = bindings[key] = bind(model, motions[0], mapping)
         if binding.num_joints != motions[0].num_joints:
             raise ValueError(
                 f"binding: made for {binding.num_joints} joints, motion has "
                 f"{motions[0].num_joints}"
             )
-        lkey = (id(model),) + binding.key() + (skin, rest_frame)
+        lkey = binding.key() + (skin, rest_frame)
         if layout is not None:
             from engine.skinning.weighted import WeightedLayout
 
             if isinstance(layout, WeightedLayout) and skin != "rigid":
-                lkey = (id(layout), skin)
-                layout = self._layouts.setdefault(
-                    lkey, layout.with_method("dqs" if skin == "dqs" else "lbs"))
+                given = layout
+                gkey = (skin, rest_frame)
+                hit = self._given_layouts.get(gkey, [])
+                found = [derived for src, derived in hit if src is given]
+                if not found:  # held with its source, compared by identity
+                    found = [given.with_method("dqs" if skin == "dqs" else "lbs")]
+                    self._given_layouts.setdefault(gkey, []).append((given, found[0]))
+                layout = found[0]
         else:
-            layout = self._layouts.get(lkey)
+            layout = layouts.get(lkey)
         if layout is None:
             if skin == "rigid":
                 layout = build_layout(model, binding.triangle_slot, binding.num_joints)
             else:
                 from engine.skinning.autoweights import smooth_layout
 
-                smooth = self._layouts.get(lkey[:-2] + ("smooth", rest_frame))
+                smooth = layouts.get(lkey[:-2] + ("smooth", rest_frame))
                 if smooth is None:
                     smooth = smooth_layout(model, motions[0], rest_frame)
                 layout = smooth.with_method("dqs" if skin == "dqs" else "lbs")  # type: ignore[attr-defined]
-            self._layouts[lkey] = layout
+            layouts[lkey] = layout
         if unit_scale == "auto":
             unit_scale = detect_unit_scale(motions[0])
         player = Player(
@@ -461,6 +467,14 @@ class Scene:
         self._changed()
         return ch
 
+    def _model_caches(self, model: Model) -> tuple[dict[tuple, Binding],
+                                                   dict[tuple, SkinLayout]]:
+        for m, bindings, layouts in self._models:
+            if m is model:
+                return bindings, layouts
+        self._models.append((model, {}, {}))
+        return self._models[-1][1], self._models[-1][2]
+
     def add_static(self, model: Model, placement: Placement | None = None) -> StaticInstance:
         """Add a model that does not animate."""
         st = StaticInstance(model, placement if placement is not None else Placement())
@@ -475,7 +489,7 @@ class Scene:
     def batches(self) -> list[SkinBatch]:
         """Characters grouped by shared layout, in order of first appearance (cached)."""
         if self._batches is None:
-            groups: dict[int, SkinBatch] = {}
+            groups: dict[int, SkinBatch] = {}  # by layout; the layouts live on meanwhile
             for ch in self.characters:
                 b = groups.get(id(ch.layout))
                 if b is None:
@@ -655,12 +669,15 @@ class CpuSceneSkinner:
         return [SkinnedBatch(b, s.positions, s.normals)
                 for b, s in zip(self.batches, self.skinners, strict=True)]
 
-    def reset_incremental(self) -> None:
-        """Put every vertex at its rest pose, where incremental playback starts."""
-        self._incremental = IncrementalPalettes(self.batches, reanchor_every=self.reanchor_every)
-        self._incremental.start(self._palettes)
+    def reset_incremental(self) -> IncrementalPalettes:
+        """Put every vertex at its rest pose, where incremental playback starts; returns
+        the new incremental state."""
+        incremental = IncrementalPalettes(self.batches, reanchor_every=self.reanchor_every)
+        incremental.start(self._palettes)
         for sk, pal in zip(self.skinners, self._palettes, strict=True):
             sk.absolute(pal)
+        self._incremental = incremental
+        return incremental
 
     def skin(self, form: Form = "absolute") -> list[SkinnedBatch]:
         """Skin the current pose in ``form``; returns :meth:`outputs`.
@@ -674,10 +691,8 @@ class CpuSceneSkinner:
         if self.scene.version != self._version:
             self._build()
         if form == "incremental":
-            if self._incremental is None:
-                self.reset_incremental()
-            assert self._incremental is not None
-            form = self._incremental.next(self._palettes)
+            incremental = self._incremental or self.reset_incremental()
+            form = incremental.next(self._palettes)
             for batch, pal in zip(self.batches, self._palettes, strict=True):
                 if batch.weighted:  # no incremental form: the pose itself
                     batch.palettes(pal)
