@@ -90,14 +90,16 @@ def _relative_faces(path: Path) -> None:
 
 
 def big_face_ms(n: int = 100_000) -> dict[str, float]:
-    """Median ms of parse_obj on one concave face of n corners, on one convex
-    face, and on the same corners as n - 2 triangles (the baseline)."""
+    """Median ms of parse_obj on one face of n corners (convex, wavy, spiky), and
+    on the same corners as n - 2 triangles (the baseline)."""
     import engine
 
     t = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
     out: dict[str, float] = {}
-    # Radius 1000 so that %.6f rounding leaves the convex one convex.
-    for name, r in (("concave", 1000.0 + 400.0 * (np.arange(n) % 2)),
+    # Radius 1000 so that %.6f rounding leaves the convex one convex. "wavy": a
+    # cap with 50 concave stretches; "spiky": 50k spikes, earcut's worst case.
+    for name, r in (("spiky", 1000.0 + 400.0 * (np.arange(n) % 2)),
+                    ("wavy", 1000.0 + 100.0 * np.sin(50 * t)),
                     ("convex", np.full(n, 1000.0))):
         verts = "".join(f"v {x:.6f} {y:.6f} 0\n" for x, y in zip(r * np.cos(t), r * np.sin(t),
                                                                 strict=True))
@@ -151,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     base = faces["triangles_ms"]
     print("one face of 100k corners (median ms, and / the same corners as 99,998 triangles):")
-    for key in ("convex_face_ms", "concave_face_ms", "triangles_ms"):
+    for key in ("convex_face_ms", "wavy_face_ms", "spiky_face_ms", "triangles_ms"):
         print(f"  {key[:-3]:<16}{faces[key]:>8.1f} ms  {faces[key] / base:>5.2f}x")
     return 0
 
