@@ -240,3 +240,15 @@ def test_self_intersecting_large_faces_still_give_n_minus_2_triangles():
     assert triangulate_polygon(p).shape == (498, 3)
     line = np.c_[np.arange(300.0), np.zeros(300), np.zeros(300)]  # no area at all
     assert triangulate_polygon(line).shape == (298, 3)
+
+
+def test_statements_of_millions_of_values_are_refused_with_their_count():
+    with pytest.raises(engine.ParseError) as info:
+        engine.parse_obj(b"v 0 0 0\nv " + b"1 " * 2_000_000 + b"\nf 1 1 1\n", source="v.obj",
+                         fast=False)
+    assert (info.value.line, info.value.message) == (
+        2, "v takes at most 7 numbers (x y z [w] or x y z r g b), got 2000000")
+    with pytest.raises(engine.ParseError) as info:
+        engine.parse_mtl(b"newmtl a\nKd " + b"0.5 " * 2_000_000 + b"\n", source="m.mtl")
+    assert (info.value.line, info.value.message) == (
+        2, "'Kd' has 2000000 values; no statement takes more than 64")

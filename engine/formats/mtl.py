@@ -48,6 +48,7 @@ from engine.formats.text import (
     NUMBER,
     NameDecoder,
     check_text,
+    count_tokens,
     cut_comment,
     parse_number,
     read_bytes,
@@ -81,6 +82,8 @@ MAP_OPTIONS: dict[str, tuple[int, int, bool]] = {
     "-type": (1, 1, False),
 }
 
+#: More values than any MTL statement takes (map_Kd with all its options).
+_MOST_VALUES = 64
 _SILENT = frozenset({"ni", "tf", "sharpness"})
 _COLOURS = {"ka": "ka", "kd": "kd", "ks": "ks", "ke": "ke"}
 
@@ -213,6 +216,9 @@ def parse_mtl(
                                               "before any newmtl; ignored")
             continue
         mat = block.material
+        if len(body) > 65536 and count_tokens(body) > _MOST_VALUES:
+            raise ParseError(source, line, f"'{kw_raw.decode()}' has {count_tokens(body)} "
+                                           f"values; no statement takes more than {_MOST_VALUES}")
         tokens = body.split()
         if kw in _COLOURS:
             colour = _colour(kw_raw, tokens, source, line, warner)

@@ -30,11 +30,13 @@ __all__ = [
     "NUMBER_TEXT",
     "NameDecoder",
     "check_text",
+    "count_tokens",
     "cut_comment",
     "decode_name",
     "decode_text",
     "parse_number",
     "read_bytes",
+    "split_at_most",
     "strip_marks",
 ]
 
@@ -210,6 +212,26 @@ def parse_number(tok: bytes) -> float | None:
     if value != value or value in (float("inf"), float("-inf")):
         return None
     return value
+
+
+def count_tokens(data: bytes) -> int:
+    """How many blank-separated tokens ``data`` holds, without a list of them (a
+    line of millions of numbers costs one byte per byte here, not ~60 per token)."""
+    if len(data) < 65536:
+        return len(data.split())
+    import numpy as np
+
+    word = np.frombuffer(data, np.uint8) > 32
+    return int(word[0]) + int(np.count_nonzero(word[1:] & ~word[:-1]))
+
+
+def split_at_most(data: bytes, most: int) -> tuple[list[bytes], int]:
+    """The first ``most`` blank-separated tokens of ``data``, and how many it holds
+    in all: a reader that needs a few never lists millions."""
+    head = data.split(None, most)
+    if len(head) <= most:
+        return head, len(head)
+    return head[:most], most + count_tokens(head[most])
 
 
 def cut_comment(line: bytes) -> bytes:

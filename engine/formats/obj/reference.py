@@ -23,7 +23,7 @@ from engine.formats.obj.common import (
     _Error,
 )
 from engine.formats.text import INT as _INT
-from engine.formats.text import NameDecoder, parse_number
+from engine.formats.text import NameDecoder, parse_number, split_at_most
 
 
 def _slow_floats(text: _Text, idx: np.ndarray, kind: int) -> tuple[np.ndarray, np.ndarray]:
@@ -33,8 +33,8 @@ def _slow_floats(text: _Text, idx: np.ndarray, kind: int) -> tuple[np.ndarray, n
     out = np.zeros((idx.size, max(hi, _NEED[kind])))
     counts = np.zeros(idx.size, np.int64)
     for row, stmt in enumerate(idx.tolist()):
-        toks = text.stmt_bytes(stmt).split()[1:]
-        n = len(toks)
+        toks, n = split_at_most(text.stmt_bytes(stmt), hi + 2)
+        toks, n = toks[1:], n - 1  # (the keyword)
         if n < lo or n > hi:
             raise _Error(stmt, _arity_message(kind, n))
         for k, tok in enumerate(toks):
