@@ -90,7 +90,7 @@ def _relative_faces(path: Path) -> None:
 
 
 def big_face_ms(n: int = 100_000) -> dict[str, float]:
-    """Median ms of parse_obj on one face of n corners (convex, wavy, spiky), and
+    """Median ms of parse_obj on one face of n corners (convex, wavy, spiky, random), and
     on the same corners as n - 2 triangles (the baseline)."""
     import engine
 
@@ -98,10 +98,15 @@ def big_face_ms(n: int = 100_000) -> dict[str, float]:
     out: dict[str, float] = {}
     # Radius 1000 so that %.6f rounding leaves the convex one convex. "wavy": a
     # cap with 50 concave stretches; "spiky": 50k spikes, earcut's worst case.
+    # "random": radii at random, the angles not quite even (star-shaped from a
+    # point that is not its centroid), which earcut cuts.
+    rng = np.random.default_rng(0)
     for name, r in (("spiky", 1000.0 + 400.0 * (np.arange(n) % 2)),
                     ("wavy", 1000.0 + 100.0 * np.sin(50 * t)),
+                    ("random", 1000.0 + 1000.0 * rng.random(n)),
                     ("convex", np.full(n, 1000.0))):
-        verts = "".join(f"v {x:.6f} {y:.6f} 0\n" for x, y in zip(r * np.cos(t), r * np.sin(t),
+        a = np.sort(rng.random(n)) * 2 * np.pi if name == "random" else t
+        verts = "".join(f"v {x:.6f} {y:.6f} 0\n" for x, y in zip(r * np.cos(a), r * np.sin(a),
                                                                 strict=True))
         face = "f " + " ".join(map(str, range(1, n + 1))) + "\n"
         tris = "".join(f"f 1 {i} {i + 1}\n" for i in range(2, n))
@@ -153,7 +158,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     base = faces["triangles_ms"]
     print("one face of 100k corners (median ms, and / the same corners as 99,998 triangles):")
-    for key in ("convex_face_ms", "wavy_face_ms", "spiky_face_ms", "triangles_ms"):
+    for key in ("convex_face_ms", "wavy_face_ms", "spiky_face_ms", "random_face_ms",
+                "triangles_ms"):
         print(f"  {key[:-3]:<16}{faces[key]:>8.1f} ms  {faces[key] / base:>5.2f}x")
     return 0
 

@@ -191,9 +191,35 @@ def _polygon_area(points: np.ndarray) -> float:
     return float((x * np.roll(y, -1) - np.roll(x, -1) * y).sum() / 2)
 
 
-@pytest.mark.parametrize("convex", [True, False])
-def test_large_faces_triangulate_to_n_minus_2_triangles_covering_the_polygon(convex):
-    p = _star(20_000, convex)
+def _comb(teeth: int) -> np.ndarray:
+    """A comb: not star-shaped from any point, so neither the fan nor the star
+    rounds apply (earcut cuts it)."""
+    i = np.arange(teeth) * 2.0
+    tops = np.stack([np.c_[i, np.ones(teeth)], np.c_[i, np.full(teeth, 10.0)],
+                     np.c_[i + 1, np.full(teeth, 10.0)], np.c_[i + 1, np.ones(teeth)]], axis=1)
+    ring = np.r_[tops.reshape(-1, 2), [[2.0 * teeth - 1, 0.0], [0.0, 0.0]]]
+    return np.c_[ring, np.zeros(len(ring))][::-1]  # counter-clockwise
+
+
+SHAPES = {
+    "convex": lambda: _star(20_000, convex=True),
+    "spiky": lambda: _star(20_000, convex=False),
+    "random star": lambda: _random_star(20_000),
+    "comb": lambda: _comb(2_000),
+}
+
+
+def _random_star(n: int) -> np.ndarray:
+    t = np.sort(np.random.default_rng(3).random(n)) * 2 * np.pi
+    r = 1.0 + np.random.default_rng(4).random(n)
+    return np.stack([r * np.cos(t), r * np.sin(t), np.zeros(n)], axis=1)
+
+
+@pytest.mark.parametrize("shape", list(SHAPES))
+def test_large_faces_triangulate_to_n_minus_2_triangles_covering_the_polygon(shape):
+    p = SHAPES[shape]()
+    convex = shape == "convex"
+    assert _polygon_area(p) > 0
     tri = triangulate_polygon(p)
     assert tri.shape == (p.shape[0] - 2, 3)
     # Same winding as the polygon, every triangle counter-clockwise, area exact.

@@ -69,12 +69,13 @@ CONVEX_TOLERANCE = 0.05
 def triangulate_polygon(points: np.ndarray) -> np.ndarray:
     """(n - 2, 3) int64 corner indices of one polygon (n, 3), in input winding.
 
-    Up to :data:`EAR_CLIP_MAX` corners: :func:`ear_clip`. Larger: the fan
-    from corner 0 when the polygon is strictly convex in its best-fit plane
-    (what ear clipping gives too), else mapbox's earcut on the projection;
-    when earcut cannot cut it into ``n - 2`` triangles (self-intersecting or
-    degenerate input), the fan. Time and memory are linear in n up to earcut's
-    sort.
+    Up to :data:`EAR_CLIP_MAX` corners: :func:`ear_clip`. Larger, in the
+    best-fit plane: the fan from corner 0 when the polygon is convex (what ear
+    clipping gives too); vectorised rounds of ears when it is star-shaped from
+    its centroid (:func:`_star_ears`: gears, flowers, spikes); else mapbox's
+    earcut on the projection. When earcut cannot cut it into ``n - 2``
+    triangles (self-intersecting or degenerate input), the fan. Memory is
+    linear in n; time O(n) per round, earcut's O(n log n) typically.
     """
     p = np.asarray(points, np.float64)
     n = len(p)
@@ -87,29 +88,110 @@ def triangulate_polygon(points: np.ndarray) -> np.ndarray:
     xy = _project(p)
     if xy is None:
         return fan
+    if _convex(xy):
+        return fan
+    star = _star_ears(xy)
+    if star is not None:
+        return star
+    got = _earcut(xy, np.arange(n))
+    return fan if got is None else got
+
+
+def _star_ears(xy: np.ndarray) -> np.ndarray | None:
+    """Triangles of a polygon (counter-clockwise) that is star-shaped from its
+    centroid, or None when it is not (or the rounds stall).
+
+    Seen from a point k of its kernel, a star-shaped polygon's corners turn
+    strictly counter-clockwise, once round; and then every convex corner whose
+    triangle does not hold k is an ear (any other corner inside it would lie
+    between its neighbours as seen from k). So ears are cut in vectorised
+    rounds, no two adjacent at once, and the polygon left stays star-shaped:
+    a few O(n) rounds where earcut would search (a face of 50,000 spikes is one
+    round and a fan).
+    """
+    k = xy.mean(axis=0)
+    d = xy - k
+    angle = np.arctan2(d[:, 1], d[:, 0])
+    step = np.mod(np.roll(angle, -1) - angle + np.pi, 2 * np.pi) - np.pi
+    if not (step > 0).all() or abs(float(step.sum()) - 2 * np.pi) > 1e-6:
+        return None
+    idx = np.arange(len(xy))
+    cut: list[np.ndarray] = []
+    while idx.size > 3:
+        p = xy[idx]
+        if _convex(p):
+            cut.append(_fan(idx))
+            return np.concatenate(cut)
+        prev, nxt = np.roll(p, 1, axis=0), np.roll(p, -1, axis=0)
+        convex = _cross2(p - prev, nxt - p) > 0
+        holds_k = ((_cross2(p - prev, k - prev) >= 0) & (_cross2(nxt - p, k - p) >= 0)
+                   & (_cross2(prev - nxt, k - nxt) >= 0))
+        ear = convex & ~holds_k
+        if ear.all() or not ear.any():
+            return None
+        # No two adjacent: rotate so that corner 0 is not an ear, then take every
+        # other corner of each run of ears.
+        m = idx.size
+        r = int(np.argmin(ear))
+        order = np.roll(np.arange(m), -r)
+        e = ear[order]
+        pos = np.arange(m)
+        run_start = np.maximum.accumulate(np.where(e & ~np.roll(e, 1), pos, 0))
+        pick = np.sort(order[e & ((pos - run_start) % 2 == 0)])
+        if pick.size * 16 < m:  # few ears a round: earcut cuts the rest
+            rest = _earcut(xy, idx)
+            if rest is None:
+                return None
+            cut.append(rest)
+            return np.concatenate(cut)
+        cut.append(np.stack([idx[pick - 1], idx[pick], idx[(pick + 1) % m]], axis=1))
+        idx = np.delete(idx, pick)
+    cut.append(idx.reshape(1, 3))
+    return np.concatenate(cut)
+
+
+def _earcut(xy: np.ndarray, idx: np.ndarray) -> np.ndarray | None:
+    """mapbox's earcut on the polygon of corners ``idx`` (counter-clockwise):
+    its triangles in that winding, or None when it cannot cut it into
+    ``len(idx) - 2`` (self-intersecting or degenerate input)."""
+    import mapbox_earcut
+
+    sub = np.ascontiguousarray(xy[idx])
+    m = idx.size
+    got = mapbox_earcut.triangulate_float64(sub, np.array([m], np.uint32))
+    if got.size != 3 * (m - 2):
+        return None
+    tri = got.astype(np.int64).reshape(-1, 3)
+    a, b, c = sub[tri[:, 0]], sub[tri[:, 1]], sub[tri[:, 2]]
+    flip = _cross2(b - a, c - a) < 0  # keep the input's winding
+    tri[flip, 1], tri[flip, 2] = tri[flip, 2], tri[flip, 1].copy()
+    return idx[tri]
+
+
+def _cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+
+
+def _fan(idx: np.ndarray) -> np.ndarray:
+    tri = np.empty((idx.size - 2, 3), np.int64)
+    tri[:, 0] = idx[0]
+    tri[:, 1] = idx[1:-1]
+    tri[:, 2] = idx[2:]
+    return tri
+
+
+def _convex(xy: np.ndarray) -> bool:
+    """Whether a polygon (counter-clockwise) is convex: its heading never falls
+    back by more than CONVEX_TOLERANCE below its running maximum (which absorbs
+    the wiggle of coordinates rounded to few decimals, not a concave stretch,
+    however gently curved), and it winds once (a star polygon that only turns
+    left winds more)."""
     d = np.roll(xy, -1, axis=0) - xy  # edge k runs from corner k to k + 1
     angle = np.arctan2(d[:, 1], d[:, 0])
     step = np.mod(np.roll(angle, -1) - angle + np.pi, 2 * np.pi) - np.pi  # turn at k + 1
-    # Convex: the heading never falls back by more than CONVEX_TOLERANCE below
-    # its running maximum (which absorbs the wiggle of coordinates rounded to
-    # few decimals, not a concave stretch, however gently curved), and the
-    # boundary winds once (a star polygon that only turns left winds more).
     heading = np.cumsum(step)
-    if abs(float(heading[-1]) - 2 * np.pi) < 1e-6 and float(
-            (np.maximum.accumulate(heading) - heading).max()) < CONVEX_TOLERANCE:
-        return fan
-    import mapbox_earcut
-
-    got = mapbox_earcut.triangulate_float64(np.ascontiguousarray(xy),
-                                            np.array([n], np.uint32))
-    if got.size != 3 * (n - 2):
-        return fan
-    tri = got.astype(np.int64).reshape(-1, 3)
-    a, b, c = xy[tri[:, 0]], xy[tri[:, 1]], xy[tri[:, 2]]
-    area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-    flip = area < 0  # keep the input's winding (counter-clockwise in this projection)
-    tri[flip, 1], tri[flip, 2] = tri[flip, 2], tri[flip, 1].copy()
-    return tri
+    return abs(float(heading[-1]) - 2 * np.pi) < 1e-6 and float(
+        (np.maximum.accumulate(heading) - heading).max()) < CONVEX_TOLERANCE
 
 
 def _project(p: np.ndarray) -> np.ndarray | None:
