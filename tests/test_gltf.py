@@ -376,3 +376,111 @@ def test_warnings_are_one_line_per_kind(tmp_path: Path) -> None:
     msgs = [str(r.message) for r in rec if "skipped" in str(r.message)]
     assert len(msgs) == 2  # one per mode, each its own kind
     assert asset.model.num_triangles == 12
+
+
+def test_info_summarises_a_gltf(capsys) -> None:
+    from engine.cli import main
+
+    assert main(["info", str(DATA / "SimpleSkin.gltf"), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["type"] == "gltf" and s["vertices"] == 10 and s["triangles"] == 8
+    assert s["skins"] == 1 and s["joints"] == ["node1", "node2"]
+    assert s["influences"]["per_vertex_max"] == 2
+    assert s["animations"] == [{"name": "animation0", "channels": 1, "duration": 5.5,
+                                "interpolation": ["LINEAR"]}]
+    assert main(["info", str(DATA / "SimpleSkin.gltf")]) == 0
+    assert "glTF 2.0" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("how", ["datauri"])
+def test_gltf_motion_poses_the_engine_like_the_spec(tmp_path: Path, how: str) -> None:
+    from engine.animation.pose import world_matrices
+    from engine.skinning.gltf_bind import euler_zyx_degrees, gltf_layout, gltf_motion
+    from engine.skinning.weighted import skin_weighted
+
+    doc, blob, _ = two_bone_doc(tmp_path)
+    asset = load_gltf(write(doc, blob, tmp_path / "two.gltf", how))
+    motion = gltf_motion(asset, fps=20.0)
+    assert motion.num_frames == 21 and motion.frame_time == pytest.approx(0.05)
+    world = world_matrices(motion)  # W_rest = I: the skin matrices themselves
+    layout = gltf_layout(asset)
+    for f in (0, 7, 13, 20):
+        sk = asset.skin_matrices(asset.clips[0], f * 0.05)
+        np.testing.assert_allclose(world[f], sk, atol=1e-9)
+        pal = np.concatenate([world[f], np.eye(4)[None]]).astype(np.float32)
+        p, _ = skin_weighted(layout, pal)
+        m = np.einsum("vk,vkij->vij", asset.weights.astype(np.float64), sk[asset.joints])
+        ref = np.einsum("vij,vj->vi", m, np.c_[asset.model.positions,
+                                               np.ones(asset.model.num_vertices)])[:, :3]
+        assert np.abs(p - ref).max() <= 1e-5
+    rng = np.random.default_rng(0)
+    from test_weighted import random_rigid
+
+    for _ in range(20):
+        r = random_rigid(rng)[:3, :3]
+        z, y, x = np.radians(euler_zyx_degrees(r))
+        rz = np.array([[np.cos(z), -np.sin(z), 0], [np.sin(z), np.cos(z), 0], [0, 0, 1]])
+        ry = np.array([[np.cos(y), 0, np.sin(y)], [0, 1, 0], [-np.sin(y), 0, np.cos(y)]])
+        rx = np.array([[1, 0, 0], [0, np.cos(x), -np.sin(x)], [0, np.sin(x), np.cos(x)]])
+        np.testing.assert_allclose(rz @ ry @ rx, r, atol=1e-9)
+
+
+def retarget_doc() -> dict:
+    """A glTF chain a -> B -> C (names to normalise) under a scaled armature, three
+    vertices each bound to one joint at world x = 0.5, 1.5, 2.5."""
+    b = Builder()
+    pos = np.array([[0.5, 0, 0], [1.5, 0, 0], [2.5, 0.1, 0]], np.float32)
+    a_pos = b.accessor(pos, "VEC3", 5126)
+    b.accessors[a_pos].update(min=pos.min(0).tolist(), max=pos.max(0).tolist())
+    a_j = b.accessor(np.array([[0, 0, 0, 0], [1, 0, 0, 0], [2, 0, 0, 0]], np.uint8), "VEC4",
+                     5121)
+    a_w = b.accessor(np.tile(np.float32([1, 0, 0, 0]), (3, 1)), "VEC4", 5126)
+    a_i = b.accessor(np.array([0, 1, 2], np.uint16), "SCALAR", 5123)
+    nodes = [{"name": "Armature", "scale": [0.5, 0.5, 0.5], "children": [1]},
+             {"name": "mixamorig:a", "children": [2]},
+             {"name": "b", "translation": [2, 0, 0], "children": [3]},
+             {"name": "C_", "translation": [2, 0, 0]},
+             {"name": "mesh", "mesh": 0, "skin": 0}]
+    worlds = [node_world({"nodes": nodes}, i) for i in (1, 2, 3)]
+    ibm = np.array([np.linalg.inv(w) for w in worlds])
+    a_ibm = b.accessor(np.swapaxes(ibm, 1, 2).astype(np.float32), "MAT4", 5126)
+    return {"asset": {"version": "2.0"}, "scenes": [{"nodes": [0, 4]}], "nodes": nodes,
+            "meshes": [{"primitives": [{"attributes": {"POSITION": a_pos, "JOINTS_0": a_j,
+                                                       "WEIGHTS_0": a_w}, "indices": a_i}]}],
+            "skins": [{"joints": [1, 2, 3], "inverseBindMatrices": a_ibm}],
+            "accessors": b.accessors, "bufferViews": b.views,
+            "buffers": [{"byteLength": len(b.blob), "uri": "data:application/octet-stream;"
+                         "base64," + base64.b64encode(bytes(b.blob)).decode()}]}
+
+
+def test_bvh_retargeted_onto_a_gltf_skin_by_normalised_names() -> None:
+    from anim_helpers import make_motion
+
+    from engine.animation.pose import world_matrices
+    from engine.skinning.gltf_bind import gltf_layout, retarget_motion
+    from engine.skinning.weighted import skin_weighted
+
+    asset = parse_gltf(json.dumps(retarget_doc()).encode(), source="chain.gltf")
+    # a BVH chain twice as long (2-unit bones), root moving 2 units in x at frame 2
+    bvh = make_motion(["A", "B", "C"], [-1, 0, 1], [[0, 0, 0], [2, 0, 0], [2, 0, 0]],
+                      [("Xposition", "Yposition", "Zposition", "Zrotation"), ("Zrotation",),
+                       ("Zrotation",)],
+                      [[0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 90, 0], [2, 0, 0, 0, 90, 0]])
+    motion = retarget_motion(asset, bvh)
+    assert motion.num_frames == 3 and motion.num_joints == 3
+    layout = gltf_layout(asset)
+    world = world_matrices(motion)
+    posed = []
+    for f in range(3):
+        pal = np.concatenate([world[f], np.eye(4)[None]]).astype(np.float32)
+        posed.append(skin_weighted(layout, pal)[0])
+    np.testing.assert_allclose(posed[0], asset.model.positions, atol=1e-6)  # rest = bind
+    # B (at world x = 1) turns 90 degrees about z: C's vertex (2.5, 0.1) -> (0.9, 1.5)
+    np.testing.assert_allclose(posed[1][0], (0.5, 0, 0), atol=1e-6)
+    np.testing.assert_allclose(posed[1][1], (1.0, 0.5, 0), atol=1e-6)
+    np.testing.assert_allclose(posed[1][2], (0.9, 1.5, 0), atol=1e-6)
+    # the root's 2 BVH units move the half-size glTF skeleton by 1
+    np.testing.assert_allclose(posed[2] - posed[1], np.tile([1.0, 0, 0], (3, 1)), atol=1e-6)
+    with pytest.raises(ValueError, match="fewer than two"):
+        retarget_motion(asset, make_motion(["X", "Y"], [-1, 0], [[0, 0, 0], [1, 0, 0]],
+                                           [("Zrotation",), ()], [[0]]))

@@ -8,8 +8,10 @@
 * ``rest_positions`` (V, 3) float32 and ``triangles`` (T, 3) uint32;
 * ``times`` (F,) float64, seconds of scene time.
 
-A glTF file's first animation is sampled at ``--fps`` (default 30) from time 0; a
-scene's frames are its motions' frames (the ``render --frame`` numbering). The numpy
+A glTF file's first animation is sampled at ``--fps`` (default 30) from time 0, with
+its weights (``--skin smooth``, the default: linear blend; ``dqs``; ``rigid``: the
+heaviest influence alone); a scene's frames are its motions' frames (the ``render
+--frame`` numbering), each character skinned as the scene or ``--skin`` says. The numpy
 path computes the vertices; the file is written to a temporary name in the target
 folder and renamed, so a half-written file never carries the final name.
 """
@@ -39,15 +41,12 @@ def register(subparsers) -> None:
                     "rest positions, triangles and times to an .npz file.",
     )
     add_scene_arguments(p)
-    p.add_argument("-o", "--output", required=True, metavar="OUT.npz", help="the .npz to write")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.npz",
+                   help="the .npz to write, or DIR/frame_%%04d.obj for one OBJ a frame")
     p.add_argument("--frames", type=frame_range, required=True, metavar="A:B[:STEP]",
                    help="frames A to B-1, every STEP-th (default 1)")
     p.add_argument("--fps", type=float, default=30.0,
                    help="sampling rate of a glTF animation (default 30)")
-    p.add_argument("--skin", choices=SKINS, default=None,
-                   help="rigid, smooth (automatic weights, linear blend) or dqs (dual "
-                        "quaternions); default: the scene's, rigid for OBJ + BVH, smooth for "
-                        "glTF")
     p.set_defaults(func=run)
 
 
@@ -118,15 +117,49 @@ def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
             "triangles": layout.triangles.copy(), "times": times}
 
 
+def write_obj_sequence(pattern: str, arrays: dict[str, np.ndarray]) -> list[Path]:
+    """One OBJ a frame (``v``, ``vn``, ``f v//vn``), named by ``pattern % frame_index``,
+    each written under a temporary name and renamed."""
+    tri = arrays["triangles"].astype(np.int64) + 1
+    faces = "".join(f"f {a}//{a} {b}//{b} {c}//{c}\n" for a, b, c in tri.tolist())
+    written = []
+    for f in range(arrays["positions"].shape[0]):
+        path = Path(pattern % f)
+        folder = path.parent if str(path.parent) else Path(".")
+        folder.mkdir(parents=True, exist_ok=True)
+        body = [f"# gpuskin bake: frame {f}, t = {arrays['times'][f]:.6f} s\n"]
+        body += [f"v {x:.6g} {y:.6g} {z:.6g}\n" for x, y, z in arrays["positions"][f].tolist()]
+        body += [f"vn {x:.6g} {y:.6g} {z:.6g}\n" for x, y, z in arrays["normals"][f].tolist()]
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+        try:
+            with os.fdopen(fd, "w") as fh:
+                fh.write("".join(body) + faces)
+            os.replace(tmp, path)
+        except BaseException:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+            raise
+        written.append(path)
+    return written
+
+
 def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
-    if out.suffix.lower() != ".npz":
-        raise GpuskinError(f"{out}: bake writes an .npz file")
+    sequence = out.suffix.lower() == ".obj"
+    if sequence:
+        try:
+            if str(out) % 0 == str(out) % 1:
+                raise TypeError
+        except (TypeError, ValueError):
+            raise GpuskinError(f"{out}: an OBJ sequence needs a frame number pattern, e.g. "
+                               "out/frame_%04d.obj") from None
+    elif out.suffix.lower() != ".npz":
+        raise GpuskinError(f"{out}: bake writes an .npz file (or DIR/frame_%04d.obj)")
     files = [str(f) for f in args.files]
     gltfs = [f for f in files if f.lower().endswith((".gltf", ".glb"))]
-    if gltfs:
-        if len(files) != 1:
-            raise GpuskinError(f"{gltfs[0]}: bake one glTF file at a time")
+    if gltfs and len(files) == 1:
         if not Path(gltfs[0]).exists():
             raise GpuskinError(f"{gltfs[0]}: no such file")
         arrays = bake_gltf(gltfs[0], args.frames, args.fps, args.skin or "smooth")
@@ -134,39 +167,49 @@ def run(args: argparse.Namespace) -> int:
         from engine.commands._scene_args import scene_from_args
 
         scene = scene_from_args(args)
-        arrays = bake_scene(scene, args.frames, args.skin)
-    write_npz_atomic(out, arrays)
+        arrays = bake_scene(scene, args.frames)
+    if sequence:
+        write_obj_sequence(str(out), arrays)
+    else:
+        write_npz_atomic(out, arrays)
     f, v = arrays["positions"].shape[:2]
     print(f"wrote {out} ({f} frames, {v} vertices, {arrays['triangles'].shape[0]} triangles)",
           file=sys.stderr)
     return 0
 
 
-def bake_scene(scene, frames: tuple[int, int, int], skin: str | None) -> dict[str, np.ndarray]:
-    """The arrays of ``gpuskin bake`` for a scene's characters (numpy path; statics are
-    not included). Frame k is the scene after k steps of its motions' frame time."""
+def _layout_for(batch, skin: str | None):
+    """The layout ``batch`` is baked with: its own, or for ``skin`` smooth/dqs the
+    bone-heat weights of a rigid batch (a weighted batch keeps its weights)."""
+    if skin is None or skin == "rigid":
+        return batch.layout
     from engine.skinning.autoweights import player_rest_frame, smooth_layout
+
+    lay = batch.layout if batch.weighted else smooth_layout(
+        batch.model, batch.characters[0].motions[0],
+        player_rest_frame(batch.characters[0].player))
+    return lay.with_method("dqs" if skin == "dqs" else "lbs")
+
+
+def bake_scene(scene, frames: tuple[int, int, int],
+               skin: str | None = None) -> dict[str, np.ndarray]:
+    """The arrays of ``gpuskin bake`` for a scene's characters on the numpy path, each
+    skinned as the scene says (rigid, smooth, dqs) or as ``skin`` overrides; statics are
+    not included. Frame k is the scene after k steps of its motions' frame time."""
     from engine.skinning.cpu import CpuSkinner
-    from engine.skinning.weighted import WeightedSkinner
 
     batches = scene.batches()
     if not batches:
         raise GpuskinError("bake: the scene has no animated character")
-    skin = skin or "rigid"
-    skinners: list = []
+    if skin is not None and skin not in SKINS:
+        raise GpuskinError(f"--skin: expected one of {', '.join(SKINS)}, got {skin!r}")
+    layouts = [_layout_for(b, skin) for b in batches]
+    skinners = [CpuSkinner(lay, b.num_instances)
+                for lay, b in zip(layouts, batches, strict=True)]
     rest, tris = [], []
     base = 0
-    for b in batches:
-        n = b.num_instances
-        if skin == "rigid":
-            lay = b.layout
-            skinners.append(CpuSkinner(lay, n))
-        else:
-            lay = smooth_layout(b.model, b.characters[0].motions[0],
-                                player_rest_frame(b.characters[0].player))
-            skinners.append(WeightedSkinner(lay, n, "dqs" if skin == "dqs" else "lbs",
-                                            name=b.model.source))
-        for _ in range(n):
+    for b, lay in zip(batches, layouts, strict=True):
+        for _ in range(b.num_instances):
             rest.append(lay.rest_positions)
             tris.append(lay.triangles.astype(np.int64) + base)
             base += lay.num_vertices
@@ -183,11 +226,7 @@ def bake_scene(scene, frames: tuple[int, int, int], skin: str | None) -> dict[st
             k += 1
         start = 0
         for b, sk in zip(batches, skinners, strict=True):
-            pal = b.palettes()
-            if isinstance(sk, CpuSkinner):
-                sk.absolute(pal)
-            else:
-                sk.skin(pal)
+            sk.absolute(b.palettes())
             v = sk.positions.shape[0] * sk.positions.shape[1]
             positions[f, start:start + v] = sk.positions.reshape(-1, 3)
             normals[f, start:start + v] = sk.normals.reshape(-1, 3)
