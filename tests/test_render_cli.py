@@ -79,3 +79,35 @@ def test_a_scene_files_camera_and_light_are_where_rendering_starts(ctx, tmp_path
         assert not renderer.apply_scene_view(plain)
     finally:
         renderer.release()
+
+
+@pytest.mark.gl
+def test_render_honours_each_instances_phase(ctx, data_dir):
+    """Frame N is what the viewer shows N frame times after loading: a phase-shifted
+    instance starts where its phase puts it, not rewound to its first frame."""
+    from gpu_scenes import joint_boxes_model
+
+    from engine.commands import render
+    from engine.formats import load_bvh
+    from engine.gpu.render import SceneRenderer
+    from engine.scene import Scene
+
+    motion = load_bvh(data_dir / "bvh" / "cmu_01_01.bvh")
+    scene = Scene()
+    model = joint_boxes_model(motion, 2.0)
+    plain = scene.add_character(model, motion)
+    shifted = scene.add_character(model, motion, phase=0.5, speed=2.0)
+    start = shifted.player.time
+    assert start > 0
+    renderer = SceneRenderer(ctx, scene, (32, 32), samples=0)
+    try:
+        clock = render._Clock(scene)
+        scene.advance(1.0)  # wherever the scene was, frame N starts from the load state
+        render._go_to(clock, renderer, 30, "absolute")
+        ft = motion.frame_time
+        assert plain.player.time == pytest.approx(30 * ft)
+        assert shifted.player.time == pytest.approx(start + 2 * 30 * ft)
+        pos = renderer.read_positions(0)
+        assert np.abs(pos[0] - pos[1]).max() > 1.0  # two different poses
+    finally:
+        renderer.release()
