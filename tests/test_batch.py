@@ -152,6 +152,8 @@ def test_options_no_input_could_run_with_are_refused_before_any_task(library):
         Batch("render", [library], out="o", frames=(0, 4), ext=".png")
     with pytest.raises(GpuskinError, match="no such file"):
         Batch("check", [library], model=str(library / "absent.obj"))
+    with pytest.raises(GpuskinError, match="notes.txt/out: cannot make the folder"):
+        Batch("check", [library], out=library / "notes.txt" / "out")
 
 
 def test_exit_status_by_the_worst_result():

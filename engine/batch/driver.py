@@ -98,6 +98,14 @@ class Batch:
             raise GpuskinError(f"batch {kind}: give --out DIR for what it writes")
         self.kind, self.model, self.force, self.options = kind, model, force, options
         self.out = None if out is None else os.fspath(out)
+        if self.out is not None:  # one line now rather than one error per input later
+            try:
+                os.makedirs(self.out, exist_ok=True)
+            except OSError as exc:
+                raise GpuskinError(f"{self.out}: cannot make the folder: "
+                                   f"{exc.strerror or exc}") from None
+            if not os.access(self.out, os.W_OK | os.X_OK):
+                raise GpuskinError(f"{self.out}: not writable")
         self.inputs: list[Input]
         self.problems: list[Problem]
         self.inputs, self.problems = discover(
