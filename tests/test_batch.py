@@ -113,15 +113,16 @@ def test_freshness_is_output_newer_than_every_source(tmp_path):
     assert not is_fresh(str(out), [str(src)])
 
 
-def test_atomic_output_leaves_nothing_on_failure(tmp_path):
+def test_outputs_are_written_whole_or_the_input_is_an_error(library, tmp_path):
     target = tmp_path / "deep" / "x.json"
-    with pytest.raises(RuntimeError), tasks.atomic(str(target)) as tmp:
-        Path(tmp).write_text("half")
-        raise RuntimeError("killed")
-    assert list((tmp_path / "deep").iterdir()) == []
     tasks.write_json(str(target), {"a": 1})
     assert json.loads(target.read_text()) == {"a": 1}
     assert [p.name for p in (tmp_path / "deep").iterdir()] == ["x.json"]
+    clip = str(library / "walk.bvh")
+    r = tasks.execute("info", clip, str(tmp_path / "deep"), {})  # a folder is in the way
+    assert r["status"] == "error" and r["message"].startswith(f"{clip}: ")
+    assert "deep" in r["message"] and [p.name for p in (tmp_path / "deep").iterdir()] == [
+        "x.json"]
 
 
 def test_execute_turns_bad_inputs_into_results_with_their_place(library, tmp_path):
@@ -204,11 +205,16 @@ def test_each_worker_makes_its_gl_context_once(library, client):
 
 
 @pytest.mark.gl
-def test_results_are_those_of_the_subcommand_on_each_input_alone(library, client, capsys):
+def test_results_are_those_of_the_subcommand_on_each_input_alone(library, client, capsys,
+                                                                 data_dir):
     clips = [library / "walk.bvh", library / "more" / "wave.bvh"]
     checked = _by_name(list(run("check", clips, client, frames=FRAMES)), library)
     summarized = _by_name(list(run("info", clips, client)), library)
+    gltf = data_dir / "gltf" / "SimpleSkin.gltf"  # smooth skinning: check's weighted path
+    smooth = list(run("check", [gltf], client, frames=FRAMES))
     capsys.readouterr()
+    assert main(["check", str(gltf), "--frames", str(FRAMES), "--json"]) == 0
+    assert smooth[0].status == "ok" and smooth[0].figures == json.loads(capsys.readouterr().out)
     for clip in clips:
         name = clip.relative_to(library).as_posix()
         assert main(["check", str(clip), "--frames", str(FRAMES), "--json"]) == 0

@@ -19,9 +19,9 @@ from engine.formats.errors import GpuskinError
 #: Options each kind takes (those of its subcommand), beyond ``model``/``out``/``force``.
 OPTIONS: dict[str, frozenset[str]] = {
     "check": frozenset({"frames", "form", "workgroup_size", "packed_normals", "unit_scale",
-                        "spacing"}),
+                        "spacing", "skin"}),
     "render": frozenset({"frame", "frames", "size", "fps", "form", "axes", "skeleton",
-                         "samples", "unit_scale", "spacing", "ext"}),
+                         "samples", "lod", "unit_scale", "spacing", "skin", "ext"}),
     "bake": frozenset({"frames", "fps", "skin", "unit_scale", "spacing"}),
     "info": frozenset(),
 }
@@ -93,6 +93,9 @@ class Batch:
             model = os.fspath(model)
             if not os.path.isfile(model):
                 raise GpuskinError(f"{model}: no such file")
+            if not model.lower().endswith(".obj"):
+                raise GpuskinError(f"--model {model}: BVH clips play on an OBJ model (a glTF "
+                                   "file plays its own animations: give it as an input)")
             options["model"] = model
         if kind in ("render", "bake") and out is None:
             raise GpuskinError(f"batch {kind}: give --out DIR for what it writes")
@@ -250,22 +253,24 @@ def _validate(kind: str | tasks.KindFunction, options: dict[str, Any]) -> None:
     frames = options.get("frames")
     if kind == "check" and frames is not None and int(frames) < 1:
         raise GpuskinError(f"--frames: must be >= 1, got {frames}")
-    if kind == "bake":
-        from engine.commands.bake import SKINS
+    from engine.commands.bake import SKINS
 
+    if options.get("skin") not in (None, *SKINS):
+        raise GpuskinError(f"--skin: expected one of {', '.join(SKINS)}")
+    if kind == "bake":
         if frames is None:
             raise GpuskinError("batch bake: --frames A:B[:STEP] is required")
         a, b, step = (tuple(frames) + (1,))[:3]
         if a < 0 or b <= a or step < 1:
             raise GpuskinError(f"--frames: need 0 <= A < B and STEP >= 1, got {frames}")
         options["frames"] = (a, b, step)
-        if options.get("skin") not in (None, *SKINS):
-            raise GpuskinError(f"--skin: expected one of {', '.join(SKINS)}")
     if kind == "render":
         from engine.commands.render import IMAGE, VIDEO
 
         if int(options.get("frame", 0)) < 0:
             raise GpuskinError(f"--frame: must be >= 0, got {options['frame']}")
+        if options.get("fps") is not None and not options["fps"] > 0:
+            raise GpuskinError(f"--fps: must be > 0, got {options['fps']:g}")
         suffix = _suffix(kind, options)
         allowed = VIDEO if frames else IMAGE
         if suffix.lower() not in allowed:

@@ -16,11 +16,10 @@ import io
 import json
 import logging
 import os
-import secrets
 import threading
 import time
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -121,29 +120,14 @@ def _placed(path: str, exc: Exception) -> str:
     return text if text.startswith(path) else f"{path}: {text}"
 
 
-# ------------------------------------------------------------------ atomic output
-
-
-@contextlib.contextmanager
-def atomic(output: str) -> Iterator[str]:
-    """A temporary name beside ``output`` (same suffix, so writers pick the same
-    format), renamed onto ``output`` when the block succeeds, removed otherwise."""
-    final = Path(output)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = final.with_name(f".{final.stem}.{secrets.token_hex(4)}.tmp{final.suffix}")
-    try:
-        yield str(tmp)
-        os.replace(tmp, final)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
+# ----------------------------------------------------------------------- outputs
 
 
 def write_json(output: str, data: dict[str, Any]) -> None:
-    with atomic(output) as tmp:
-        with open(tmp, "w", encoding="utf-8") as f:
-            json.dump(data, f, indent=2)
-            f.write("\n")
+    """``data`` as the subcommand's ``--json`` prints it, written safely to ``output``."""
+    from engine.outputs import write_text
+
+    write_text(output, json.dumps(data, indent=2) + "\n", quiet=True)
 
 
 # ------------------------------------------------------------------------ kinds
@@ -153,29 +137,46 @@ def _scene_args(path: str, options: dict[str, Any]) -> argparse.Namespace:
     model = options.get("model")
     files = [model, path] if model and path.lower().endswith(".bvh") else [path]
     return argparse.Namespace(files=files, unit_scale=options.get("unit_scale", "auto"),
-                              spacing=options.get("spacing"))
+                              spacing=options.get("spacing"), skin=options.get("skin"))
 
 
 def check(path: str, output: str | None, options: dict[str, Any]) -> dict[str, Any]:
     """What ``gpuskin check PATH --json`` prints, for one input."""
     from engine.commands._scene_args import scene_from_args
     from engine.gpu.context import describe
-    from engine.gpu.verify import compare
 
     scene = scene_from_args(_scene_args(path, options))
-    form = options.get("form", "both")
-    forms = ("absolute", "incremental") if form == "both" else (form,)
-    skin: dict[str, Any] = {"packed_normals": bool(options.get("packed_normals", False))}
+    frames = options.get("frames")
+    skin: dict[str, Any] = {}
     if options.get("workgroup_size") is not None:
         skin["workgroup_size"] = options["workgroup_size"]
     ctx = gl_context()
     with ctx:
-        report = compare(ctx, scene, options.get("frames"), forms, **skin)
-        data = report.as_dict()
+        if any(b.weighted for b in scene.batches()):
+            data = _check_weighted(ctx, scene, frames, skin)
+        else:
+            from engine.gpu.verify import compare
+
+            form = options.get("form", "both")
+            forms = ("absolute", "incremental") if form == "both" else (form,)
+            skin["packed_normals"] = bool(options.get("packed_normals", False))
+            data = compare(ctx, scene, frames, forms, **skin).as_dict()
         data["device"] = describe(ctx)
     if output is not None:
         write_json(output, data)
     return data
+
+
+def _check_weighted(ctx, scene, frames: int | None, skin: dict[str, Any]) -> dict[str, Any]:
+    """``gpuskin check --json``'s object for a scene with smooth-skinned characters."""
+    from dataclasses import asdict
+
+    from engine.gpu.verify import compare_weighted
+
+    report, r = compare_weighted(ctx, scene, frames, **skin)
+    return {"extent": report.extent, "vertices": report.vertices,
+            "instances": report.instances, "tolerance": report.tolerance,
+            "results": [dict(asdict(r), ok=r.ok)], "ok": r.ok}
 
 
 def info(path: str, output: str | None, options: dict[str, Any]) -> dict[str, Any]:
@@ -202,18 +203,23 @@ def render(path: str, output: str | None, options: dict[str, Any]) -> dict[str, 
                        size=tuple(options.get("size", (960, 540))), fps=options.get("fps"),
                        form=options.get("form", "absolute"), axes=bool(options.get("axes")),
                        skeleton=bool(options.get("skeleton")),
-                       samples=int(options.get("samples", 4)))
+                       samples=int(options.get("samples", 4)), lod=options.get("lod", "off"),
+                       output=output)
     scene = scene_from_args(ns)
+    if frames is None:
+        cmd.check_frames(scene, ns.frame, ns.frame + 1, "--frame")
+    else:
+        cmd.check_frames(scene, *frames, "--frames")
     ctx = gl_context()
-    with ctx, atomic(output) as tmp:
-        renderer = SceneRenderer(ctx, scene, ns.size, samples=ns.samples)
+    with ctx:
+        renderer = SceneRenderer(ctx, scene, ns.size, samples=ns.samples, lod=ns.lod == "on")
         try:
             renderer.show_axes, renderer.show_skeleton = ns.axes, ns.skeleton
-            ns.output = tmp
+            # Both write to a temporary name and rename it (engine.outputs).
             if frames is None:
-                cmd._render_still(scene, renderer, ns, Path(tmp))
+                cmd._render_still(scene, renderer, ns, Path(output))
             else:
-                cmd._render_video(scene, renderer, ns, Path(tmp))
+                cmd._render_video(scene, renderer, ns, Path(output))
         finally:
             renderer.release()
     figures: dict[str, Any] = {"output": output, "size": list(ns.size)}

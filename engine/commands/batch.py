@@ -11,8 +11,10 @@ then a table. Exit status 0 when every input is ok, 1 when some check failed,
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
+from collections.abc import Iterator
 from typing import Any
 
 from engine.formats.errors import GpuskinError
@@ -34,7 +36,7 @@ def register(subparsers) -> None:
     common.add_argument("inputs", nargs="+", metavar="INPUTS",
                         help="files, folders (searched recursively) or globs")
     common.add_argument("--model", default=None, metavar="OBJ",
-                        help="play every BVH input on this model (default: a bone mesh)")
+                        help="play every BVH input on this OBJ model (default: a bone mesh)")
     common.add_argument("--out", default=None, metavar="DIR",
                         help="write each input's output under DIR, named after its path "
                              "relative to the folder it was found in; a rerun skips inputs "
@@ -47,11 +49,16 @@ def register(subparsers) -> None:
                         help="submit to this Dask scheduler (tcp://host:8786) instead")
     common.add_argument("--json", action="store_true",
                         help="print each result as one JSON object per line on stdout")
+    from engine.commands.bake import SKINS, frame_range
+
     scene = argparse.ArgumentParser(add_help=False)
     scene.add_argument("--unit-scale", default="auto", metavar="S|auto",
                        help="scale of BVH units to the scene's (default auto)")
     scene.add_argument("--spacing", type=float, default=None, metavar="D",
                        help="distance between characters built from files")
+    scene.add_argument("--skin", choices=SKINS, default=None,
+                       help="rigid, smooth (automatic weights) or dqs (default: rigid for "
+                            "OBJ + BVH, smooth for glTF)")
 
     c = kinds.add_parser("check", parents=[common, scene],
                          help="gpuskin check on each input (the figures of check --json)")
@@ -76,8 +83,7 @@ def register(subparsers) -> None:
     r.add_argument("--axes", action="store_true")
     r.add_argument("--skeleton", action="store_true")
     r.add_argument("--samples", type=int, default=4)
-
-    from engine.commands.bake import SKINS, frame_range
+    r.add_argument("--lod", choices=("on", "off"), default="off")
 
     b = kinds.add_parser("bake", parents=[common, scene],
                          help="gpuskin bake on each input into --out DIR (.npz)")
@@ -85,8 +91,6 @@ def register(subparsers) -> None:
                    help="frames A to B-1, every STEP-th")
     b.add_argument("--fps", type=float, default=30.0,
                    help="sampling rate of a glTF animation (default 30)")
-    b.add_argument("--skin", choices=SKINS, default=None,
-                   help="rigid, smooth or dqs (default: rigid for OBJ + BVH, smooth for glTF)")
     kinds.add_parser("info", parents=[common], help="gpuskin info on each input")
     p.set_defaults(func=run)
 
@@ -120,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
     progress = Progress(len(batch), f"batch {args.kind}")
     table = sys.stderr if args.json else sys.stdout
     results = []
-    with _Connection(args) as connection:
+    with _Connection(args) as connection, _lost_cluster(args):
         for result in batch.results(connect=connection.connect):
             results.append(result)
             for w in result.warnings:
@@ -132,6 +136,17 @@ def run(args: argparse.Namespace) -> int:
             progress(len(results))
     _table(results, table)
     return exit_status(results)
+
+
+@contextlib.contextmanager
+def _lost_cluster(args: argparse.Namespace) -> Iterator[None]:
+    """A scheduler that goes away mid-batch is one line (what finished is printed)."""
+    try:
+        yield
+    except (OSError, TimeoutError) as exc:
+        where = args.scheduler or "the local cluster"
+        hint = "; the same command resumes" if args.out else ""
+        raise GpuskinError(f"lost {where}: {exc}{hint}") from None
 
 
 class _Connection:
@@ -179,14 +194,23 @@ class _Connection:
 
 def _summary(result) -> str:
     """The result's key figures in a few words."""
-    f = result.figures
     if result.status == "error":
         return result.message or ""
+    try:
+        return _figures(result.figures) or (result.output or "")
+    except (KeyError, TypeError, ValueError):  # figures of another shape: say nothing
+        return result.output or ""
+
+
+def _figures(f: dict[str, Any]) -> str:
     if "results" in f:  # check
-        worst = max((r["position_error"] for r in f["results"]), default=0.0)
-        drift = max((r["drift"] or 0.0 for r in f["results"]), default=0.0)
+        worst = max((r.get("position_error") or 0.0 for r in f["results"]), default=0.0)
+        drift = max((r.get("drift") or 0.0 for r in f["results"]), default=0.0)
         text = f"positions {worst:.2e} of extent"
-        return text + (f", drift {drift:.2e}" if drift else "")
+        if drift:
+            text += f", drift {drift:.2e}"
+        seam = max((r.get("seam_gap") or 0.0 for r in f["results"]), default=0.0)
+        return text + (f", seam gap {seam:.2e}" if seam else "")
     if f.get("type") == "bvh":
         return f"{f['num_joints']} joints, {f['frames']} frames"
     if f.get("type") == "obj":
@@ -194,8 +218,8 @@ def _summary(result) -> str:
     if f.get("type") == "mtl":
         return f"{len(f.get('materials', []))} materials"
     if "vertices" in f and "frames" in f:  # bake
-        return f"{f['frames']} frames of {f['vertices']} vertices -> {result.output}"
-    return result.output or ""
+        return f"{f['frames']} frames of {f['vertices']} vertices -> {f.get('output', '')}"
+    return ""
 
 
 def _line(result) -> str:
