@@ -510,7 +510,7 @@ class _Accessors:
             raise doc.error(path + ("componentType",), f"componentType {ctype} is not one of "
                             f"{sorted(_COMPONENT)}")
         kind = acc.get("type")
-        if kind not in _WIDTH:
+        if not isinstance(kind, str) or kind not in _WIDTH:
             raise doc.error(path + ("type",), f"type {kind!r} is not one of {list(_WIDTH)}")
         count = doc.integer(path, acc, "count", minimum=1)
         if count > 1 << 28:
@@ -590,7 +590,7 @@ def _nodes(doc: _Doc) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray, np
         name = node.get("name")
         names.append(name if isinstance(name, str) and name else f"node{i}")
         if "matrix" in node:
-            m = doc.numbers(path, node, "matrix", 16, ())
+            m = doc.numbers(path, node, "matrix", 16, tuple(np.eye(4).reshape(-1)))
             mat[i] = m.reshape(4, 4).T
             has[i] = True
             if not np.allclose(mat[i, 3], (0, 0, 0, 1), atol=1e-6):
@@ -724,7 +724,21 @@ def parse_gltf(data: bytes, *, source: str = "<gltf>",
         source: the name errors and warnings give.
         base_dir: the folder relative buffer and image URIs resolve against
             (``None``: only data URIs and the GLB BIN chunk can be read).
+
+    Raises:
+        ParseError: the file is malformed (at the line of the member at fault; a value of
+            a type no check foresaw is reported at line 1 with what was found).
     """
+    try:
+        return _parse_gltf(data, source, base_dir)
+    except ParseError:
+        raise
+    except (TypeError, ValueError, KeyError, IndexError, AttributeError, OverflowError,
+            MemoryError) as exc:
+        raise ParseError(source, 1, f"malformed glTF ({type(exc).__name__}: {exc})") from None
+
+
+def _parse_gltf(data: bytes, source: str, base_dir: str | None) -> GltfAsset:
     blob = None
     line0 = 0
     if data[:4] == b"glTF":
@@ -995,6 +1009,8 @@ def _clips(doc: _Doc, acc: _Accessors, num_nodes: int) -> list[Clip]:
                 raise doc.error(cpath, "a channel needs a 'target' object")
             tgt = ch["target"]
             tpath = tgt.get("path")
+            if not isinstance(tpath, str):
+                tpath = repr(tpath)
             if tpath == "weights":
                 doc.warn("morph target weight animation is ignored")
                 continue
@@ -1012,7 +1028,7 @@ def _clips(doc: _Doc, acc: _Accessors, num_nodes: int) -> list[Clip]:
             smp = samplers[si]
             spath = path + ("samplers", si)
             interp = smp.get("interpolation", "LINEAR")
-            if interp not in INTERPOLATIONS:
+            if not isinstance(interp, str) or interp not in INTERPOLATIONS:
                 raise doc.error(spath + ("interpolation",), f"interpolation {interp!r} is not "
                                 f"one of {INTERPOLATIONS}")
             times = acc.get(smp.get("input"), spath + ("input",))
