@@ -32,6 +32,22 @@ API (attributes are plain values the caller may set any time):
 * ``draw(framebuffer=None)``: opaque parts (one draw per material part, all
   instances of a batch in it), then the transparent parts (``d < 1``) back to
   front with depth writes off, then the lines;
+* ``culling`` (default True): back faces of parts found closed and wound outward
+  at load are culled (open parts stay two-sided), and clusters (a part's
+  triangles driven by one palette slot, or one group of a static model) whose
+  bounding sphere, moved by the current pose, is outside the view are not
+  drawn; the visible clusters of a draw go in as few index ranges as they
+  make; neither changes a pixel (tests/test_culling.py);
+* ``lod``: built when the renderer is made with ``lod=True`` (off by default:
+  offline renders keep full detail), far instances are drawn with coarser
+  index sets over the same vertices (:mod:`engine.gpu.lod`;
+  ``lod_thresholds`` in pixels of the view's height, ``lod_hysteresis``);
+* ``shader_variants`` (default True): untextured materials go through a
+  program that samples no texture (the same pixels); False draws every
+  material with the textured program, as 0.1 did;
+* ``stats``: ``{"drawn", "submitted", "draws"}`` of the last ``draw``: triangles
+  sent to GL, triangles of the full-detail scene, draw calls;
+* ``read_depth()``: the depth of the last ``render_image`` (no MSAA);
 * ``render_image() -> (H, W, 3) uint8``: draw into the offscreen target (4x MSAA
   where the driver allows), resolve, read back;
 * ``read_positions(batch) / read_normals(batch) -> (N, V, 3) float32``: the GPU output;
