@@ -238,15 +238,21 @@ class SceneRenderer:
         self.packed_normals = packed_normals
         self.textures = TextureCache(ctx)
         defines = {"PACKED_NORMALS": int(packed_normals)}
-        self._mesh = self._own(program(ctx, "raster/mesh.vert", "raster/mesh.frag", defines))
-        # The same program for materials with no texture: no sampling of a white one.
-        self._mesh_plain = self._own(program(ctx, "raster/mesh.vert", "raster/mesh.frag",
-                                             {**defines, "TEXTURED": 0}))
-        #: False: every material through the textured program (0.1's way), for comparison
+        # One program per (textured, two-sided): an untextured material samples no
+        # texture, a culled part (all its fragments front-facing) skips the flip
+        # of the normal for back faces. Each gives the pixels of the full program.
+        self._programs = {
+            (tex, two): self._own(program(ctx, "raster/mesh.vert", "raster/mesh.frag",
+                                          {**defines, "TEXTURED": int(tex),
+                                           "TWO_SIDED": int(two)}))
+            for tex in (True, False) for two in (True, False)}
+        self._mesh = self._programs[True, True]
+        #: False: every material through the textured, two-sided program (0.1's way)
         self.shader_variants = True
         self._lines = self._own(program(ctx, "raster/lines.vert", "raster/lines.frag"))
-        self._vaos: list[moderngl.VertexArray] = []  # with the textured program
-        self._plain_vaos: list[moderngl.VertexArray] = []  # the same, untextured program
+        self._vaos: list[moderngl.VertexArray] = []  # with the full program
+        self._vaos_by: dict[tuple[bool, bool], list[moderngl.VertexArray]] = {
+            key: ([] if key != (True, True) else self._vaos) for key in self._programs}
         self._opaque: list[_Draw] = []
         self._transparent: list[_Draw] = []
         self._cl = _Clusters()
@@ -315,7 +321,8 @@ class SceneRenderer:
         if not indices.size:  # GL has no empty buffers; nothing will be drawn from it
             indices = np.zeros(3, np.uint32)
         ibo = self._own(self.ctx.buffer(indices.tobytes()))
-        for prog, vaos in ((self._mesh, self._vaos), (self._mesh_plain, self._plain_vaos)):
+        for key, prog in self._programs.items():
+            vaos = self._vaos_by[key]
             content = [(vertex_buffer, self._fmt(), "in_position", "in_normal")]
             if "in_uv" in prog:  # the untextured program has no use for UVs
                 content.append((uv_buffer, "2f", "in_uv"))
@@ -644,11 +651,13 @@ class SceneRenderer:
         w, h = fbo.viewport[2:] if fbo.viewport else fbo.size
         return w / max(h, 1)
 
-    def _set_material(self, m: Material) -> list[moderngl.VertexArray]:
-        """Set ``m``'s uniforms and texture; returns the VAOs of the program it needs."""
+    def _set_material(self, m: Material, culled: bool = False) -> list[moderngl.VertexArray]:
+        """Set ``m``'s uniforms and texture for a draw whose back faces are ``culled``;
+        returns the VAOs of the program it needs."""
         tex = self.textures.get(m)
         textured = tex is not None or not self.shader_variants
-        prog = self._mesh if textured else self._mesh_plain
+        key = (textured, not (culled and self.shader_variants))
+        prog = self._programs[key]
         prog["ka"].value = tuple(m.ka)
         prog["kd"].value = tuple(m.kd)
         prog["ks"].value = tuple(m.ks)
@@ -657,8 +666,7 @@ class SceneRenderer:
         prog["opacity"].value = float(m.d)
         if textured:
             (tex or self.textures.white).use(bindings.TEXTURE_DIFFUSE)
-            return self._vaos
-        return self._plain_vaos
+        return self._vaos_by[key]
 
     def _transparent_order(self) -> list[_Draw]:
         eye = self.camera.eye
@@ -738,13 +746,15 @@ class SceneRenderer:
         fbo.clear(*self.background, 1.0, depth=1.0)
         vp = self.camera.view_projection(self.size[0] / self.size[1])
         vp_bytes = vp.T.astype(np.float32).tobytes()
-        for prog in (self._mesh, self._mesh_plain):
+        for prog in self._programs.values():
             prog["view_projection"].write(vp_bytes)
             prog["eye"].value = tuple(self.camera.eye)
             prog["light_position"].value = tuple(np.asarray(self.light_position, np.float64))
             prog["light_color"].value = tuple(self.light_color)
             prog["ambient_light"].value = tuple(self.ambient_light)
-        self._mesh["diffuse_map"].value = bindings.TEXTURE_DIFFUSE
+        for (textured, _), prog in self._programs.items():
+            if textured:
+                prog["diffuse_map"].value = bindings.TEXTURE_DIFFUSE
 
         visible = self._visible(vp)
         ctx.enable(moderngl.DEPTH_TEST)
@@ -753,6 +763,7 @@ class SceneRenderer:
         ctx.wireframe = self.wireframe
         culling = None
         material = None
+        material_culled = False
         drawn = draws = 0
         try:
             # Culling: closed parts first, open ones (ground planes, mostly behind
@@ -766,9 +777,9 @@ class SceneRenderer:
                 if cull is not culling:
                     (ctx.enable if cull else ctx.disable)(moderngl.CULL_FACE)
                     culling = cull
-                if d.material is not material:
-                    vaos = self._set_material(d.material)
-                    material = d.material
+                if d.material is not material or cull is not material_culled:
+                    vaos = self._set_material(d.material, cull)
+                    material, material_culled = d.material, cull
                 drawn_now, draws_now = self._render_runs(vaos[d.vao], d, starts, stops)
                 drawn += drawn_now
                 draws += draws_now

@@ -5,6 +5,9 @@
 #ifndef TEXTURED
 #define TEXTURED 1  // 0: a material without map_Kd (its texture would be white)
 #endif
+#ifndef TWO_SIDED
+#define TWO_SIDED 1  // 0: back faces are culled, every fragment faces the camera
+#endif
 
 in vec3 world_position;
 in vec3 world_normal;
@@ -27,9 +30,11 @@ out vec4 frag_color;
 void main() {
     vec3 n = normalize(world_normal);
     // OBJ files are not consistent about winding: light the side we see.
+#if TWO_SIDED
     if (!gl_FrontFacing) {
         n = -n;
     }
+#endif
     vec3 to_light = light_position - world_position;
     float dist2 = max(dot(to_light, to_light), 1e-12);
     vec3 l = to_light * inversesqrt(dist2);
