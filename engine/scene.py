@@ -26,7 +26,7 @@ import logging
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -231,6 +231,10 @@ def _pose(characters: Sequence[Character]) -> None:
         c._posed, c._skin = memo, skin
 
 
+#: How a character is skinned (``Scene.add_character(skin=...)``).
+SKINS = ("rigid", "smooth", "dqs")
+
+
 class SkinBatch:
     """Characters sharing one model and binding, hence one layout.
 
@@ -257,6 +261,16 @@ class SkinBatch:
     @property
     def num_instances(self) -> int:
         return len(self.characters)
+
+    @property
+    def weighted(self) -> bool:
+        """Whether the layout blends weights (smooth, dqs, glTF skins)."""
+        return hasattr(self.layout, "weights")
+
+    @property
+    def method(self) -> str | None:
+        """``"lbs"`` or ``"dqs"`` for a weighted batch, None for a rigid one."""
+        return getattr(self.layout, "method", None) if self.weighted else None
 
     def _out(self, out: np.ndarray | None) -> np.ndarray:
         shape = (len(self.characters), self.layout.num_slots, 4, 4)
@@ -334,8 +348,10 @@ class Scene:
         self.light_hint: tuple[float, float, float] | None = None
         self._version = 0
         self._batches: list[SkinBatch] | None = None
-        self._layouts: dict[tuple, SkinLayout] = {}
-        self._bindings: dict[tuple, Binding] = {}
+        # Per model (held here, so compared by identity): its bindings and layouts.
+        self._models: list[tuple[Model, dict[tuple, Binding], dict[tuple, SkinLayout]]] = []
+        # Given weighted layouts, with the blend method's copy of each.
+        self._given_layouts: dict[tuple, list[tuple[SkinLayout, SkinLayout]]] = {}
 
     @property
     def version(self) -> int:
@@ -358,6 +374,8 @@ class Scene:
         root_motion: bool = True,
         unit_scale: float | str = 1.0,
         name: str = "",
+        skin: str = "rigid",
+        layout: SkinLayout | None = None,
     ) -> Character:
         """Add a character: ``model`` bound to the skeleton of ``motions``.
 
@@ -369,29 +387,61 @@ class Scene:
             binding: a ready binding (e.g. nearest-bone), instead of binding by name.
             mode, interpolate, rest_frame, root_motion: see :class:`Player`.
             unit_scale: a number, or ``'auto'`` (0.01 for centimetre skeletons).
+            skin: ``"rigid"`` (each triangle follows its group's joint), ``"smooth"``
+                (automatic bone-heat weights, linear blend) or ``"dqs"`` (the same
+                weights, dual quaternions); see :mod:`engine.skinning.autoweights`.
+            layout: a ready layout (e.g. a glTF skin's weighted layout) instead of one
+                made from the binding; ``skin`` then picks its blend method.
         """
+        if skin not in SKINS:
+            raise ValueError(f"skin: expected one of {SKINS}, got {skin!r}")
         if isinstance(motions, Motion):
             motions = [motions]
         motions = list(motions)
         if not motions:
             raise ValueError("motions: need at least one motion")
+        bindings, layouts = self._model_caches(model)
         if binding is None:
-            key = (id(model), tuple(motions[0].joint_names), tuple(sorted((mapping or {}).items(),
-                                                                          key=str)))
-            binding = self._bindings.get(key)
-            if binding is None:
-                binding = bind(model, motions[0], mapping)
-                self._bindings[key] = binding
+            key = (tuple(motions[0].joint_names), tuple(sorted((mapping or {}).items(), key=str)))
+            binding = bindings.get(key)
+            if binding is None and (skin != "rigid" or layout is not None):
+                # weights, not groups, drive a smooth character: no group binding to report
+                binding = Binding(triangle_slot=np.full(model.num_triangles,
+                                                        motions[0].num_joints, np.int32),
+                                  num_joints=motions[0].num_joints, note="weights")
+            elif binding is None:
+                binding = bindings[key] = bind(model, motions[0], mapping)
         if binding.num_joints != motions[0].num_joints:
             raise ValueError(
                 f"binding: made for {binding.num_joints} joints, motion has "
                 f"{motions[0].num_joints}"
             )
-        lkey = (id(model),) + binding.key()
-        layout = self._layouts.get(lkey)
+        lkey = binding.key() + (skin, rest_frame)
+        if layout is not None:
+            from engine.skinning.weighted import WeightedLayout
+
+            if isinstance(layout, WeightedLayout) and skin != "rigid":
+                given = layout
+                gkey = (skin, rest_frame)
+                hit = self._given_layouts.get(gkey, [])
+                found = [derived for src, derived in hit if src is given]
+                if not found:  # held with its source, compared by identity
+                    found = [given.with_method("dqs" if skin == "dqs" else "lbs")]
+                    self._given_layouts.setdefault(gkey, []).append((given, found[0]))
+                layout = found[0]
+        else:
+            layout = layouts.get(lkey)
         if layout is None:
-            layout = build_layout(model, binding.triangle_slot, binding.num_joints)
-            self._layouts[lkey] = layout
+            if skin == "rigid":
+                layout = build_layout(model, binding.triangle_slot, binding.num_joints)
+            else:
+                from engine.skinning.autoweights import smooth_layout
+
+                smooth = layouts.get(lkey[:-2] + ("smooth", rest_frame))
+                if smooth is None:
+                    smooth = smooth_layout(model, motions[0], rest_frame)
+                layout = smooth.with_method("dqs" if skin == "dqs" else "lbs")  # type: ignore[attr-defined]
+            layouts[lkey] = layout
         if unit_scale == "auto":
             unit_scale = detect_unit_scale(motions[0])
         player = Player(
@@ -417,6 +467,14 @@ class Scene:
         self._changed()
         return ch
 
+    def _model_caches(self, model: Model) -> tuple[dict[tuple, Binding],
+                                                   dict[tuple, SkinLayout]]:
+        for m, bindings, layouts in self._models:
+            if m is model:
+                return bindings, layouts
+        self._models.append((model, {}, {}))
+        return self._models[-1][1], self._models[-1][2]
+
     def add_static(self, model: Model, placement: Placement | None = None) -> StaticInstance:
         """Add a model that does not animate."""
         st = StaticInstance(model, placement if placement is not None else Placement())
@@ -431,7 +489,7 @@ class Scene:
     def batches(self) -> list[SkinBatch]:
         """Characters grouped by shared layout, in order of first appearance (cached)."""
         if self._batches is None:
-            groups: dict[int, SkinBatch] = {}
+            groups: dict[int, SkinBatch] = {}  # by layout; the layouts live on meanwhile
             for ch in self.characters:
                 b = groups.get(id(ch.layout))
                 if b is None:
@@ -505,6 +563,24 @@ class Scene:
             s.model.num_vertices for s in self.statics
         )
 
+    def add_gltf(self, asset: Any, placement: Placement | None = None, *,
+                 skin: str = "smooth", fps: float = 30.0, name: str = "") -> list[Character]:
+        """Add a glTF file's skinned meshes as one character per animation set: its weighted
+        layout (``skin``: ``"smooth"`` LBS, ``"dqs"``, or ``"rigid"`` = heaviest influence)
+        played by its clips, each sampled at ``fps`` (see :mod:`engine.skinning.gltf_bind`).
+        A file without animations stands in its rest pose."""
+        from engine.animation.binding import Binding
+        from engine.skinning.gltf_bind import gltf_layout, gltf_motion
+
+        layout = gltf_layout(asset, "rigid" if skin == "rigid" else "smooth")
+        clips = asset.clips or [None]
+        motions = [gltf_motion(asset, c, fps) for c in clips]
+        binding = Binding(triangle_slot=np.zeros(asset.model.num_triangles, np.int32),
+                          num_joints=motions[0].num_joints, note="glTF skin")
+        return [self.add_character(asset.model, motions, placement, binding=binding,
+                                   layout=layout, skin="dqs" if skin == "dqs" else "smooth",
+                                   name=name or asset.source)]
+
     @classmethod
     def from_files(
         cls,
@@ -513,9 +589,11 @@ class Scene:
         *,
         spacing: float | None = None,
         unit_scale: float | str = 1.0,
+        skin: str = "rigid",
     ) -> Scene:
         """Every OBJ as a character playing all the BVHs (or as a static when there are none),
-        side by side along X, ``spacing`` apart (default: 1.2 times the widest model)."""
+        side by side along X, ``spacing`` apart (default: 1.2 times the widest model);
+        ``skin`` as in :meth:`add_character`."""
         models = [load_obj(p) for p in obj_paths]
         motions = [load_bvh(p) for p in bvh_paths]
         scene = cls()
@@ -531,8 +609,9 @@ class Scene:
             if motions:
                 # An OBJ whose groups match no joint follows the nearest bones
                 # instead of standing rigid (with a warning that says so).
-                binding = bind_or_autobind(m, motions[0])
-                scene.add_character(m, motions, pl, unit_scale=unit_scale, binding=binding)
+                binding = bind_or_autobind(m, motions[0]) if skin == "rigid" else None
+                scene.add_character(m, motions, pl, unit_scale=unit_scale, binding=binding,
+                                    skin=skin)
             else:
                 scene.add_static(m, pl)
         return scene
@@ -586,12 +665,15 @@ class CpuSceneSkinner:
         return [SkinnedBatch(b, s.positions, s.normals)
                 for b, s in zip(self.batches, self.skinners, strict=True)]
 
-    def reset_incremental(self) -> None:
-        """Put every vertex at its rest pose, where incremental playback starts."""
-        self._incremental = IncrementalPalettes(self.batches, reanchor_every=self.reanchor_every)
-        self._incremental.start(self._palettes)
+    def reset_incremental(self) -> IncrementalPalettes:
+        """Put every vertex at its rest pose, where incremental playback starts; returns
+        the new incremental state."""
+        incremental = IncrementalPalettes(self.batches, reanchor_every=self.reanchor_every)
+        incremental.start(self._palettes)
         for sk, pal in zip(self.skinners, self._palettes, strict=True):
             sk.absolute(pal)
+        self._incremental = incremental
+        return incremental
 
     def skin(self, form: Form = "absolute") -> list[SkinnedBatch]:
         """Skin the current pose in ``form``; returns :meth:`outputs`.
@@ -605,10 +687,11 @@ class CpuSceneSkinner:
         if self.scene.version != self._version:
             self._build()
         if form == "incremental":
-            if self._incremental is None:
-                self.reset_incremental()
-            assert self._incremental is not None
-            form = self._incremental.next(self._palettes)
+            incremental = self._incremental or self.reset_incremental()
+            form = incremental.next(self._palettes)
+            for batch, pal in zip(self.batches, self._palettes, strict=True):
+                if batch.weighted:  # no incremental form: the pose itself
+                    batch.palettes(pal)
         else:
             self._incremental = None
             for batch, pal in zip(self.batches, self._palettes, strict=True):

@@ -175,6 +175,11 @@ class _Clusters:
         return len(self.first) - 1
 
 
+def _sphere(rest: np.ndarray, piece: np.ndarray, weighted: bool) -> tuple[np.ndarray, float]:
+    centre, radius = bounding_sphere(rest[piece.reshape(-1)])
+    return centre, (1e30 if weighted else radius)
+
+
 class SceneRenderer:
     """Draws a :class:`engine.scene.Scene` with the GPU path; see the module docstring.
 
@@ -234,25 +239,24 @@ class SceneRenderer:
             workgroup_size=workgroup_size,
             packed_normals=packed_normals,
             slot_groups=slot_groups,
+            names=[b.model.source for b in self.batches],
         ) if self.batches else None
         self.packed_normals = packed_normals
         self.textures = TextureCache(ctx)
         defines = {"PACKED_NORMALS": int(packed_normals)}
-        # One program per (textured, two-sided): an untextured material samples no
-        # texture, a culled part (all its fragments front-facing) skips the flip
-        # of the normal for back faces. Each gives the pixels of the full program.
+        # One program per textured-or-not: an untextured material samples no texture
+        # (the same pixels: its white texel is exactly 1.0).
         self._programs = {
-            (tex, two): self._own(program(ctx, "raster/mesh.vert", "raster/mesh.frag",
-                                          {**defines, "TEXTURED": int(tex),
-                                           "TWO_SIDED": int(two)}))
-            for tex in (True, False) for two in (True, False)}
-        self._mesh = self._programs[True, True]
-        #: False: every material through the textured, two-sided program (0.1's way)
+            tex: self._own(program(ctx, "raster/mesh.vert", "raster/mesh.frag",
+                                   {**defines, "TEXTURED": int(tex)}))
+            for tex in (True, False)}
+        self._mesh = self._programs[True]
+        #: False: every material through the textured program (0.1's way)
         self.shader_variants = True
         self._lines = self._own(program(ctx, "raster/lines.vert", "raster/lines.frag"))
-        self._vaos: list[moderngl.VertexArray] = []  # with the full program
-        self._vaos_by: dict[tuple[bool, bool], list[moderngl.VertexArray]] = {
-            key: ([] if key != (True, True) else self._vaos) for key in self._programs}
+        self._vaos: list[moderngl.VertexArray] = []  # with the textured program
+        self._vaos_by: dict[bool, list[moderngl.VertexArray]] = {
+            True: self._vaos, False: []}
         self._opaque: list[_Draw] = []
         self._transparent: list[_Draw] = []
         self._cl = _Clusters()
@@ -347,6 +351,8 @@ class SceneRenderer:
             upright = all(np.linalg.det(np.asarray(ch.G, np.float64)[:3, :3]) > 0
                           for ch in batch.characters)
             rest = lay.rest_positions
+            # Blended vertices leave their heaviest slot's sphere: never culled, no LOD.
+            weighted = hasattr(lay, "weights")
             for part in lay.parts:
                 if part.count == 0:
                     continue
@@ -355,7 +361,7 @@ class SceneRenderer:
                 slot_of = lay.bone_index[tris[:, 0]]
                 slots = np.unique(slot_of)
                 pieces = [tris[slot_of == s] for s in slots]
-                spheres = [[self._cl.add_sphere(*bounding_sphere(rest[piece.reshape(-1)]),
+                spheres = [[self._cl.add_sphere(*_sphere(rest, piece, weighted),
                                                 palette_base + i * lay.num_slots + int(s))
                             for s, piece in zip(slots, pieces, strict=True)]
                            for i in range(n)]
@@ -548,6 +554,8 @@ class SceneRenderer:
                              "was built; build a new SceneRenderer")
         if self.skin is None:
             return
+        if self.skin.weighted:  # weighted layouts have no incremental form (SkinPass)
+            form = "absolute"
         views = self.skin.palette_views()
         applied: Form = form
         if form == "incremental":
@@ -651,13 +659,11 @@ class SceneRenderer:
         w, h = fbo.viewport[2:] if fbo.viewport else fbo.size
         return w / max(h, 1)
 
-    def _set_material(self, m: Material, culled: bool = False) -> list[moderngl.VertexArray]:
-        """Set ``m``'s uniforms and texture for a draw whose back faces are ``culled``;
-        returns the VAOs of the program it needs."""
+    def _set_material(self, m: Material) -> list[moderngl.VertexArray]:
+        """Set ``m``'s uniforms and texture; returns the VAOs of the program it needs."""
         tex = self.textures.get(m)
         textured = tex is not None or not self.shader_variants
-        key = (textured, not (culled and self.shader_variants))
-        prog = self._programs[key]
+        prog = self._programs[textured]
         prog["ka"].value = tuple(m.ka)
         prog["kd"].value = tuple(m.kd)
         prog["ks"].value = tuple(m.ks)
@@ -666,7 +672,7 @@ class SceneRenderer:
         prog["opacity"].value = float(m.d)
         if textured:
             (tex or self.textures.white).use(bindings.TEXTURE_DIFFUSE)
-        return self._vaos_by[key]
+        return self._vaos_by[textured]
 
     def _transparent_order(self) -> list[_Draw]:
         eye = self.camera.eye
@@ -752,9 +758,7 @@ class SceneRenderer:
             prog["light_position"].value = tuple(np.asarray(self.light_position, np.float64))
             prog["light_color"].value = tuple(self.light_color)
             prog["ambient_light"].value = tuple(self.ambient_light)
-        for (textured, _), prog in self._programs.items():
-            if textured:
-                prog["diffuse_map"].value = bindings.TEXTURE_DIFFUSE
+        self._programs[True]["diffuse_map"].value = bindings.TEXTURE_DIFFUSE
 
         visible = self._visible(vp)
         ctx.enable(moderngl.DEPTH_TEST)
@@ -763,7 +767,6 @@ class SceneRenderer:
         ctx.wireframe = self.wireframe
         culling = None
         material = None
-        material_culled = False
         drawn = draws = 0
         try:
             # Culling: closed parts first, open ones (ground planes, mostly behind
@@ -777,9 +780,9 @@ class SceneRenderer:
                 if cull is not culling:
                     (ctx.enable if cull else ctx.disable)(moderngl.CULL_FACE)
                     culling = cull
-                if d.material is not material or cull is not material_culled:
-                    vaos = self._set_material(d.material, cull)
-                    material, material_culled = d.material, cull
+                if d.material is not material:
+                    vaos = self._set_material(d.material)
+                    material = d.material
                 drawn_now, draws_now = self._render_runs(vaos[d.vao], d, starts, stops)
                 drawn += drawn_now
                 draws += draws_now
