@@ -1,8 +1,8 @@
 """What playback reads from a motion, and the one sampler and crowd composer.
 
-* :class:`Track`: a motion's local pose as flat tables, ``quats`` (F, J, 4) and
-  ``trans`` (F, J, 3) float64 (read-only, built once per motion and rest frame,
-  or read frame by frame when a table would exceed :data:`TABLE_BYTES`), its
+* :class:`Track`: a motion's local pose as one flat table, ``[quaternion,
+  translation]`` rows (F, J, 7) float64 (read-only, built once per motion and rest
+  frame, or read frame by frame when it would exceed :data:`TABLE_BYTES`), its
   :class:`~engine.animation.pose.Skeleton` plan and its rest pose;
 * :func:`frame_pair`: the one sampler, a fractional frame position as two frames
   and a weight, wrapping the last frame into the first when looping;
@@ -84,11 +84,12 @@ class Track:
         self.frame_time = motion.frame_time
         roots = np.flatnonzero(self.skeleton.parents < 0)
         self.roots = roots
-        self.quats: np.ndarray | None = None
-        self.trans: np.ndarray | None = None
+        #: (F, J, 7) ``[quaternion, translation]`` rows of every frame, or None when
+        #: the motion is too long for a table (then each row is read from the file's).
+        self.table: np.ndarray | None = None
         if self.num_frames * self.num_joints * 56 <= TABLE_BYTES:
-            self.quats = _readonly(pose.local_quaternions(motion))
-            self.trans = _readonly(pose.local_translations(motion))
+            self.table = _readonly(np.concatenate(
+                [pose.local_quaternions(motion), pose.local_translations(motion)], axis=-1))
         if rest_frame is None:
             key = (self.skeleton.key, motion.offsets.tobytes())
             rest = _RESTS.get(key)
@@ -115,17 +116,23 @@ class Track:
             tracks[rest_frame] = cls(motion, rest_frame)
         return tracks[rest_frame]
 
+    def row(self, frame: int, root_motion: bool = True) -> np.ndarray:
+        """(J, 7) float64 frame ``frame``'s local pose, ``[quaternion (w, x, y, z),
+        translation]`` per joint."""
+        if self.table is not None:
+            r = self.table[frame]
+        else:
+            r = np.concatenate([pose.local_quaternions(self.motion, frame)[0],
+                                pose.local_translations(self.motion, frame)[0]], axis=-1)
+        if not root_motion:
+            r = r.copy()
+            r[self.roots, 4::2] = self.rest_trans[self.roots, ::2]
+        return r
+
     def local(self, frame: int, root_motion: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Frame ``frame``'s local pose: (J, 4) quaternions, (J, 3) translations."""
-        if self.quats is not None and self.trans is not None:
-            q, t = self.quats[frame], self.trans[frame]
-        else:
-            q = pose.local_quaternions(self.motion, frame)[0]
-            t = pose.local_translations(self.motion, frame)[0]
-        if not root_motion:
-            t = t.copy()
-            t[self.roots, ::2] = self.rest_trans[self.roots, ::2]
-        return q, t
+        r = self.row(frame, root_motion)
+        return r[:, :4], r[:, 4:]
 
     def sample(self, position: float, root_motion: bool = True,
                loop: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -164,25 +171,24 @@ def compose_poses(players: Sequence[Player], G: np.ndarray) -> list[np.ndarray]:
 def _compose_group(players: Sequence[Player], G: np.ndarray) -> np.ndarray:
     n = len(players)
     track = players[0].track
-    nj = track.num_joints
-    q01 = np.empty((2, n, nj, 4))
-    t01 = np.empty((2, n, nj, 3))
+    qt = np.empty((2, n, track.num_joints, 7))  # frames f0, f1: [quaternion, translation]
     w = np.zeros((n, 1))
     rest_inverse = []
     for k, p in enumerate(players):
         tr = p.track
         s = p.sample_frames()
         if s is None:
-            q01[:, k], t01[:, k] = p.local_pose()
+            q, t = p.local_pose()
+            qt[:, k, :, :4], qt[:, k, :, 4:] = q, t
         else:
             f0, f1, w[k, 0] = s
-            q01[0, k], t01[0, k] = tr.local(f0, p.root_motion)
-            q01[1, k], t01[1, k] = tr.local(f1, p.root_motion)
+            qt[0, k] = tr.row(f0, p.root_motion)
+            qt[1, k] = tr.row(f1, p.root_motion)
         rest_inverse.append(tr.rest_inverse)
-    q = quat.slerp_rows(q01, w)
-    t = t01[1] - t01[0]
+    q = quat.slerp_rows(qt[..., :4], w)
+    t = qt[1, ..., 4:] - qt[0, ..., 4:]
     t *= w[..., None]
-    t += t01[0]
+    t += qt[0, ..., 4:]
     world = track.skeleton.world_from_local(q, t, G)
     shared = all(r is rest_inverse[0] for r in rest_inverse)
     return np.matmul(world, rest_inverse[0] if shared else np.stack(rest_inverse), out=world)
