@@ -82,14 +82,17 @@ def scene_from_args(args: argparse.Namespace):
     from engine.scene import Scene
 
     if gltfs:
-        if objs or bvhs:
-            raise GpuskinError(f"{gltfs[0]}: give glTF files on their own (their animations "
-                               "play them), not with OBJ or BVH files")
-        return _gltf_scene(gltfs, skin or "smooth", spacing)
+        if objs:
+            raise GpuskinError(f"{gltfs[0]}: give glTF files with BVH files (retargeted onto "
+                               "their skins by joint name) or on their own, not with OBJ files")
+        return _gltf_scene(gltfs, bvhs, skin or "smooth", spacing)
     if objs:
         _same_skeletons(bvhs)
-        return Scene.from_files(objs, bvhs, spacing=spacing, unit_scale=unit_scale,
-                                skin=skin or "rigid")
+        scene = Scene.from_files(objs, bvhs, spacing=spacing, unit_scale=unit_scale,
+                                 skin=skin or "rigid")
+        if bvhs:
+            _warn_size_mismatch(scene, objs, bvhs[0])
+        return scene
     return _bone_mesh_scene(bvhs, unit_scale)
 
 
@@ -109,22 +112,50 @@ def _same_skeletons(bvhs: list[str]) -> None:
                 f"with separate models in a scene file")
 
 
-def _gltf_scene(paths: list[str], skin: str, spacing: float | None):
-    """Each glTF file as a character playing its animations, side by side along X."""
+def _gltf_scene(paths: list[str], bvhs: list[str], skin: str, spacing: float | None):
+    """Each glTF file as a character playing its animations (or the BVHs, retargeted by
+    joint name), side by side along X."""
     import numpy as np
 
+    from engine.formats import load_bvh
     from engine.formats.gltf import load_gltf
     from engine.scene import Placement, Scene
 
     assets = [load_gltf(p) for p in paths]
+    motions = [load_bvh(p) for p in bvhs]
     if spacing is None:
         widths = [float(np.ptp(a.model.positions[:, 0])) if a.model.num_vertices else 1.0
                   for a in assets]
         spacing = 1.2 * max(widths, default=1.0)
     scene = Scene()
     for i, asset in enumerate(assets):
-        scene.add_gltf(asset, Placement(position=(i * spacing, 0.0, 0.0)), skin=skin)
+        try:
+            scene.add_gltf(asset, Placement(position=(i * spacing, 0.0, 0.0)), skin=skin,
+                           motions=motions)
+        except ValueError as exc:  # no joint names in common
+            raise GpuskinError(str(exc)) from None
     return scene
+
+
+def _warn_size_mismatch(scene, objs: list[str], bvh: str) -> None:
+    """One warning per model more than 3x taller or shorter than its skeleton (same
+    file units: a unit mix-up, and the mesh flies off its bones), with both sizes."""
+    import warnings
+
+    import numpy as np
+
+    from engine.animation.units import SIZE_MISMATCH, rest_height, size_mismatch
+    from engine.formats.errors import LoadWarning
+
+    for path, ch in zip(objs, scene.characters, strict=False):
+        p = ch.model.positions
+        model_h = float(np.ptp(p[:, 1])) if len(p) else 0.0
+        skel_h = rest_height(ch.motions[0])
+        if size_mismatch(model_h, skel_h):
+            warnings.warn(LoadWarning(
+                f"{path}: the model is {model_h:.4g} units tall, its skeleton {skel_h:.4g} "
+                f"({bvh}), more than {SIZE_MISMATCH:g}x apart: are they in the same unit? "
+                f"(scale the OBJ, or it will not follow its bones)"), stacklevel=2)
 
 
 def _bone_mesh_scene(bvhs: list[str], unit_scale: float | str):

@@ -48,6 +48,7 @@ from engine.formats.text import (
     NUMBER,
     NameDecoder,
     check_text,
+    count_tokens,
     cut_comment,
     parse_number,
     read_bytes,
@@ -81,6 +82,8 @@ MAP_OPTIONS: dict[str, tuple[int, int, bool]] = {
     "-type": (1, 1, False),
 }
 
+#: More values than any MTL statement takes (map_Kd with all its options).
+_MOST_VALUES = 64
 _SILENT = frozenset({"ni", "tf", "sharpness"})
 _COLOURS = {"ka": "ka", "kd": "kd", "ks": "ks", "ke": "ke"}
 
@@ -213,6 +216,9 @@ def parse_mtl(
                                               "before any newmtl; ignored")
             continue
         mat = block.material
+        if len(body) > 65536 and count_tokens(body) > _MOST_VALUES:
+            raise ParseError(source, line, f"'{kw_raw.decode()}' has {count_tokens(body)} "
+                                           f"values; no statement takes more than {_MOST_VALUES}")
         tokens = body.split()
         if kw in _COLOURS:
             colour = _colour(kw_raw, tokens, source, line, warner)
@@ -355,6 +361,16 @@ def find_file(written: str, folders: list[str | None]) -> tuple[str, str] | None
     return None
 
 
+#: Texture paths :func:`check_textures` has warned about as missing: the GPU layer
+#: does not warn about them a second time when it finds no file to upload.
+_REPORTED_MISSING: set[str] = set()
+
+
+def reported_missing(path: str) -> bool:
+    """Whether :func:`check_textures` has warned that texture ``path`` is missing."""
+    return path in _REPORTED_MISSING
+
+
 def check_textures(materials: dict[str, Material], source: str,
                    obj_dir: str | None = None) -> None:
     """Find each material's ``map_kd`` file; warn (LoadWarning) for those that are
@@ -376,6 +392,7 @@ def check_textures(materials: dict[str, Material], source: str,
             moved.append((mat.map_kd or "", os.path.basename(found[0]), found[1]))
             mat.map_kd = os.path.relpath(found[0], mat.base_dir)
             continue
+        _REPORTED_MISSING.add(path)
         warnings.warn(f"{source}: material '{mat.name}': texture '{mat.map_kd}' "
                       f"not found ({path})", LoadWarning, stacklevel=3)
     if moved:
