@@ -32,6 +32,22 @@ API (attributes are plain values the caller may set any time):
 * ``draw(framebuffer=None)``: opaque parts (one draw per material part, all
   instances of a batch in it), then the transparent parts (``d < 1``) back to
   front with depth writes off, then the lines;
+* ``culling`` (default True): back faces of parts found closed and wound outward
+  at load are culled (open parts stay two-sided), and clusters (a part's
+  triangles driven by one palette slot, or one group of a static model) whose
+  bounding sphere, moved by the current pose, is outside the view are not
+  drawn; the visible clusters of a draw go in as few index ranges as they
+  make; neither changes a pixel (tests/test_culling.py);
+* ``lod``: built when the renderer is made with ``lod=True`` (off by default:
+  offline renders keep full detail), far instances are drawn with coarser
+  index sets over the same vertices (:mod:`engine.gpu.lod`;
+  ``lod_thresholds`` in pixels of the view's height, ``lod_hysteresis``);
+* ``shader_variants`` (default True): untextured materials go through a
+  program that samples no texture (the same pixels); False draws every
+  material with the textured program, as 0.1 did;
+* ``stats``: ``{"drawn", "submitted", "draws"}`` of the last ``draw``: triangles
+  sent to GL, triangles of the full-detail scene, draw calls;
+* ``read_depth()``: the depth of the last ``render_image`` (no MSAA);
 * ``render_image() -> (H, W, 3) uint8``: draw into the offscreen target (4x MSAA
   where the driver allows), resolve, read back;
 * ``read_positions(batch) / read_normals(batch) -> (N, V, 3) float32``: the GPU output;
@@ -228,15 +244,19 @@ class SceneRenderer:
         self.packed_normals = packed_normals
         self.textures = TextureCache(ctx)
         defines = {"PACKED_NORMALS": int(packed_normals)}
-        self._mesh = self._own(program(ctx, "raster/mesh.vert", "raster/mesh.frag", defines))
-        # The same program for materials with no texture: no sampling of a white one.
-        self._mesh_plain = self._own(program(ctx, "raster/mesh.vert", "raster/mesh.frag",
-                                             {**defines, "TEXTURED": 0}))
-        #: False: every material through the textured program (0.1's way), for comparison
+        # One program per textured-or-not: an untextured material samples no texture
+        # (the same pixels: its white texel is exactly 1.0).
+        self._programs = {
+            tex: self._own(program(ctx, "raster/mesh.vert", "raster/mesh.frag",
+                                   {**defines, "TEXTURED": int(tex)}))
+            for tex in (True, False)}
+        self._mesh = self._programs[True]
+        #: False: every material through the textured program (0.1's way)
         self.shader_variants = True
         self._lines = self._own(program(ctx, "raster/lines.vert", "raster/lines.frag"))
         self._vaos: list[moderngl.VertexArray] = []  # with the textured program
-        self._plain_vaos: list[moderngl.VertexArray] = []  # the same, untextured program
+        self._vaos_by: dict[bool, list[moderngl.VertexArray]] = {
+            True: self._vaos, False: []}
         self._opaque: list[_Draw] = []
         self._transparent: list[_Draw] = []
         self._cl = _Clusters()
@@ -305,7 +325,8 @@ class SceneRenderer:
         if not indices.size:  # GL has no empty buffers; nothing will be drawn from it
             indices = np.zeros(3, np.uint32)
         ibo = self._own(self.ctx.buffer(indices.tobytes()))
-        for prog, vaos in ((self._mesh, self._vaos), (self._mesh_plain, self._plain_vaos)):
+        for key, prog in self._programs.items():
+            vaos = self._vaos_by[key]
             content = [(vertex_buffer, self._fmt(), "in_position", "in_normal")]
             if "in_uv" in prog:  # the untextured program has no use for UVs
                 content.append((uv_buffer, "2f", "in_uv"))
@@ -642,7 +663,7 @@ class SceneRenderer:
         """Set ``m``'s uniforms and texture; returns the VAOs of the program it needs."""
         tex = self.textures.get(m)
         textured = tex is not None or not self.shader_variants
-        prog = self._mesh if textured else self._mesh_plain
+        prog = self._programs[textured]
         prog["ka"].value = tuple(m.ka)
         prog["kd"].value = tuple(m.kd)
         prog["ks"].value = tuple(m.ks)
@@ -651,8 +672,7 @@ class SceneRenderer:
         prog["opacity"].value = float(m.d)
         if textured:
             (tex or self.textures.white).use(bindings.TEXTURE_DIFFUSE)
-            return self._vaos
-        return self._plain_vaos
+        return self._vaos_by[textured]
 
     def _transparent_order(self) -> list[_Draw]:
         eye = self.camera.eye
@@ -732,13 +752,13 @@ class SceneRenderer:
         fbo.clear(*self.background, 1.0, depth=1.0)
         vp = self.camera.view_projection(self.size[0] / self.size[1])
         vp_bytes = vp.T.astype(np.float32).tobytes()
-        for prog in (self._mesh, self._mesh_plain):
+        for prog in self._programs.values():
             prog["view_projection"].write(vp_bytes)
             prog["eye"].value = tuple(self.camera.eye)
             prog["light_position"].value = tuple(np.asarray(self.light_position, np.float64))
             prog["light_color"].value = tuple(self.light_color)
             prog["ambient_light"].value = tuple(self.ambient_light)
-        self._mesh["diffuse_map"].value = bindings.TEXTURE_DIFFUSE
+        self._programs[True]["diffuse_map"].value = bindings.TEXTURE_DIFFUSE
 
         visible = self._visible(vp)
         ctx.enable(moderngl.DEPTH_TEST)
