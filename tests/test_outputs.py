@@ -250,3 +250,31 @@ def test_demo_headless_never_overwrites_without_force(tmp_path):
     assert done.returncode == 0, done.stderr
     assert Image.open(tmp_path / "gpuskin-demo.png").size == (64, 36)
     assert not (tmp_path / "gpuskin-demo-3.png").exists()
+
+
+def test_bench_out_to_an_unwritable_place_fails_before_measuring(tmp_path, monkeypatch,
+                                                                 capsys):
+    from engine.benchmarks import suite
+
+    def measure(*args, **kwargs):
+        raise AssertionError("the benchmark ran although its --out cannot be written")
+
+    monkeypatch.setattr(suite, "run", measure)
+    (tmp_path / "file").write_text("x")
+    assert main(["bench", "--quick", "--out", str(tmp_path / "file" / "r.json")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot write" in err[0]
+
+
+def test_demo_export_to_an_unwritable_place_is_one_line(capsys):
+    assert main(["demo", "--export", "/proc/gpuskin-demo", "--detail", "0.1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot write" in err[0] and "/proc" in err[0]
+
+
+@pytest.mark.gl
+def test_export_writes_every_file_safely(tmp_path, capsys):
+    out = tmp_path / "new" / "demo"
+    assert main(["demo", "--export", str(out), "--detail", "0.1"]) == 0
+    assert (out / "scene.toml").is_file() and _leftovers(out) == []
+    assert f"created directory {out}" in capsys.readouterr().err
