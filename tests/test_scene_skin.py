@@ -201,3 +201,15 @@ Frame Time: 0.04
                    .replace("JOINT B", "JOINT Y").replace("JOINT C", "JOINT Z"))
     assert main(["bake", str(tmp_path / "chain.gltf"), str(bad), "--frames", "0:2", "-o",
                  str(out)]) == 2
+
+
+def test_demo_instances_take_a_skin():
+    from engine.demo import build_demo
+
+    demo = build_demo(detail=0.3)
+    for inst in demo.spec.instances:
+        inst.skin = "dqs"
+    scene = demo.scene()
+    assert scene.batches() and all(b.method == "dqs" for b in scene.batches())
+    out = CpuSceneSkinner(scene).skin()
+    assert all(np.isfinite(r.positions).all() for r in out)

@@ -151,6 +151,9 @@ class SkinPass:
         self.names = list(names or [f"batch {b}" for b in range(len(self.layouts))])
         if self.weighted and slot_groups:
             raise ValueError("slot_groups: not available with weighted layouts")
+        if self.weighted and any(lay.num_slots > 0x10000 for lay in self.layouts):
+            raise ValueError("layouts: a weighted layout's slots are 16-bit on the GPU "
+                             "(at most 65536 palette entries)")
         self.influences = max((lay.num_influences for lay in self.layouts
                                if isinstance(lay, WeightedLayout)), default=4)
         self.stride_words = 4 if packed_normals else 6
