@@ -247,3 +247,23 @@ def test_the_untextured_program_gives_the_textured_programs_pixels(ctx):
         assert np.array_equal(r.render_image(), one)
     finally:
         r.release()
+
+
+@pytest.mark.gl
+def test_wireframe_keeps_back_edges_culling_or_not(ctx):
+    from engine.demo import build_demo_scene
+    from engine.gpu.render import SceneRenderer
+
+    scene = build_demo_scene(detail=0.5)
+    scene.advance(0.4)
+    r = SceneRenderer(ctx, scene, SWEEP_SIZE, samples=0)
+    try:
+        r.camera.look_at((0.0, 3.9, 12.0), (0.0, 1.0, 0.0))
+        r.camera.near, r.camera.far = 0.1, 150.0
+        r.wireframe = True
+        r.culling = False
+        full = r.render_image()
+        r.culling = True  # back faces' edges show through a wireframe: none culled
+        assert np.array_equal(r.render_image(), full)
+    finally:
+        r.release()
