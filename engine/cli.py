@@ -16,7 +16,7 @@ import logging
 import sys
 import warnings
 
-from engine.formats.errors import GpuskinError, LoadWarning
+from engine.formats.errors import GpuskinError, LoadWarning, one_line
 
 #: Subcommand modules under engine.commands, in the order ``--help`` lists them.
 COMMANDS = ("demo", "view", "render", "check", "info", "bench", "batch", "bake")
@@ -24,7 +24,7 @@ COMMANDS = ("demo", "view", "render", "check", "info", "bench", "batch", "bake")
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
     if issubclass(category, LoadWarning):
-        print(f"warning: {message}", file=sys.stderr)
+        print(f"warning: {one_line(str(message))}", file=sys.stderr)
     else:
         sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
 

@@ -25,7 +25,7 @@ import pytest
 
 HERE = Path(__file__).parent
 DATA = HERE / "data"
-CASES_PER_SEED = 48
+CASES_PER_SEED = int(os.environ.get("GPUSKIN_FUZZ_CASES", "48"))
 #: Per child process (all the cases of one seed).
 TIMEOUT_S = 60
 MEMORY_CAP = 2 << 30

@@ -278,3 +278,17 @@ def test_statements_of_millions_of_values_are_refused_with_their_count():
         engine.parse_mtl(b"newmtl a\nKd " + b"0.5 " * 2_000_000 + b"\n", source="m.mtl")
     assert (info.value.line, info.value.message) == (
         2, "'Kd' has 2000000 values; no statement takes more than 64")
+
+
+def test_names_with_line_breaking_characters_stay_on_one_line(tmp_path, capsys):
+    # Found by the fuzz: a form feed or NEL inside a name split a warning in two.
+    path = tmp_path / "m.mtl"
+    path.write_bytes(b"newmtl a\nK\x1cq 1\nKd 1 1 1\n")
+    assert main(["info", str(path)]) == 0
+    assert capsys.readouterr().err == (
+        f"warning: {path}:2: 'K\\x1cq' is not supported; ignored\n")
+    bvh = tmp_path / "b.bvh"
+    bvh.write_bytes(b"HIERARCHY\nROOT a\xc2\x85b\n{\nOFFSET 0 0 0\nCHANNELS 0\n}\nROOT a\xc2\x85b\n")
+    assert main(["info", str(bvh)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "\\x85" in err

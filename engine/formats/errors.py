@@ -6,6 +6,19 @@ user needs: ``path:line: what is wrong``.
 
 from __future__ import annotations
 
+import re
+
+#: Characters that would end or garble a one-line message: C0 controls but the
+#: tab, DEL, C1 controls (NEL among them) and the Unicode line separators.
+_BREAKS = re.compile("[\x00-\x08\x0a-\x1f\x7f-\x9f\u2028\u2029]")
+
+
+def one_line(text: str) -> str:
+    """``text`` with every character that could break its line escaped
+    (``\\x0c``), so a name quoted from a hostile file stays one line."""
+    return _BREAKS.sub(lambda m: f"\\x{ord(m.group()):02x}" if ord(m.group()) < 256
+                       else f"\\u{ord(m.group()):04x}", text)
+
 
 class GpuskinError(Exception):
     """An error whose message is meant for the user as it is (the CLI prints it
@@ -25,8 +38,8 @@ class ParseError(GpuskinError, ValueError):
     def __init__(self, source: str, line: int, message: str) -> None:
         self.source = str(source)
         self.line = int(line)
-        self.message = message
-        super().__init__(f"{self.source}:{self.line}: {message}")
+        self.message = one_line(message)
+        super().__init__(f"{self.source}:{self.line}: {self.message}")
 
     def __reduce__(self):  # keep pickling (multiprocessing, pytest-xdist) working
         return (type(self), (self.source, self.line, self.message))
