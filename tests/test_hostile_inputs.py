@@ -288,7 +288,8 @@ def test_names_with_line_breaking_characters_stay_on_one_line(tmp_path, capsys):
     assert capsys.readouterr().err == (
         f"warning: {path}:2: 'K\\x1cq' is not supported; ignored\n")
     bvh = tmp_path / "b.bvh"
-    bvh.write_bytes(b"HIERARCHY\nROOT a\xc2\x85b\n{\nOFFSET 0 0 0\nCHANNELS 0\n}\nROOT a\xc2\x85b\n")
+    bvh.write_bytes(b"HIERARCHY\nROOT a\xc2\x85b\n{\nOFFSET 0 0 0\nCHANNELS 0\n}\n"
+                    b"ROOT a\xc2\x85b\n")
     assert main(["info", str(bvh)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "\\x85" in err
