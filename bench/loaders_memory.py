@@ -89,25 +89,43 @@ def _relative_faces(path: Path) -> None:
     path.write_text("".join(out))
 
 
+FACES = ("convex", "wavy", "spiky", "random", "random_off", "comb")
+
+
 def big_face_ms(n: int = 100_000) -> dict[str, float]:
-    """Median ms of parse_obj on one face of n corners (convex, wavy, spiky, random), and
+    """Median ms of parse_obj on one face of n corners (the shapes of FACES), and
     on the same corners as n - 2 triangles (the baseline)."""
     import engine
 
     t = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
     out: dict[str, float] = {}
+
+    def ring(r: np.ndarray, a: np.ndarray) -> np.ndarray:
+        return np.c_[r * np.cos(a), r * np.sin(a)]
+
     # Radius 1000 so that %.6f rounding leaves the convex one convex. "wavy": a
     # cap with 50 concave stretches; "spiky": 50k spikes, earcut's worst case.
-    # "random": radii at random, the angles not quite even (star-shaped from a
-    # point that is not its centroid), which earcut cuts.
+    # "random": radii at random, the angles not quite even (star-shaped from the
+    # origin, a thin kernel that misses its centroid); "random_off": the same
+    # moved off the origin; "comb": 25k teeth of random heights, star-shaped
+    # from no point.
     rng = np.random.default_rng(0)
-    for name, r in (("spiky", 1000.0 + 400.0 * (np.arange(n) % 2)),
-                    ("wavy", 1000.0 + 100.0 * np.sin(50 * t)),
-                    ("random", 1000.0 + 1000.0 * rng.random(n)),
-                    ("convex", np.full(n, 1000.0))):
-        a = np.sort(rng.random(n)) * 2 * np.pi if name == "random" else t
-        verts = "".join(f"v {x:.6f} {y:.6f} 0\n" for x, y in zip(r * np.cos(a), r * np.sin(a),
-                                                                strict=True))
+    a = np.sort(rng.random(n)) * 2 * np.pi
+    r_random = 1000.0 + 1000.0 * rng.random(n)
+    teeth = n // 4
+    xs = np.arange(teeth) * 2.0
+    h = 1.0 + 9.0 * rng.random(teeth)
+    comb = np.stack([np.c_[xs, np.ones(teeth)], np.c_[xs, h + 1], np.c_[xs + 1, h + 1],
+                     np.c_[xs + 1, np.ones(teeth)]], axis=1).reshape(-1, 2)[: n - 2]
+    comb = np.r_[comb, [[comb[-1, 0], 0.0], [0.0, 0.0]]][::-1]
+    shapes = {"spiky": ring(1000.0 + 400.0 * (np.arange(n) % 2), t),
+              "wavy": ring(1000.0 + 100.0 * np.sin(50 * t), t),
+              "random": ring(r_random, a),
+              "random_off": ring(r_random, a) + [300.0, -200.0],
+              "comb": comb,
+              "convex": ring(np.full(n, 1000.0), t)}
+    for name, xy in shapes.items():
+        verts = "".join(f"v {x:.6f} {y:.6f} 0\n" for x, y in xy)
         face = "f " + " ".join(map(str, range(1, n + 1))) + "\n"
         tris = "".join(f"f 1 {i} {i + 1}\n" for i in range(2, n))
         out[f"{name}_face_ms"] = median_ms(lambda v=verts, f=face: engine.parse_obj(v + f),
@@ -116,6 +134,35 @@ def big_face_ms(n: int = 100_000) -> dict[str, float]:
             out["triangles_ms"] = median_ms(lambda v=verts, f=tris: engine.parse_obj(v + f),
                                             repeat=5)
     return out
+
+
+def _faces_src(src: str) -> dict[str, float]:
+    """big_face_ms of the engine package of another source tree, in a child."""
+    got = subprocess.run([sys.executable, __file__, "--faces-only", "--json"],
+                         capture_output=True, text=True, check=True,
+                         env={"OPENBLAS_NUM_THREADS": "1", "PATH": "", "PYTHONPATH": src})
+    return dict(json.loads(got.stdout)["big_face"])
+
+
+def _faces_only(args: argparse.Namespace) -> int:
+    runs = {"this tree": big_face_ms()}
+    if args.compare_src:
+        runs[args.compare_src] = _faces_src(args.compare_src)
+    if args.json:
+        print(json.dumps({"big_face": runs["this tree"], "runs": runs}, indent=2))
+        return 0
+    _print_faces(runs)
+    return 0
+
+
+def _print_faces(runs: dict[str, dict[str, float]]) -> None:
+    print("one face of 100k corners (median ms of parse_obj, and / the same corners as "
+          "99,998 triangles in that tree):")
+    print(f"  {'face':<12}" + "".join(f"{name:>30}" for name in runs))
+    for key in (*(f"{f}_face_ms" for f in FACES), "triangles_ms"):
+        cells = (f"{faces[key]:>20.1f} ms {faces[key] / faces['triangles_ms']:>5.2f}x"
+                 for faces in runs.values())
+        print(f"  {key[:-3]:<12}" + "".join(cells))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -129,7 +176,11 @@ def main(argv: list[str] | None = None) -> int:
                    help="also measure the engine package of another source tree (e.g. an "
                         "older version exported with git archive)")
     p.add_argument("--memory-only", action="store_true", help="skip the large-face timing")
+    p.add_argument("--faces-only", action="store_true",
+                   help="only the large-face timing (of --compare-src too)")
     args = p.parse_args(argv)
+    if args.faces_only:
+        return _faces_only(args)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "big.obj"
         counts = write_big_obj(path, patches=args.patches)
@@ -156,11 +207,7 @@ def main(argv: list[str] | None = None) -> int:
     print("(peak - before) / file size; before = resident after the imports")
     if not faces:
         return 0
-    base = faces["triangles_ms"]
-    print("one face of 100k corners (median ms, and / the same corners as 99,998 triangles):")
-    for key in ("convex_face_ms", "wavy_face_ms", "spiky_face_ms", "random_face_ms",
-                "triangles_ms"):
-        print(f"  {key[:-3]:<16}{faces[key]:>8.1f} ms  {faces[key] / base:>5.2f}x")
+    _print_faces({"this tree": faces})
     return 0
 
 

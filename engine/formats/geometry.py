@@ -58,12 +58,9 @@ def triangulate(pos: np.ndarray, cv: np.ndarray, counts: np.ndarray) -> np.ndarr
 
 
 #: Polygons up to this many corners are ear-clipped here; larger ones are cut
-#: by the convex test or by earcut, whose cost grows as n log n, not n².
+#: by the convex test, the star rounds or a constrained Delaunay triangulation,
+#: whose cost grows as n log n, not n².
 EAR_CLIP_MAX = 64
-#: Radians the boundary of a large polygon may turn back, in all, and the
-#: polygon still count as convex (3 degrees: the wiggle of a 100k-corner
-#: circle written with 6 decimals is under 1).
-CONVEX_TOLERANCE = 0.05
 
 
 def triangulate_polygon(points: np.ndarray) -> np.ndarray:
@@ -72,10 +69,12 @@ def triangulate_polygon(points: np.ndarray) -> np.ndarray:
     Up to :data:`EAR_CLIP_MAX` corners: :func:`ear_clip`. Larger, in the
     best-fit plane: the fan from corner 0 when the polygon is convex (what ear
     clipping gives too); vectorised rounds of ears when it is star-shaped from
-    its centroid (:func:`_star_ears`: gears, flowers, spikes); else mapbox's
-    earcut on the projection. When earcut cannot cut it into ``n - 2``
-    triangles (self-intersecting or degenerate input), the fan. Memory is
-    linear in n; time O(n) per round, earcut's O(n log n) typically.
+    its centroid (:func:`_star_ears`: gears, flowers, spikes); else Shewchuk's
+    Triangle (a constrained Delaunay triangulation of the boundary, no vertex
+    added: O(n log n) on any simple polygon, where mapbox's earcut takes
+    seconds on a 100k-corner comb or random star). When Triangle cannot cut it
+    into ``n - 2`` triangles of its corners (self-intersecting input, repeated
+    corners), earcut; when neither can, the fan. Memory is linear in n.
     """
     p = np.asarray(points, np.float64)
     n = len(p)
@@ -90,16 +89,19 @@ def triangulate_polygon(points: np.ndarray) -> np.ndarray:
         return fan
     if _convex(xy):
         return fan
-    star = _star_ears(xy)
-    if star is not None:
-        return star
-    got = _earcut(xy, np.arange(n))
+    # From its centroid, else from the origin of its coordinates (a face
+    # modelled round it, whose kernel may be too thin to hold the centroid).
+    for k in (xy.mean(axis=0), np.zeros(2)):
+        star = _star_ears(xy, k)
+        if star is not None:
+            return star
+    got = _cut(xy, np.arange(n))
     return fan if got is None else got
 
 
-def _star_ears(xy: np.ndarray) -> np.ndarray | None:
-    """Triangles of a polygon (counter-clockwise) that is star-shaped from its
-    centroid, or None when it is not (or the rounds stall).
+def _star_ears(xy: np.ndarray, k: np.ndarray) -> np.ndarray | None:
+    """Triangles of a polygon (counter-clockwise) that is star-shaped from the
+    point k, or None when it is not (or the rounds stall).
 
     Seen from a point k of its kernel, a star-shaped polygon's corners turn
     strictly counter-clockwise, once round; and then every convex corner whose
@@ -109,7 +111,6 @@ def _star_ears(xy: np.ndarray) -> np.ndarray | None:
     a few O(n) rounds where earcut would search (a face of 50,000 spikes is one
     round and a fan).
     """
-    k = xy.mean(axis=0)
     d = xy - k
     angle = np.arctan2(d[:, 1], d[:, 0])
     step = np.mod(np.roll(angle, -1) - angle + np.pi, 2 * np.pi) - np.pi
@@ -138,8 +139,8 @@ def _star_ears(xy: np.ndarray) -> np.ndarray | None:
         pos = np.arange(m)
         run_start = np.maximum.accumulate(np.where(e & ~np.roll(e, 1), pos, 0))
         pick = np.sort(order[e & ((pos - run_start) % 2 == 0)])
-        if pick.size * 16 < m:  # few ears a round: earcut cuts the rest
-            rest = _earcut(xy, idx)
+        if pick.size * 16 < m:  # few ears a round: the general cut takes the rest
+            rest = _cut(xy, idx)
             if rest is None:
                 return None
             cut.append(rest)
@@ -148,6 +149,40 @@ def _star_ears(xy: np.ndarray) -> np.ndarray | None:
         idx = np.delete(idx, pick)
     cut.append(idx.reshape(1, 3))
     return np.concatenate(cut)
+
+
+def _cut(xy: np.ndarray, idx: np.ndarray) -> np.ndarray | None:
+    """Triangles of the polygon of corners ``idx`` (counter-clockwise), in that
+    winding: Triangle's, else earcut's; None when neither gives ``len(idx) - 2``."""
+    got = _constrained_delaunay(xy, idx)
+    return got if got is not None else _earcut(xy, idx)
+
+
+def _constrained_delaunay(xy: np.ndarray, idx: np.ndarray) -> np.ndarray | None:
+    """Triangle's constrained Delaunay triangulation of the polygon of corners
+    ``idx`` (counter-clockwise), the triangles outside it removed; None unless
+    it is ``len(idx) - 2`` counter-clockwise triangles using every corner and
+    no other point (which a simple polygon gives; crossing edges add points,
+    repeated corners drop one)."""
+    import triangle
+
+    sub = np.ascontiguousarray(xy[idx])
+    m = idx.size
+    if not np.isfinite(sub).all():
+        return None
+    ring = np.arange(m, dtype=np.int32)
+    segments = np.stack([ring, np.roll(ring, -1)], axis=1)
+    # p: the boundary as constraints, triangles outside it eaten; Q: quiet.
+    got = triangle.triangulate({"vertices": sub, "segments": segments}, "pQ")
+    tri = got.get("triangles")
+    if (tri is None or len(got["vertices"]) != m or tri.shape != (m - 2, 3)
+            or np.bincount(tri.ravel(), minlength=m).min() == 0):
+        return None
+    tri = tri.astype(np.int64)
+    a, b, c = sub[tri[:, 0]], sub[tri[:, 1]], sub[tri[:, 2]]
+    if not (_cross2(b - a, c - a) > 0).all():
+        return None
+    return idx[tri]
 
 
 def _earcut(xy: np.ndarray, idx: np.ndarray) -> np.ndarray | None:
@@ -181,17 +216,16 @@ def _fan(idx: np.ndarray) -> np.ndarray:
 
 
 def _convex(xy: np.ndarray) -> bool:
-    """Whether a polygon (counter-clockwise) is convex: its heading never falls
-    back by more than CONVEX_TOLERANCE below its running maximum (which absorbs
-    the wiggle of coordinates rounded to few decimals, not a concave stretch,
-    however gently curved), and it winds once (a star polygon that only turns
-    left winds more)."""
+    """Whether a polygon (counter-clockwise) is convex: it never turns right
+    (not even by the wiggle of coordinates rounded to few decimals, where the
+    fan would put slivers outside it: the star rounds cut those) and winds
+    once (a star polygon that only turns left winds more)."""
     d = np.roll(xy, -1, axis=0) - xy  # edge k runs from corner k to k + 1
+    if (_cross2(d, np.roll(d, -1, axis=0)) < 0).any():
+        return False
     angle = np.arctan2(d[:, 1], d[:, 0])
     step = np.mod(np.roll(angle, -1) - angle + np.pi, 2 * np.pi) - np.pi  # turn at k + 1
-    heading = np.cumsum(step)
-    return abs(float(heading[-1]) - 2 * np.pi) < 1e-6 and float(
-        (np.maximum.accumulate(heading) - heading).max()) < CONVEX_TOLERANCE
+    return abs(float(step.sum()) - 2 * np.pi) < 1e-6
 
 
 def _project(p: np.ndarray) -> np.ndarray | None:
