@@ -58,8 +58,8 @@ def triangulate(pos: np.ndarray, cv: np.ndarray, counts: np.ndarray) -> np.ndarr
 
 
 #: Polygons up to this many corners are ear-clipped here; larger ones are cut
-#: by the convex test, the star rounds or a constrained Delaunay triangulation,
-#: whose cost grows as n log n, not n².
+#: by the convex test, the star rounds or earcut, whose cost grows as n log n
+#: typically, not n².
 EAR_CLIP_MAX = 64
 
 
@@ -69,12 +69,12 @@ def triangulate_polygon(points: np.ndarray) -> np.ndarray:
     Up to :data:`EAR_CLIP_MAX` corners: :func:`ear_clip`. Larger, in the
     best-fit plane: the fan from corner 0 when the polygon is convex (what ear
     clipping gives too); vectorised rounds of ears when it is star-shaped from
-    its centroid (:func:`_star_ears`: gears, flowers, spikes); else Shewchuk's
-    Triangle (a constrained Delaunay triangulation of the boundary, no vertex
-    added: O(n log n) on any simple polygon, where mapbox's earcut takes
-    seconds on a 100k-corner comb or random star). When Triangle cannot cut it
-    into ``n - 2`` triangles of its corners (self-intersecting input, repeated
-    corners), earcut; when neither can, the fan. Memory is linear in n.
+    its centroid or from the origin of its coordinates (:func:`_star_ears`:
+    gears, flowers, spikes, random stars round the origin); else mapbox's
+    earcut on the projection. When earcut cannot cut it into ``n - 2``
+    triangles (self-intersecting or degenerate input), the fan. Memory is
+    linear in n; time O(n) per round, earcut's O(n log n) typically (but
+    seconds on a 100k-corner comb or a random star off the origin).
     """
     p = np.asarray(points, np.float64)
     n = len(p)
@@ -95,7 +95,7 @@ def triangulate_polygon(points: np.ndarray) -> np.ndarray:
         star = _star_ears(xy, k)
         if star is not None:
             return star
-    got = _cut(xy, np.arange(n))
+    got = _earcut(xy, np.arange(n))
     return fan if got is None else got
 
 
@@ -139,8 +139,8 @@ def _star_ears(xy: np.ndarray, k: np.ndarray) -> np.ndarray | None:
         pos = np.arange(m)
         run_start = np.maximum.accumulate(np.where(e & ~np.roll(e, 1), pos, 0))
         pick = np.sort(order[e & ((pos - run_start) % 2 == 0)])
-        if pick.size * 16 < m:  # few ears a round: the general cut takes the rest
-            rest = _cut(xy, idx)
+        if pick.size * 16 < m:  # few ears a round: earcut cuts the rest
+            rest = _earcut(xy, idx)
             if rest is None:
                 return None
             cut.append(rest)
@@ -149,40 +149,6 @@ def _star_ears(xy: np.ndarray, k: np.ndarray) -> np.ndarray | None:
         idx = np.delete(idx, pick)
     cut.append(idx.reshape(1, 3))
     return np.concatenate(cut)
-
-
-def _cut(xy: np.ndarray, idx: np.ndarray) -> np.ndarray | None:
-    """Triangles of the polygon of corners ``idx`` (counter-clockwise), in that
-    winding: Triangle's, else earcut's; None when neither gives ``len(idx) - 2``."""
-    got = _constrained_delaunay(xy, idx)
-    return got if got is not None else _earcut(xy, idx)
-
-
-def _constrained_delaunay(xy: np.ndarray, idx: np.ndarray) -> np.ndarray | None:
-    """Triangle's constrained Delaunay triangulation of the polygon of corners
-    ``idx`` (counter-clockwise), the triangles outside it removed; None unless
-    it is ``len(idx) - 2`` counter-clockwise triangles using every corner and
-    no other point (which a simple polygon gives; crossing edges add points,
-    repeated corners drop one)."""
-    import triangle
-
-    sub = np.ascontiguousarray(xy[idx])
-    m = idx.size
-    if not np.isfinite(sub).all():
-        return None
-    ring = np.arange(m, dtype=np.int32)
-    segments = np.stack([ring, np.roll(ring, -1)], axis=1)
-    # p: the boundary as constraints, triangles outside it eaten; Q: quiet.
-    got = triangle.triangulate({"vertices": sub, "segments": segments}, "pQ")
-    tri = got.get("triangles")
-    if (tri is None or len(got["vertices"]) != m or tri.shape != (m - 2, 3)
-            or np.bincount(tri.ravel(), minlength=m).min() == 0):
-        return None
-    tri = tri.astype(np.int64)
-    a, b, c = sub[tri[:, 0]], sub[tri[:, 1]], sub[tri[:, 2]]
-    if not (_cross2(b - a, c - a) > 0).all():
-        return None
-    return idx[tri]
 
 
 def _earcut(xy: np.ndarray, idx: np.ndarray) -> np.ndarray | None:
