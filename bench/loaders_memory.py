@@ -118,7 +118,7 @@ def big_face_ms(n: int = 100_000) -> dict[str, float]:
     comb = np.stack([np.c_[xs, np.ones(teeth)], np.c_[xs, h + 1], np.c_[xs + 1, h + 1],
                      np.c_[xs + 1, np.ones(teeth)]], axis=1).reshape(-1, 2)
     comb = np.r_[comb, [[comb[-1, 0], 0.0], [0.0, 0.0]]][::-1]
-    comb = np.r_[comb, comb[-1:] + [0.5, 0.0]][: n]  # a corner on the base: n of them
+    comb = np.r_[comb, comb[-1:] + [0.5, 0.0]]  # and a notch: 99,999 corners
     shapes = {"spiky": ring(1000.0 + 400.0 * (np.arange(n) % 2), t),
               "wavy": ring(1000.0 + 100.0 * np.sin(50 * t), t),
               "random": ring(r_random, a),
@@ -127,7 +127,7 @@ def big_face_ms(n: int = 100_000) -> dict[str, float]:
               "convex": ring(np.full(n, 1000.0), t)}
     for name, xy in shapes.items():
         verts = "".join(f"v {x:.6f} {y:.6f} 0\n" for x, y in xy)
-        face = "f " + " ".join(map(str, range(1, n + 1))) + "\n"
+        face = "f " + " ".join(map(str, range(1, len(xy) + 1))) + "\n"
         tris = "".join(f"f 1 {i} {i + 1}\n" for i in range(2, n))
         out[f"{name}_face_ms"] = median_ms(lambda v=verts, f=face: engine.parse_obj(v + f),
                                            repeat=5)
