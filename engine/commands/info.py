@@ -239,8 +239,20 @@ def summarize_gltf(asset: Any, path: str) -> dict[str, Any]:
                         "duration": round(c.duration, 6),
                         "interpolation": sorted({ch.interpolation for ch in c.channels})}
                        for c in asset.clips],
+        "textures": [_texture_json(m) for m in asset.model.materials.values()
+                     if m.map_kd_image is not None or m.map_kd is not None],
     })
     return s
+
+
+def _texture_json(m: Material) -> dict[str, Any]:
+    """A material's base colour texture: an embedded image or a file."""
+    image = m.map_kd_image
+    if image is not None:
+        return {"material": m.name, "embedded": True, "image": image.name,
+                "mime_type": image.mime_type, "bytes": len(image.data), "file": None}
+    return {"material": m.name, "embedded": False, "image": None, "mime_type": None,
+            "bytes": None, "file": m.texture_path()}
 
 
 def _format_gltf(s: dict[str, Any]) -> list[str]:
@@ -251,6 +263,13 @@ def _format_gltf(s: dict[str, Any]) -> list[str]:
             f"{s['influences']['per_vertex_max']} influences a vertex)"]
     if s["joints"]:
         out.append(f"    {', '.join(s['joints'][:MAX_LISTED_JOINTS])}")
+    out.append(f"  textures:  {len(s['textures'])}")
+    for t in s["textures"]:
+        if t["embedded"]:
+            out.append(f"    {t['material']}: embedded {t['image']} "
+                       f"({t['mime_type'] or 'no mime type'}, {t['bytes']} bytes)")
+        else:
+            out.append(f"    {t['material']}: file {t['file']}")
     out.append(f"  animations: {len(s['animations'])}")
     out += [f"    {a['name']}: {a['channels']} channels, {a['duration']:g} s, "
             f"{'/'.join(a['interpolation'])}" for a in s["animations"]]

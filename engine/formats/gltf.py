@@ -36,7 +36,19 @@ from typing import Any
 import numpy as np
 
 from engine.formats.errors import LoadWarning, ParseError
-from engine.formats.model import Material, Model, Part
+from engine.formats.model import (
+    CLAMP_TO_EDGE,
+    LINEAR,
+    LINEAR_MIPMAP_LINEAR,
+    MIRRORED_REPEAT,
+    NEAREST,
+    REPEAT,
+    EmbeddedImage,
+    Material,
+    Model,
+    Part,
+    TextureSampler,
+)
 
 log = logging.getLogger(__name__)
 
@@ -649,7 +661,7 @@ def _scene_nodes(doc: _Doc, parents: np.ndarray, order: np.ndarray) -> set[int]:
 # ------------------------------------------------------------------ materials
 
 
-def _materials(doc: _Doc, base_dir: str | None) -> list[Material]:
+def _materials(doc: _Doc, base_dir: str | None, acc: _Accessors) -> list[Material]:
     out = []
     for i, m in enumerate(doc.list("materials")):
         path: tuple[str | int, ...] = ("materials", i)
@@ -665,25 +677,86 @@ def _materials(doc: _Doc, base_dir: str | None) -> list[Material]:
         emissive = doc.numbers(path, m, "emissiveFactor", 3, (0.0, 0.0, 0.0))
         alpha_mode = m.get("alphaMode", "OPAQUE")
         d = float(base[3]) if alpha_mode == "BLEND" else 1.0
-        map_kd = None
+        map_kd, image, sampler = None, None, None
         tex = pbr.get("baseColorTexture")
         if isinstance(tex, dict) and "index" in tex:
-            texture = doc.ref(path + ("pbrMetallicRoughness", "baseColorTexture", "index"),
-                              tex["index"], "textures")
+            tpath = path + ("pbrMetallicRoughness", "baseColorTexture", "index")
+            texture = doc.ref(tpath, tex["index"], "textures")
+            if isinstance(tex.get("texCoord", 0), int) and tex.get("texCoord", 0) != 0:
+                doc.warn("base colour textures on TEXCOORD_1 or later are read with "
+                         "TEXCOORD_0")
+            sampler = _sampler(doc, texture, tex["index"])
             src = texture.get("source")
             if src is not None:
-                image = doc.ref(("textures", tex["index"], "source"), src, "images")
-                uri = image.get("uri")
-                if isinstance(uri, str) and not uri.startswith("data:"):
-                    map_kd = urllib.parse.unquote(uri).replace("\\", "/")
-                else:
-                    doc.warn("embedded base colour textures (data URI or bufferView) are not "
-                             "loaded; the base colour factor is used")
+                map_kd, image = _image(doc, acc, src, ("textures", tex["index"], "source"))
         out.append(Material(name=name, kd=(float(base[0]), float(base[1]), float(base[2])),
                             ke=(float(emissive[0]), float(emissive[1]), float(emissive[2])),
                             d=d, ks=(0.04, 0.04, 0.04), ns=32.0, map_kd=map_kd,
-                            base_dir=base_dir))
+                            base_dir=base_dir, map_kd_image=image, map_kd_sampler=sampler))
     return out
+
+
+_MAG_FILTERS = (NEAREST, LINEAR)
+_MIN_FILTERS = (NEAREST, LINEAR, 9984, 9985, 9986, LINEAR_MIPMAP_LINEAR)
+_WRAPS = (REPEAT, CLAMP_TO_EDGE, MIRRORED_REPEAT)
+
+
+def _sampler(doc: _Doc, texture: dict[str, Any], t: int) -> TextureSampler | None:
+    """The texture's sampler; values outside the spec's lists fall back, with a warning."""
+    k = texture.get("sampler")
+    if k is None:
+        return None
+    smp = doc.ref(("textures", t, "sampler"), k, "samplers")
+
+    def pick(key: str, allowed: tuple[int, ...], default: int | None) -> int | None:
+        v = smp.get(key, default)
+        if v is None or (isinstance(v, int) and not isinstance(v, bool) and v in allowed):
+            return v
+        doc.warn(f"sampler {key} values outside the glTF list fall back to the default")
+        return default
+
+    wrap_s = pick("wrapS", _WRAPS, REPEAT) or REPEAT
+    wrap_t = pick("wrapT", _WRAPS, REPEAT) or REPEAT
+    if MIRRORED_REPEAT in (wrap_s, wrap_t):
+        doc.warn("MIRRORED_REPEAT texture wrapping is drawn as REPEAT")
+    return TextureSampler(mag_filter=pick("magFilter", _MAG_FILTERS, None),
+                          min_filter=pick("minFilter", _MIN_FILTERS, None),
+                          wrap_s=wrap_s, wrap_t=wrap_t)
+
+
+def _image(doc: _Doc, acc: _Accessors, src: Any,
+           where: tuple[str | int, ...]) -> tuple[str | None, EmbeddedImage | None]:
+    """(external file name, None) or (None, the embedded bytes) of image ``src``;
+    (None, None) with a warning where there is nothing to read."""
+    image = doc.ref(where, src, "images")
+    ipath: tuple[str | int, ...] = ("images", src)
+    label = image.get("name")
+    label = f"images[{src}] {label!r}" if isinstance(label, str) and label else f"images[{src}]"
+    mime = image.get("mimeType")
+    mime = mime if isinstance(mime, str) else ""
+    uri = image.get("uri")
+    if isinstance(uri, str) and not uri.startswith("data:"):
+        return urllib.parse.unquote(uri).replace("\\", "/"), None
+    if isinstance(uri, str):
+        m = _DATA_URI.match(uri)
+        data = None
+        if m is not None:
+            try:
+                data = _decode_data_uri(uri)
+            except (ValueError, TypeError):
+                data = None
+        if m is None or not data:
+            doc.warn("data-URI images that are not base64 (or empty) are ignored; the base "
+                     "colour factor is used")
+            return None, None
+        mime = mime or uri[5:m.end()].split(";")[0]
+        return None, EmbeddedImage(data, mime, label, doc.source)
+    if "bufferView" in image:
+        buf, off, length, _ = acc._view(ipath + ("bufferView",), image["bufferView"])
+        return None, EmbeddedImage(bytes(buf[off:off + length]), mime, label, doc.source)
+    doc.warn("images with neither a uri nor a bufferView are ignored; the base colour "
+             "factor is used")
+    return None, None
 
 
 # ------------------------------------------------------------------ meshes
@@ -773,7 +846,7 @@ def _parse_gltf(data: bytes, source: str, base_dir: str | None) -> GltfAsset:
     acc = _Accessors(doc, buffers)
     names, parents, order, t, r, s, node_mat, has = _nodes(doc)
     visible = _scene_nodes(doc, parents, order)
-    materials = _materials(doc, base_dir)
+    materials = _materials(doc, base_dir, acc)
 
     # palette entries: (node, inverse bind) pairs
     entry_of: dict[tuple[str, int, int], int] = {}

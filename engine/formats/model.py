@@ -7,6 +7,46 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
+@dataclass(frozen=True)
+class EmbeddedImage:
+    """An image stored inside the model file (a glTF bufferView or data URI), undecoded.
+
+    Attributes:
+        data: the encoded bytes as stored (PNG, JPEG, ...); decoded in the GPU layer.
+        mime_type: the declared type, e.g. ``"image/png"`` (``""`` when not given).
+        name: what messages call it, e.g. ``"images[0]"`` or the image's own name.
+        source: the file it came from.
+    """
+
+    data: bytes = field(repr=False)
+    mime_type: str = ""
+    name: str = "image"
+    source: str = "<model>"
+
+    def __repr__(self) -> str:
+        return (f"EmbeddedImage({self.name!r}, {self.mime_type or 'unknown type'}, "
+                f"{len(self.data)} bytes, source={self.source!r})")
+
+
+#: Sampler values are OpenGL's enums, as glTF writes them.
+NEAREST, LINEAR = 9728, 9729
+LINEAR_MIPMAP_LINEAR = 9987
+REPEAT, CLAMP_TO_EDGE, MIRRORED_REPEAT = 10497, 33071, 33648
+
+
+@dataclass(frozen=True)
+class TextureSampler:
+    """How a texture is filtered and wrapped (glTF's ``sampler``), as OpenGL enums.
+
+    ``None`` filters mean "the renderer's choice" (trilinear, anisotropic where possible).
+    """
+
+    mag_filter: int | None = None
+    min_filter: int | None = None
+    wrap_s: int = REPEAT
+    wrap_t: int = REPEAT
+
+
 @dataclass
 class Material:
     """One ``newmtl`` block, values as written (texture paths unresolved).
@@ -24,6 +64,10 @@ class Material:
         map_kd_options: the ``map_Kd`` options as written, e.g. ``{"-s": ("1", "1", "1")}``.
         base_dir: the folder the MTL file was in, to resolve ``map_kd`` against;
             ``None`` for text parsed without a path.
+        map_kd_image: the diffuse texture when the file embeds it (glTF bufferView or
+            data URI), undecoded; ``None`` otherwise. Takes the place of ``map_kd``.
+        map_kd_sampler: the diffuse texture's filtering and wrapping; ``None``: the
+            renderer's default (trilinear, repeat).
     """
 
     name: str
@@ -37,6 +81,8 @@ class Material:
     map_kd: str | None = None
     map_kd_options: dict[str, tuple[str, ...]] = field(default_factory=dict)
     base_dir: str | None = None
+    map_kd_image: EmbeddedImage | None = None
+    map_kd_sampler: TextureSampler | None = None
 
     @property
     def transparent(self) -> bool:

@@ -1,23 +1,37 @@
-"""Diffuse textures: decoded with Pillow, uploaded sRGB, mipmapped, shared by path.
+"""Diffuse textures: decoded with Pillow, uploaded sRGB, mipmapped, shared by source.
 
-Images are stored ``GL_SRGB8_ALPHA8`` so sampling returns linear values and the
-lighting happens in linear space; filtering is trilinear (plus anisotropic where
-the driver has it). OBJ texture coordinates have their origin at the bottom
-left, so rows are flipped on upload. A ``map_Kd`` that cannot be read gives an
-:class:`engine.LoadWarning` and the material is drawn untextured (white).
+A texture comes from a file (``map_Kd``, a glTF image URI) or from bytes the model
+file embeds (:class:`EmbeddedImage`: a glTF bufferView or data URI). Images are
+stored ``GL_SRGB8_ALPHA8`` so sampling returns linear values and the lighting
+happens in linear space; filtering is trilinear (plus anisotropic where the
+driver has it) unless the material's :class:`TextureSampler` says otherwise.
+OBJ texture coordinates have their origin at the bottom left, so rows are
+flipped on upload. A texture that cannot be read or decoded gives one
+:class:`engine.LoadWarning` and the material is drawn untextured, in its ``kd``
+colour.
 """
 
 from __future__ import annotations
 
+import io
 import logging
 import os
+import struct
 import warnings
+import zlib
 
 import moderngl
 import numpy as np
 
 from engine.formats.errors import LoadWarning
-from engine.formats.model import Material
+from engine.formats.model import (
+    CLAMP_TO_EDGE,
+    LINEAR,
+    LINEAR_MIPMAP_LINEAR,
+    EmbeddedImage,
+    Material,
+    TextureSampler,
+)
 from engine.formats.mtl import reported_missing
 
 log = logging.getLogger(__name__)
@@ -25,13 +39,33 @@ log = logging.getLogger(__name__)
 GL_SRGB8_ALPHA8 = 0x8C43
 
 
-def decode_image(path: str) -> np.ndarray:
-    """(H, W, 4) uint8 RGBA, bottom row first (OBJ's v axis points up)."""
-    from PIL import Image
+def decode_image(source: str | EmbeddedImage) -> np.ndarray:
+    """(H, W, 4) uint8 RGBA, bottom row first (OBJ's v axis points up), of an image
+    file's path or of embedded bytes.
 
-    with Image.open(path) as image:
-        rgba = np.asarray(image.convert("RGBA"), dtype=np.uint8)
+    Raises:
+        OSError, ValueError: the image cannot be read or decoded (Pillow's own
+            errors are turned into ``ValueError``).
+    """
+    from PIL import Image, UnidentifiedImageError
+
+    fp = io.BytesIO(source.data) if isinstance(source, EmbeddedImage) else source
+    try:
+        with Image.open(fp) as image:
+            rgba = np.asarray(image.convert("RGBA"), dtype=np.uint8)
+    except UnidentifiedImageError:
+        if isinstance(source, EmbeddedImage):  # Pillow would name an anonymous BytesIO
+            raise ValueError("not an image format Pillow can read") from None
+        raise
+    except (SyntaxError, EOFError, struct.error, zlib.error, IndexError,
+            Image.DecompressionBombError) as exc:
+        raise ValueError(f"{type(exc).__name__}: {exc}") from None
+    if rgba.ndim != 3 or 0 in rgba.shape:
+        raise ValueError("empty image")
     return np.ascontiguousarray(rgba[::-1])
+
+
+_Key = tuple[str | EmbeddedImage, TextureSampler | None]
 
 
 class TextureCache:
@@ -42,42 +76,52 @@ class TextureCache:
 
     def __init__(self, ctx: moderngl.Context) -> None:
         self.ctx = ctx
-        self._by_path: dict[str, moderngl.Texture | None] = {}
+        self._by_path: dict[_Key, moderngl.Texture | None] = {}
         self.white = self._upload(np.full((1, 1, 4), 255, np.uint8))
 
-    def _upload(self, rgba: np.ndarray) -> moderngl.Texture:
+    def _upload(self, rgba: np.ndarray, sampler: TextureSampler | None = None) -> moderngl.Texture:
         h, w = rgba.shape[:2]
         tex = self.ctx.texture((w, h), 4, rgba.tobytes(), internal_format=GL_SRGB8_ALPHA8)
         tex.build_mipmaps()
-        tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
-        tex.repeat_x = tex.repeat_y = True
-        try:
-            tex.anisotropy = 8.0
-        except Exception:  # noqa: BLE001 - drivers without EXT_texture_filter_anisotropic
-            pass
+        s = sampler or TextureSampler()
+        # glTF's sampler enums are OpenGL's, as are moderngl's filter constants
+        tex.filter = (s.min_filter or LINEAR_MIPMAP_LINEAR, s.mag_filter or LINEAR)
+        tex.repeat_x = s.wrap_s != CLAMP_TO_EDGE  # MIRRORED_REPEAT is drawn as REPEAT
+        tex.repeat_y = s.wrap_t != CLAMP_TO_EDGE
+        if s.min_filter is None and s.mag_filter is None:
+            try:
+                tex.anisotropy = 8.0
+            except Exception:  # noqa: BLE001 - drivers without EXT_texture_filter_anisotropic
+                pass
         return tex
 
     def get(self, material: Material) -> moderngl.Texture | None:
         """The material's diffuse texture, or ``None`` if it has none (or it failed to load)."""
-        path = material.texture_path()
-        if path is None:
+        image = material.map_kd_image
+        source: str | EmbeddedImage | None = image or material.texture_path()
+        if source is None:
             return None
-        if path not in self._by_path and not os.path.exists(path) and reported_missing(path):
+        key: _Key = (source, material.map_kd_sampler)
+        if (key not in self._by_path and isinstance(source, str) and not os.path.exists(source)
+                and reported_missing(source)):
             # The MTL reader has warned about the missing file already: once is enough.
-            self._by_path[path] = None
-        if path not in self._by_path:
+            self._by_path[key] = None
+        if key not in self._by_path:
             try:
-                self._by_path[path] = self._upload(decode_image(path))
-                log.info("texture %s", path)
-            except (OSError, ValueError) as exc:
+                self._by_path[key] = self._upload(decode_image(source), material.map_kd_sampler)
+                log.info("texture %s", source if image is None else image)
+            except (OSError, ValueError, MemoryError) as exc:
+                where = (f"{image.source}: cannot decode embedded texture {image.name} "
+                         f"({image.mime_type or 'no type given'}, {len(image.data)} bytes)"
+                         if image is not None else f"{source}: cannot read texture")
                 warnings.warn(
-                    f"{path}: cannot read texture of material {material.name!r} ({exc}); "
-                    f"drawing it untextured",
+                    f"{where} of material {material.name!r} ({exc}); drawing it untextured "
+                    f"in its base colour",
                     LoadWarning,
                     stacklevel=2,
                 )
-                self._by_path[path] = None
-        return self._by_path[path]
+                self._by_path[key] = None
+        return self._by_path[key]
 
     def release(self) -> None:
         for tex in self._by_path.values():
