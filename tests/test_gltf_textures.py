@@ -211,3 +211,20 @@ def test_corrupt_embedded_image_is_one_warning_and_the_factor_colour(ctx, tmp_pa
     assert "images[0] 'checker'" in messages[0] and "'painted'" in messages[0]
     factor = 255 * 1.055 * FACTOR[0] ** (1 / 2.4) - 0.055 * 255
     assert np.abs(quadrants(image) - factor).max() <= 3
+
+
+def test_sampler_values_outside_the_spec_and_mirrored_wrap_are_warned_once(
+        tmp_path: Path) -> None:
+    doc, blob = quad_doc(png_bytes(), "datauri")
+    doc["samplers"] = [{"magFilter": 1234, "wrapS": 33648}]
+    doc["buffers"][0]["uri"] = ("data:application/octet-stream;base64,"
+                                + base64.b64encode(blob).decode())
+    path = tmp_path / "mirror.gltf"
+    path.write_text(json.dumps(doc))
+    with pytest.warns(LoadWarning) as record:
+        m = load_gltf(path).model.materials["painted"]
+    messages = sorted(str(w.message) for w in record if issubclass(w.category, LoadWarning))
+    assert len(messages) == 2, messages
+    assert "MIRRORED_REPEAT" in messages[0] and "magFilter" in messages[1]
+    assert m.map_kd_sampler is not None and m.map_kd_sampler.mag_filter is None
+    assert m.map_kd_image is not None
