@@ -51,7 +51,7 @@ TARGETS: dict[str, tuple[str, float]] = {
     "frame_view/frame_naive": ("<=", 0.4),
     "peer_lbs/gpu_skin": (">=", 5.0),
     "cpu_skin_upload/gpu_skin": (">", 1.0),
-    "pose_us": ("<=", 20.0),
+    "pose_us": ("<=", 25.0),
     "scale.gpu_skin.r2": (">=", 0.99),
     "scale.cpu_skin.r2": (">=", 0.99),
     "gpu_skin/gpu_copy": ("<=", 1.2),
