@@ -78,7 +78,8 @@ def execute(kind: str | KindFunction, path: str, output: str | None,
         warnings.simplefilter("always", LoadWarning)
         try:
             # The subcommands' own progress bars and "wrote ..." lines stay here.
-            with _inside(cwd, path, output), contextlib.redirect_stderr(io.StringIO()):
+            with (_inside(cwd, path, output, options.get("model")),
+                  contextlib.redirect_stderr(io.StringIO())):
                 figures = fn(path, output, options)
             result["figures"] = figures
             if figures.get("ok") is False:
@@ -101,16 +102,15 @@ def execute(kind: str | KindFunction, path: str, output: str | None,
 
 
 def _inside(cwd: str | None, *paths: str | None) -> contextlib.AbstractContextManager:
-    """In ``cwd`` (a worker has one thread: the process's folder is the task's)."""
-    if cwd is None or os.getcwd() == cwd:
+    """In ``cwd`` when some of ``paths`` are relative (the process's folder is the
+    task's: a batch worker runs one thread)."""
+    relative = [p for p in paths if p and not os.path.isabs(p)]
+    if cwd is None or not relative or os.getcwd() == cwd:
         return contextlib.nullcontext()
     if os.path.isdir(cwd):
         return contextlib.chdir(cwd)
-    relative = [p for p in paths if p and not os.path.isabs(p)]
-    if relative:
-        raise GpuskinError(f"{relative[0]}: a relative path, and this worker has no folder "
-                           f"{cwd}; give absolute paths on a cluster")
-    return contextlib.nullcontext()
+    raise GpuskinError(f"{relative[0]}: a relative path, and this worker has no folder "
+                       f"{cwd}; give absolute paths on a cluster")
 
 
 def _placed(path: str, exc: Exception) -> str:
