@@ -19,6 +19,7 @@ ENGINE = Path(__file__).resolve().parent.parent / "engine"
 #: (module prefix, layer): the longest matching prefix decides.
 LAYERS = {
     "engine.formats": 0,
+    "engine.outputs": 0,  # safe writes: used from every layer, imports only formats.errors
     "engine.animation": 1,
     "engine.skinning": 2,
     "engine.gpu": 3,
@@ -28,6 +29,7 @@ LAYERS = {
     "engine.benchmarks": 5,
     "engine.viewer": 5,
     "engine.commands": 5,
+    "engine.batch": 5,  # the batch command's driver and tasks call the other commands
     "engine.cli": 5,
 }
 GPU_LIBRARIES = ("moderngl", "glfw", "glcontext")

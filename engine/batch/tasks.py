@@ -143,40 +143,20 @@ def _scene_args(path: str, options: dict[str, Any]) -> argparse.Namespace:
 def check(path: str, output: str | None, options: dict[str, Any]) -> dict[str, Any]:
     """What ``gpuskin check PATH --json`` prints, for one input."""
     from engine.commands._scene_args import scene_from_args
+    from engine.commands.check import compare_scene
     from engine.gpu.context import describe
 
     scene = scene_from_args(_scene_args(path, options))
-    frames = options.get("frames")
-    skin: dict[str, Any] = {}
-    if options.get("workgroup_size") is not None:
-        skin["workgroup_size"] = options["workgroup_size"]
     ctx = gl_context()
     with ctx:
-        if any(b.weighted for b in scene.batches()):
-            data = _check_weighted(ctx, scene, frames, skin)
-        else:
-            from engine.gpu.verify import compare
-
-            form = options.get("form", "both")
-            forms = ("absolute", "incremental") if form == "both" else (form,)
-            skin["packed_normals"] = bool(options.get("packed_normals", False))
-            data = compare(ctx, scene, frames, forms, **skin).as_dict()
+        data, _ = compare_scene(ctx, scene, options.get("frames"),
+                                form=options.get("form", "both"),
+                                workgroup_size=options.get("workgroup_size"),
+                                packed_normals=bool(options.get("packed_normals", False)))
         data["device"] = describe(ctx)
     if output is not None:
         write_json(output, data)
     return data
-
-
-def _check_weighted(ctx, scene, frames: int | None, skin: dict[str, Any]) -> dict[str, Any]:
-    """``gpuskin check --json``'s object for a scene with smooth-skinned characters."""
-    from dataclasses import asdict
-
-    from engine.gpu.verify import compare_weighted
-
-    report, r = compare_weighted(ctx, scene, frames, **skin)
-    return {"extent": report.extent, "vertices": report.vertices,
-            "instances": report.instances, "tolerance": report.tolerance,
-            "results": [dict(asdict(r), ok=r.ok)], "ok": r.ok}
 
 
 def info(path: str, output: str | None, options: dict[str, Any]) -> dict[str, Any]:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import asdict
+from typing import Any
 
 
 def register(subparsers) -> None:
@@ -37,100 +39,103 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def compare_scene(ctx, scene, frames: int | None, *, form: str = "both",
+                  workgroup_size: int | None = None, packed_normals: bool = False,
+                  progress: bool = False) -> tuple[dict[str, Any], Any]:
+    """Both paths on ``scene``, as ``gpuskin check`` runs them, on the caller's context.
+
+    Returns ``(data, report)``: ``data`` is the object ``check --json`` prints (less
+    ``device``), ``report`` the verify module's report (a ``CheckReport``, or for a scene
+    with smooth-skinned characters ``(CheckReport, WeightedResult)``). ``gpuskin batch``
+    calls this on each worker's own context.
+    """
+    from engine.commands.render import Progress
+    from engine.gpu.verify import compare, compare_weighted, default_frames
+
+    options: dict[str, Any] = {}
+    if workgroup_size is not None:
+        options["workgroup_size"] = workgroup_size
+    total = frames or default_frames(scene)
+    if any(b.weighted for b in scene.batches()):
+        bar = Progress(total, "check") if progress else None
+        report, r = compare_weighted(ctx, scene, frames, progress=bar, **options)
+        data = {"extent": report.extent, "vertices": report.vertices,
+                "instances": report.instances, "tolerance": report.tolerance,
+                "results": [dict(asdict(r), ok=r.ok)], "ok": r.ok}
+        return data, (report, r)
+    forms = ("absolute", "incremental") if form == "both" else (form,)
+    bar = Progress(total * len(forms), "check") if progress else None
+    checked = compare(ctx, scene, frames, forms, progress=bar, packed_normals=packed_normals,
+                      **options)
+    return checked.as_dict(), checked
+
+
 def run(args: argparse.Namespace) -> int:
     from engine.commands._scene_args import scene_from_args
-    from engine.commands.render import Progress
     from engine.formats.errors import GpuskinError
     from engine.gpu.context import create_headless, describe
-    from engine.gpu.verify import compare, default_frames
 
     if args.frames is not None and args.frames < 1:
         raise GpuskinError(f"--frames: must be >= 1, got {args.frames}")
     scene = scene_from_args(args)
-    if any(b.weighted for b in scene.batches()):
-        return _run_weighted(args, scene)
-    forms = ("absolute", "incremental") if args.form == "both" else (args.form,)
-    options = {"packed_normals": args.packed_normals}
-    if args.workgroup_size is not None:
-        options["workgroup_size"] = args.workgroup_size
-    total = args.frames or default_frames(scene)
     ctx = create_headless()
     try:
-        progress = None if args.json else Progress(total * len(forms), "check")
-        report = compare(ctx, scene, args.frames, forms, progress=progress, **options)
+        data, report = compare_scene(ctx, scene, args.frames, form=args.form,
+                                     workgroup_size=args.workgroup_size,
+                                     packed_normals=args.packed_normals,
+                                     progress=not args.json)
         device = describe(ctx)
     finally:
         ctx.release()
+    data["device"] = device
     if args.json:
-        data = report.as_dict()
-        data["device"] = device
         json.dump(data, sys.stdout, indent=2)
         sys.stdout.write("\n")
+    elif isinstance(report, tuple):
+        _print_weighted(device, *report)
     else:
-        extents = report.extents or [report.extent]
-        span = (f"{min(extents):.4g}" if max(extents) == min(extents)
-                else f"{min(extents):.4g} to {max(extents):.4g}")
-        print(f"{device['renderer']}: {report.instances} instances, {report.vertices} vertices, "
-              f"extent per animated instance {span}")
-        for r in report.results:
-            print(f"{r.form:<12} {r.frames} frames  agreement: positions {r.position_error:.3e}"
-                  f" of extent (limit {r.position_tolerance:g}; worst at frame {r.worst_frame},"
-                  f" instance {r.worst_instance})  normals {r.normal_error:.3e}"
-                  f" (limit {r.normal_tolerance:g})" + ("" if r.agrees else "  DISAGREE"))
-            if r.drift is not None:
-                print(f"{'':<12} drift vs absolute: positions {r.drift:.3e} of extent "
-                      f"({r.drift_per_1000:+.2e} per 1000 frames, bound {r.drift_bound:.2e})"
-                      f"  normals {r.drift_normals:.3e} ({r.drift_normals_per_1000:+.2e} per"
-                      f" 1000 frames, bound {r.drift_normals_bound:.2e})"
-                      + ("" if r.drift_ok else "  ABOVE BOUND"))
-            if r.nonfinite:
-                print(f"{'':<12} not finite: {r.nonfinite}")
-        if report.ok:
-            print("ok: GPU and CPU agree, and the incremental drift is within its bound")
-        else:
-            reasons = []
-            if any(r.nonfinite for r in report.results):
-                reasons.append("NaN or inf in the output")
-            if not all(r.agrees for r in report.results):
-                reasons.append("GPU and CPU disagree")
-            if not all(r.drift_ok for r in report.results):
-                reasons.append("the incremental drift is above its bound")
-            print("FAIL: " + "; ".join(reasons))
-    return 0 if report.ok else 1
+        _print_rigid(device, report)
+    return 0 if data["ok"] else 1
 
 
-def _run_weighted(args: argparse.Namespace, scene) -> int:
-    from engine.commands.render import Progress
-    from engine.gpu.context import create_headless, describe
-    from engine.gpu.verify import compare_weighted, default_frames
-
-    options = {}
-    if args.workgroup_size is not None:
-        options["workgroup_size"] = args.workgroup_size
-    ctx = create_headless()
-    try:
-        progress = None if args.json else Progress(args.frames or default_frames(scene),
-                                                   "check")
-        report, r = compare_weighted(ctx, scene, args.frames, progress=progress, **options)
-        device = describe(ctx)
-    finally:
-        ctx.release()
-    ok = r.ok
-    if args.json:
-        from dataclasses import asdict
-
-        data = {"device": device, "extent": report.extent, "vertices": report.vertices,
-                "instances": report.instances, "tolerance": report.tolerance,
-                "results": [dict(asdict(r), ok=ok)], "ok": ok}
-        json.dump(data, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+def _print_rigid(device: dict[str, str], report) -> None:
+    extents = report.extents or [report.extent]
+    span = (f"{min(extents):.4g}" if max(extents) == min(extents)
+            else f"{min(extents):.4g} to {max(extents):.4g}")
+    print(f"{device['renderer']}: {report.instances} instances, {report.vertices} vertices, "
+          f"extent per animated instance {span}")
+    for r in report.results:
+        print(f"{r.form:<12} {r.frames} frames  agreement: positions {r.position_error:.3e}"
+              f" of extent (limit {r.position_tolerance:g}; worst at frame {r.worst_frame},"
+              f" instance {r.worst_instance})  normals {r.normal_error:.3e}"
+              f" (limit {r.normal_tolerance:g})" + ("" if r.agrees else "  DISAGREE"))
+        if r.drift is not None:
+            print(f"{'':<12} drift vs absolute: positions {r.drift:.3e} of extent "
+                  f"({r.drift_per_1000:+.2e} per 1000 frames, bound {r.drift_bound:.2e})"
+                  f"  normals {r.drift_normals:.3e} ({r.drift_normals_per_1000:+.2e} per"
+                  f" 1000 frames, bound {r.drift_normals_bound:.2e})"
+                  + ("" if r.drift_ok else "  ABOVE BOUND"))
+        if r.nonfinite:
+            print(f"{'':<12} not finite: {r.nonfinite}")
+    if report.ok:
+        print("ok: GPU and CPU agree, and the incremental drift is within its bound")
     else:
-        print(f"{device['renderer']}: {report.instances} instances, {report.vertices} vertices, "
-              f"extent {report.extent:.4g}")
-        print(f"{r.method:<12} {r.frames} frames  positions {r.position_error:.3e} of extent"
-              f" (worst at frame {r.worst_frame})  normals {r.normal_error:.3e}  seam_gap "
-              f"{r.seam_gap:.3e}" + ("" if ok else "  DISAGREE"))
-        print("ok: GPU and CPU agree, seams closed" if ok else
-              f"FAIL: GPU and CPU differ, or a seam opens, by more than {report.tolerance:g} "
-              "of the extent")
-    return 0 if ok else 1
+        reasons = []
+        if any(r.nonfinite for r in report.results):
+            reasons.append("NaN or inf in the output")
+        if not all(r.agrees for r in report.results):
+            reasons.append("GPU and CPU disagree")
+        if not all(r.drift_ok for r in report.results):
+            reasons.append("the incremental drift is above its bound")
+        print("FAIL: " + "; ".join(reasons))
+
+
+def _print_weighted(device: dict[str, str], report, r) -> None:
+    print(f"{device['renderer']}: {report.instances} instances, {report.vertices} vertices, "
+          f"extent {report.extent:.4g}")
+    print(f"{r.method:<12} {r.frames} frames  positions {r.position_error:.3e} of extent"
+          f" (worst at frame {r.worst_frame})  normals {r.normal_error:.3e}  seam_gap "
+          f"{r.seam_gap:.3e}" + ("" if r.ok else "  DISAGREE"))
+    print("ok: GPU and CPU agree, seams closed" if r.ok else
+          f"FAIL: GPU and CPU differ, or a seam opens, by more than {report.tolerance:g} "
+          "of the extent")
