@@ -107,18 +107,18 @@ def big_face_ms(n: int = 100_000) -> dict[str, float]:
     # cap with 50 concave stretches; "spiky": 50k spikes, earcut's worst case.
     # "random": radii at random, the angles not quite even (star-shaped from the
     # origin, a thin kernel that misses its centroid); "random_off": the same
-    # moved off the origin; "comb": 25k teeth of random heights (and a notch), star-shaped
+    # moved off the origin; "comb": 25k tapered teeth of random heights, star-shaped
     # from no point.
     rng = np.random.default_rng(0)
     a = np.sort(rng.random(n)) * 2 * np.pi
     r_random = 1000.0 + 1000.0 * rng.random(n)
     teeth = (n - 2) // 4
-    xs = np.arange(teeth) * 2.0
+    xs = np.arange(teeth) * 4.0
     h = 1.0 + 9.0 * rng.random(teeth)
-    comb = np.stack([np.c_[xs, np.ones(teeth)], np.c_[xs, h + 1], np.c_[xs + 1, h + 1],
-                     np.c_[xs + 1, np.ones(teeth)]], axis=1).reshape(-1, 2)
-    comb = np.r_[comb, [[comb[-1, 0], 0.0], [0.0, 0.0]]][::-1]
-    comb = np.r_[comb, comb[-1:] + [0.5, 0.0]]  # and a notch: 99,999 corners
+    zero = np.zeros(teeth)
+    comb = np.stack([np.c_[xs, zero], np.c_[xs + 1, h], np.c_[xs + 2, h], np.c_[xs + 3, zero]],
+                    axis=1).reshape(-1, 2)
+    comb = np.r_[comb, [[xs[-1] + 3, -1.0], [0.0, -1.0]]][::-1]  # 99,998 corners
     shapes = {"spiky": ring(1000.0 + 400.0 * (np.arange(n) % 2), t),
               "wavy": ring(1000.0 + 100.0 * np.sin(50 * t), t),
               "random": ring(r_random, a),
