@@ -40,7 +40,7 @@ if TYPE_CHECKING:
     from engine.gpu.context import create_headless
     from engine.gpu.render import SceneRenderer
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 # The GPU names, imported on first use (they import moderngl).
 _LAZY = {"SceneRenderer": "engine.gpu.render", "create_headless": "engine.gpu.context"}
