@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -67,22 +66,12 @@ def frame_range(text: str) -> tuple[int, int, int]:
 
 
 def write_npz_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """``np.savez`` into a temporary file beside ``path``, then rename it to ``path``."""
-    folder = path.parent if str(path.parent) else Path(".")
-    folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)  # type: ignore[arg-type]
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    """``np.savez`` into a temporary file beside ``path``, then renamed to ``path``
+    (:func:`engine.outputs.safe_open`)."""
+    from engine.outputs import safe_open
+
+    with safe_open(path, "wb") as fh:
+        np.savez(fh, **arrays)  # type: ignore[arg-type]
 
 
 def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
@@ -120,27 +109,17 @@ def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
 def write_obj_sequence(pattern: str, arrays: dict[str, np.ndarray]) -> list[Path]:
     """One OBJ a frame (``v``, ``vn``, ``f v//vn``), named by ``pattern % frame_index``,
     each written under a temporary name and renamed."""
+    from engine.outputs import write_text
+
     tri = arrays["triangles"].astype(np.int64) + 1
     faces = "".join(f"f {a}//{a} {b}//{b} {c}//{c}\n" for a, b, c in tri.tolist())
     written = []
     for f in range(arrays["positions"].shape[0]):
         path = Path(pattern % f)
-        folder = path.parent if str(path.parent) else Path(".")
-        folder.mkdir(parents=True, exist_ok=True)
         body = [f"# gpuskin bake: frame {f}, t = {arrays['times'][f]:.6f} s\n"]
         body += [f"v {x:.6g} {y:.6g} {z:.6g}\n" for x, y, z in arrays["positions"][f].tolist()]
         body += [f"vn {x:.6g} {y:.6g} {z:.6g}\n" for x, y, z in arrays["normals"][f].tolist()]
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-        try:
-            with os.fdopen(fd, "w") as fh:
-                fh.write("".join(body) + faces)
-            os.replace(tmp, path)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            raise
+        write_text(path, "".join(body) + faces, quiet=f > 0)  # a created folder is said once
         written.append(path)
     return written
 
