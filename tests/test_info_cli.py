@@ -202,3 +202,16 @@ def test_warnings_are_one_line_each_and_the_summary_still_prints(tmp_path: Path,
     assert status == 0 and json.loads(out)["frames"] == 3
     assert err == (f"warning: {path}:26: Frames: says 5 but the file has 3 data rows; "
                    "using 3\n")
+
+
+def test_bvh_depth_line_counts_levels(tmp_path: Path, capsys):
+    one = tmp_path / "one.bvh"
+    one.write_text("HIERARCHY\nROOT a\n{\n OFFSET 0 0 0\n CHANNELS 1 Xrotation\n"
+                   " End Site\n {\n  OFFSET 0 1 0\n }\n}\nMOTION\nFrames: 1\n"
+                   "Frame Time: 0.1\n0\n")
+    status, out, _ = run_info(capsys, str(one))
+    assert status == 0 and "  depth:       1 level\n" in out
+    three = tmp_path / "three.bvh"
+    three.write_text(SKELETON)
+    status, out, _ = run_info(capsys, str(three))
+    assert status == 0 and "  depth:       2 levels\n" in out

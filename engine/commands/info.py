@@ -160,7 +160,8 @@ def _format_bvh(s: dict[str, Any]) -> list[str]:
         f"  rest height: {s['rest_height']:.4g} (Y extent of the rest skeleton, file units)",
     ]
     depths = _depths(s["joints"])
-    out.append(f"  depth:       {max(depths, default=-1) + 1} levels")
+    levels = max(depths, default=-1) + 1
+    out.append(f"  depth:       {levels} level{'' if levels == 1 else 's'}")
     listed = s["joints"][:MAX_LISTED_JOINTS]
     # Indentation stops at MAX_INDENT levels, so a chain of 100k joints
     # prints a bounded table, not lines of 200k spaces.
