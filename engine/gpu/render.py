@@ -231,7 +231,7 @@ class SceneRenderer:
         self._objects: list[Any] = []
 
         self.batches = list(scene.batches())
-        self._scene_version = getattr(scene, "version", None)
+        self._scene_version = scene.version
         self.skin = SkinPass(
             ctx,
             [b.layout for b in self.batches],
@@ -264,7 +264,7 @@ class SceneRenderer:
         self._next_instance = 0  # LOD instances: characters, then static props
         self._lod_cache: dict[tuple[int, int], list[list[np.ndarray]]] = {}
         self._build_skinned()
-        for static in getattr(scene, "statics", []):
+        for static in scene.statics:
             self._build_static(static.model, placement_matrix(static.placement))
         self._finish_clusters()
         self._lod_cache.clear()
@@ -549,7 +549,7 @@ class SceneRenderer:
         if self.skinning not in SKINNING_PATHS:
             raise ValueError(f"skinning: expected one of {SKINNING_PATHS}, got "
                              f"{self.skinning!r}")
-        if getattr(self.scene, "version", None) != self._scene_version:
+        if self.scene.version != self._scene_version:
             raise ValueError("scene: characters or statics were added after this renderer "
                              "was built; build a new SceneRenderer")
         if self.skin is None:
@@ -611,10 +611,10 @@ class SceneRenderer:
 
         Returns whether a camera was given; when not, the caller frames the scene.
         """
-        light = getattr(scene, "light_hint", None)
+        light = scene.light_hint
         if light is not None:
             self.light_position = np.asarray(light, np.float64)
-        view = getattr(scene, "view_hint", None)
+        view = scene.view_hint
         if view is None:
             return False
         self.camera.look_at(view.eye, view.target)
@@ -630,7 +630,7 @@ class SceneRenderer:
         """(min (3,), max (3,)) float64 of the skinned vertices as they are in the VBO
         now (read back), and of the static models unless ``statics=False``: for
         framing a posed scene."""
-        boxes = [s.bounds() for s in getattr(self.scene, "statics", [])] if statics else []
+        boxes = [s.bounds() for s in self.scene.statics] if statics else []
         if self.skin is not None:
             for b in range(len(self.batches)):
                 p = self.skin.read_positions(b).reshape(-1, 3)
