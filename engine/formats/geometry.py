@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import bisect
+import math
+from typing import NamedTuple
+
 import numpy as np
 
-__all__ = ["EAR_CLIP_MAX", "ear_clip", "newell_normal", "triangulate", "triangulate_polygon"]
+__all__ = ["EAR_CLIP_MAX", "ear_clip", "newell_normal", "polygon_cut", "triangulate",
+           "triangulate_polygon"]
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -19,15 +24,26 @@ def _dot(a: tuple[np.ndarray, ...], b: tuple[np.ndarray, ...]) -> np.ndarray:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def triangulate(pos: np.ndarray, cv: np.ndarray, counts: np.ndarray) -> np.ndarray:
-    """(T, 3) corner indices, faces in order, each face's triangles together."""
+class Triangulation(NamedTuple):
+    """The triangles of all faces, and the faces cut as fans because they are
+    not simple (self-intersecting or touching) or have no area."""
+
+    triangles: np.ndarray  # (T, 3) corner indices
+    fanned: np.ndarray  # indices of those faces
+
+
+def triangulate(pos: np.ndarray, cv: np.ndarray, counts: np.ndarray) -> Triangulation:
+    """(T, 3) corner indices, faces in order, each face's triangles together;
+    and the faces of more than :data:`EAR_CLIP_MAX` corners that were fanned
+    because they are not simple (see :func:`polygon_cut`)."""
     nf = counts.size
     first = np.cumsum(counts) - counts
     ntri = counts - 2
     tfirst = np.cumsum(ntri) - ntri
     total = int(ntri.sum())
     if (counts == 3).all():
-        return np.arange(3 * nf, dtype=np.int64).reshape(nf, 3)
+        return Triangulation(np.arange(3 * nf, dtype=np.int64).reshape(nf, 3),
+                             np.zeros(0, np.int64))
     # Every face as the fan from its first corner (what triangles and convex
     # quads give), then the quads that need the other diagonal and the larger
     # polygons are overwritten.
@@ -50,53 +66,66 @@ def triangulate(pos: np.ndarray, cv: np.ndarray, counts: np.ndarray) -> np.ndarr
             c0, t0 = c0[flip, None], tfirst[f4[flip]]
             tri[t0] = c0 + np.array([0, 1, 3])
             tri[t0 + 1] = c0 + np.array([1, 2, 3])
+    fanned: list[int] = []
     for f in np.flatnonzero(counts > 4).tolist():
         c0, n = int(first[f]), int(counts[f])
-        local = triangulate_polygon(pos[cv[c0 : c0 + n]])
+        local, how = polygon_cut(pos[cv[c0 : c0 + n]])
+        if how == "fan":
+            fanned.append(f)
         tri[tfirst[f] : tfirst[f] + n - 2] = c0 + local
-    return tri
+    return Triangulation(tri, np.array(fanned, np.int64))
 
 
 #: Polygons up to this many corners are ear-clipped here; larger ones are cut
-#: by the convex test, the star rounds or earcut, whose cost grows as n log n
-#: typically, not n².
+#: by the convex test, the star rounds or the plane sweep, in O(n log n) time
+#: and O(n) memory.
 EAR_CLIP_MAX = 64
 
 
 def triangulate_polygon(points: np.ndarray) -> np.ndarray:
-    """(n - 2, 3) int64 corner indices of one polygon (n, 3), in input winding.
+    """(n - 2, 3) int64 corner indices of one polygon (n, 3), in input winding
+    (the triangles of :func:`polygon_cut`)."""
+    return polygon_cut(points)[0]
 
-    Up to :data:`EAR_CLIP_MAX` corners: :func:`ear_clip`. Larger, in the
-    best-fit plane: the fan from corner 0 when the polygon is convex (what ear
-    clipping gives too); vectorised rounds of ears when it is star-shaped from
-    its centroid or from the origin of its coordinates (:func:`_star_ears`:
-    gears, flowers, spikes, random stars round the origin); else mapbox's
-    earcut on the projection. When earcut cannot cut it into ``n - 2``
-    triangles (self-intersecting or degenerate input), the fan. Memory is
-    linear in n; time O(n) per round, earcut's O(n log n) typically (but
-    seconds on a 100k-corner comb or a random star off the origin).
+
+def polygon_cut(points: np.ndarray) -> tuple[np.ndarray, str]:
+    """The triangles of one polygon (n, 3) as (n - 2, 3) int64 corner indices in
+    input winding, and how they were cut.
+
+    Up to :data:`EAR_CLIP_MAX` corners: :func:`ear_clip` (``"ear_clip"``).
+    Larger, in the best-fit plane: the fan from corner 0 when the polygon is
+    convex (``"convex"``: what ear clipping gives too); vectorised rounds of
+    ears when it is star-shaped (``"star"``: from its centroid, from the origin
+    of its coordinates, or from a point of its kernel found by a linear
+    program, :func:`_kernel_point`); else a plane sweep (``"sweep"``,
+    :func:`_sweep`) that proves the polygon simple while it cuts it into
+    monotone pieces. A polygon that is not simple (two edges cross or touch)
+    or has no area gets the fan (``"fan"``): every corner kept, in its
+    winding. Time O(n log n) but for the kernel search, memory O(n).
     """
     p = np.asarray(points, np.float64)
     n = len(p)
     if n <= EAR_CLIP_MAX:
-        return np.asarray(ear_clip(p), np.int64).reshape(-1, 3)
-    fan = np.empty((n - 2, 3), np.int64)
-    fan[:, 0] = 0
-    fan[:, 1] = np.arange(1, n - 1)
-    fan[:, 2] = fan[:, 1] + 1
+        return np.asarray(ear_clip(p), np.int64).reshape(-1, 3), "ear_clip"
+    fan = _fan(np.arange(n))
     xy = _project(p)
     if xy is None:
-        return fan
+        return fan, "fan"
     if _convex(xy):
-        return fan
+        return fan, "convex"
     # From its centroid, else from the origin of its coordinates (a face
-    # modelled round it, whose kernel may be too thin to hold the centroid).
-    for k in (xy.mean(axis=0), np.zeros(2)):
+    # modelled round it, whose kernel may be too thin to hold the centroid),
+    # else from the kernel point of a linear program.
+    for k in (xy.mean(axis=0), np.zeros(2), None):
+        if k is None:
+            k = _kernel_point(xy)
+            if k is None:
+                break
         star = _star_ears(xy, k)
         if star is not None:
-            return star
-    got = _earcut(xy, np.arange(n))
-    return fan if got is None else got
+            return star, "star"
+    got = _sweep(xy)
+    return (fan, "fan") if got is None else (got, "sweep")
 
 
 def _star_ears(xy: np.ndarray, k: np.ndarray) -> np.ndarray | None:
@@ -108,8 +137,8 @@ def _star_ears(xy: np.ndarray, k: np.ndarray) -> np.ndarray | None:
     triangle does not hold k is an ear (any other corner inside it would lie
     between its neighbours as seen from k). So ears are cut in vectorised
     rounds, no two adjacent at once, and the polygon left stays star-shaped:
-    a few O(n) rounds where earcut would search (a face of 50,000 spikes is one
-    round and a fan).
+    a few O(n) rounds (a face of 50,000 spikes is one round and a fan). When
+    a round finds few ears, the sweep cuts what is left.
     """
     d = xy - k
     angle = np.arctan2(d[:, 1], d[:, 0])
@@ -139,11 +168,11 @@ def _star_ears(xy: np.ndarray, k: np.ndarray) -> np.ndarray | None:
         pos = np.arange(m)
         run_start = np.maximum.accumulate(np.where(e & ~np.roll(e, 1), pos, 0))
         pick = np.sort(order[e & ((pos - run_start) % 2 == 0)])
-        if pick.size * 16 < m:  # few ears a round: earcut cuts the rest
-            rest = _earcut(xy, idx)
+        if pick.size * 16 < m:  # few ears a round: the sweep cuts the rest
+            rest = _sweep(p)
             if rest is None:
                 return None
-            cut.append(rest)
+            cut.append(idx[rest])
             return np.concatenate(cut)
         cut.append(np.stack([idx[pick - 1], idx[pick], idx[(pick + 1) % m]], axis=1))
         idx = np.delete(idx, pick)
@@ -151,22 +180,406 @@ def _star_ears(xy: np.ndarray, k: np.ndarray) -> np.ndarray | None:
     return np.concatenate(cut)
 
 
-def _earcut(xy: np.ndarray, idx: np.ndarray) -> np.ndarray | None:
-    """mapbox's earcut on the polygon of corners ``idx`` (counter-clockwise):
-    its triangles in that winding, or None when it cannot cut it into
-    ``len(idx) - 2`` (self-intersecting or degenerate input)."""
-    import mapbox_earcut
+def _kernel_point(xy: np.ndarray) -> np.ndarray | None:
+    """A point well inside the kernel of a polygon (counter-clockwise), or None
+    when it has no kernel with room in it (not star-shaped).
 
-    sub = np.ascontiguousarray(xy[idx])
-    m = idx.size
-    got = mapbox_earcut.triangulate_float64(sub, np.array([m], np.uint32))
-    if got.size != 3 * (m - 2):
+    The Chebyshev centre of the edges' half-planes (the point farthest inside
+    all of them) is a linear program in (x, y, r); it is solved on a sample of
+    the edges, and the edges whose lines the point is too close to (less than
+    half the sample's r) are added until none is (a few rounds of at most 512
+    edges each, not one program of n constraints).
+    """
+    from scipy.optimize import linprog
+
+    centre = xy.mean(axis=0)
+    p = xy - centre
+    d = np.roll(p, -1, axis=0) - p
+    length = np.hypot(d[:, 0], d[:, 1])
+    ok = length > 0
+    p, d, length = p[ok], d[ok], length[ok]
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    scale = float((hi - lo).max())
+    if not scale > 0 or not np.isfinite(scale):
         return None
-    tri = got.astype(np.int64).reshape(-1, 3)
-    a, b, c = sub[tri[:, 0]], sub[tri[:, 1]], sub[tri[:, 2]]
-    flip = _cross2(b - a, c - a) < 0  # keep the input's winding
-    tri[flip, 1], tri[flip, 2] = tri[flip, 2], tri[flip, 1].copy()
-    return idx[tri]
+    # Inside edge i by r: cross(d_i, k - p_i) >= r |d_i|, i.e. a_i . k + r <= b_i.
+    a = np.stack([d[:, 1], -d[:, 0]], axis=1) / length[:, None]
+    b = (d[:, 1] * p[:, 0] - d[:, 0] * p[:, 1]) / length
+    m = len(b)
+    rows = np.unique(np.linspace(0, m - 1, min(m, 512)).astype(np.int64))
+    bounds = [(float(lo[0]), float(hi[0])), (float(lo[1]), float(hi[1])), (None, scale)]
+    for _ in range(16):
+        got = linprog(np.array([0.0, 0.0, -1.0]), A_ub=np.c_[a[rows], np.ones(rows.size)],
+                      b_ub=b[rows], bounds=bounds, method="highs")
+        if got.status != 0 or got.x is None:
+            return None
+        k = np.asarray(got.x[:2], np.float64)
+        r = float(got.x[2])
+        if not r > 1e-12 * scale:
+            return None
+        slack = b - a @ k
+        close = np.flatnonzero(slack < 0.5 * r)
+        if close.size == 0:
+            return k + centre
+        if close.size > 512:
+            close = close[np.argpartition(slack[close], 512)[:512]]
+        rows = np.union1d(rows, close)
+    return None
+
+
+# Corner kinds of the sweep (along x, ties by y): both neighbours after the
+# corner (start: convex, split: reflex), both before (end, merge), or one
+# each, with the inside above (on a lower chain) or below (on an upper chain).
+_START, _SPLIT, _END, _MERGE, _LOWER, _UPPER = range(6)
+
+
+def _sweep(xy: np.ndarray) -> np.ndarray | None:
+    """Triangles (local indices, counter-clockwise) of a simple polygon
+    (counter-clockwise, (n, 2)), or None when it is not simple.
+
+    One plane sweep (de Berg et al., ch. 3: helpers, split and merge corners)
+    cuts the polygon into monotone pieces by diagonals while it checks, as
+    Shamos and Hoey's sweep does, every pair of edges that become neighbours
+    in the sweep status: any crossing or touching of edges that do not follow
+    each other stops it. Each piece is then cut by the linear stack walk
+    along its two chains. Corners repeated one after another are cut off as
+    flat triangles first; the sweep runs along x, or along y when fewer
+    corners turn back that way (the status holds at most one edge per such
+    corner). O(n log n) time, O(n) memory.
+    """
+    n = len(xy)
+    keep = (xy != np.roll(xy, 1, axis=0)).any(axis=1)
+    if not keep.all():
+        kept = np.flatnonzero(keep)
+        if kept.size < 3:
+            return None
+        inner = _sweep(xy[kept])
+        if inner is None:
+            return None
+        # Each dropped corner j (on its predecessor): (j - 1, j, next kept corner).
+        drop = np.flatnonzero(~keep)
+        after = kept[np.searchsorted(kept, drop) % kept.size]
+        return np.concatenate([kept[inner], np.stack([(drop - 1) % n, drop, after], axis=1)])
+    rank_x, turns_x = _sweep_rank(xy[:, 0], xy[:, 1])
+    rank_y, turns_y = _sweep_rank(xy[:, 1], -xy[:, 0])
+    if turns_y < turns_x:  # a quarter turn, exact: (x, y) -> (y, -x)
+        q, rank = np.stack([xy[:, 1], -xy[:, 0]], axis=1), rank_y
+    else:
+        q, rank = xy, rank_x
+    ring = np.arange(n)
+    prv, nxt = np.roll(ring, 1), np.roll(ring, -1)
+    cr = _cross2(q - q[prv], q[nxt] - q)
+    back = (cr == 0) & (((q[prv] - q) * (q[nxt] - q)).sum(axis=1) > 0)
+    if back.any():  # an edge doubling back over the one before it
+        return None
+    after_p, after_n = rank[prv] > rank, rank[nxt] > rank
+    kind = np.where(after_p & after_n, np.where(cr > 0, _START, _SPLIT),
+                    np.where(~after_p & ~after_n, np.where(cr > 0, _END, _MERGE),
+                             np.where(after_n, _LOWER, _UPPER)))
+    # Edge e runs from corner e to e + 1; L its end first in the sweep, R the other.
+    first_e = np.where(rank < rank[nxt], ring, nxt)
+    last_e = np.where(rank < rank[nxt], nxt, ring)
+    order = np.argsort(rank)
+    got = _sweep_diagonals(q, kind, first_e, last_e, order)
+    if got is None:
+        return None
+    pieces = _pieces(q, got)
+    tri = _cut_monotone(q, rank, pieces)
+    if tri is None:
+        return None
+    # A last check, vectorised: every triangle in the polygon's winding (or
+    # flat) and their area the polygon's, so that they cover it once.
+    a, b, c = xy[tri[:, 0]], xy[tri[:, 1]], xy[tri[:, 2]]
+    area2 = _cross2(b - a, c - a)
+    poly2 = float(_cross2(xy, np.roll(xy, -1, axis=0)).sum())
+    total = float(np.abs(area2).sum())
+    if (tri.shape[0] != n - 2 or not poly2 > 0
+            or float(-area2[area2 < 0].sum()) > 1e-12 * total
+            or abs(total - poly2) > 1e-9 * poly2):
+        return None
+    return tri
+
+
+def _sweep_rank(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, int]:
+    """Each corner's place in the sweep along x (ties by y, then by index), and
+    how many corners have both neighbours on the same side of them."""
+    order = np.lexsort((y, x))
+    rank = np.empty(len(x), np.int64)
+    rank[order] = np.arange(len(x))
+    before = rank[np.roll(np.arange(len(x)), 1)] > rank
+    after = rank[np.roll(np.arange(len(x)), -1)] > rank
+    return rank, int((before == after).sum())
+
+
+def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
+                     last_a: np.ndarray, order_a: np.ndarray) -> list[tuple[int, int]] | None:
+    """The diagonals that cut a polygon into pieces monotone along the sweep, or
+    None when two edges that do not follow each other cross or touch."""
+    n = len(q)
+    X: list[float] = q[:, 0].tolist()
+    Y: list[float] = q[:, 1].tolist()
+    kind: list[int] = kind_a.tolist()
+    first: list[int] = first_a.tolist()
+    last: list[int] = last_a.tolist()
+    lx: list[float] = q[first_a, 0].tolist()
+    ly: list[float] = q[first_a, 1].tolist()
+    dx: list[float] = (q[last_a, 0] - q[first_a, 0]).tolist()
+    dy: list[float] = (q[last_a, 1] - q[first_a, 1]).tolist()
+    helper = [-1] * n
+    status: list[int] = []  # the edges the sweep line crosses, from below
+    diagonals: list[tuple[int, int]] = []
+    merge = _MERGE
+
+    def hits(e: int, f: int) -> bool:
+        """Whether edges e and f (not following each other) share a point."""
+        if e - f in (1, -1, n - 1, 1 - n):
+            return False  # consecutive: their shared corner (no edge doubles back)
+        ax, ay, adx, ady = lx[e], ly[e], dx[e], dy[e]
+        bx, by, bdx, bdy = lx[f], ly[f], dx[f], dy[f]
+        fl, fr = first[f], last[f]
+        o1 = adx * (Y[fl] - ay) - ady * (X[fl] - ax)
+        o2 = adx * (Y[fr] - ay) - ady * (X[fr] - ax)
+        if (o1 > 0 and o2 > 0) or (o1 < 0 and o2 < 0):
+            return False
+        el, er = first[e], last[e]
+        o3 = bdx * (Y[el] - by) - bdy * (X[el] - bx)
+        o4 = bdx * (Y[er] - by) - bdy * (X[er] - bx)
+        if (o3 > 0 and o4 > 0) or (o3 < 0 and o4 < 0):
+            return False
+        if o1 == 0 and o2 == 0:  # on one line: do their extents meet?
+            return (max((X[el], Y[el]), (X[fl], Y[fl]))
+                    <= min((X[er], Y[er]), (X[fr], Y[fr])))
+        return True
+
+    def below(v: int) -> int:
+        """How many status edges pass below corner v; -1 when one passes
+        through it (the status holds no edge of v)."""
+        lo, hi = 0, len(status)
+        qx, qy = X[v], Y[v]
+        while lo < hi:
+            mid = (lo + hi) >> 1
+            e = status[mid]
+            o = dx[e] * (qy - ly[e]) - dy[e] * (qx - lx[e])
+            if o > 0:
+                lo = mid + 1
+            elif o < 0:
+                hi = mid
+            else:
+                return -1
+        return lo
+
+    def find(e: int, v: int) -> int:
+        """Where edge e (an edge of corner v) is in the status; -1 if not."""
+        if len(status) > 48:
+            lo, hi = 0, len(status)
+            qx, qy = X[v], Y[v]
+            while lo < hi:
+                mid = (lo + hi) >> 1
+                f = status[mid]
+                if dx[f] * (qy - ly[f]) - dy[f] * (qx - lx[f]) > 0:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            for j in (lo, lo + 1, lo - 1):
+                if 0 <= j < len(status) and status[j] == e:
+                    return j
+        try:
+            return status.index(e)
+        except ValueError:
+            return -1
+
+    for v in order_a.tolist():
+        k = kind[v]
+        ep = v - 1 if v else n - 1  # the edge into v
+        en = v  # the edge out of v
+        if k == _LOWER:
+            p = find(ep, v)
+            if p < 0:
+                return None
+            h = helper[ep]
+            if kind[h] == merge:
+                diagonals.append((v, h))
+            status[p] = en
+            helper[en] = v
+            if (p and hits(en, status[p - 1])) or (p + 1 < len(status)
+                                                   and hits(en, status[p + 1])):
+                return None
+        elif k == _UPPER:
+            p = find(en, v)
+            if p < 1:
+                return None
+            below_e = status[p - 1]
+            h = helper[below_e]
+            if h < 0:
+                return None
+            if kind[h] == merge:
+                diagonals.append((v, h))
+            helper[below_e] = v
+            status[p] = ep
+            if hits(ep, below_e) or (p + 1 < len(status) and hits(ep, status[p + 1])):
+                return None
+        elif k == _START or k == _SPLIT:
+            p = below(v)
+            if p < 0:
+                return None
+            if k == _START:
+                status[p:p] = [en, ep]
+            else:
+                if p == 0:
+                    return None
+                below_e = status[p - 1]
+                h = helper[below_e]
+                if h < 0:
+                    return None
+                diagonals.append((v, h))
+                helper[below_e] = v
+                status[p:p] = [ep, en]
+            helper[en] = v
+            if (p and hits(status[p], status[p - 1])) or (
+                    p + 2 < len(status) and hits(status[p + 1], status[p + 2])):
+                return None
+        else:  # end or merge: its two edges leave the status, side by side
+            low, high = (ep, en) if k == _END else (en, ep)
+            p = find(low, v)
+            if p < 0 or p + 1 >= len(status) or status[p + 1] != high:
+                return None
+            h = helper[ep]
+            if h < 0:
+                return None
+            if kind[h] == merge:
+                diagonals.append((v, h))
+            del status[p : p + 2]
+            if k == _MERGE:
+                if p == 0:
+                    return None
+                below_e = status[p - 1]
+                h = helper[below_e]
+                if h < 0:
+                    return None
+                if kind[h] == merge:
+                    diagonals.append((v, h))
+                helper[below_e] = v
+            if 0 < p < len(status) and hits(status[p - 1], status[p]):
+                return None
+    if status:
+        return None
+    return diagonals
+
+
+def _pieces(q: np.ndarray, diagonals: list[tuple[int, int]]) -> list[list[int]]:
+    """The pieces the diagonals cut a polygon (counter-clockwise) into, each as
+    its corners counter-clockwise."""
+    n = len(q)
+    if not diagonals:
+        return [list(range(n))]
+    X: list[float] = q[:, 0].tolist()
+    Y: list[float] = q[:, 1].tolist()
+    around: dict[int, list[int]] = {}
+    for a, b in set(diagonals):
+        if (a - b) % n in (0, 1, n - 1):
+            continue  # (an edge of the polygon, not a diagonal)
+        around.setdefault(a, [(a - 1) % n, (a + 1) % n]).append(b)
+        around.setdefault(b, [(b - 1) % n, (b + 1) % n]).append(a)
+    for v, ws in around.items():
+        xv, yv = X[v], Y[v]
+        ws.sort(key=lambda w: math.atan2(Y[w] - yv, X[w] - xv))
+    # Next diagonal corner at or after each corner along the boundary.
+    marks = sorted(around)
+    pieces: list[list[int]] = []
+    seen: set[tuple[int, int]] = set()
+    for a in marks:
+        for b in around[a]:
+            if (a, b) in seen or b == (a - 1) % n:
+                continue
+            # Walk the face on the left of a -> b.
+            piece: list[int] = []
+            u, w = a, b
+            for _ in range(2 * n + 2):
+                if (u, w) in seen:
+                    break
+                if u in around:
+                    seen.add((u, w))
+                if w == (u + 1) % n and w not in around:
+                    # Along the boundary to the next corner with a diagonal.
+                    j = bisect.bisect_left(marks, w)
+                    stop = marks[j] if j < len(marks) else marks[0]
+                    end = w + (stop - w) % n - 1  # (stop - 1, unwrapped)
+                    piece.append(u)
+                    if end < n:
+                        piece.extend(range(w, end))
+                    else:
+                        piece.extend(range(w, n))
+                        piece.extend(range(0, end - n))
+                    u, w = (stop - 1) % n, stop
+                    continue
+                piece.append(u)
+                ws = around[w]
+                u, w = w, ws[ws.index(u) - 1]
+            pieces.append(piece)
+    return pieces
+
+
+def _cut_monotone(q: np.ndarray, rank_a: np.ndarray,
+                  pieces: list[list[int]]) -> np.ndarray | None:
+    """Triangles of pieces monotone along the sweep (counter-clockwise), by the
+    stack walk along their two chains merged in sweep order."""
+    X: list[float] = q[:, 0].tolist()
+    Y: list[float] = q[:, 1].tolist()
+    rank: list[int] = rank_a.tolist()
+    side = [0] * len(q)  # 0: lower chain, 1: upper chain
+    out: list[int] = []
+    for piece in pieces:
+        k = len(piece)
+        if k < 3:
+            return None
+        rk = [rank[v] for v in piece]
+        i0 = rk.index(min(rk))
+        i1 = rk.index(max(rk))
+        rot = piece[i0:] + piece[:i0]
+        j1 = (i1 - i0) % k
+        for v in rot[: j1 + 1]:
+            side[v] = 0
+        for v in rot[j1 + 1 :]:
+            side[v] = 1
+        u = sorted(rot, key=rank.__getitem__)
+        stack = [u[0], u[1]]
+        for j in range(2, k - 1):
+            w = u[j]
+            sw = side[w]
+            if sw != side[stack[-1]]:
+                if sw:
+                    for i in range(len(stack) - 1):
+                        out += (stack[i], stack[i + 1], w)
+                else:
+                    for i in range(len(stack) - 1):
+                        out += (stack[i + 1], stack[i], w)
+                stack = [u[j - 1], w]
+            else:
+                top = stack.pop()
+                xw, yw = X[w], Y[w]
+                while stack:
+                    s = stack[-1]
+                    xt, yt = X[top], Y[top]
+                    turn = (xt - X[s]) * (yw - yt) - (yt - Y[s]) * (xw - xt)
+                    if sw:
+                        if turn >= 0:
+                            break
+                        out += (w, top, s)
+                    else:
+                        if turn <= 0:
+                            break
+                        out += (s, top, w)
+                    top = stack.pop()
+                stack.append(top)
+                stack.append(w)
+        w = u[k - 1]
+        if side[stack[-1]]:
+            for i in range(len(stack) - 1):
+                out += (stack[i + 1], stack[i], w)
+        else:
+            for i in range(len(stack) - 1):
+                out += (stack[i], stack[i + 1], w)
+    return np.array(out, np.int64).reshape(-1, 3)
 
 
 def _cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:

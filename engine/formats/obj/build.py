@@ -438,7 +438,13 @@ def _build(text: _Text, base_dir: str | None, load_materials: bool,
 
     # Triangles as corner indices, faces in file order.
     pos = vals_v[:, :3]
-    tri_corner = triangulate(pos, cv, counts)
+    tri_corner, fanned = triangulate(pos, cv, counts)
+    if fanned.size:
+        nfan = fanned.size
+        what = ("1 face is self-intersecting or has no area; triangulated as a fan" if nfan == 1
+                else f"{nfan} faces are self-intersecting or have no area; triangulated as fans")
+        warnings.warn(f"{source}:{text.stmt_line(int(idx_f[fanned[0]]))}: {what}", LoadWarning,
+                      stacklevel=3)
     ntri = counts - 2
     tri_set = np.repeat(face_set, ntri)
     tri_mat = np.repeat(face_mat, ntri)
