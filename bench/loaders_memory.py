@@ -19,6 +19,7 @@ import json
 import subprocess
 import sys
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -89,26 +90,24 @@ def _relative_faces(path: Path) -> None:
     path.write_text("".join(out))
 
 
-FACES = ("convex", "wavy", "spiky", "random", "random_off", "comb")
+FACES = ("convex", "wavy", "spiky", "random", "random_off", "comb", "spiral", "selfx_random",
+         "two_rings")
 
 
 def big_face_ms(n: int = 100_000) -> dict[str, float]:
     """Median ms of parse_obj on one face of n corners (the shapes of FACES), and
     on the same corners as n - 2 triangles (the baseline)."""
-    import engine
-
     t = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
-    out: dict[str, float] = {}
 
     def ring(r: np.ndarray, a: np.ndarray) -> np.ndarray:
         return np.c_[r * np.cos(a), r * np.sin(a)]
 
     # Radius 1000 so that %.6f rounding leaves the convex one convex. "wavy": a
-    # cap with 50 concave stretches; "spiky": 50k spikes, earcut's worst case.
+    # cap with 50 concave stretches; "spiky": 50k spikes.
     # "random": radii at random, the angles not quite even (star-shaped from the
     # origin, a thin kernel that misses its centroid); "random_off": the same
-    # moved off the origin; "comb": 25k tapered teeth of random heights, star-shaped
-    # from no point.
+    # moved off the origin (a kernel of radius ~1e-5 round the offset centre);
+    # "comb": 25k tapered teeth of random heights, star-shaped from no point.
     rng = np.random.default_rng(0)
     a = np.sort(rng.random(n)) * 2 * np.pi
     r_random = 1000.0 + 1000.0 * rng.random(n)
@@ -119,12 +118,34 @@ def big_face_ms(n: int = 100_000) -> dict[str, float]:
     comb = np.stack([np.c_[xs, zero], np.c_[xs + 1, h], np.c_[xs + 2, h], np.c_[xs + 3, zero]],
                     axis=1).reshape(-1, 2)
     comb = np.r_[comb, [[xs[-1] + 3, -1.0], [0.0, -1.0]]][::-1]  # 99,998 corners
+    # "spiral": two interleaved arms of 20 turns (40 pi), out along one and back
+    # along the other, simple but neither star-shaped nor monotone; "selfx_random":
+    # n random points (crossing itself everywhere); "two_rings": two overlapping
+    # circles one after the other as one ring (crossing itself twice).
+    s = np.linspace(0.0, 40 * np.pi, n // 2)
+    arm = 1.0 + s
+    spiral = np.r_[ring(arm, s), ring(arm + 3.0, s)[::-1]] * 100.0
+    half = t[::2][: n // 2]
+    two_rings = np.r_[ring(np.full(half.size, 1000.0), half),
+                      ring(np.full(half.size, 1000.0), half) + [700.0, 0.0]]
     shapes = {"spiky": ring(1000.0 + 400.0 * (np.arange(n) % 2), t),
               "wavy": ring(1000.0 + 100.0 * np.sin(50 * t), t),
               "random": ring(r_random, a),
               "random_off": ring(r_random, a) + [300.0, -200.0],
               "comb": comb,
-              "convex": ring(np.full(n, 1000.0), t)}
+              "convex": ring(np.full(n, 1000.0), t),
+              "spiral": spiral,
+              "selfx_random": 1000.0 * rng.random((n, 2)),
+              "two_rings": two_rings}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # (the self-intersecting faces' load warning)
+        return _time_faces(shapes, n)
+
+
+def _time_faces(shapes: dict[str, np.ndarray], n: int) -> dict[str, float]:
+    import engine
+
+    out: dict[str, float] = {}
     for name, xy in shapes.items():
         verts = "".join(f"v {x:.6f} {y:.6f} 0\n" for x, y in xy)
         face = "f " + " ".join(map(str, range(1, len(xy) + 1))) + "\n"
@@ -159,11 +180,11 @@ def _faces_only(args: argparse.Namespace) -> int:
 def _print_faces(runs: dict[str, dict[str, float]]) -> None:
     print("one face of 100k corners (median ms of parse_obj, and / the same corners as "
           "99,998 triangles in that tree):")
-    print(f"  {'face':<12}" + "".join(f"{name:>30}" for name in runs))
+    print(f"  {'face':<18}" + "".join(f"{name:>30}" for name in runs))
     for key in (*(f"{f}_face_ms" for f in FACES), "triangles_ms"):
         cells = (f"{faces[key]:>20.1f} ms {faces[key] / faces['triangles_ms']:>5.2f}x"
                  for faces in runs.values())
-        print(f"  {key[:-3]:<12}" + "".join(cells))
+        print(f"  {key[:-3]:<18}" + "".join(cells))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -193,7 +193,7 @@ def _polygon_area(points: np.ndarray) -> float:
 
 def _comb(teeth: int) -> np.ndarray:
     """A comb: not star-shaped from any point, so neither the fan nor the star
-    rounds apply (earcut cuts it)."""
+    rounds apply (the sweep cuts it)."""
     i = np.arange(teeth) * 2.0
     tops = np.stack([np.c_[i, np.ones(teeth)], np.c_[i, np.full(teeth, 10.0)],
                      np.c_[i + 1, np.full(teeth, 10.0)], np.c_[i + 1, np.ones(teeth)]], axis=1)

@@ -97,7 +97,8 @@ def polygon_cut(points: np.ndarray) -> tuple[np.ndarray, str]:
     convex (``"convex"``: what ear clipping gives too); vectorised rounds of
     ears when it is star-shaped (``"star"``: from its centroid, from the origin
     of its coordinates, or from a point of its kernel found by a linear
-    program, :func:`_kernel_point`); else a plane sweep (``"sweep"``,
+    program, :func:`_kernel_point`, tried when many corners turn back along
+    both axes); else a plane sweep (``"sweep"``,
     :func:`_sweep`) that proves the polygon simple while it cuts it into
     monotone pieces. A polygon that is not simple (two edges cross or touch)
     or has no area gets the fan (``"fan"``): every corner kept, in its
@@ -114,14 +115,17 @@ def polygon_cut(points: np.ndarray) -> tuple[np.ndarray, str]:
     if _convex(xy):
         return fan, "convex"
     # From its centroid, else from the origin of its coordinates (a face
-    # modelled round it, whose kernel may be too thin to hold the centroid),
-    # else from the kernel point of a linear program.
-    for k in (xy.mean(axis=0), np.zeros(2), None):
-        if k is None:
-            k = _kernel_point(xy)
-            if k is None:
-                break
+    # modelled round it, whose kernel may be too thin to hold the centroid).
+    for k in (xy.mean(axis=0), np.zeros(2)):
         star = _star_ears(xy, k)
+        if star is not None:
+            return star, "star"
+    # When many corners turn back along both axes (the sweep would meet each
+    # as a start, split, end or merge), a kernel point is looked for first.
+    turns = min(_sweep_rank(xy[:, 0], xy[:, 1])[1], _sweep_rank(xy[:, 1], -xy[:, 0])[1])
+    if turns * 8 > n:
+        k = _kernel_point(xy)
+        star = None if k is None else _star_ears(xy, k)
         if star is not None:
             return star, "star"
     got = _sweep(xy)
@@ -388,79 +392,90 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
         except ValueError:
             return -1
 
-    for v in order_a.tolist():
-        k = kind[v]
-        ep = v - 1 if v else n - 1  # the edge into v
-        en = v  # the edge out of v
-        if k == _LOWER:
-            p = find(ep, v)
-            if p < 0:
-                return None
-            h = helper[ep]
-            if kind[h] == merge:
-                diagonals.append((v, h))
-            status[p] = en
-            helper[en] = v
-            if (p and hits(en, status[p - 1])) or (p + 1 < len(status)
-                                                   and hits(en, status[p + 1])):
-                return None
-        elif k == _UPPER:
-            p = find(en, v)
-            if p < 1:
-                return None
-            below_e = status[p - 1]
-            h = helper[below_e]
-            if h < 0:
-                return None
-            if kind[h] == merge:
-                diagonals.append((v, h))
-            helper[below_e] = v
-            status[p] = ep
-            if hits(ep, below_e) or (p + 1 < len(status) and hits(ep, status[p + 1])):
-                return None
-        elif k == _START or k == _SPLIT:
-            p = below(v)
-            if p < 0:
-                return None
-            if k == _START:
-                status[p:p] = [en, ep]
-            else:
-                if p == 0:
+    ylo: list[float] = np.minimum(q[first_a, 1], q[last_a, 1]).tolist()
+    yhi: list[float] = np.maximum(q[first_a, 1], q[last_a, 1]).tolist()
+
+    def apart(e: int, f: int) -> bool:
+        """Whether edges e and f cannot meet (their y ranges are apart)."""
+        return yhi[e] < ylo[f] or yhi[f] < ylo[e]
+
+    try:
+        for v in order_a.tolist():
+            k = kind[v]
+            ep = v - 1 if v else n - 1  # the edge into v
+            en = v  # the edge out of v
+            if k == _LOWER or k == _UPPER:  # one edge in, the next out, in one place
+                old, new = (ep, en) if k == _LOWER else (en, ep)
+                p = status.index(old) if len(status) <= 48 else find(old, v)
+                if p < 0:
                     return None
-                below_e = status[p - 1]
-                h = helper[below_e]
-                if h < 0:
-                    return None
-                diagonals.append((v, h))
-                helper[below_e] = v
-                status[p:p] = [ep, en]
-            helper[en] = v
-            if (p and hits(status[p], status[p - 1])) or (
-                    p + 2 < len(status) and hits(status[p + 1], status[p + 2])):
-                return None
-        else:  # end or merge: its two edges leave the status, side by side
-            low, high = (ep, en) if k == _END else (en, ep)
-            p = find(low, v)
-            if p < 0 or p + 1 >= len(status) or status[p + 1] != high:
-                return None
-            h = helper[ep]
-            if h < 0:
-                return None
-            if kind[h] == merge:
-                diagonals.append((v, h))
-            del status[p : p + 2]
-            if k == _MERGE:
-                if p == 0:
-                    return None
-                below_e = status[p - 1]
-                h = helper[below_e]
+                if k == _LOWER:
+                    h = helper[ep]
+                    helper[en] = v
+                else:
+                    if p == 0:
+                        return None
+                    below_e = status[p - 1]
+                    h = helper[below_e]
+                    helper[below_e] = v
                 if h < 0:
                     return None
                 if kind[h] == merge:
                     diagonals.append((v, h))
-                helper[below_e] = v
-            if 0 < p < len(status) and hits(status[p - 1], status[p]):
-                return None
+                status[p] = new
+                if p:
+                    f = status[p - 1]
+                    if not apart(new, f) and hits(new, f):
+                        return None
+                if p + 1 < len(status):
+                    f = status[p + 1]
+                    if not apart(new, f) and hits(new, f):
+                        return None
+            elif k == _START or k == _SPLIT:
+                p = below(v)
+                if p < 0:
+                    return None
+                if k == _START:
+                    status[p:p] = [en, ep]
+                else:
+                    if p == 0:
+                        return None
+                    below_e = status[p - 1]
+                    h = helper[below_e]
+                    if h < 0:
+                        return None
+                    diagonals.append((v, h))
+                    helper[below_e] = v
+                    status[p:p] = [ep, en]
+                helper[en] = v
+                if (p and hits(status[p], status[p - 1])) or (
+                        p + 2 < len(status) and hits(status[p + 1], status[p + 2])):
+                    return None
+            else:  # end or merge: its two edges leave the status, side by side
+                low, high = (ep, en) if k == _END else (en, ep)
+                p = status.index(low) if len(status) <= 48 else find(low, v)
+                if p < 0 or p + 1 >= len(status) or status[p + 1] != high:
+                    return None
+                h = helper[ep]
+                if h < 0:
+                    return None
+                if kind[h] == merge:
+                    diagonals.append((v, h))
+                del status[p : p + 2]
+                if k == _MERGE:
+                    if p == 0:
+                        return None
+                    below_e = status[p - 1]
+                    h = helper[below_e]
+                    if h < 0:
+                        return None
+                    if kind[h] == merge:
+                        diagonals.append((v, h))
+                    helper[below_e] = v
+                if 0 < p < len(status) and hits(status[p - 1], status[p]):
+                    return None
+    except ValueError:  # an edge that should be in the status is not
+        return None
     if status:
         return None
     return diagonals

@@ -17,7 +17,8 @@ Statements
   vertex 1 or 3 is reflex (or collinear) in the quad's plane, then along 1-3;
   larger polygons are ear-clipped in their best-fit (Newell) plane, so concave
   ones come out right, and degenerate ones still give ``n - 2`` triangles
-  without looping (beyond 64 corners: the fan when convex, else earcut; see
+  without looping (beyond 64 corners: the fan when convex, star-shaped ones by
+  rounds of ears, others by a plane sweep that proves them simple; see
   :mod:`engine.formats.geometry`). A convex polygon gives the fan from its
   first corner, as in most tools. Winding is kept.
 - ``g a b ...``: the faces that follow belong to every named group (``g``
@@ -74,7 +75,9 @@ unnamed material (``(unnamed)``) or the default; ``vn``/``vt`` references in
 a file that has no ``vn``/``vt`` at all are dropped (normals are computed);
 an ``mtllib`` name not found as written is tried with its backslash-escaped
 spaces read as spaces, then by its file name beside the OBJ (textures: beside
-the MTL, then beside the OBJ). A DOS Ctrl-Z after the last line is ignored.
+the MTL, then beside the OBJ); faces of more than 64 corners that cross or
+touch themselves, or have no area, are triangulated as fans (every corner
+kept). A DOS Ctrl-Z after the last line is ignored.
 
 Errors
 ------
