@@ -46,6 +46,18 @@ def _comb(n: int, rng: np.random.Generator) -> np.ndarray:
     return ring[::-1]  # counter-clockwise
 
 
+def _tapered_comb(n: int, rng: np.random.Generator) -> np.ndarray:
+    """Tapered teeth of random heights: monotone along x, with ~n/2 corners
+    turning back along y."""
+    teeth = (n - 2) // 4
+    xs = np.arange(teeth) * 4.0
+    h = 1.0 + 9.0 * rng.random(teeth)
+    zero = np.zeros(teeth)
+    ring = np.stack([np.c_[xs, zero], np.c_[xs + 1, h], np.c_[xs + 2, h], np.c_[xs + 3, zero]],
+                    axis=1).reshape(-1, 2)
+    return np.r_[ring, [[xs[-1] + 3, -1.0], [0.0, -1.0]]][::-1]  # counter-clockwise
+
+
 SHAPES = {"spiky": _spiky, "wavy": _wavy, "random radii": _random_radii, "comb": _comb}
 
 
@@ -160,6 +172,7 @@ def _method(xy: np.ndarray) -> tuple[np.ndarray, str]:
     ("convex", "convex"), ("spiky", "star"), ("random_off", "star"), ("origin star", "star"),
     ("comb", "sweep"), ("spiral", "sweep"), ("vertical comb", "sweep")])
 def test_each_path_gives_a_valid_triangulation(shape, method):
+    """(The vertical comb is swept along y: few of its corners turn back that way.)"""
     rng = np.random.default_rng(11)
     n = 5_002
     t = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
@@ -169,7 +182,7 @@ def test_each_path_gives_a_valid_triangulation(shape, method):
           "origin star": lambda: _random_radii(n, rng) - [3.0, -2.0],
           "comb": lambda: _comb(n, rng),
           "spiral": lambda: _spiral(n, rng),
-          "vertical comb": lambda: _comb(n, rng)[:, ::-1][::-1]}[shape]()
+          "vertical comb": lambda: _tapered_comb(n, rng)[:, ::-1][::-1]}[shape]()
     tri, how = _method(xy)
     assert how == method
     assert_valid_triangulation(xy, tri)

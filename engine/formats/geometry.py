@@ -98,11 +98,12 @@ def polygon_cut(points: np.ndarray) -> tuple[np.ndarray, str]:
     ears when it is star-shaped (``"star"``: from its centroid, from the origin
     of its coordinates, or from a point of its kernel found by a linear
     program, :func:`_kernel_point`, tried when many corners turn back along
-    both axes); else a plane sweep (``"sweep"``,
-    :func:`_sweep`) that proves the polygon simple while it cuts it into
-    monotone pieces. A polygon that is not simple (two edges cross or touch)
-    or has no area gets the fan (``"fan"``): every corner kept, in its
-    winding. Time O(n log n) but for the kernel search, memory O(n).
+    both axes); else a plane sweep (``"sweep"``, :func:`_sweep`) that proves
+    the polygon simple while it cuts it into monotone pieces. A polygon that
+    is not simple (two edges cross, overlap or touch) or has no area gets the
+    fan (``"fan"``): every corner kept, in its winding. Memory O(n); time
+    O(n log n) comparisons (the kernel search adds a few linear programs of at
+    most a few thousand edges).
     """
     p = np.asarray(points, np.float64)
     n = len(p)
@@ -122,13 +123,13 @@ def polygon_cut(points: np.ndarray) -> tuple[np.ndarray, str]:
             return star, "star"
     # When many corners turn back along both axes (the sweep would meet each
     # as a start, split, end or merge), a kernel point is looked for first.
-    turns = min(_sweep_rank(xy[:, 0], xy[:, 1])[1], _sweep_rank(xy[:, 1], -xy[:, 0])[1])
-    if turns * 8 > n:
+    ranks = _sweep_rank(xy[:, 0], xy[:, 1]), _sweep_rank(xy[:, 1], -xy[:, 0])
+    if min(ranks[0][1], ranks[1][1]) * 8 > n:
         k = _kernel_point(xy)
         star = None if k is None else _star_ears(xy, k)
         if star is not None:
             return star, "star"
-    got = _sweep(xy)
+    got = _sweep(xy, ranks)
     return (fan, "fan") if got is None else (got, "sweep")
 
 
@@ -237,7 +238,8 @@ def _kernel_point(xy: np.ndarray) -> np.ndarray | None:
 _START, _SPLIT, _END, _MERGE, _LOWER, _UPPER = range(6)
 
 
-def _sweep(xy: np.ndarray) -> np.ndarray | None:
+def _sweep(xy: np.ndarray, ranks: tuple[tuple[np.ndarray, int], tuple[np.ndarray, int]]
+           | None = None) -> np.ndarray | None:
     """Triangles (local indices, counter-clockwise) of a simple polygon
     (counter-clockwise, (n, 2)), or None when it is not simple.
 
@@ -249,7 +251,8 @@ def _sweep(xy: np.ndarray) -> np.ndarray | None:
     along its two chains. Corners repeated one after another are cut off as
     flat triangles first; the sweep runs along x, or along y when fewer
     corners turn back that way (the status holds at most one edge per such
-    corner). O(n log n) time, O(n) memory.
+    corner). O(n log n) time, O(n) memory. ``ranks``: the two
+    :func:`_sweep_rank` of xy when already known.
     """
     n = len(xy)
     keep = (xy != np.roll(xy, 1, axis=0)).any(axis=1)
@@ -264,8 +267,9 @@ def _sweep(xy: np.ndarray) -> np.ndarray | None:
         drop = np.flatnonzero(~keep)
         after = kept[np.searchsorted(kept, drop) % kept.size]
         return np.concatenate([kept[inner], np.stack([(drop - 1) % n, drop, after], axis=1)])
-    rank_x, turns_x = _sweep_rank(xy[:, 0], xy[:, 1])
-    rank_y, turns_y = _sweep_rank(xy[:, 1], -xy[:, 0])
+    if ranks is None:
+        ranks = _sweep_rank(xy[:, 0], xy[:, 1]), _sweep_rank(xy[:, 1], -xy[:, 0])
+    (rank_x, turns_x), (rank_y, turns_y) = ranks
     if turns_y < turns_x:  # a quarter turn, exact: (x, y) -> (y, -x)
         q, rank = np.stack([xy[:, 1], -xy[:, 0]], axis=1), rank_y
     else:
@@ -288,7 +292,7 @@ def _sweep(xy: np.ndarray) -> np.ndarray | None:
     if got is None:
         return None
     pieces = _pieces(q, got)
-    tri = _cut_monotone(q, rank, pieces)
+    tri = None if pieces is None else _cut_monotone(q, rank, pieces)
     if tri is None:
         return None
     # A last check, vectorised: every triangle in the polygon's winding (or
@@ -374,7 +378,7 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
 
     def find(e: int, v: int) -> int:
         """Where edge e (an edge of corner v) is in the status; -1 if not."""
-        if len(status) > 48:
+        if len(status) > 256:
             lo, hi = 0, len(status)
             qx, qy = X[v], Y[v]
             while lo < hi:
@@ -395,10 +399,6 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
     ylo: list[float] = np.minimum(q[first_a, 1], q[last_a, 1]).tolist()
     yhi: list[float] = np.maximum(q[first_a, 1], q[last_a, 1]).tolist()
 
-    def apart(e: int, f: int) -> bool:
-        """Whether edges e and f cannot meet (their y ranges are apart)."""
-        return yhi[e] < ylo[f] or yhi[f] < ylo[e]
-
     try:
         for v in order_a.tolist():
             k = kind[v]
@@ -406,7 +406,7 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
             en = v  # the edge out of v
             if k == _LOWER or k == _UPPER:  # one edge in, the next out, in one place
                 old, new = (ep, en) if k == _LOWER else (en, ep)
-                p = status.index(old) if len(status) <= 48 else find(old, v)
+                p = status.index(old) if len(status) <= 256 else find(old, v)
                 if p < 0:
                     return None
                 if k == _LOWER:
@@ -423,13 +423,14 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
                 if kind[h] == merge:
                     diagonals.append((v, h))
                 status[p] = new
+                lo_n, hi_n = ylo[new], yhi[new]
                 if p:
                     f = status[p - 1]
-                    if not apart(new, f) and hits(new, f):
+                    if yhi[f] >= lo_n and hi_n >= ylo[f] and hits(new, f):
                         return None
                 if p + 1 < len(status):
                     f = status[p + 1]
-                    if not apart(new, f) and hits(new, f):
+                    if yhi[f] >= lo_n and hi_n >= ylo[f] and hits(new, f):
                         return None
             elif k == _START or k == _SPLIT:
                 p = below(v)
@@ -453,7 +454,7 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
                     return None
             else:  # end or merge: its two edges leave the status, side by side
                 low, high = (ep, en) if k == _END else (en, ep)
-                p = status.index(low) if len(status) <= 48 else find(low, v)
+                p = status.index(low) if len(status) <= 256 else find(low, v)
                 if p < 0 or p + 1 >= len(status) or status[p + 1] != high:
                     return None
                 h = helper[ep]
@@ -481,9 +482,10 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
     return diagonals
 
 
-def _pieces(q: np.ndarray, diagonals: list[tuple[int, int]]) -> list[list[int]]:
+def _pieces(q: np.ndarray, diagonals: list[tuple[int, int]]) -> list[list[int]] | None:
     """The pieces the diagonals cut a polygon (counter-clockwise) into, each as
-    its corners counter-clockwise."""
+    its corners counter-clockwise; None if the walks round them take more steps
+    than a planar cut can (diagonals that cross, from rounding)."""
     n = len(q)
     if not diagonals:
         return [list(range(n))]
@@ -502,6 +504,7 @@ def _pieces(q: np.ndarray, diagonals: list[tuple[int, int]]) -> list[list[int]]:
     marks = sorted(around)
     pieces: list[list[int]] = []
     seen: set[tuple[int, int]] = set()
+    budget = 4 * n + 8 * len(diagonals) + 16
     for a in marks:
         for b in around[a]:
             if (a, b) in seen or b == (a - 1) % n:
@@ -509,9 +512,10 @@ def _pieces(q: np.ndarray, diagonals: list[tuple[int, int]]) -> list[list[int]]:
             # Walk the face on the left of a -> b.
             piece: list[int] = []
             u, w = a, b
-            for _ in range(2 * n + 2):
-                if (u, w) in seen:
-                    break
+            while (u, w) not in seen:
+                budget -= 1
+                if budget < 0:
+                    return None
                 if u in around:
                     seen.add((u, w))
                 if w == (u + 1) % n and w not in around:
