@@ -12,10 +12,12 @@ pose, GPU skinning, draw, HUD, swap) with the renderer set, in turn, to:
 * ``+untextured``: materials without a texture drawn by a program that samples none;
 * ``+culling``: back faces of closed parts culled, clusters outside the view
   skipped, closed parts drawn before open ones;
-* ``+lod``: characters far from the camera drawn with a coarser level (what
-  the viewer does by default: ``frame_view``).
+* ``+lod``: characters far from the camera drawn with a coarser level;
+* ``+skin drawn only``: the compute pass skins only what the frame draws (nothing
+  for a character out of view, its level's vertices for the rest): what the viewer
+  does by default (``frame_view``).
 
-The four are sampled in alternation (the shared collector's interleaving), so
+The five are sampled in alternation (the shared collector's interleaving), so
 their ratios hold even on a loaded machine. For each it prints the median wall
 time a frame, the process's CPU time a frame (user + system over all threads:
 less disturbed by other processes than the wall time), frames per second, the
@@ -34,10 +36,15 @@ import numpy as np
 from engine.benchmarks.collector import Collector, machine_info
 
 CONFIGS = {
-    "naive": {"culling": False, "lod": False, "shader_variants": False},
-    "+untextured": {"culling": False, "lod": False, "shader_variants": True},
-    "+culling": {"culling": True, "lod": False, "shader_variants": True},
-    "+lod": {"culling": True, "lod": True, "shader_variants": True},
+    "naive": {"culling": False, "lod": False, "shader_variants": False,
+              "skin_drawn_only": False},
+    "+untextured": {"culling": False, "lod": False, "shader_variants": True,
+                    "skin_drawn_only": False},
+    "+culling": {"culling": True, "lod": False, "shader_variants": True,
+                 "skin_drawn_only": False},
+    "+lod": {"culling": True, "lod": True, "shader_variants": True, "skin_drawn_only": False},
+    "+skin drawn only": {"culling": True, "lod": True, "shader_variants": True,
+                         "skin_drawn_only": True},
 }
 
 

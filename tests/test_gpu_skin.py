@@ -158,3 +158,95 @@ def test_bad_arguments_name_themselves(ctx):
             skin.write_vertices(0, np.zeros((1, 9, 3)), np.zeros((1, 10, 3)))
     finally:
         skin.release()
+
+
+@pytest.mark.parametrize("weighted", [False, True])
+def test_a_gpu_vertex_order_is_invisible_to_readers_and_writers(ctx, weighted):
+    """With ``orders`` the pass keeps vertices in another order on the GPU; what it
+    skins, reads back and takes from the CPU path is in the layout's order."""
+    from engine.skinning.weighted import rigid_as_weighted
+
+    rng = np.random.default_rng(7)
+    layouts = [random_layout(rng, 700, 6), random_layout(rng, 130, 2)]
+    if weighted:
+        layouts = [rigid_as_weighted(lay, 4) for lay in layouts]
+    counts = [3, 2]
+    orders = [rng.permutation(700), None]
+    pals = [random_rigid(rng, (n, lay.num_slots)).astype(np.float32)
+            for lay, n in zip(layouts, counts, strict=True)]
+    plain = SkinPass(ctx, layouts, counts)
+    moved = SkinPass(ctx, layouts, counts, orders=orders)
+    try:
+        plain.run(pals)
+        moved.run(pals)
+        for b in range(2):
+            np.testing.assert_array_equal(moved.read_positions(b), plain.read_positions(b))
+            np.testing.assert_array_equal(moved.read_normals(b), plain.read_normals(b))
+        # on the GPU the first batch really is permuted
+        raw = np.frombuffer(moved.output.read(size=700 * 24), np.float32).reshape(700, 6)
+        np.testing.assert_array_equal(raw[:, :3], plain.read_positions(0)[0][orders[0]])
+        p = rng.normal(size=(3, 700, 3)).astype(np.float32)
+        n = rng.normal(size=(3, 700, 3)).astype(np.float32)
+        moved.write_vertices(0, p, n)
+        np.testing.assert_array_equal(moved.read_positions(0), p)
+        np.testing.assert_array_equal(moved.read_normals(0), n)
+    finally:
+        plain.release()
+        moved.release()
+
+
+@pytest.mark.parametrize("workgroup_size", [1, 64, 100])
+def test_needed_prefixes_skin_those_vertices_and_leave_the_rest(ctx, workgroup_size):
+    rng = np.random.default_rng(8)
+    layouts = [random_layout(rng, 517, 5), random_layout(rng, 64, 2)]
+    counts = [4, 2]
+    order = rng.permutation(517)
+    skin = SkinPass(ctx, layouts, counts, workgroup_size=workgroup_size,
+                    orders=[order, None])
+    try:
+        full_groups = skin.num_groups
+        skin.fill_output(NAN_WORD)
+        needed = [np.array([0, 517, 1, 200]), np.array([64, 0])]
+        skin.set_needed(needed)
+        assert skin.partial and skin.num_active_groups < full_groups
+        pals = [random_rigid(rng, (n, lay.num_slots)).astype(np.float32)
+                for lay, n in zip(layouts, counts, strict=True)]
+        skin.run(pals)
+        for b, lay in enumerate(layouts):
+            p_ref, _ = reference_absolute(lay, pals[b].astype(np.float64))
+            got = skin.read_positions(b)
+            gpu_order = order if b == 0 else np.arange(lay.num_vertices)
+            for i, need in enumerate(needed[b]):
+                done = gpu_order[:need]     # layout vertices that are GPU vertices < need
+                left = gpu_order[need:]
+                np.testing.assert_allclose(got[i, done], p_ref[i, done], atol=1e-3)
+                assert np.isnan(got[i, left]).all()
+        # all again: every vertex skinned
+        skin.set_needed(None)
+        assert not skin.partial and skin.num_active_groups == full_groups
+        skin.dispatch()
+        for b, lay in enumerate(layouts):
+            p_ref, _ = reference_absolute(lay, pals[b].astype(np.float64))
+            np.testing.assert_allclose(skin.read_positions(b), p_ref, atol=1e-3)
+        # the incremental form always runs every vertex
+        skin.set_needed([np.zeros(4, np.int64), np.zeros(2, np.int64)])
+        assert skin.num_active_groups == 0
+        skin.dispatch("incremental")
+        assert skin.num_active_groups == full_groups
+    finally:
+        skin.release()
+
+
+def test_orders_and_needed_are_checked(ctx):
+    rng = np.random.default_rng(9)
+    lay = random_layout(rng, 50, 2)
+    with pytest.raises(ValueError, match="permutation"):
+        SkinPass(ctx, [lay], [1], orders=[np.zeros(50, np.int64)])
+    with pytest.raises(ValueError, match="slot_groups"):
+        SkinPass(ctx, [lay], [1], orders=[np.arange(50)], slot_groups=True)
+    skin = SkinPass(ctx, [lay], [2])
+    try:
+        with pytest.raises(ValueError, match="needed"):
+            skin.set_needed([np.zeros(3, np.int64)])
+    finally:
+        skin.release()

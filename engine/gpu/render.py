@@ -232,6 +232,11 @@ class SceneRenderer:
 
         self.batches = list(scene.batches())
         self._scene_version = scene.version
+        self._build_lod = bool(lod)
+        self._lod_cache: dict[tuple[int, int], list[list[np.ndarray]]] = {}
+        # Per batch: the GPU vertex order (the coarsest level's vertices first) and, per
+        # LOD level, how many vertices of that order the level draws.
+        orders, self._level_need = self._vertex_orders(slot_groups)
         self.skin = SkinPass(
             ctx,
             [b.layout for b in self.batches],
@@ -240,7 +245,13 @@ class SceneRenderer:
             packed_normals=packed_normals,
             slot_groups=slot_groups,
             names=[b.model.source for b in self.batches],
+            orders=orders,
         ) if self.batches else None
+        self._gpu_index = [np.argsort(o) if o is not None else None for o in orders]
+        #: skin only what the frame draws: nothing for a character out of view, the
+        #: vertices of its level of detail for the rest (on with LOD; what is read
+        #: back is always complete)
+        self.skin_drawn_only = self._build_lod
         self.packed_normals = packed_normals
         self.textures = TextureCache(ctx)
         defines = {"PACKED_NORMALS": int(packed_normals)}
@@ -260,9 +271,7 @@ class SceneRenderer:
         self._opaque: list[_Draw] = []
         self._transparent: list[_Draw] = []
         self._cl = _Clusters()
-        self._build_lod = bool(lod)
         self._next_instance = 0  # LOD instances: characters, then static props
-        self._lod_cache: dict[tuple[int, int], list[list[np.ndarray]]] = {}
         self._build_skinned()
         for static in scene.statics:
             self._build_static(static.model, placement_matrix(static.placement))
@@ -345,7 +354,9 @@ class SceneRenderer:
         for b, batch in enumerate(self.batches):
             lay = batch.layout
             n = len(batch.characters)
-            uvs.append(np.tile(np.asarray(lay.uvs, np.float32), (n, 1)))
+            gpu = self._gpu_index[b]  # layout vertex -> its place in the GPU's order
+            uv = np.asarray(lay.uvs, np.float32)
+            uvs.append(np.tile(uv if gpu is None else uv[self.skin.orders[b]], (n, 1)))
             bases = [self.skin.batch_offsets[b] + i * lay.num_vertices for i in range(n)]
             # A mirrored instance turns its parts inside out: no culling for its batch.
             upright = all(np.linalg.det(np.asarray(ch.G, np.float64)[:3, :3]) > 0
@@ -373,7 +384,7 @@ class SceneRenderer:
                         c0 = len(self._cl.first)
                         for piece, sphere in zip(pieces, spheres[i], strict=True):
                             self._cl.add(first, piece.size, sphere, -1, instance_base + i)
-                            chunks.append(piece + bases[i])
+                            chunks.append((piece if gpu is None else gpu[piece]) + bases[i])
                             first += piece.size
                         self._transparent.append(_Draw(
                             material, vao_index, slice(c0, len(self._cl.first)), level=-1,
@@ -386,7 +397,8 @@ class SceneRenderer:
                     for i in range(n):
                         for piece, sphere in zip(level_pieces, spheres[i], strict=True):
                             self._cl.add(first, piece.size, sphere, level, instance_base + i)
-                            chunks.append(piece.astype(np.uint32) + np.uint32(bases[i]))
+                            local = piece if gpu is None else gpu[piece]
+                            chunks.append(local.astype(np.uint32) + np.uint32(bases[i]))
                             first += piece.size
                     self._opaque.append(_Draw(material, vao_index,
                                               slice(c0, len(self._cl.first)), cull, level))
@@ -397,6 +409,53 @@ class SceneRenderer:
         indices = (np.concatenate([c.reshape(-1) for c in chunks]).astype(np.uint32)
                    if chunks else np.zeros(0, np.uint32))
         self._make_vao(self.skin.output, uv, indices)
+
+    def _opaque_pieces(self, lay) -> list[tuple[Any, list[np.ndarray]]]:
+        """Per opaque-or-not part of ``lay``: the part and its triangles split by the
+        palette slot of their first corner (one piece a slot, as the clusters are)."""
+        out = []
+        for part in lay.parts:
+            if part.count == 0:
+                continue
+            tris = np.asarray(lay.triangles[part.first:part.first + part.count], np.int64)
+            slot_of = lay.bone_index[tris[:, 0]]
+            out.append((part, [tris[slot_of == s] for s in np.unique(slot_of)]))
+        return out
+
+    def _vertex_orders(self, slot_groups: bool) -> tuple[list[np.ndarray | None],
+                                                         list[np.ndarray]]:
+        """Per batch the GPU order of its layout's vertices and, per LOD level, how many
+        of them (a prefix of that order) the level's triangles use.
+
+        A vertex's class is the coarsest level that draws it (transparent parts draw
+        at every level): sorted by class, coarsest first, each level's vertices are a
+        prefix, so a character at a coarse level is skinned by a short dispatch.
+        Without LOD (or with slot-aligned groups) the layout's order and one prefix: all.
+        """
+        orders: list[np.ndarray | None] = []
+        needs: list[np.ndarray] = []
+        levels = len(LEVEL_KEEP)
+        for batch in self.batches:
+            lay = batch.layout
+            if not self._build_lod or slot_groups:
+                orders.append(None)
+                needs.append(np.array([lay.num_vertices], np.int64))
+                continue
+            cls = np.full(lay.num_vertices, -1, np.int64)
+            for part, pieces in self._opaque_pieces(lay):
+                material = batch.materials.get(part.material, _DEFAULT_MATERIAL)
+                if material.transparent:
+                    for q in pieces:
+                        cls[q.reshape(-1)] = levels - 1
+                    continue
+                for level, level_pieces in enumerate(self._levels_of(lay, part, pieces)):
+                    for q in level_pieces:
+                        used = q.reshape(-1)
+                        cls[used] = np.maximum(cls[used], level)
+            order = np.argsort(-cls, kind="stable")
+            orders.append(order)
+            needs.append(np.array([int((cls >= k).sum()) for k in range(levels)], np.int64))
+        return orders, needs
 
     def _levels_of(self, lay, part, pieces: list[np.ndarray]) -> list[list[np.ndarray]]:
         """The part's pieces (one a palette slot) at every LOD level (level 0: as is)."""
@@ -556,6 +615,11 @@ class SceneRenderer:
             return
         if self.skin.weighted:  # weighted layouts have no incremental form (SkinPass)
             form = "absolute"
+        # Only an absolute GPU pose may leave out what the frame does not draw: the
+        # incremental form and the CPU path read or write every vertex.
+        drawn_only = form == "absolute" and self.skinning == "gpu" and self.skin_drawn_only
+        if not drawn_only:
+            self.skin.set_needed(None)
         views = self.skin.palette_views()
         applied: Form = form
         if form == "incremental":
@@ -569,6 +633,10 @@ class SceneRenderer:
             self._incremental = None
             for batch, view in zip(self.batches, views, strict=True):
                 batch.palettes(view)
+        if drawn_only:
+            self._pose_palettes = self.skin.palette_staging
+            self.skin.set_needed(self._needs(*self._visible(self._view_projection(),
+                                                            commit=False)))
         self._skin_with(applied)
         if applied == "absolute":
             self._pose_palettes = self.skin.palette_staging
@@ -583,6 +651,30 @@ class SceneRenderer:
                 batch.palettes(view)
                 start += rows
             self._pose_palettes = self._absolute
+
+    def _view_projection(self) -> np.ndarray:
+        return self.camera.view_projection(self.size[0] / self.size[1])
+
+    def _needs(self, visible: np.ndarray, level: np.ndarray) -> list[np.ndarray]:
+        """Per batch, per character: how many vertices (of the skin pass's order) the
+        clusters ``visible`` draw: 0 for a character none of whose clusters is in view,
+        else the count of its ``level``."""
+        inst = self._cl_instance[visible]
+        shown = np.bincount(inst[inst >= 0], minlength=self._num_instances) > 0
+        out = []
+        k = 0
+        for batch, per_level in zip(self.batches, self._level_need, strict=True):
+            n = len(batch.characters)
+            need = per_level[np.minimum(level[k:k + n], len(per_level) - 1)]
+            out.append(np.where(shown[k:k + n], need, 0))
+            k += n
+        return out
+
+    def _complete(self) -> None:
+        """Skin every vertex when the last dispatch left some out (before a read-back)."""
+        if self.skin is not None and self.skin.partial:
+            self.skin.set_needed(None)
+            self.skin.dispatch("absolute")  # the staging holds the absolute pose then
 
     def _skin_with(self, form: str) -> None:
         if self.skinning == "gpu":
@@ -632,6 +724,7 @@ class SceneRenderer:
         framing a posed scene."""
         boxes = [s.bounds() for s in self.scene.statics] if statics else []
         if self.skin is not None:
+            self._complete()
             for b in range(len(self.batches)):
                 p = self.skin.read_positions(b).reshape(-1, 3)
                 if len(p):
@@ -644,11 +737,15 @@ class SceneRenderer:
 
     def read_positions(self, batch: int = 0) -> np.ndarray:
         """(N, V, 3) float32 skinned positions of batch ``batch``, read from the GPU."""
-        return self._skin_or_raise().read_positions(batch)
+        skin = self._skin_or_raise()
+        self._complete()
+        return skin.read_positions(batch)
 
     def read_normals(self, batch: int = 0) -> np.ndarray:
         """(N, V, 3) float32 skinned normals of batch ``batch``, read from the GPU."""
-        return self._skin_or_raise().read_normals(batch)
+        skin = self._skin_or_raise()
+        self._complete()
+        return skin.read_normals(batch)
 
     def _skin_or_raise(self) -> SkinPass:
         if self.skin is None:
@@ -701,8 +798,11 @@ class SceneRenderer:
             total += count
         return total, len(starts)
 
-    def _visible(self, vp: np.ndarray) -> np.ndarray:
-        """(C,) bool: the clusters to draw this frame (in view, at the instance's level)."""
+    def _visible(self, vp: np.ndarray, commit: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """(C,) bool: the clusters to draw this frame (in view, at the instance's level),
+        and (instances + 1,) each LOD instance's level (the last: statics).
+
+        ``commit=False`` leaves the levels' hysteresis state as it was (a look ahead)."""
         n = len(self._cl_first)
         centre = self._sp_centre
         radius = self._sp_radius
@@ -721,10 +821,12 @@ class SceneRenderer:
             visible = np.ones(n, bool)
         level = np.zeros(self._num_instances + 1, np.int64)  # [-1]: statics
         if self.lod and self._build_lod and self._num_instances:
-            level[:-1] = self._choose_levels(centre, radius)
-        return visible & ((self._cl_level == -1) | (self._cl_level == level[self._cl_instance]))
+            level[:-1] = self._choose_levels(centre, radius, commit)
+        return visible & ((self._cl_level == -1) | (self._cl_level == level[self._cl_instance])
+                          ), level
 
-    def _choose_levels(self, centre: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    def _choose_levels(self, centre: np.ndarray, radius: np.ndarray,
+                       commit: bool = True) -> np.ndarray:
         """(instances,) LOD level of each instance from its projected size, with hysteresis."""
         k = self._sp_owned
         owner = self._sp_owner
@@ -737,10 +839,11 @@ class SceneRenderer:
         dist = np.linalg.norm(mid - self.camera.eye, axis=1)
         size = projected_height(r, dist, self.camera.fov_y, self.size[1])
         levels = len(LEVEL_KEEP)
-        self._inst_level = np.minimum(
-            choose_level(size, self._inst_level, self.lod_thresholds[:levels - 1],
-                         self.lod_hysteresis), levels - 1)
-        return self._inst_level
+        chosen = np.minimum(choose_level(size, self._inst_level, self.lod_thresholds[:levels - 1],
+                                         self.lod_hysteresis), levels - 1)
+        if commit:
+            self._inst_level = chosen
+        return chosen
 
     def draw(self, framebuffer: moderngl.Framebuffer | None = None) -> None:
         """Draw the scene into ``framebuffer`` (default: the offscreen target)."""
@@ -750,7 +853,7 @@ class SceneRenderer:
         if framebuffer is not None:
             fbo.viewport = (0, 0, *self.size)
         fbo.clear(*self.background, 1.0, depth=1.0)
-        vp = self.camera.view_projection(self.size[0] / self.size[1])
+        vp = self._view_projection()
         vp_bytes = vp.T.astype(np.float32).tobytes()
         for prog in self._programs.values():
             prog["view_projection"].write(vp_bytes)
@@ -760,7 +863,15 @@ class SceneRenderer:
             prog["ambient_light"].value = tuple(self.ambient_light)
         self._programs[True]["diffuse_map"].value = bindings.TEXTURE_DIFFUSE
 
-        visible = self._visible(vp)
+        visible, level = self._visible(vp)
+        if self.skin is not None and self.skin.partial:
+            # The view may have changed since update(): skin what this draw needs too.
+            need = self._needs(visible, level)
+            have = self.skin.needed or need
+            if any((n > h).any() for n, h in zip(need, have, strict=True)):
+                self.skin.set_needed([np.maximum(n, h) for n, h in zip(need, have,
+                                                                       strict=True)])
+                self.skin.dispatch("absolute")
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
         ctx.depth_mask = True

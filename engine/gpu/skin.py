@@ -18,6 +18,15 @@ Buffers (all SSBOs, bindings in :mod:`engine.gpu.bindings`):
 * ``output``: the skinned vertices, which the raster pass binds as its VBO with
   :attr:`SkinPass.vertex_format` (``"3f 3f"``: position, normal; or ``"3f u4"``).
 
+A pass may keep each layout's vertices in another order on the GPU (``orders``: the
+renderer puts the vertices its coarsest level of detail draws first, then the next
+level's), and may skin only a prefix of that order per instance
+(:meth:`SkinPass.set_needed`: nothing for an instance out of view, the vertices of
+its level for the rest): the groups of the vertices left out are dropped from the
+table the dispatch reads, so the shader and every group it runs are the same.
+Reading and writing vertices (:meth:`~SkinPass.read_positions`,
+:meth:`~SkinPass.write_vertices`) always speaks the layout's own order.
+
 After the dispatch a memory barrier (vertex-attrib, storage, buffer-update) makes
 the writes visible to the draw, to the next incremental dispatch and to read-back.
 
@@ -115,6 +124,9 @@ class SkinPass:
             one weight-1 influence; an all-rigid pass keeps the one-slot shader.
             Weighted passes skin the absolute form only (``dispatch("incremental")``
             runs the absolute one).
+        orders: per batch ``None`` (the layout's order) or a permutation of its
+            vertices: GPU vertex ``k`` of an instance is layout vertex ``orders[b][k]``
+            (not with ``slot_groups``, whose groups follow the layout's slot ranges).
     """
 
     def __init__(
@@ -128,6 +140,7 @@ class SkinPass:
         slot_groups: bool = False,
         methods: Sequence[str] | None = None,
         names: Sequence[str] | None = None,
+        orders: Sequence[np.ndarray | None] | None = None,
     ) -> None:
         if len(layouts) != len(counts):
             raise ValueError(f"counts: expected {len(layouts)} entries, got {len(counts)}")
@@ -154,6 +167,7 @@ class SkinPass:
         if self.weighted and any(lay.num_slots > 0x10000 for lay in self.layouts):
             raise ValueError("layouts: a weighted layout's slots are 16-bit on the GPU "
                              "(at most 65536 palette entries)")
+        self.orders = self._check_orders(orders)
         self.influences = max((lay.num_influences for lay in self.layouts
                                if isinstance(lay, WeightedLayout)), default=4)
         self.stride_words = 4 if packed_normals else 6
@@ -168,9 +182,11 @@ class SkinPass:
         self.num_matrices = int(palette_base[-1])
 
         groups = []
+        row_instance: list[int] = []  # per row: its instance, counted over all batches
         wg = self.workgroup_size
         for b, (lay, n) in enumerate(zip(self.layouts, self.counts, strict=True)):
             for i in range(n):
+                before = len(groups)
                 src = int(rest_base[b])
                 dst = self.batch_offsets[b] + i * lay.num_vertices
                 first_matrix = int(palette_base[b]) + i * lay.num_slots
@@ -185,8 +201,22 @@ class SkinPass:
                     groups.extend((src + start, min(wg, lay.num_vertices - start) | flag,
                                    dst + start, first_matrix)
                                   for start in range(0, lay.num_vertices, wg))
+                row_instance.extend([sum(self.counts[:b]) + i] * (len(groups) - before))
         self.num_groups = len(groups)
         self._group_table = np.asarray(groups, np.uint32).reshape(-1, 4)
+        #: groups the dispatch runs (all unless :meth:`set_needed` left some out)
+        self.num_active_groups = self.num_groups
+        self._needed: list[np.ndarray] | None = None
+        self._row_instance = np.asarray(row_instance, np.int64)
+        # each row's first vertex counted from its instance's first output vertex
+        inst_first = np.concatenate([[self.batch_offsets[b] + i * lay.num_vertices
+                                      for i in range(n)]
+                                     for b, (lay, n) in enumerate(zip(self.layouts, self.counts,
+                                                                      strict=True))]
+                                    or [np.zeros(0)]).astype(np.int64)
+        self._row_start = (self._group_table[:, 2].astype(np.int64)
+                           - inst_first[self._row_instance]) if self.num_groups else (
+            np.zeros(0, np.int64))
         # per batch, per instance: which rows of the group table are its workgroups
         self._instance_groups: list[list[slice]] = []
         row = 0
@@ -201,12 +231,12 @@ class SkinPass:
         rest = np.zeros((int(rest_base[-1]), 4), dtype=np.uint32)
         normals = []
         start = 0
-        for lay in self.layouts:
+        for lay, order in zip(self.layouts, self.orders, strict=True):
             stop = start + lay.num_vertices
-            rest[start:stop, :3] = np.ascontiguousarray(lay.rest_positions, np.float32).view(
-                np.uint32)
-            rest[start:stop, 3] = lay.bone_index
-            n = np.asarray(lay.rest_normals, np.float32)
+            rest[start:stop, :3] = np.ascontiguousarray(
+                np.asarray(lay.rest_positions, np.float32)[order]).view(np.uint32)
+            rest[start:stop, 3] = np.asarray(lay.bone_index)[order]
+            n = np.asarray(lay.rest_normals, np.float32)[order]
             normals.append(pack_normals(n) if packed_normals else n.reshape(-1).view(np.uint32))
             start = stop
         normal_words = np.concatenate(normals) if normals else np.zeros(0, np.uint32)
@@ -224,13 +254,13 @@ class SkinPass:
         if self.weighted:
             k = self.influences
             jw, ww = [], []
-            for lay in self.layouts:
+            for lay, order in zip(self.layouts, self.orders, strict=True):
                 wl = lay if isinstance(lay, WeightedLayout) else rigid_as_weighted(lay, k)
                 j = np.zeros((lay.num_vertices, k), np.uint32)
                 w = np.zeros((lay.num_vertices, k), np.float32)
-                j[:, : wl.num_influences] = wl.joints
-                j[:, wl.num_influences:] = wl.joints[:, :1]
-                w[:, : wl.num_influences] = wl.weights
+                j[:, : wl.num_influences] = np.asarray(wl.joints)[order]
+                j[:, wl.num_influences:] = np.asarray(wl.joints)[order][:, :1]
+                w[:, : wl.num_influences] = np.asarray(wl.weights)[order]
                 jw.append(j[:, 0::2] | (j[:, 1::2] << 16))
                 ww.append(w)
             self.joints = buffer(np.concatenate(jw) if jw else None)
@@ -260,6 +290,83 @@ class SkinPass:
         self._copy: moderngl.ComputeShader | None = None
         log.info("skin pass: %d batches, %d vertices out, %d workgroups of %d",
                  len(self.layouts), self.num_vertices, self.num_groups, wg)
+
+    def _check_orders(self, orders: Sequence[np.ndarray | None] | None) -> list[np.ndarray]:
+        """Per layout its GPU vertex order as an int64 permutation (identity for None)."""
+        if orders is None:
+            orders = [None] * len(self.layouts)
+        if len(orders) != len(self.layouts):
+            raise ValueError(f"orders: expected {len(self.layouts)} entries, got {len(orders)}")
+        out = []
+        for b, (lay, order) in enumerate(zip(self.layouts, orders, strict=True)):
+            v = lay.num_vertices
+            if order is None:
+                out.append(np.arange(v, dtype=np.int64))
+                continue
+            if self.slot_groups:
+                raise ValueError("orders: not available with slot_groups")
+            o = np.asarray(order, np.int64).reshape(-1)
+            if o.shape != (v,) or not np.array_equal(np.sort(o), np.arange(v)):
+                raise ValueError(f"orders[{b}]: expected a permutation of {v} vertices")
+            out.append(o)
+        self._identity = [order is None for order in orders]
+        return out
+
+    def set_needed(self, needed: Sequence[np.ndarray] | None) -> None:
+        """Skin only the first ``needed[b][i]`` vertices (in GPU order, see ``orders``) of
+        instance ``i`` of batch ``b`` from the next dispatch on (0: none); ``None``: all.
+
+        The output of the vertices left out keeps what it held. The groups that hold
+        none of the needed vertices leave the table, and a group that holds some of
+        them skins just those, so a dispatch costs what the needed vertices cost.
+        """
+        if needed is None:
+            if self._needed is None:
+                return
+            self._needed = None
+        else:
+            if len(needed) != len(self.counts):
+                raise ValueError(f"needed: expected {len(self.counts)} arrays, got "
+                                 f"{len(needed)}")
+            clean = []
+            for b, (lay, n, need) in enumerate(zip(self.layouts, self.counts, needed,
+                                                   strict=True)):
+                a = np.clip(np.asarray(need, np.int64).reshape(-1), 0, lay.num_vertices)
+                if a.shape != (n,):
+                    raise ValueError(f"needed[{b}]: expected {n} counts, got {a.shape[0]}")
+                clean.append(a)
+            if self._needed is not None and all(
+                    np.array_equal(x, y) for x, y in zip(clean, self._needed, strict=True)):
+                return
+            self._needed = clean
+        self._write_groups()
+
+    @property
+    def needed(self) -> list[np.ndarray] | None:
+        """What the last :meth:`set_needed` asked for (None: every vertex)."""
+        return None if self._needed is None else [a.copy() for a in self._needed]
+
+    @property
+    def partial(self) -> bool:
+        """Whether the last :meth:`set_needed` left some vertices out of the dispatch."""
+        return self._needed is not None and any(
+            (a < lay.num_vertices).any()
+            for a, lay in zip(self._needed, self.layouts, strict=True))
+
+    def _write_groups(self) -> None:
+        """Upload the rows of the group table the dispatch runs (all, or the needed ones)."""
+        table = self._group_table
+        if self._needed is not None and self.num_groups:
+            need = np.concatenate(self._needed)[self._row_instance]
+            left = need - self._row_start
+            keep = left > 0
+            table = table[keep].copy()
+            count = table[:, 1] & np.uint32(0xFFFF)
+            table[:, 1] = (table[:, 1] & ~np.uint32(0xFFFF)) | np.minimum(
+                count, left[keep].astype(np.uint32))
+        self.num_active_groups = len(table)
+        if len(table):
+            self.groups.write(np.ascontiguousarray(table, np.uint32))
 
     # -- per frame ---------------------------------------------------------------
 
@@ -310,12 +417,15 @@ class SkinPass:
                 self._fallback[b] = fallback
             start += n * ns
         if changed:
-            self.groups.write(self._group_table)
+            self._write_groups()
 
     def dispatch(self, form: str = "absolute") -> None:
         """Run the compute pass on the uploaded palette, then the barrier."""
         if form not in FORMS:
             raise ValueError(f"form: expected one of {FORMS}, got {form!r}")
+        if form == "incremental" and self._needed is not None and not self.weighted:
+            # the incremental form reads its own last output: every vertex, every frame
+            self.set_needed(None)
         if not self.num_groups:
             return
         self.rest.bind_to_storage_buffer(bindings.SSBO_REST)
@@ -327,8 +437,10 @@ class SkinPass:
             self.joints.bind_to_storage_buffer(bindings.SSBO_JOINTS)
             self.weights.bind_to_storage_buffer(bindings.SSBO_WEIGHTS)
             form = "absolute"
-        gx = min(self.num_groups, _MAX_GROUPS_X)
-        gy = -(-self.num_groups // gx)
+        if not self.num_active_groups:
+            return
+        gx = min(self.num_active_groups, _MAX_GROUPS_X)
+        gy = -(-self.num_active_groups // gx)
         self._programs[form].run(gx, gy, 1)
         # Without this the draw may read stale vertices (bgfx #3878, shadPS4 #4611).
         self.ctx.memory_barrier(BARRIERS)
@@ -341,14 +453,14 @@ class SkinPass:
         if self._copy is None:
             self._copy = compute_shader(self.ctx, "compute/copy.comp",
                                         {"WORKGROUP_SIZE": self.workgroup_size})
-        if not self.num_groups:
+        if not self.num_active_groups:
             return
         self.rest.bind_to_storage_buffer(bindings.SSBO_REST)
         self.rest_normals.bind_to_storage_buffer(bindings.SSBO_REST_NORMALS)
         self.groups.bind_to_storage_buffer(bindings.SSBO_GROUPS)
         self.output.bind_to_storage_buffer(bindings.SSBO_OUT)
-        gx = min(self.num_groups, _MAX_GROUPS_X)
-        self._copy.run(gx, -(-self.num_groups // gx), 1)
+        gx = min(self.num_active_groups, _MAX_GROUPS_X)
+        self._copy.run(gx, -(-self.num_active_groups // gx), 1)
         self.ctx.memory_barrier(BARRIERS)
 
     def run(self, palettes: Sequence[np.ndarray] | None = None, form: str = "absolute") -> None:
@@ -375,6 +487,10 @@ class SkinPass:
         for name, arr in (("positions", positions), ("normals", normals)):
             if np.shape(arr) != (n, v, 3):
                 raise ValueError(f"{name}: expected shape {(n, v, 3)}, got {np.shape(arr)}")
+        if not self._identity[batch]:
+            order = self.orders[batch]
+            positions = np.asarray(positions)[:, order]
+            normals = np.asarray(normals)[:, order]
         interleaved = None if self.packed_normals else _interleaved_base(positions, normals)
         if interleaved is not None:
             # CpuSkinner's output is already this buffer's "3f 3f" layout: write it as
@@ -393,7 +509,12 @@ class SkinPass:
         first, n, v = self._batch_span(batch)
         size = n * v * self.stride_words * 4
         raw = self.output.read(size=size, offset=first * self.stride_words * 4)
-        return np.frombuffer(raw, np.uint32).reshape(n, v, self.stride_words), n, v
+        words = np.frombuffer(raw, np.uint32).reshape(n, v, self.stride_words)
+        if not self._identity[batch]:
+            back = np.empty_like(words)
+            back[:, self.orders[batch]] = words  # GPU vertex k is layout vertex orders[k]
+            words = back
+        return words, n, v
 
     def read_positions(self, batch: int = 0) -> np.ndarray:
         """(N, V, 3) float32 skinned positions of batch ``batch`` (reads the GPU buffer)."""
