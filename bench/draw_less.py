@@ -122,9 +122,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"load average: {report['machine']['load_average']} at the start, "
           f"{report['load_average_end']} at the end")
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(report, f, indent=2, default=lambda o: o.tolist()
-                      if isinstance(o, np.ndarray) else str(o))
+        from engine.outputs import write_text
+
+        write_text(args.json, json.dumps(report, indent=2, default=lambda o: o.tolist()
+                                         if isinstance(o, np.ndarray) else str(o)) + "\n")
     return 0
 
 
