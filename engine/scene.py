@@ -571,14 +571,14 @@ class Scene:
         clips, each sampled at ``fps``, or by BVH ``motions`` retargeted onto its skin by
         joint name (see :mod:`engine.skinning.gltf_bind`). A file without animations
         stands in its rest pose."""
-        from engine.skinning.gltf_bind import gltf_layout, gltf_motion, retarget_motion
+        from engine.skinning.gltf_bind import gltf_layout, gltf_motions, retarget_motion
 
-        layout = gltf_layout(asset, "rigid" if skin == "rigid" else "smooth")
         if motions:
             played = [retarget_motion(asset, m) for m in motions]
         else:
-            played = [gltf_motion(asset, c, fps) for c in (asset.clips or [None])]
+            played = gltf_motions(asset, fps)
         motions = played
+        layout = gltf_layout(asset, "rigid" if skin == "rigid" else "smooth", motions[0])
         binding = Binding(triangle_slot=np.zeros(asset.model.num_triangles, np.int32),
                           num_joints=motions[0].num_joints, note="glTF skin")
         return [self.add_character(asset.model, motions, placement, binding=binding,

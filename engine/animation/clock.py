@@ -31,7 +31,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from engine.animation import quat
-from engine.animation.track import Track, frame_pair
+from engine.animation.track import LocalPose, Track, frame_pair
 from engine.formats.motion import Motion
 
 MODES = ("loop", "once", "pingpong")
@@ -298,24 +298,29 @@ class Player:
             return 1.0
         return min(self._fade[2] / self._fade[3], 1.0)
 
-    def _local(self, src: int | None, t: float) -> tuple[np.ndarray, np.ndarray]:
+    def _local(self, src: int | None, t: float) -> LocalPose:
         if src is None:
-            return self.track.rest_quats, self.track.rest_trans
+            return self.track.rest_local
         tr = self.tracks[src]
         return tr.sample(self._position_in(tr, t), self.root_motion, self.mode == "loop")
 
-    def local_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """Current local pose: (J, 4) float64 quaternions ``(w, x, y, z)``, (J, 3) translations."""
+    def local_pose(self) -> LocalPose:
+        """Current local pose: (J, 4) float64 quaternions ``(w, x, y, z)``, (J, 3)
+        translations and (J, 3) scales (None for motions without scale channels)."""
         if self.at_rest:
-            return self.track.rest_quats, self.track.rest_trans
-        q, t = self._local(self.index, self.time)
+            return self.track.rest_local
+        q, t, s = self._local(self.index, self.time)
         if self._fade is not None:
             src, src_time, _, _ = self._fade
-            q0, t0 = self._local(src, src_time)
+            q0, t0, s0 = self._local(src, src_time)
             w = self.blend_weight()
             q = quat.slerp(q0, q, w)
             t = t0 + w * (t - t0)
-        return q, t
+            if s is not None or s0 is not None:
+                one = np.ones_like(t)
+                s_a = one if s0 is None else s0
+                s = s_a + w * ((one if s is None else s) - s_a)
+        return q, t, s
 
     def world_matrices(self) -> np.ndarray:
         """(J, 4, 4) float64 world matrices W of the current pose (file units)."""

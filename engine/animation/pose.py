@@ -9,6 +9,10 @@ Conventions (the seed's, "The mathematics"):
   has no position channel for keeps its OFFSET component);
 * ``M_Rot`` is the product of the joint's rotation channels in the order the
   file lists them, ``R = R_first · R_second · R_third`` (degrees);
+* a joint may also have scale channels (``Xscale Yscale Zscale``, not BVH: a
+  glTF skin's motion has them, :mod:`engine.skinning.gltf_bind`); its local
+  matrix is then ``M_Tr · M_Rot · M_Scale`` (glTF's T R S), an axis without a
+  scale channel scaling by 1;
 * world matrices ``W = P · B``, P the parent's world matrix.
 
 The **rest pose** is the skeleton with every rotation zero and every bone
@@ -66,10 +70,23 @@ def _channel_tables(motion: Motion) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     Returns ``rot_col (J, 3) int64`` (-1 = none), ``rot_axis (J, 3) int64``,
     ``pos_col (J, 3) int64`` (column of X/Y/Z position channels, -1 = none).
     """
+    rot_col, rot_axis, pos_col, _ = _all_channel_tables(motion)
+    return rot_col, rot_axis, pos_col
+
+
+def scale_columns(motion: Motion) -> np.ndarray | None:
+    """(J, 3) int64 column of each joint's X/Y/Z scale channel (-1 = none), or None
+    when the motion has no scale channel at all (every BVH)."""
+    return _all_channel_tables(motion)[3]
+
+
+def _all_channel_tables(motion: Motion) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                  np.ndarray | None]:
     nj = motion.num_joints
     rot_col = np.full((nj, 3), -1, np.int64)
     rot_axis = np.zeros((nj, 3), np.int64)
     pos_col = np.full((nj, 3), -1, np.int64)
+    scale_col = np.full((nj, 3), -1, np.int64)
     for j, chans in enumerate(motion.channels):
         start = int(motion.channel_start[j])
         k = 0
@@ -81,9 +98,11 @@ def _channel_tables(motion: Motion) -> tuple[np.ndarray, np.ndarray, np.ndarray]
                 rot_col[j, k] = start + i
                 rot_axis[j, k] = axis
                 k += 1
+            elif name.endswith("scale"):
+                scale_col[j, axis] = start + i
             else:
                 pos_col[j, axis] = start + i
-    return rot_col, rot_axis, pos_col
+    return rot_col, rot_axis, pos_col, (scale_col if (scale_col >= 0).any() else None)
 
 
 def _gather(values: np.ndarray, cols: np.ndarray) -> np.ndarray:
@@ -143,18 +162,31 @@ def local_translations(motion: Motion, frames: Frames = None) -> np.ndarray:
     return np.where(pos_col[None] >= 0, _gather(values, pos_col), motion.offsets[None])
 
 
-def compose(rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
-    """(..., 4, 4) ``M_Tr(t) · M_Rot(R)`` from (..., 3, 3) rotations and (..., 3) translations."""
+def local_scales(motion: Motion, frames: Frames = None) -> np.ndarray | None:
+    """(F, J, 3) float64 scale of every joint's local matrix (1 where a joint has no
+    scale channel), or None for a motion without scale channels."""
+    cols = scale_columns(motion)
+    if cols is None:
+        return None
+    values = _values(motion, frames)
+    return np.where(cols[None] >= 0, _gather(values, cols), 1.0)
+
+
+def compose(rotations: np.ndarray, translations: np.ndarray,
+            scales: np.ndarray | None = None) -> np.ndarray:
+    """(..., 4, 4) ``M_Tr(t) · M_Rot(R) [· M_Scale(s)]`` from (..., 3, 3) rotations,
+    (..., 3) translations and optional (..., 3) scales."""
     out = np.zeros(rotations.shape[:-2] + (4, 4))
-    out[..., :3, :3] = rotations
+    out[..., :3, :3] = rotations if scales is None else rotations * scales[..., None, :]
     out[..., :3, 3] = translations
     out[..., 3, 3] = 1.0
     return out
 
 
 def local_matrices(motion: Motion, frames: Frames = None) -> np.ndarray:
-    """(F, J, 4, 4) float64 local bone matrices ``B = M_Tr · M_Rot`` (Euler form)."""
-    return compose(local_rotations(motion, frames), local_translations(motion, frames))
+    """(F, J, 4, 4) float64 local bone matrices ``B = M_Tr · M_Rot [· M_Scale]`` (Euler form)."""
+    return compose(local_rotations(motion, frames), local_translations(motion, frames),
+                   local_scales(motion, frames))
 
 
 def hierarchy(parents: np.ndarray, local: np.ndarray) -> np.ndarray:
@@ -240,11 +272,14 @@ class Skeleton:
         return out if self.order is None else out.take(self.inverse, axis=-3)
 
     def world_from_local(self, quats: np.ndarray, trans: np.ndarray,
+                         scales: np.ndarray | None = None,
                          G: np.ndarray | None = None) -> np.ndarray:
-        """(..., J, 4, 4) world matrices of local quaternions (..., J, 4) and
-        translations (..., J, 3) (``G`` as in :meth:`world`)."""
+        """(..., J, 4, 4) world matrices of local quaternions (..., J, 4), translations
+        (..., J, 3) and optional scales (..., J, 3) (``G`` as in :meth:`world`)."""
         local = np.empty(quats.shape[:-1] + (4, 4))
         quat.rotations_into(quats, local[..., :3, :3])
+        if scales is not None:
+            local[..., :3, :3] *= scales[..., None, :]
         local[..., :3, 3] = trans
         local[..., 3, :] = (0.0, 0.0, 0.0, 1.0)
         return self.world(local, G)
@@ -279,7 +314,8 @@ def world_matrices(motion: Motion, frames: Frames = None) -> np.ndarray:
     for a in range(0, idx.size, step):
         sel = idx[a : a + step]
         out[a : a + sel.size] = skeleton.world_from_local(local_quaternions(motion, sel),
-                                                          local_translations(motion, sel))
+                                                          local_translations(motion, sel),
+                                                          local_scales(motion, sel))
     return out
 
 
