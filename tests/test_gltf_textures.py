@@ -20,7 +20,7 @@ from PIL import Image
 from engine.cli import main
 from engine.formats.errors import LoadWarning
 from engine.formats.gltf import load_gltf
-from engine.formats.model import CLAMP_TO_EDGE, NEAREST, EmbeddedImage
+from engine.formats.model import CLAMP_TO_EDGE, MIRRORED_REPEAT, NEAREST, REPEAT, EmbeddedImage
 from engine.scene import Scene
 
 #: the 2x2 image's texels, top row first (glTF's uv (0, 0) is the image's top left)
@@ -35,11 +35,13 @@ def png_bytes() -> bytes:
     return out.getvalue()
 
 
-def quad_doc(image: bytes | None, how: str, *, sampler: bool = True) -> tuple[dict, bytes]:
-    """A unit quad in z = 0, x and y in [-1, 1], uv (0, 0) at its top left."""
+def quad_doc(image: bytes | None, how: str, *, sampler: bool = True,
+             uv_scale: float = 1.0) -> tuple[dict, bytes]:
+    """A unit quad in z = 0, x and y in [-1, 1], uv (0, 0) at its top left, uv (1, 1)
+    (times ``uv_scale``) at its bottom right."""
     pos = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], np.float32)
     nrm = np.tile(np.array([0, 0, 1], np.float32), (4, 1))
-    uv = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float32)
+    uv = np.array([[0, 1], [1, 1], [1, 0], [0, 0]], np.float32) * np.float32(uv_scale)
     idx = np.array([0, 1, 2, 0, 2, 3], np.uint16)
     blob = bytearray()
     views = []
@@ -213,7 +215,7 @@ def test_corrupt_embedded_image_is_one_warning_and_the_factor_colour(ctx, tmp_pa
     assert np.abs(quadrants(image) - factor).max() <= 3
 
 
-def test_sampler_values_outside_the_spec_and_mirrored_wrap_are_warned_once(
+def test_sampler_values_outside_the_spec_are_warned_once_and_mirrored_wrap_kept(
         tmp_path: Path) -> None:
     doc, blob = quad_doc(png_bytes(), "datauri")
     doc["samplers"] = [{"magFilter": 1234, "wrapS": 33648}]
@@ -224,7 +226,47 @@ def test_sampler_values_outside_the_spec_and_mirrored_wrap_are_warned_once(
     with pytest.warns(LoadWarning) as record:
         m = load_gltf(path).model.materials["painted"]
     messages = sorted(str(w.message) for w in record if issubclass(w.category, LoadWarning))
-    assert len(messages) == 2, messages
-    assert "MIRRORED_REPEAT" in messages[0] and "magFilter" in messages[1]
+    assert len(messages) == 1 and "magFilter" in messages[0], messages  # mirroring is drawn
     assert m.map_kd_sampler is not None and m.map_kd_sampler.mag_filter is None
+    assert m.map_kd_sampler.wrap_s == MIRRORED_REPEAT
     assert m.map_kd_image is not None
+
+
+#: The texel column (row) each quarter of a quad with uv 0..2 shows, per wrap mode.
+_WRAP_CELLS = {MIRRORED_REPEAT: [0, 1, 1, 0], REPEAT: [0, 1, 0, 1], CLAMP_TO_EDGE: [0, 1, 1, 1]}
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("wrap", [(MIRRORED_REPEAT, MIRRORED_REPEAT),
+                                  (MIRRORED_REPEAT, REPEAT), (REPEAT, MIRRORED_REPEAT),
+                                  (REPEAT, CLAMP_TO_EDGE)])
+def test_wrap_modes_are_drawn_as_the_sampler_says(ctx, tmp_path: Path, wrap) -> None:
+    """uv runs 0..2 across the quad and the 2x2 texture is sampled NEAREST: each quarter
+    of the quad, across and down, shows the texel the wrap mode picks (MIRRORED_REPEAT:
+    the texture, then the texture mirrored)."""
+    doc, blob = quad_doc(png_bytes(), "datauri", uv_scale=2.0)
+    doc["samplers"][0].update(wrapS=wrap[0], wrapT=wrap[1])
+    doc["buffers"][0]["uri"] = ("data:application/octet-stream;base64,"
+                                + base64.b64encode(blob).decode())
+    path = tmp_path / "wrap.gltf"
+    path.write_text(json.dumps(doc))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # every wrap mode is drawn as given: no warning
+        image = render_quad(ctx, path)[..., :3].astype(int)
+    inside = np.argwhere(np.abs(image - image[0, 0]).sum(-1) > 0)
+    (y0, x0), (y1, x1) = inside.min(0), inside.max(0) + 1
+    assert min(y1 - y0, x1 - x0) >= 32  # the quad fills most of the frame
+
+    def srgb(c: np.ndarray) -> np.ndarray:
+        c = c / 255.0
+        lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4) * FACTOR[0]
+        return 255.0 * np.where(lin <= 0.0031308, lin * 12.92,
+                                1.055 * lin ** (1 / 2.4) - 0.055)
+
+    for r, row in enumerate(_WRAP_CELLS[wrap[1]]):
+        for c, col in enumerate(_WRAP_CELLS[wrap[0]]):
+            y = y0 + (2 * r + 1) * (y1 - y0) // 8
+            x = x0 + (2 * c + 1) * (x1 - x0) // 8
+            got = image[y - 1:y + 2, x - 1:x + 2].reshape(-1, 3).mean(0)
+            want = srgb(TEXELS[row, col].astype(np.float64))
+            assert np.abs(got - want).max() <= 3, (r, c, got, want)

@@ -717,8 +717,6 @@ def _sampler(doc: _Doc, texture: dict[str, Any], t: int) -> TextureSampler | Non
 
     wrap_s = pick("wrapS", _WRAPS, REPEAT) or REPEAT
     wrap_t = pick("wrapT", _WRAPS, REPEAT) or REPEAT
-    if MIRRORED_REPEAT in (wrap_s, wrap_t):
-        doc.warn("MIRRORED_REPEAT texture wrapping is drawn as REPEAT")
     return TextureSampler(mag_filter=pick("magFilter", _MAG_FILTERS, None),
                           min_filter=pick("minFilter", _MIN_FILTERS, None),
                           wrap_s=wrap_s, wrap_t=wrap_t)

@@ -91,7 +91,7 @@ from engine.gpu.lod import (
 )
 from engine.gpu.shaders import program
 from engine.gpu.skin import DEFAULT_WORKGROUP_SIZE, SkinPass, pack_normals
-from engine.gpu.textures import TextureCache
+from engine.gpu.textures import TextureCache, mirrored
 from engine.skinning.incremental import REANCHOR_EVERY, IncrementalPalettes
 from engine.skinning.palette import FORMS, Form
 from engine.skinning.protocols import SkinnableScene
@@ -672,6 +672,8 @@ class SceneRenderer:
         prog["opacity"].value = float(m.d)
         if textured:
             (tex or self.textures.white).use(bindings.TEXTURE_DIFFUSE)
+            prog["mirror"].value = mirrored(m.map_kd_sampler) if tex is not None else (
+                False, False)
         return self._vaos_by[textured]
 
     def _transparent_order(self) -> list[_Draw]:

@@ -4,7 +4,9 @@ A texture comes from a file (``map_Kd``, a glTF image URI) or from bytes the mod
 file embeds (:class:`EmbeddedImage`: a glTF bufferView or data URI). Images are
 stored ``GL_SRGB8_ALPHA8`` so sampling returns linear values and the lighting
 happens in linear space; filtering is trilinear (plus anisotropic where the
-driver has it) unless the material's :class:`TextureSampler` says otherwise.
+driver has it) unless the material's :class:`TextureSampler` says otherwise;
+wrapping repeats or clamps as it says, and MIRRORED_REPEAT, which moderngl's samplers
+cannot set, is clamped and folded in the mesh shader (:func:`mirrored`).
 OBJ texture coordinates have their origin at the bottom left, so rows are
 flipped on upload. A texture that cannot be read or decoded gives one
 :class:`engine.LoadWarning` and the material is drawn untextured, in its ``kd``
@@ -25,9 +27,10 @@ import numpy as np
 
 from engine.formats.errors import LoadWarning
 from engine.formats.model import (
-    CLAMP_TO_EDGE,
     LINEAR,
     LINEAR_MIPMAP_LINEAR,
+    MIRRORED_REPEAT,
+    REPEAT,
     EmbeddedImage,
     Material,
     TextureSampler,
@@ -68,6 +71,15 @@ def decode_image(source: str | EmbeddedImage) -> np.ndarray:
 _Key = tuple[str | EmbeddedImage, TextureSampler | None]
 
 
+def mirrored(sampler: TextureSampler | None) -> tuple[bool, bool]:
+    """Per axis (s, t), whether ``sampler`` wraps MIRRORED_REPEAT: moderngl's samplers
+    only repeat or clamp, so the mesh shader folds those coordinates itself (its
+    ``mirror`` uniform)."""
+    if sampler is None:
+        return False, False
+    return sampler.wrap_s == MIRRORED_REPEAT, sampler.wrap_t == MIRRORED_REPEAT
+
+
 class TextureCache:
     """One texture per image file; one 1x1 white texture for untextured parts.
 
@@ -86,8 +98,9 @@ class TextureCache:
         s = sampler or TextureSampler()
         # glTF's sampler enums are OpenGL's, as are moderngl's filter constants
         tex.filter = (s.min_filter or LINEAR_MIPMAP_LINEAR, s.mag_filter or LINEAR)
-        tex.repeat_x = s.wrap_s != CLAMP_TO_EDGE  # MIRRORED_REPEAT is drawn as REPEAT
-        tex.repeat_y = s.wrap_t != CLAMP_TO_EDGE
+        # MIRRORED_REPEAT: clamped here, folded by the fragment shader (:func:`mirrored`)
+        tex.repeat_x = s.wrap_s == REPEAT
+        tex.repeat_y = s.wrap_t == REPEAT
         if s.min_filter is None and s.mag_filter is None:
             try:
                 tex.anisotropy = 8.0

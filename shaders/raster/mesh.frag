@@ -17,6 +17,12 @@ uniform vec3 ke;
 uniform float ns;
 uniform float opacity;          // MTL d
 uniform sampler2D diffuse_map;  // sRGB texture, white when the material has none
+// Per axis (s, t): the texture wraps MIRRORED_REPEAT (glTF's 33648), which moderngl's
+// samplers cannot set. The coordinate is folded here, 1 - |mod(u, 2) - 1| (the sampler
+// clamps to the edge, which is what mirrored repeat samples next to an edge), and the
+// texture read with the unfolded coordinate's derivatives, so the mip level is
+// continuous across the folds: the same texels and level as GL_MIRRORED_REPEAT.
+uniform bvec2 mirror;
 uniform vec3 eye;
 uniform vec3 light_position;
 uniform vec3 light_color;
@@ -38,7 +44,13 @@ void main() {
     vec3 l = to_light * inversesqrt(dist2);
     vec3 h = normalize(l + v);
 #if TEXTURED
-    vec4 tex = texture(diffuse_map, uv);
+    vec4 tex;
+    if (any(mirror)) {
+        vec2 folded = 1.0 - abs(mod(uv, 2.0) - 1.0);
+        tex = textureGrad(diffuse_map, mix(uv, folded, vec2(mirror)), dFdx(uv), dFdy(uv));
+    } else {
+        tex = texture(diffuse_map, uv);
+    }
 #else
     vec4 tex = vec4(1.0);
 #endif
