@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import bisect
 import math
 from typing import NamedTuple
 
@@ -291,8 +290,8 @@ def _sweep(xy: np.ndarray, ranks: tuple[tuple[np.ndarray, int], tuple[np.ndarray
     got = _sweep_diagonals(q, kind, first_e, last_e, order)
     if got is None:
         return None
-    pieces = _pieces(q, got)
-    tri = None if pieces is None else _cut_monotone(q, rank, pieces)
+    pieces = _pieces(q, rank, got)
+    tri = None if pieces is None else _cut_monotone(q, *pieces)
     if tri is None:
         return None
     # A last check, vectorised: every triangle in the polygon's winding (or
@@ -322,51 +321,79 @@ def _sweep_rank(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, int]:
 def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
                      last_a: np.ndarray, order_a: np.ndarray) -> list[tuple[int, int]] | None:
     """The diagonals that cut a polygon into pieces monotone along the sweep, or
-    None when two edges that do not follow each other cross or touch."""
+    None when two edges that do not follow each other cross or touch.
+
+    The status (the edges the sweep line crosses, from below) is a doubly
+    linked list, ``up`` and ``dn``, between two sentinel edges (n below
+    everything, n + 1 above), so that a corner whose edge is replaced by the
+    next one, and an end or merge corner whose two edges leave, cost O(1).
+    Only a start or split corner looks for its place: by bisection over
+    ``samp``, a sorted sample of the status, then a short walk up the list; a
+    walk longer than 8 edges adds the edge it stopped at to the sample. An
+    edge that leaves the status stays in the sample as a forward (``fwd``) to
+    the edge that took its place, or to the one just below it, so the
+    sample stays in order; a probe follows the forwards and keeps the end,
+    and once as many edges have left as the sample holds, it is rebuilt
+    without them.
+    """
     n = len(q)
+    bot, top = n, n + 1
+    inf = math.inf
     X: list[float] = q[:, 0].tolist()
     Y: list[float] = q[:, 1].tolist()
     kind: list[int] = kind_a.tolist()
-    first: list[int] = first_a.tolist()
-    last: list[int] = last_a.tolist()
-    lx: list[float] = q[first_a, 0].tolist()
-    ly: list[float] = q[first_a, 1].tolist()
-    dx: list[float] = (q[last_a, 0] - q[first_a, 0]).tolist()
-    dy: list[float] = (q[last_a, 1] - q[first_a, 1]).tolist()
+    # Edge e from its first end (lx, ly) to its last (rx, ry), by (dx, dy); the
+    # sentinels are the lines y = -inf and y = +inf.
+    lx: list[float] = q[first_a, 0].tolist() + [0.0, 0.0]
+    ly: list[float] = q[first_a, 1].tolist() + [-inf, inf]
+    rx: list[float] = q[last_a, 0].tolist() + [1.0, 1.0]
+    ry: list[float] = q[last_a, 1].tolist() + [-inf, inf]
+    dx: list[float] = (q[last_a, 0] - q[first_a, 0]).tolist() + [1.0, 1.0]
+    dy: list[float] = (q[last_a, 1] - q[first_a, 1]).tolist() + [0.0, 0.0]
+    consecutive = {1, -1, n - 1, 1 - n}
+    # y extents (the sentinels' empty, so that no pair with one is tested).
+    ylo: list[float] = np.minimum(q[first_a, 1], q[last_a, 1]).tolist() + [inf, inf]
+    yhi: list[float] = np.maximum(q[first_a, 1], q[last_a, 1]).tolist() + [-inf, -inf]
+    up = [-1] * (n + 2)
+    dn = [-1] * (n + 2)
+    up[bot], dn[top] = top, bot
+    samp = [bot]
+    fwd = [-1] * (n + 2)
+    left = 0  # edges that left the status since the sample was rebuilt
     helper = [-1] * n
-    status: list[int] = []  # the edges the sweep line crosses, from below
     diagonals: list[tuple[int, int]] = []
     merge = _MERGE
 
     def hits(e: int, f: int) -> bool:
         """Whether edges e and f (not following each other) share a point."""
-        if e - f in (1, -1, n - 1, 1 - n):
-            return False  # consecutive: their shared corner (no edge doubles back)
+        if e - f in consecutive:
+            return False  # their shared corner (no edge doubles back)
         ax, ay, adx, ady = lx[e], ly[e], dx[e], dy[e]
-        bx, by, bdx, bdy = lx[f], ly[f], dx[f], dy[f]
-        fl, fr = first[f], last[f]
-        o1 = adx * (Y[fl] - ay) - ady * (X[fl] - ax)
-        o2 = adx * (Y[fr] - ay) - ady * (X[fr] - ax)
+        o1 = adx * (ly[f] - ay) - ady * (lx[f] - ax)
+        o2 = adx * (ry[f] - ay) - ady * (rx[f] - ax)
         if (o1 > 0 and o2 > 0) or (o1 < 0 and o2 < 0):
             return False
-        el, er = first[e], last[e]
-        o3 = bdx * (Y[el] - by) - bdy * (X[el] - bx)
-        o4 = bdx * (Y[er] - by) - bdy * (X[er] - bx)
+        bx, by, bdx, bdy = lx[f], ly[f], dx[f], dy[f]
+        o3 = bdx * (ay - by) - bdy * (ax - bx)
+        o4 = bdx * (ry[e] - by) - bdy * (rx[e] - bx)
         if (o3 > 0 and o4 > 0) or (o3 < 0 and o4 < 0):
             return False
         if o1 == 0 and o2 == 0:  # on one line: do their extents meet?
-            return (max((X[el], Y[el]), (X[fl], Y[fl]))
-                    <= min((X[er], Y[er]), (X[fr], Y[fr])))
+            return max((ax, ay), (bx, by)) <= min((rx[e], ry[e]), (rx[f], ry[f]))
         return True
 
     def below(v: int) -> int:
-        """How many status edges pass below corner v; -1 when one passes
-        through it (the status holds no edge of v)."""
-        lo, hi = 0, len(status)
+        """The status edge just below corner v; -1 when one passes through it
+        (the status holds no edge of v)."""
         qx, qy = X[v], Y[v]
+        lo, hi = 1, len(samp)
         while lo < hi:
             mid = (lo + hi) >> 1
-            e = status[mid]
+            e = samp[mid]
+            if fwd[e] >= 0:
+                while fwd[e] >= 0:
+                    e = fwd[e]
+                samp[mid] = e
             o = dx[e] * (qy - ly[e]) - dy[e] * (qx - lx[e])
             if o > 0:
                 lo = mid + 1
@@ -374,230 +401,250 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
                 hi = mid
             else:
                 return -1
-        return lo
+        e = samp[lo - 1]
+        while fwd[e] >= 0:
+            e = fwd[e]
+        steps = 0
+        while True:
+            f = up[e]
+            o = dx[f] * (qy - ly[f]) - dy[f] * (qx - lx[f])
+            if o > 0:
+                e = f
+                steps += 1
+            elif o < 0:
+                break
+            else:
+                return -1
+        if steps > 8:
+            samp.insert(lo, e)
+        return e
 
-    def find(e: int, v: int) -> int:
-        """Where edge e (an edge of corner v) is in the status; -1 if not."""
-        if len(status) > 256:
-            lo, hi = 0, len(status)
-            qx, qy = X[v], Y[v]
-            while lo < hi:
-                mid = (lo + hi) >> 1
-                f = status[mid]
-                if dx[f] * (qy - ly[f]) - dy[f] * (qx - lx[f]) > 0:
-                    lo = mid + 1
-                else:
-                    hi = mid
-            for j in (lo, lo + 1, lo - 1):
-                if 0 <= j < len(status) and status[j] == e:
-                    return j
-        try:
-            return status.index(e)
-        except ValueError:
-            return -1
+    def rebuild() -> None:
+        """The sample with its forwards followed and repeats dropped."""
+        out: list[int] = []
+        e0 = -1
+        for e in samp:
+            while fwd[e] >= 0:
+                e = fwd[e]
+            if e != e0:
+                out.append(e)
+                e0 = e
+        samp[:] = out
 
-    ylo: list[float] = np.minimum(q[first_a, 1], q[last_a, 1]).tolist()
-    yhi: list[float] = np.maximum(q[first_a, 1], q[last_a, 1]).tolist()
-
-    try:
-        for v in order_a.tolist():
-            k = kind[v]
-            ep = v - 1 if v else n - 1  # the edge into v
-            en = v  # the edge out of v
-            if k == _LOWER or k == _UPPER:  # one edge in, the next out, in one place
-                old, new = (ep, en) if k == _LOWER else (en, ep)
-                p = status.index(old) if len(status) <= 256 else find(old, v)
-                if p < 0:
-                    return None
-                if k == _LOWER:
-                    h = helper[ep]
-                    helper[en] = v
-                else:
-                    if p == 0:
-                        return None
-                    below_e = status[p - 1]
-                    h = helper[below_e]
-                    helper[below_e] = v
-                if h < 0:
-                    return None
-                if kind[h] == merge:
-                    diagonals.append((v, h))
-                status[p] = new
-                lo_n, hi_n = ylo[new], yhi[new]
-                if p:
-                    f = status[p - 1]
-                    if yhi[f] >= lo_n and hi_n >= ylo[f] and hits(new, f):
-                        return None
-                if p + 1 < len(status):
-                    f = status[p + 1]
-                    if yhi[f] >= lo_n and hi_n >= ylo[f] and hits(new, f):
-                        return None
-            elif k == _START or k == _SPLIT:
-                p = below(v)
-                if p < 0:
-                    return None
-                if k == _START:
-                    status[p:p] = [en, ep]
-                else:
-                    if p == 0:
-                        return None
-                    below_e = status[p - 1]
-                    h = helper[below_e]
-                    if h < 0:
-                        return None
-                    diagonals.append((v, h))
-                    helper[below_e] = v
-                    status[p:p] = [ep, en]
-                helper[en] = v
-                if (p and hits(status[p], status[p - 1])) or (
-                        p + 2 < len(status) and hits(status[p + 1], status[p + 2])):
-                    return None
-            else:  # end or merge: its two edges leave the status, side by side
-                low, high = (ep, en) if k == _END else (en, ep)
-                p = status.index(low) if len(status) <= 256 else find(low, v)
-                if p < 0 or p + 1 >= len(status) or status[p + 1] != high:
-                    return None
+    for v in order_a.tolist():
+        k = kind[v]
+        ep = v - 1 if v else n - 1  # the edge into v
+        en = v  # the edge out of v
+        if k == _LOWER or k == _UPPER:  # one edge in, the next out, in one place
+            old, new = (ep, en) if k == _LOWER else (en, ep)
+            b = dn[old]
+            if b < 0:  # (not in the status)
+                return None
+            t = up[old]
+            if k == _LOWER:
                 h = helper[ep]
+                helper[en] = v
+            else:
+                if b == bot:
+                    return None
+                h = helper[b]
+                helper[b] = v
+            if h < 0:
+                return None
+            if kind[h] == merge:
+                diagonals.append((v, h))
+            up[b] = dn[t] = new
+            dn[new], up[new] = b, t
+            up[old] = dn[old] = -1
+            fwd[old] = new
+            left += 1
+            lo_n, hi_n = ylo[new], yhi[new]
+            if yhi[b] >= lo_n and hi_n >= ylo[b] and hits(new, b):
+                return None
+            if yhi[t] >= lo_n and hi_n >= ylo[t] and hits(new, t):
+                return None
+        elif k == _START or k == _SPLIT:
+            b = below(v)
+            if b < 0:
+                return None
+            t = up[b]
+            if k == _START:
+                low, high = en, ep
+            else:
+                if b == bot:
+                    return None
+                h = helper[b]
+                if h < 0:
+                    return None
+                diagonals.append((v, h))
+                helper[b] = v
+                low, high = ep, en
+            up[b], dn[low], up[low], dn[high], up[high], dn[t] = low, b, high, low, t, high
+            helper[en] = v
+            if yhi[b] >= ylo[low] and yhi[low] >= ylo[b] and hits(low, b):
+                return None
+            if yhi[t] >= ylo[high] and yhi[high] >= ylo[t] and hits(high, t):
+                return None
+        else:  # end or merge: its two edges leave the status, side by side
+            low, high = (ep, en) if k == _END else (en, ep)
+            b = dn[low]
+            if b < 0 or up[low] != high:
+                return None
+            h = helper[ep]
+            if h < 0:
+                return None
+            if kind[h] == merge:
+                diagonals.append((v, h))
+            t = up[high]
+            up[b], dn[t] = t, b
+            up[low] = dn[low] = up[high] = dn[high] = -1
+            fwd[low] = fwd[high] = b
+            left += 2
+            if left > len(samp):
+                rebuild()
+                left = 0
+            if k == _MERGE:
+                if b == bot:
+                    return None
+                h = helper[b]
                 if h < 0:
                     return None
                 if kind[h] == merge:
                     diagonals.append((v, h))
-                del status[p : p + 2]
-                if k == _MERGE:
-                    if p == 0:
-                        return None
-                    below_e = status[p - 1]
-                    h = helper[below_e]
-                    if h < 0:
-                        return None
-                    if kind[h] == merge:
-                        diagonals.append((v, h))
-                    helper[below_e] = v
-                if 0 < p < len(status) and hits(status[p - 1], status[p]):
-                    return None
-    except ValueError:  # an edge that should be in the status is not
-        return None
-    if status:
+                helper[b] = v
+            if yhi[b] >= ylo[t] and yhi[t] >= ylo[b] and hits(b, t):
+                return None
+    if up[bot] != top:
         return None
     return diagonals
 
 
-def _pieces(q: np.ndarray, diagonals: list[tuple[int, int]]) -> list[list[int]] | None:
-    """The pieces the diagonals cut a polygon (counter-clockwise) into, each as
-    its corners counter-clockwise; None if the walks round them take more steps
-    than a planar cut can (diagonals that cross, from rounding)."""
+def _pieces(q: np.ndarray, rank: np.ndarray, diagonals: list[tuple[int, int]]
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The pieces the diagonals cut a polygon (counter-clockwise) into, as
+    (corners, sides, starts): each piece's corners in sweep order, one after
+    the other from ``starts[i]``, with the chain each corner is on (0: the
+    lower, whose next corner round the piece comes later in the sweep; 1: the
+    upper). None if the diagonals do not cut it into faces (they cross, from
+    rounding).
+
+    Vectorised on half-edges (the polygon's edges i -> i + 1 and each
+    diagonal both ways): the face on the left of u -> w goes on along the
+    spoke of w just clockwise of w -> u, so one sort of the spokes round the
+    diagonals' corners by angle gives each half-edge its next, and pointer
+    doubling labels the cycles (the pieces).
+    """
     n = len(q)
-    if not diagonals:
-        return [list(range(n))]
-    X: list[float] = q[:, 0].tolist()
-    Y: list[float] = q[:, 1].tolist()
-    around: dict[int, list[int]] = {}
-    for a, b in set(diagonals):
-        if (a - b) % n in (0, 1, n - 1):
-            continue  # (an edge of the polygon, not a diagonal)
-        around.setdefault(a, [(a - 1) % n, (a + 1) % n]).append(b)
-        around.setdefault(b, [(b - 1) % n, (b + 1) % n]).append(a)
-    for v, ws in around.items():
-        xv, yv = X[v], Y[v]
-        ws.sort(key=lambda w: math.atan2(Y[w] - yv, X[w] - xv))
-    # Next diagonal corner at or after each corner along the boundary.
-    marks = sorted(around)
-    pieces: list[list[int]] = []
-    seen: set[tuple[int, int]] = set()
-    budget = 4 * n + 8 * len(diagonals) + 16
-    for a in marks:
-        for b in around[a]:
-            if (a, b) in seen or b == (a - 1) % n:
-                continue
-            # Walk the face on the left of a -> b.
-            piece: list[int] = []
-            u, w = a, b
-            while (u, w) not in seen:
-                budget -= 1
-                if budget < 0:
-                    return None
-                if u in around:
-                    seen.add((u, w))
-                if w == (u + 1) % n and w not in around:
-                    # Along the boundary to the next corner with a diagonal.
-                    j = bisect.bisect_left(marks, w)
-                    stop = marks[j] if j < len(marks) else marks[0]
-                    end = w + (stop - w) % n - 1  # (stop - 1, unwrapped)
-                    piece.append(u)
-                    if end < n:
-                        piece.extend(range(w, end))
-                    else:
-                        piece.extend(range(w, n))
-                        piece.extend(range(0, end - n))
-                    u, w = (stop - 1) % n, stop
-                    continue
-                piece.append(u)
-                ws = around[w]
-                u, w = w, ws[ws.index(u) - 1]
-            pieces.append(piece)
-    return pieces
-
-
-def _cut_monotone(q: np.ndarray, rank_a: np.ndarray,
-                  pieces: list[list[int]]) -> np.ndarray | None:
-    """Triangles of pieces monotone along the sweep (counter-clockwise), by the
-    stack walk along their two chains merged in sweep order."""
-    X: list[float] = q[:, 0].tolist()
-    Y: list[float] = q[:, 1].tolist()
-    rank: list[int] = rank_a.tolist()
-    side = [0] * len(q)  # 0: lower chain, 1: upper chain
-    out: list[int] = []
-    for piece in pieces:
-        k = len(piece)
-        if k < 3:
+    ring = np.arange(n)
+    d = np.asarray(diagonals, np.int64).reshape(-1, 2)
+    d = d[~np.isin((d[:, 0] - d[:, 1]) % n, (0, 1, n - 1))]  # (polygon edges)
+    d = np.sort(d, axis=1)
+    d = np.unique(d[:, 0] * n + d[:, 1])
+    da, db = d // n, d % n
+    m = da.size
+    # Half-edges: i -> i + 1 (i < n), then da -> db, then db -> da.
+    orig = np.r_[ring, da, db]
+    dest = np.r_[np.roll(ring, -1), db, da]
+    nxt = np.roll(ring, -1)
+    nxt = np.r_[nxt, np.zeros(2 * m, np.int64)]
+    if m:
+        marked = np.unique(np.r_[da, db])
+        # Spokes round each marked corner w: out along its edge (w -> w + 1),
+        # back along the edge into it (w -> w - 1, no half-edge of a piece),
+        # and out along each diagonal; arrive: the half-edge that comes in
+        # along the spoke's line (-1 for the first).
+        h_diag = np.arange(n, n + 2 * m)
+        s_orig = np.r_[marked, marked, orig[n:]]
+        s_dest = np.r_[(marked + 1) % n, (marked - 1) % n, dest[n:]]
+        s_half = np.r_[marked, np.full(marked.size, -1), h_diag]
+        s_arrive = np.r_[np.full(marked.size, -1), (marked - 1) % n,
+                         np.r_[h_diag[m:], h_diag[:m]]]
+        ang = np.arctan2(q[s_dest, 1] - q[s_orig, 1], q[s_dest, 0] - q[s_orig, 0])
+        o = np.lexsort((ang, s_orig))
+        so = s_orig[o]
+        i = np.arange(so.size)
+        start = np.searchsorted(so, so, "left")
+        end = np.searchsorted(so, so, "right") - 1
+        prev = np.where(i == start, end, i - 1)
+        arrive = s_arrive[o]
+        has = arrive >= 0
+        nxt[arrive[has]] = s_half[o][prev[has]]
+        if (s_half[o][prev[has]] < 0).any():
             return None
-        rk = [rank[v] for v in piece]
-        i0 = rk.index(min(rk))
-        i1 = rk.index(max(rk))
-        rot = piece[i0:] + piece[:i0]
-        j1 = (i1 - i0) % k
-        for v in rot[: j1 + 1]:
-            side[v] = 0
-        for v in rot[j1 + 1 :]:
-            side[v] = 1
-        u = sorted(rot, key=rank.__getitem__)
-        stack = [u[0], u[1]]
+    size = n + 2 * m
+    if not (np.bincount(nxt, minlength=size) == 1).all():
+        return None
+    # Cycle labels: the least half-edge of each, by pointer doubling.
+    label = np.arange(size)
+    jump = nxt
+    span = 1
+    while span < size:
+        label = np.minimum(label, label[jump])
+        jump = jump[jump]
+        span *= 2
+    by = np.lexsort((rank[orig], label))
+    lab = label[by]
+    starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
+    if (np.diff(np.r_[starts, size]) < 3).any():
+        return None
+    corners = orig[by]
+    sides = (rank[dest[by]] < rank[corners]).astype(np.int64)
+    return corners, sides, starts
+
+
+def _cut_monotone(q: np.ndarray, corners_a: np.ndarray, sides_a: np.ndarray,
+                  starts_a: np.ndarray) -> np.ndarray:
+    """Triangles of pieces monotone along the sweep (counter-clockwise), by the
+    stack walk along their two chains merged in sweep order (the corners and
+    chains of :func:`_pieces`)."""
+    X: list[float] = q[:, 0].tolist()
+    Y: list[float] = q[:, 1].tolist()
+    corners: list[int] = corners_a.tolist()
+    sides: list[int] = sides_a.tolist()
+    bounds: list[int] = [*starts_a.tolist(), len(corners)]
+    out: list[int] = []
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        u = corners[a:b]
+        side = sides[a:b]
+        k = b - a
+        stack = [0, 1]  # (positions in u)
         for j in range(2, k - 1):
             w = u[j]
-            sw = side[w]
+            sw = side[j]
             if sw != side[stack[-1]]:
                 if sw:
                     for i in range(len(stack) - 1):
-                        out += (stack[i], stack[i + 1], w)
+                        out += (u[stack[i]], u[stack[i + 1]], w)
                 else:
                     for i in range(len(stack) - 1):
-                        out += (stack[i + 1], stack[i], w)
-                stack = [u[j - 1], w]
+                        out += (u[stack[i + 1]], u[stack[i]], w)
+                stack = [j - 1, j]
             else:
                 top = stack.pop()
                 xw, yw = X[w], Y[w]
                 while stack:
                     s = stack[-1]
-                    xt, yt = X[top], Y[top]
-                    turn = (xt - X[s]) * (yw - yt) - (yt - Y[s]) * (xw - xt)
+                    vt, vs = u[top], u[s]
+                    xt, yt = X[vt], Y[vt]
+                    turn = (xt - X[vs]) * (yw - yt) - (yt - Y[vs]) * (xw - xt)
                     if sw:
                         if turn >= 0:
                             break
-                        out += (w, top, s)
+                        out += (w, vt, vs)
                     else:
                         if turn <= 0:
                             break
-                        out += (s, top, w)
+                        out += (vs, vt, w)
                     top = stack.pop()
                 stack.append(top)
-                stack.append(w)
+                stack.append(j)
         w = u[k - 1]
         if side[stack[-1]]:
             for i in range(len(stack) - 1):
-                out += (stack[i + 1], stack[i], w)
+                out += (u[stack[i + 1]], u[stack[i]], w)
         else:
             for i in range(len(stack) - 1):
-                out += (stack[i], stack[i + 1], w)
+                out += (u[stack[i]], u[stack[i + 1]], w)
     return np.array(out, np.int64).reshape(-1, 3)
 
 
