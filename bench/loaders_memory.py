@@ -90,8 +90,8 @@ def _relative_faces(path: Path) -> None:
     path.write_text("".join(out))
 
 
-FACES = ("convex", "wavy", "spiky", "random", "random_off", "comb", "spiral", "selfx_random",
-         "two_rings")
+FACES = ("convex", "wavy", "spiky", "random", "random_off", "slit_star", "bridged_stars", "comb",
+         "spiral", "selfx_random", "two_rings")
 
 
 def big_face_ms(n: int = 100_000) -> dict[str, float]:
@@ -128,10 +128,26 @@ def big_face_ms(n: int = 100_000) -> dict[str, float]:
     half = t[::2][: n // 2]
     two_rings = np.r_[ring(np.full(half.size, 1000.0), half),
                       ring(np.full(half.size, 1000.0), half) + [700.0, 0.0]]
+    # "slit_star": random_off (from its own generator) with a slit 1 wide at its
+    # mouth cut in to 500 past its centre; "bridged_stars": two such stars
+    # (without the slit) joined by a straight bridge 0.4 wide and 500 long:
+    # both star-shaped from no point and not monotone.
+    def star(m: int, gap: float, g: np.random.Generator, turn: float = 0.0) -> np.ndarray:
+        return ring(1000.0 + 1000.0 * g.random(m),
+                    turn + gap + np.sort(g.random(m)) * (2 * np.pi - 2 * gap))
+
+    g = np.random.default_rng(1)
+    mouth = ring(np.full(2, 1000.0), np.array([-5e-4, 5e-4]))
+    slit_star = np.r_[mouth[1:], star(n - 3, 5e-4, g), mouth[:1], [[-500.0, 0.0]]]
+    ends = ring(np.full(2, 2000.0), np.array([1e-4, -1e-4]))
+    bridged = np.r_[ends[:1], star(n // 2 - 2, 1e-4, g), ends[1:],
+                    np.r_[-ends[:1], star(n // 2 - 2, 1e-4, g, np.pi), -ends[1:]] + [4500.0, 0.0]]
     shapes = {"spiky": ring(1000.0 + 400.0 * (np.arange(n) % 2), t),
               "wavy": ring(1000.0 + 100.0 * np.sin(50 * t), t),
               "random": ring(r_random, a),
               "random_off": ring(r_random, a) + [300.0, -200.0],
+              "slit_star": slit_star + [300.0, -200.0],
+              "bridged_stars": bridged + [300.0, -200.0],
               "comb": comb,
               "convex": ring(np.full(n, 1000.0), t),
               "spiral": spiral,

@@ -58,7 +58,37 @@ def _tapered_comb(n: int, rng: np.random.Generator) -> np.ndarray:
     return np.r_[ring, [[xs[-1] + 3, -1.0], [0.0, -1.0]]][::-1]  # counter-clockwise
 
 
-SHAPES = {"spiky": _spiky, "wavy": _wavy, "random radii": _random_radii, "comb": _comb}
+def _ring(r: np.ndarray, t: np.ndarray) -> np.ndarray:
+    return np.c_[r * np.cos(t), r * np.sin(t)]
+
+
+def _random_star(m: int, rng: np.random.Generator, gap: float, centre: float = 0.0
+                 ) -> np.ndarray:
+    """m corners of random radii in [1, 2) at random angles, counter-clockwise
+    from centre + gap to centre + 2 pi - gap."""
+    t = centre + gap + np.sort(rng.random(m)) * (2 * np.pi - 2 * gap)
+    return _ring(1.0 + rng.random(m), t)
+
+
+def _slit_star(n: int, rng: np.random.Generator) -> np.ndarray:
+    """A random star off the origin with a narrow slit cut in from outside to
+    past its centre: star-shaped from no point, and not monotone."""
+    gap = 5e-4
+    mouth = _ring(np.ones(2), np.array([-gap, gap]))  # the slit's two sides meet there
+    return np.r_[mouth[1:], _random_star(n - 3, rng, gap), mouth[:1], [[-0.5, 0.0]]] + [3.0, -2.0]
+
+
+def _bridged_stars(n: int, rng: np.random.Generator) -> np.ndarray:
+    """Two random stars joined by a thin straight bridge between them."""
+    gap = 1e-4
+    ends = _ring(np.full(2, 2.0), np.array([gap, -gap]))
+    a = np.r_[ends[:1], _random_star(n // 2 - 2, rng, gap), ends[1:]]
+    b = np.r_[-ends[:1], _random_star(n // 2 - 2, rng, gap, np.pi), -ends[1:]] + [4.5, 0.0]
+    return np.r_[a, b] + [3.0, -2.0]
+
+
+SHAPES = {"spiky": _spiky, "wavy": _wavy, "random radii": _random_radii, "comb": _comb,
+          "slit star": _slit_star, "bridged stars": _bridged_stars}
 
 
 def _in_a_tilted_plane(xy: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -117,6 +147,18 @@ def test_a_100k_corner_face_gives_a_valid_triangulation():
     assert_valid_triangulation(xy, tri)
 
 
+@pytest.mark.parametrize("shape", ["slit star", "bridged stars"])
+def test_a_100k_corner_face_star_shaped_from_no_point_is_swept(shape):
+    """Dense random stars, one with a slit past its centre, two joined by a
+    bridge: neither star-shaped nor monotone, so the plane sweep cuts them."""
+    rng = np.random.default_rng(7)
+    xy = SHAPES[shape](100_000, rng)
+    assert len(xy) == 100_000
+    tri, how = polygon_cut(_in_a_tilted_plane(xy, rng))
+    assert how == "sweep"
+    assert_valid_triangulation(xy, tri)
+
+
 def test_a_random_star_round_the_origin_is_cut_too():
     """Star-shaped from the origin (the kernel too thin to hold the centroid)."""
     rng = np.random.default_rng(5)
@@ -170,7 +212,8 @@ def _method(xy: np.ndarray) -> tuple[np.ndarray, str]:
 
 @pytest.mark.parametrize(("shape", "method"), [
     ("convex", "convex"), ("spiky", "star"), ("random_off", "star"), ("origin star", "star"),
-    ("comb", "sweep"), ("spiral", "sweep"), ("vertical comb", "sweep")])
+    ("comb", "sweep"), ("spiral", "sweep"), ("vertical comb", "sweep"), ("slit star", "sweep"),
+    ("bridged stars", "sweep")])
 def test_each_path_gives_a_valid_triangulation(shape, method):
     """(The vertical comb is swept along y: few of its corners turn back that way.)"""
     rng = np.random.default_rng(11)
@@ -182,6 +225,8 @@ def test_each_path_gives_a_valid_triangulation(shape, method):
           "origin star": lambda: _random_radii(n, rng) - [3.0, -2.0],
           "comb": lambda: _comb(n, rng),
           "spiral": lambda: _spiral(n, rng),
+          "slit star": lambda: _slit_star(n, rng),
+          "bridged stars": lambda: _bridged_stars(n, rng),
           "vertical comb": lambda: _tapered_comb(n, rng)[:, ::-1][::-1]}[shape]()
     tri, how = _method(xy)
     assert how == method
