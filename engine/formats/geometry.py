@@ -342,18 +342,12 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
     X: list[float] = q[:, 0].tolist()
     Y: list[float] = q[:, 1].tolist()
     kind: list[int] = kind_a.tolist()
-    # Edge e from its first end (lx, ly) to its last (rx, ry), by (dx, dy); the
+    # Edge e from its first end along the sweep (lx, ly), by (dx, dy); the
     # sentinels are the lines y = -inf and y = +inf.
     lx: list[float] = q[first_a, 0].tolist() + [0.0, 0.0]
     ly: list[float] = q[first_a, 1].tolist() + [-inf, inf]
-    rx: list[float] = q[last_a, 0].tolist() + [1.0, 1.0]
-    ry: list[float] = q[last_a, 1].tolist() + [-inf, inf]
     dx: list[float] = (q[last_a, 0] - q[first_a, 0]).tolist() + [1.0, 1.0]
     dy: list[float] = (q[last_a, 1] - q[first_a, 1]).tolist() + [0.0, 0.0]
-    consecutive = {1, -1, n - 1, 1 - n}
-    # y extents (the sentinels' empty, so that no pair with one is tested).
-    ylo: list[float] = np.minimum(q[first_a, 1], q[last_a, 1]).tolist() + [inf, inf]
-    yhi: list[float] = np.maximum(q[first_a, 1], q[last_a, 1]).tolist() + [-inf, -inf]
     up = [-1] * (n + 2)
     dn = [-1] * (n + 2)
     up[bot], dn[top] = top, bot
@@ -364,23 +358,19 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
     diagonals: list[tuple[int, int]] = []
     merge = _MERGE
 
-    def hits(e: int, f: int) -> bool:
-        """Whether edges e and f (not following each other) share a point."""
-        if e - f in consecutive:
-            return False  # their shared corner (no edge doubles back)
-        ax, ay, adx, ady = lx[e], ly[e], dx[e], dy[e]
-        o1 = adx * (ly[f] - ay) - ady * (lx[f] - ax)
-        o2 = adx * (ry[f] - ay) - ady * (rx[f] - ax)
-        if (o1 > 0 and o2 > 0) or (o1 < 0 and o2 < 0):
-            return False
-        bx, by, bdx, bdy = lx[f], ly[f], dx[f], dy[f]
-        o3 = bdx * (ay - by) - bdy * (ax - bx)
-        o4 = bdx * (ry[e] - by) - bdy * (rx[e] - bx)
-        if (o3 > 0 and o4 > 0) or (o3 < 0 and o4 < 0):
-            return False
-        if o1 == 0 and o2 == 0:  # on one line: do their extents meet?
-            return max((ax, ay), (bx, by)) <= min((rx[e], ry[e]), (rx[f], ry[f]))
-        return True
+    # Pairs of edges that became neighbours in the status, checked (vectorised,
+    # :func:`_meet`) every few thousand corners, before a long walk, and at the
+    # end: the first crossing or touching along the sweep is between two
+    # neighbours met before it, and until then the sweep is sound.
+    pair_e: list[int] = []
+    pair_f: list[int] = []
+
+    def apart() -> bool:
+        """Whether no pending pair of edges meets (and then forget them)."""
+        met = bool(pair_e) and _meet(q, first_a, last_a, np.array(pair_e), np.array(pair_f))
+        pair_e.clear()
+        pair_f.clear()
+        return not met
 
     def below(v: int) -> int:
         """The status edge just below corner v; -1 when one passes through it
@@ -411,6 +401,8 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
             if o > 0:
                 e = f
                 steps += 1
+                if steps == 64 and not apart():
+                    return -1
             elif o < 0:
                 break
             else:
@@ -458,11 +450,8 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
             up[old] = dn[old] = -1
             fwd[old] = new
             left += 1
-            lo_n, hi_n = ylo[new], yhi[new]
-            if yhi[b] >= lo_n and hi_n >= ylo[b] and hits(new, b):
-                return None
-            if yhi[t] >= lo_n and hi_n >= ylo[t] and hits(new, t):
-                return None
+            pair_e += (new, new)
+            pair_f += (b, t)
         elif k == _START or k == _SPLIT:
             b = below(v)
             if b < 0:
@@ -481,10 +470,8 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
                 low, high = ep, en
             up[b], dn[low], up[low], dn[high], up[high], dn[t] = low, b, high, low, t, high
             helper[en] = v
-            if yhi[b] >= ylo[low] and yhi[low] >= ylo[b] and hits(low, b):
-                return None
-            if yhi[t] >= ylo[high] and yhi[high] >= ylo[t] and hits(high, t):
-                return None
+            pair_e += (low, high)
+            pair_f += (b, t)
         else:  # end or merge: its two edges leave the status, side by side
             low, high = (ep, en) if k == _END else (en, ep)
             b = dn[low]
@@ -512,11 +499,45 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
                 if kind[h] == merge:
                     diagonals.append((v, h))
                 helper[b] = v
-            if yhi[b] >= ylo[t] and yhi[t] >= ylo[b] and hits(b, t):
-                return None
-    if up[bot] != top:
+            pair_e.append(b)
+            pair_f.append(t)
+        if len(pair_e) > 8192 and not apart():
+            return None
+    if up[bot] != top or not apart():
         return None
     return diagonals
+
+
+def _meet(q: np.ndarray, first: np.ndarray, last: np.ndarray, e: np.ndarray,
+          f: np.ndarray) -> bool:
+    """Whether any pair of edges e[i], f[i] of a polygon (each from its corner
+    first to last along the sweep) that do not follow each other share a
+    point; the sweep's sentinels (n and up) meet nothing."""
+    n = len(q)
+    d = (e - f) % n
+    keep = (e < n) & (f < n) & (d != 1) & (d != n - 1)
+    e, f = e[keep], f[keep]
+    ax, ay = q[first[e], 0], q[first[e], 1]
+    bx, by = q[first[f], 0], q[first[f], 1]
+    ex, ey = q[last[e], 0], q[last[e], 1]
+    fx, fy = q[last[f], 0], q[last[f], 1]
+    y_apart = (np.maximum(ay, ey) < np.minimum(by, fy)) | (np.maximum(by, fy) < np.minimum(ay, ey))
+    adx, ady, bdx, bdy = ex - ax, ey - ay, fx - bx, fy - by
+    o1 = adx * (by - ay) - ady * (bx - ax)
+    o2 = adx * (fy - ay) - ady * (fx - ax)
+    o3 = bdx * (ay - by) - bdy * (ax - bx)
+    o4 = bdx * (ey - by) - bdy * (ex - bx)
+    apart = (y_apart | ((o1 > 0) & (o2 > 0)) | ((o1 < 0) & (o2 < 0))
+             | ((o3 > 0) & (o4 > 0)) | ((o3 < 0) & (o4 < 0)))
+    # On one line: do their extents meet (the later first end, in (x, y)
+    # order, not after the earlier last end)?
+    line = ~apart & (o1 == 0) & (o2 == 0)
+    a_later = (ax > bx) | ((ax == bx) & (ay > by))
+    px, py = np.where(a_later, ax, bx), np.where(a_later, ay, by)
+    e_sooner = (ex < fx) | ((ex == fx) & (ey < fy))
+    qx, qy = np.where(e_sooner, ex, fx), np.where(e_sooner, ey, fy)
+    overlap = (px < qx) | ((px == qx) & (py <= qy))
+    return bool((~apart & ~line).any() or (line & overlap).any())
 
 
 def _pieces(q: np.ndarray, rank: np.ndarray, diagonals: list[tuple[int, int]]
