@@ -319,9 +319,10 @@ def _sweep_rank(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, int]:
 
 
 def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
-                     last_a: np.ndarray, order_a: np.ndarray) -> list[tuple[int, int]] | None:
-    """The diagonals that cut a polygon into pieces monotone along the sweep, or
-    None when two edges that do not follow each other cross or touch.
+                     last_a: np.ndarray, order_a: np.ndarray) -> list[int] | None:
+    """The diagonals that cut a polygon into pieces monotone along the sweep (the
+    corners of each, one after the other), or None when two edges that do not
+    follow each other cross or touch.
 
     The status (the edges the sweep line crosses, from below) is a doubly
     linked list, ``up`` and ``dn``, between two sentinel edges (n below
@@ -355,7 +356,7 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
     fwd = [-1] * (n + 2)
     left = 0  # edges that left the status since the sample was rebuilt
     helper = [-1] * n
-    diagonals: list[tuple[int, int]] = []
+    diagonals: list[int] = []  # (v, h) after one another
     merge = _MERGE
 
     # Pairs of edges that became neighbours in the status, checked (vectorised,
@@ -423,8 +424,7 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
                 e0 = e
         samp[:] = out
 
-    for v in order_a.tolist():
-        k = kind[v]
+    for v, k in zip(order_a.tolist(), kind_a[order_a].tolist(), strict=True):
         ep = v - 1 if v else n - 1  # the edge into v
         en = v  # the edge out of v
         if k == _LOWER or k == _UPPER:  # one edge in, the next out, in one place
@@ -444,7 +444,7 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
             if h < 0:
                 return None
             if kind[h] == merge:
-                diagonals.append((v, h))
+                diagonals += (v, h)
             up[b] = dn[t] = new
             dn[new], up[new] = b, t
             up[old] = dn[old] = -1
@@ -465,7 +465,7 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
                 h = helper[b]
                 if h < 0:
                     return None
-                diagonals.append((v, h))
+                diagonals += (v, h)
                 helper[b] = v
                 low, high = ep, en
             up[b], dn[low], up[low], dn[high], up[high], dn[t] = low, b, high, low, t, high
@@ -481,7 +481,7 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
             if h < 0:
                 return None
             if kind[h] == merge:
-                diagonals.append((v, h))
+                diagonals += (v, h)
             t = up[high]
             up[b], dn[t] = t, b
             up[low] = dn[low] = up[high] = dn[high] = -1
@@ -497,7 +497,7 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
                 if h < 0:
                     return None
                 if kind[h] == merge:
-                    diagonals.append((v, h))
+                    diagonals += (v, h)
                 helper[b] = v
             pair_e.append(b)
             pair_f.append(t)
@@ -540,7 +540,7 @@ def _meet(q: np.ndarray, first: np.ndarray, last: np.ndarray, e: np.ndarray,
     return bool((~apart & ~line).any() or (line & overlap).any())
 
 
-def _pieces(q: np.ndarray, rank: np.ndarray, diagonals: list[tuple[int, int]]
+def _pieces(q: np.ndarray, rank: np.ndarray, diagonals: list[int]
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """The pieces the diagonals cut a polygon (counter-clockwise) into, as
     (corners, sides, starts): each piece's corners in sweep order, one after
@@ -557,11 +557,14 @@ def _pieces(q: np.ndarray, rank: np.ndarray, diagonals: list[tuple[int, int]]
     """
     n = len(q)
     ring = np.arange(n)
-    d = np.asarray(diagonals, np.int64).reshape(-1, 2)
+    d = np.array(diagonals, np.int64).reshape(-1, 2)
     d = d[~np.isin((d[:, 0] - d[:, 1]) % n, (0, 1, n - 1))]  # (polygon edges)
     d = np.sort(d, axis=1)
-    d = np.unique(d[:, 0] * n + d[:, 1])
-    da, db = d // n, d % n
+    key = np.sort(d[:, 0] * n + d[:, 1])
+    once = np.ones(key.size, bool)
+    once[1:] = key[1:] != key[:-1]
+    key = key[once]
+    da, db = key // n, key % n
     m = da.size
     # Half-edges: i -> i + 1 (i < n), then da -> db, then db -> da.
     orig = np.r_[ring, da, db]
@@ -569,7 +572,9 @@ def _pieces(q: np.ndarray, rank: np.ndarray, diagonals: list[tuple[int, int]]
     nxt = np.roll(ring, -1)
     nxt = np.r_[nxt, np.zeros(2 * m, np.int64)]
     if m:
-        marked = np.unique(np.r_[da, db])
+        is_marked = np.zeros(n, bool)
+        is_marked[da] = is_marked[db] = True
+        marked = np.flatnonzero(is_marked)
         # Spokes round each marked corner w: out along its edge (w -> w + 1),
         # back along the edge into it (w -> w - 1, no half-edge of a piece),
         # and out along each diagonal; arrive: the half-edge that comes in
@@ -595,15 +600,15 @@ def _pieces(q: np.ndarray, rank: np.ndarray, diagonals: list[tuple[int, int]]
     size = n + 2 * m
     if not (np.bincount(nxt, minlength=size) == 1).all():
         return None
-    # Cycle labels: the least half-edge of each, by pointer doubling.
+    # Cycle labels by pointer doubling: after round k each half-edge holds the
+    # least of the 2^k from it on, and once that is the same all along every
+    # cycle (any window that holds the cycle's least), each is labelled.
     label = np.arange(size)
     jump = nxt
-    span = 1
-    while span < size:
+    while not (label == label[nxt]).all():
         label = np.minimum(label, label[jump])
         jump = jump[jump]
-        span *= 2
-    by = np.lexsort((rank[orig], label))
+    by = np.argsort(label * n + rank[orig])
     lab = label[by]
     starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
     if (np.diff(np.r_[starts, size]) < 3).any():
