@@ -618,60 +618,54 @@ def _pieces(q: np.ndarray, rank: np.ndarray, diagonals: list[int]
     return corners, sides, starts
 
 
-def _cut_monotone(q: np.ndarray, corners_a: np.ndarray, sides_a: np.ndarray,
-                  starts_a: np.ndarray) -> np.ndarray:
+def _cut_monotone(q: np.ndarray, corners: np.ndarray, sides_a: np.ndarray,
+                  starts: np.ndarray) -> np.ndarray:
     """Triangles of pieces monotone along the sweep (counter-clockwise), by the
     stack walk along their two chains merged in sweep order (the corners and
-    chains of :func:`_pieces`)."""
-    X: list[float] = q[:, 0].tolist()
-    Y: list[float] = q[:, 1].tolist()
-    corners: list[int] = corners_a.tolist()
-    sides: list[int] = sides_a.tolist()
-    bounds: list[int] = [*starts_a.tolist(), len(corners)]
+    chains of :func:`_pieces`; the walk holds places in ``corners``)."""
+    X: list[float] = q[corners, 0].tolist()
+    Y: list[float] = q[corners, 1].tolist()
+    side: list[int] = sides_a.tolist()
+    bounds: list[int] = [*starts.tolist(), len(corners)]
     out: list[int] = []
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-        u = corners[a:b]
-        side = sides[a:b]
-        k = b - a
-        stack = [0, 1]  # (positions in u)
-        for j in range(2, k - 1):
-            w = u[j]
+        stack = [a, a + 1]
+        for j in range(a + 2, b - 1):
             sw = side[j]
             if sw != side[stack[-1]]:
                 if sw:
                     for i in range(len(stack) - 1):
-                        out += (u[stack[i]], u[stack[i + 1]], w)
+                        out += (stack[i], stack[i + 1], j)
                 else:
                     for i in range(len(stack) - 1):
-                        out += (u[stack[i + 1]], u[stack[i]], w)
+                        out += (stack[i + 1], stack[i], j)
                 stack = [j - 1, j]
             else:
                 top = stack.pop()
-                xw, yw = X[w], Y[w]
+                xw, yw = X[j], Y[j]
                 while stack:
                     s = stack[-1]
-                    vt, vs = u[top], u[s]
-                    xt, yt = X[vt], Y[vt]
-                    turn = (xt - X[vs]) * (yw - yt) - (yt - Y[vs]) * (xw - xt)
+                    xt, yt = X[top], Y[top]
+                    turn = (xt - X[s]) * (yw - yt) - (yt - Y[s]) * (xw - xt)
                     if sw:
                         if turn >= 0:
                             break
-                        out += (w, vt, vs)
+                        out += (j, top, s)
                     else:
                         if turn <= 0:
                             break
-                        out += (vs, vt, w)
+                        out += (s, top, j)
                     top = stack.pop()
                 stack.append(top)
                 stack.append(j)
-        w = u[k - 1]
+        j = b - 1
         if side[stack[-1]]:
             for i in range(len(stack) - 1):
-                out += (u[stack[i + 1]], u[stack[i]], w)
+                out += (stack[i + 1], stack[i], j)
         else:
             for i in range(len(stack) - 1):
-                out += (u[stack[i]], u[stack[i + 1]], w)
-    return np.array(out, np.int64).reshape(-1, 3)
+                out += (stack[i], stack[i + 1], j)
+    return corners[np.array(out, np.int64).reshape(-1, 3)]
 
 
 def _cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
