@@ -250,7 +250,8 @@ def _sweep(xy: np.ndarray, ranks: tuple[tuple[np.ndarray, int], tuple[np.ndarray
     along its two chains. Corners repeated one after another are cut off as
     flat triangles first; the sweep runs along x, or along y when fewer
     corners turn back that way (the status holds at most one edge per such
-    corner). O(n log n) time, O(n) memory. ``ranks``: the two
+    corner). About O(n log n) time (bisection and short walks), O(n)
+    memory. ``ranks``: the two
     :func:`_sweep_rank` of xy when already known.
     """
     n = len(xy)
@@ -329,13 +330,13 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
     everything, n + 1 above), so that a corner whose edge is replaced by the
     next one, and an end or merge corner whose two edges leave, cost O(1).
     Only a start or split corner looks for its place: by bisection over
-    ``samp``, a sorted sample of the status, then a short walk up the list; a
-    walk longer than 8 edges adds the edge it stopped at to the sample. An
-    edge that leaves the status stays in the sample as a forward (``fwd``) to
-    the edge that took its place, or to the one just below it, so the
-    sample stays in order; a probe follows the forwards and keeps the end,
-    and once as many edges have left as the sample holds, it is rebuilt
-    without them.
+    ``samp``, a sorted sample of the status, then a short walk up the list;
+    a walk longer than 8 edges adds the edge it stopped at and the one
+    half-way to the sample. An edge that leaves the status stays in the
+    sample as a forward (``fwd``) to the edge that took its place, or to the
+    one just below it, so the sample stays in order; a probe follows the
+    forwards and keeps the end, and once as many edges have left as the
+    sample holds, it is rebuilt without them.
     """
     n = len(q)
     bot, top = n, n + 1
@@ -392,9 +393,9 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
                 hi = mid
             else:
                 return -1
-        e = samp[lo - 1]
+        e = start = samp[lo - 1]
         while fwd[e] >= 0:
-            e = fwd[e]
+            e = start = fwd[e]
         steps = 0
         while True:
             f = up[e]
@@ -408,8 +409,11 @@ def _sweep_diagonals(q: np.ndarray, kind_a: np.ndarray, first_a: np.ndarray,
                 break
             else:
                 return -1
-        if steps > 8:
-            samp.insert(lo, e)
+        if steps > 8:  # sample the edge it stopped at and the one half-way
+            half = start
+            for _ in range(steps // 2):
+                half = up[half]
+            samp[lo:lo] = [half, e]
         return e
 
     def rebuild() -> None:
