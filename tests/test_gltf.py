@@ -484,3 +484,36 @@ def test_bvh_retargeted_onto_a_gltf_skin_by_normalised_names() -> None:
     with pytest.raises(ValueError, match="fewer than two"):
         retarget_motion(asset, make_motion(["X", "Y"], [-1, 0], [[0, 0, 0], [1, 0, 0]],
                                            [("Zrotation",), ()], [[0]]))
+
+
+@pytest.mark.parametrize("names, split_same, clips", [
+    ((None, None, None), False, 1),        # one motion split per node: played together
+    (("bend", None, None), False, 3),      # a named animation: each its own clip
+    ((None, None, None), True, 3),         # two animate the same property: separate clips
+])
+def test_unnamed_animations_of_disjoint_nodes_play_as_one_clip(tmp_path: Path, names,
+                                                               split_same, clips) -> None:
+    from engine.formats.gltf import load_gltf
+
+    doc, blob, _ = two_bone_doc(tmp_path)
+    [anim] = doc["animations"]
+    parts = []
+    for k, ch in enumerate(anim["channels"]):
+        ch = dict(ch)
+        if split_same and k == 2:  # the tip's rotation again instead of its translation
+            ch = {"sampler": 0, "target": {"node": 2, "path": "rotation"}}
+        sampler = anim["samplers"][ch["sampler"]]
+        part = {"channels": [{**ch, "sampler": 0}], "samplers": [sampler]}
+        if names[k]:
+            part["name"] = names[k]
+        parts.append(part)
+    doc["animations"] = parts
+    asset = load_gltf(write(doc, blob, tmp_path / "split.gltf", "datauri"))
+    assert len(asset.clips) == clips
+    assert sum(len(c.channels) for c in asset.clips) == 3
+    if clips == 1:
+        whole = load_gltf(write(two_bone_doc(tmp_path)[0], blob, tmp_path / "whole.gltf",
+                                "datauri")).clips[0]
+        for t in (0.0, 0.3, 0.77, 1.0):
+            np.testing.assert_allclose(asset.skin_matrices(asset.clips[0], t),
+                                       asset.skin_matrices(whole, t), atol=1e-12)

@@ -195,6 +195,22 @@ def _interpolate(times: np.ndarray, vals: np.ndarray, t: float, mode: str,
     return (1 - u) * vals[k] + u * vals[k + 1]
 
 
+def played(doc: dict) -> list[dict]:
+    """The animations as clips: unnamed ones that animate disjoint (node, path) pairs
+    (one animation per node, as COLLADA2GLTF writes them) are one clip, together."""
+    anims = doc.get("animations", [])
+    targets = [(c["target"].get("node"), c["target"].get("path"))
+               for a in anims for c in a["channels"]]
+    if len(anims) < 2 or any(a.get("name") for a in anims) or len(set(targets)) < len(targets):
+        return anims
+    merged: dict = {"samplers": [], "channels": []}
+    for a in anims:
+        base = len(merged["samplers"])
+        merged["samplers"] += a["samplers"]
+        merged["channels"] += [{**c, "sampler": c["sampler"] + base} for c in a["channels"]]
+    return [merged]
+
+
 def _frames(ref: Ref, anim: dict | None) -> list[int]:
     """A few sample frames across the clip, its first and last included."""
     if anim is None:
@@ -234,7 +250,7 @@ def test_loads_and_info_summarises_it(path: Path, capsys) -> None:
               for _, p in ref.primitives())
     assert s["triangles"] == tri
     assert s["skins"] == len(ref.doc.get("skins", []))
-    anims = ref.doc.get("animations", [])
+    anims = played(ref.doc)
     assert len(s["animations"]) == len(anims)
     for got, anim in zip(s["animations"], anims, strict=True):
         a, b = ref.clip_range(anim)
@@ -252,7 +268,7 @@ def test_bake_and_the_scene_pose_it_as_the_spec_says(path: Path) -> None:
     from engine.skinning.weighted import skin_weighted
 
     ref = Ref(path)
-    anims = ref.doc.get("animations", []) or [None]
+    anims = played(ref.doc) or [None]
     asset = load_gltf(path)
     # the same vertices in the same order (so the posed ones compare row by row)
     np.testing.assert_allclose(asset.model.positions, ref.positions(), rtol=0, atol=1e-7)
@@ -289,3 +305,18 @@ def test_check_passes_on_it(path: Path, capsys) -> None:
     assert main(["check", str(path), "--frames", "8", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["ok"] is True
 
+
+
+def test_a_motion_split_per_node_plays_as_one_clip() -> None:
+    """RiggedFigure (COLLADA2GLTF) has 19 unnamed animations, one a joint: they are one
+    walk, not 19 clips each moving one joint."""
+    from engine.formats.gltf import load_gltf
+
+    path = DATA / "gltf" / "RiggedFigure.gltf"
+    doc = json.loads(path.read_text())
+    assert len(doc["animations"]) == 19
+    with pytest.warns(Warning):
+        asset = load_gltf(path)
+    [clip] = asset.clips
+    assert len(clip.channels) == sum(len(a["channels"]) for a in doc["animations"])
+    assert len({c.node for c in clip.channels}) == 19

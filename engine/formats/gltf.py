@@ -1065,6 +1065,7 @@ def _parse_gltf(data: bytes, source: str, base_dir: str | None) -> GltfAsset:
 
 def _clips(doc: _Doc, acc: _Accessors, num_nodes: int) -> list[Clip]:
     clips = []
+    named: list[bool] = []
     for ai, anim in enumerate(doc.list("animations")):
         path: tuple[str | int, ...] = ("animations", ai)
         if not isinstance(anim, dict):
@@ -1122,10 +1123,26 @@ def _clips(doc: _Doc, acc: _Accessors, num_nodes: int) -> list[Clip]:
         if not out:
             continue
         name = anim.get("name")
+        named.append(isinstance(name, str) and bool(name))
         clips.append(Clip(name=name if isinstance(name, str) and name else f"animation{ai}",
                           channels=tuple(out), start=min(float(c.times[0]) for c in out),
                           end=max(float(c.times[-1]) for c in out)))
-    return clips
+    return _merged_split_clips(clips, named)
+
+
+def _merged_split_clips(clips: list[Clip], named: list[bool]) -> list[Clip]:
+    """Several unnamed animations whose channels target disjoint (node, path) pairs are
+    one motion split per node (COLLADA2GLTF writes one animation per animated node):
+    they are played together, as one clip. Named animations, or ones that animate the
+    same property, stay clips of their own."""
+    if len(clips) < 2 or any(named):
+        return clips
+    targets = [(c.node, c.path) for clip in clips for c in clip.channels]
+    if len(set(targets)) != len(targets):
+        return clips
+    channels = tuple(c for clip in clips for c in clip.channels)
+    return [Clip(name=clips[0].name, channels=channels,
+                 start=min(clip.start for clip in clips), end=max(clip.end for clip in clips))]
 
 
 def load_gltf(path: str | os.PathLike[str]) -> GltfAsset:
