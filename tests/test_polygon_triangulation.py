@@ -211,7 +211,7 @@ def _method(xy: np.ndarray) -> tuple[np.ndarray, str]:
 
 
 @pytest.mark.parametrize(("shape", "method"), [
-    ("convex", "convex"), ("spiky", "star"), ("random_off", "star"), ("origin star", "star"),
+    ("convex", "convex"), ("spiky", "star"), ("random_off", "sweep"), ("origin star", "star"),
     ("comb", "sweep"), ("spiral", "sweep"), ("vertical comb", "sweep"), ("slit star", "sweep"),
     ("bridged stars", "sweep")])
 def test_each_path_gives_a_valid_triangulation(shape, method):
@@ -221,7 +221,7 @@ def test_each_path_gives_a_valid_triangulation(shape, method):
     t = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
     xy = {"convex": lambda: np.c_[np.cos(t), np.sin(t)],
           "spiky": lambda: _spiky(n, rng),
-          "random_off": lambda: _random_radii(n, rng),  # only the linear program finds it
+          "random_off": lambda: _random_radii(n, rng),  # star-shaped, from neither point
           "origin star": lambda: _random_radii(n, rng) - [3.0, -2.0],
           "comb": lambda: _comb(n, rng),
           "spiral": lambda: _spiral(n, rng),
@@ -231,17 +231,6 @@ def test_each_path_gives_a_valid_triangulation(shape, method):
     tri, how = _method(xy)
     assert how == method
     assert_valid_triangulation(xy, tri)
-
-
-def test_a_star_off_its_centroid_needs_the_kernel_point():
-    from engine.formats.geometry import _kernel_point, _star_ears
-
-    xy = _random_radii(20_000, np.random.default_rng(2))
-    assert _star_ears(xy, xy.mean(axis=0)) is None
-    k = _kernel_point(xy)
-    assert k is not None
-    assert_valid_triangulation(xy, _star_ears(xy, k))
-    assert _kernel_point(_comb(402, np.random.default_rng(0))) is None  # star from no point
 
 
 def _collinear_runs(n: int) -> np.ndarray:

@@ -94,15 +94,12 @@ def polygon_cut(points: np.ndarray) -> tuple[np.ndarray, str]:
     Up to :data:`EAR_CLIP_MAX` corners: :func:`ear_clip` (``"ear_clip"``).
     Larger, in the best-fit plane: the fan from corner 0 when the polygon is
     convex (``"convex"``: what ear clipping gives too); vectorised rounds of
-    ears when it is star-shaped (``"star"``: from its centroid, from the origin
-    of its coordinates, or from a point of its kernel found by a linear
-    program, :func:`_kernel_point`, tried when many corners turn back along
-    both axes); else a plane sweep (``"sweep"``, :func:`_sweep`) that proves
+    ears when it is star-shaped from its centroid or from the origin of its
+    coordinates (``"star"``); else a plane sweep (``"sweep"``, :func:`_sweep`) that proves
     the polygon simple while it cuts it into monotone pieces. A polygon that
     is not simple (two edges cross, overlap or touch) or has no area gets the
     fan (``"fan"``): every corner kept, in its winding. Memory O(n); time
-    O(n log n) comparisons (the kernel search adds a few linear programs of at
-    most a few thousand edges).
+    about O(n log n) comparisons.
     """
     p = np.asarray(points, np.float64)
     n = len(p)
@@ -120,14 +117,7 @@ def polygon_cut(points: np.ndarray) -> tuple[np.ndarray, str]:
         star = _star_ears(xy, k)
         if star is not None:
             return star, "star"
-    # When many corners turn back along both axes (the sweep would meet each
-    # as a start, split, end or merge), a kernel point is looked for first.
     ranks = _sweep_rank(xy[:, 0], xy[:, 1]), _sweep_rank(xy[:, 1], -xy[:, 0])
-    if min(ranks[0][1], ranks[1][1]) * 8 > n:
-        k = _kernel_point(xy)
-        star = None if k is None else _star_ears(xy, k)
-        if star is not None:
-            return star, "star"
     got = _sweep(xy, ranks)
     return (fan, "fan") if got is None else (got, "sweep")
 
@@ -182,53 +172,6 @@ def _star_ears(xy: np.ndarray, k: np.ndarray) -> np.ndarray | None:
         idx = np.delete(idx, pick)
     cut.append(idx.reshape(1, 3))
     return np.concatenate(cut)
-
-
-def _kernel_point(xy: np.ndarray) -> np.ndarray | None:
-    """A point well inside the kernel of a polygon (counter-clockwise), or None
-    when it has no kernel with room in it (not star-shaped).
-
-    The Chebyshev centre of the edges' half-planes (the point farthest inside
-    all of them) is a linear program in (x, y, r); it is solved on a sample of
-    the edges, and the edges whose lines the point is too close to (less than
-    half the sample's r) are added until none is (a few rounds of at most 512
-    edges each, not one program of n constraints).
-    """
-    from scipy.optimize import linprog
-
-    centre = xy.mean(axis=0)
-    p = xy - centre
-    d = np.roll(p, -1, axis=0) - p
-    length = np.hypot(d[:, 0], d[:, 1])
-    ok = length > 0
-    p, d, length = p[ok], d[ok], length[ok]
-    lo, hi = p.min(axis=0), p.max(axis=0)
-    scale = float((hi - lo).max())
-    if not scale > 0 or not np.isfinite(scale):
-        return None
-    # Inside edge i by r: cross(d_i, k - p_i) >= r |d_i|, i.e. a_i . k + r <= b_i.
-    a = np.stack([d[:, 1], -d[:, 0]], axis=1) / length[:, None]
-    b = (d[:, 1] * p[:, 0] - d[:, 0] * p[:, 1]) / length
-    m = len(b)
-    rows = np.unique(np.linspace(0, m - 1, min(m, 512)).astype(np.int64))
-    bounds = [(float(lo[0]), float(hi[0])), (float(lo[1]), float(hi[1])), (None, scale)]
-    for _ in range(16):
-        got = linprog(np.array([0.0, 0.0, -1.0]), A_ub=np.c_[a[rows], np.ones(rows.size)],
-                      b_ub=b[rows], bounds=bounds, method="highs")
-        if got.status != 0 or got.x is None:
-            return None
-        k = np.asarray(got.x[:2], np.float64)
-        r = float(got.x[2])
-        if not r > 1e-12 * scale:
-            return None
-        slack = b - a @ k
-        close = np.flatnonzero(slack < 0.5 * r)
-        if close.size == 0:
-            return k + centre
-        if close.size > 512:
-            close = close[np.argpartition(slack[close], 512)[:512]]
-        rows = np.union1d(rows, close)
-    return None
 
 
 # Corner kinds of the sweep (along x, ties by y): both neighbours after the
