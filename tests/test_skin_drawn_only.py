@@ -149,3 +149,22 @@ def test_levels_are_prefixes_and_full_forms_skin_everything(ctx):
         assert not r.skin.partial
     finally:
         r.release()
+
+
+def test_the_levels_follow_the_same_hysteresis_with_the_look_ahead(ctx):
+    """update() looks at the view to skin what it draws, draw() reuses that look when the
+    view is the same: the levels move exactly as a renderer that looks once, at draw."""
+    scene = _crowd(6)
+    full = _renderer(ctx, scene, False)
+    less = _renderer(ctx, scene, True)
+    try:
+        for z in list(range(8, 200, 12)) + list(range(200, 8, -12)):
+            for r in (full, less):
+                r.camera.look_at((0.0, 2.0, float(z)), (0.0, 1.0, 0.0))
+                r.update()
+                r.draw()
+            np.testing.assert_array_equal(less._inst_level, full._inst_level, err_msg=str(z))
+        assert len(set(full._inst_level.tolist())) >= 1
+    finally:
+        full.release()
+        less.release()

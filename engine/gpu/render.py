@@ -293,6 +293,7 @@ class SceneRenderer:
         self._cpu_current = False
         self._incremental: IncrementalPalettes | None = None
         self._pose_palettes: np.ndarray | None = None  # (rows, 4, 4) of the pose drawn
+        self._lookahead: tuple | None = None  # update()'s view key, clusters and levels
         self._absolute: np.ndarray | None = None
         self.size = (0, 0)
         self.resize(*size)
@@ -633,10 +634,14 @@ class SceneRenderer:
             self._incremental = None
             for batch, view in zip(self.batches, views, strict=True):
                 batch.palettes(view)
+        self._lookahead = None
         if drawn_only:
             self._pose_palettes = self.skin.palette_staging
-            self.skin.set_needed(self._needs(*self._visible(self._view_projection(),
-                                                            commit=False)))
+            vp = self._view_projection()
+            visible, level = self._visible(vp, commit=False)
+            self.skin.set_needed(self._needs(visible, level))
+            # what draw() would compute again for the same view and settings
+            self._lookahead = (self._view_key(vp), visible, level)
         self._skin_with(applied)
         if applied == "absolute":
             self._pose_palettes = self.skin.palette_staging
@@ -654,6 +659,11 @@ class SceneRenderer:
 
     def _view_projection(self) -> np.ndarray:
         return self.camera.view_projection(self.size[0] / self.size[1])
+
+    def _view_key(self, vp: np.ndarray) -> tuple:
+        """What the clusters drawn depend on besides the pose: the view and the settings."""
+        return (vp.tobytes(), self.culling, self.lod, tuple(self.lod_thresholds),
+                float(self.lod_hysteresis), self.size)
 
     def _needs(self, visible: np.ndarray, level: np.ndarray) -> list[np.ndarray]:
         """Per batch, per character: how many vertices (of the skin pass's order) the
@@ -865,8 +875,16 @@ class SceneRenderer:
             prog["ambient_light"].value = tuple(self.ambient_light)
         self._programs[True]["diffuse_map"].value = bindings.TEXTURE_DIFFUSE
 
-        visible, level = self._visible(vp)
-        if self.skin is not None and self.skin.partial:
+        ahead, self._lookahead = self._lookahead, None
+        reused = ahead is not None and ahead[0] == self._view_key(vp)
+        if reused:
+            # update() looked at this very view: its clusters, and its levels committed
+            _, visible, level = ahead
+            if self.lod and self._build_lod and self._num_instances:
+                self._inst_level = level[:-1].copy()
+        else:
+            visible, level = self._visible(vp)
+        if not reused and self.skin is not None and self.skin.partial:
             # The view may have changed since update(): skin what this draw needs too.
             need = self._needs(visible, level)
             have = self.skin.needed or need
