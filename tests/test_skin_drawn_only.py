@@ -158,13 +158,15 @@ def test_the_levels_follow_the_same_hysteresis_with_the_look_ahead(ctx):
     full = _renderer(ctx, scene, False)
     less = _renderer(ctx, scene, True)
     try:
+        seen = set()
         for z in list(range(8, 200, 12)) + list(range(200, 8, -12)):
             for r in (full, less):
                 r.camera.look_at((0.0, 2.0, float(z)), (0.0, 1.0, 0.0))
                 r.update()
                 r.draw()
             np.testing.assert_array_equal(less._inst_level, full._inst_level, err_msg=str(z))
-        assert len(set(full._inst_level.tolist())) >= 1
+            seen.update(full._inst_level.tolist())
+        assert seen == {0, 1, 2}  # the walk went through every level, both ways
     finally:
         full.release()
         less.release()
