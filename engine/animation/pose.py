@@ -31,6 +31,8 @@ is kept line for line as the reference the tests compare against.
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from engine.animation import quat
@@ -80,8 +82,20 @@ def scale_columns(motion: Motion) -> np.ndarray | None:
     return _all_channel_tables(motion)[3]
 
 
-def _all_channel_tables(motion: Motion) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                  np.ndarray | None]:
+_Tables = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]
+# A motion is frozen: its channel tables are built once (every pose function reads them,
+# a long motion's per-frame rows included).
+_TABLES: weakref.WeakKeyDictionary[Motion, _Tables] = weakref.WeakKeyDictionary()
+
+
+def _all_channel_tables(motion: Motion) -> _Tables:
+    tables = _TABLES.get(motion)
+    if tables is None:
+        tables = _TABLES[motion] = _build_channel_tables(motion)
+    return tables
+
+
+def _build_channel_tables(motion: Motion) -> _Tables:
     nj = motion.num_joints
     rot_col = np.full((nj, 3), -1, np.int64)
     rot_axis = np.zeros((nj, 3), np.int64)
@@ -102,6 +116,8 @@ def _all_channel_tables(motion: Motion) -> tuple[np.ndarray, np.ndarray, np.ndar
                 scale_col[j, axis] = start + i
             else:
                 pos_col[j, axis] = start + i
+    for a in (rot_col, rot_axis, pos_col, scale_col):
+        a.flags.writeable = False  # shared by every caller
     return rot_col, rot_axis, pos_col, (scale_col if (scale_col >= 0).any() else None)
 
 
