@@ -168,6 +168,8 @@ class SkinPass:
             raise ValueError("layouts: a weighted layout's slots are 16-bit on the GPU "
                              "(at most 65536 palette entries)")
         self.orders = self._check_orders(orders)
+        # the layouts kept in their own order (nothing to permute on read and write)
+        self._identity = [bool(np.array_equal(o, np.arange(o.size))) for o in self.orders]
         self.influences = max((lay.num_influences for lay in self.layouts
                                if isinstance(lay, WeightedLayout)), default=4)
         self.stride_words = 4 if packed_normals else 6
@@ -182,11 +184,11 @@ class SkinPass:
         self.num_matrices = int(palette_base[-1])
 
         groups = []
-        row_instance: list[int] = []  # per row: its instance, counted over all batches
+        inst_rows = [0]  # per instance (over all batches): its first row, then the end
+        inst_dst: list[int] = []  # per instance: its first output vertex
         wg = self.workgroup_size
         for b, (lay, n) in enumerate(zip(self.layouts, self.counts, strict=True)):
             for i in range(n):
-                before = len(groups)
                 src = int(rest_base[b])
                 dst = self.batch_offsets[b] + i * lay.num_vertices
                 first_matrix = int(palette_base[b]) + i * lay.num_slots
@@ -201,30 +203,22 @@ class SkinPass:
                     groups.extend((src + start, min(wg, lay.num_vertices - start) | flag,
                                    dst + start, first_matrix)
                                   for start in range(0, lay.num_vertices, wg))
-                row_instance.extend([sum(self.counts[:b]) + i] * (len(groups) - before))
+                inst_rows.append(len(groups))
+                inst_dst.append(dst)
         self.num_groups = len(groups)
         self._group_table = np.asarray(groups, np.uint32).reshape(-1, 4)
         #: groups the dispatch runs (all unless :meth:`set_needed` left some out)
         self.num_active_groups = self.num_groups
         self._needed: list[np.ndarray] | None = None
-        self._row_instance = np.asarray(row_instance, np.int64)
+        # An instance's workgroups are rows inst_rows[g]:inst_rows[g + 1] of the table
+        # (g counted over all batches, from the batch's first_instance).
+        self._inst_rows = np.asarray(inst_rows, np.int64)
+        self._first_instance = np.cumsum([0, *self.counts])[:-1]
+        per_instance = np.diff(self._inst_rows)
+        self._row_instance = np.repeat(np.arange(per_instance.size), per_instance)
         # each row's first vertex counted from its instance's first output vertex
-        inst_first = np.concatenate([[self.batch_offsets[b] + i * lay.num_vertices
-                                      for i in range(n)]
-                                     for b, (lay, n) in enumerate(zip(self.layouts, self.counts,
-                                                                      strict=True))]
-                                    or [np.zeros(0)]).astype(np.int64)
         self._row_start = (self._group_table[:, 2].astype(np.int64)
-                           - inst_first[self._row_instance]) if self.num_groups else (
-            np.zeros(0, np.int64))
-        # per batch, per instance: which rows of the group table are its workgroups
-        self._instance_groups: list[list[slice]] = []
-        row = 0
-        for lay, n in zip(self.layouts, self.counts, strict=True):
-            per = -(-lay.num_vertices // wg) if not slot_groups else 0
-            self._instance_groups.append([slice(row + i * per, row + (i + 1) * per)
-                                          for i in range(n)])
-            row += per * n
+                           - np.repeat(np.asarray(inst_dst, np.int64), per_instance))
         self._fallback = [np.zeros(n, bool) for n in self.counts]
         self._warned = [False] * len(self.counts)
 
@@ -309,7 +303,6 @@ class SkinPass:
             if o.shape != (v,) or not np.array_equal(np.sort(o), np.arange(v)):
                 raise ValueError(f"orders[{b}]: expected a permutation of {v} vertices")
             out.append(o)
-        self._identity = [order is None for order in orders]
         return out
 
     def set_needed(self, needed: Sequence[np.ndarray] | None) -> None:
@@ -411,7 +404,8 @@ class SkinPass:
                     self._warned[b] = True
                     warn_scaled_palette(self.names[b])
                 for i in np.flatnonzero(fallback != self._fallback[b]):
-                    rows_i = self._group_table[self._instance_groups[b][i], 1]
+                    g = self._first_instance[b] + i
+                    rows_i = self._group_table[self._inst_rows[g]:self._inst_rows[g + 1], 1]
                     rows_i[:] = (rows_i & 0xFFFF) | (0 if fallback[i] else DQS_FLAG)
                     changed = True
                 self._fallback[b] = fallback
