@@ -365,14 +365,8 @@ class SceneRenderer:
             rest = lay.rest_positions
             # Blended vertices leave their heaviest slot's sphere: never culled, no LOD.
             weighted = hasattr(lay, "weights")
-            for part in lay.parts:
-                if part.count == 0:
-                    continue
-                tris = np.asarray(lay.triangles[part.first:part.first + part.count], np.int64)
+            for part, tris, slots, pieces in self._part_pieces(lay):
                 material = batch.materials.get(part.material, _DEFAULT_MATERIAL)
-                slot_of = lay.bone_index[tris[:, 0]]
-                slots = np.unique(slot_of)
-                pieces = [tris[slot_of == s] for s in slots]
                 spheres = [[self._cl.add_sphere(*_sphere(rest, piece, weighted),
                                                 palette_base + i * lay.num_slots + int(s))
                             for s, piece in zip(slots, pieces, strict=True)]
@@ -411,16 +405,18 @@ class SceneRenderer:
                    if chunks else np.zeros(0, np.uint32))
         self._make_vao(self.skin.output, uv, indices)
 
-    def _opaque_pieces(self, lay) -> list[tuple[Any, list[np.ndarray]]]:
-        """Per opaque-or-not part of ``lay``: the part and its triangles split by the
-        palette slot of their first corner (one piece a slot, as the clusters are)."""
+    def _part_pieces(self, lay) -> list[tuple[Any, np.ndarray, np.ndarray, list[np.ndarray]]]:
+        """Per non-empty part of ``lay``: the part, its (T, 3) triangles, the palette slots
+        of their first corners and the triangles split by those slots (one piece a slot,
+        a cluster's triangles)."""
         out = []
         for part in lay.parts:
             if part.count == 0:
                 continue
             tris = np.asarray(lay.triangles[part.first:part.first + part.count], np.int64)
             slot_of = lay.bone_index[tris[:, 0]]
-            out.append((part, [tris[slot_of == s] for s in np.unique(slot_of)]))
+            slots = np.unique(slot_of)
+            out.append((part, tris, slots, [tris[slot_of == s] for s in slots]))
         return out
 
     def _vertex_orders(self, slot_groups: bool) -> tuple[list[np.ndarray | None],
@@ -443,7 +439,7 @@ class SceneRenderer:
                 needs.append(np.array([lay.num_vertices], np.int64))
                 continue
             cls = np.full(lay.num_vertices, -1, np.int64)
-            for part, pieces in self._opaque_pieces(lay):
+            for part, _, _, pieces in self._part_pieces(lay):
                 material = batch.materials.get(part.material, _DEFAULT_MATERIAL)
                 if material.transparent:
                     for q in pieces:
