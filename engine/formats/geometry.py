@@ -117,8 +117,7 @@ def polygon_cut(points: np.ndarray) -> tuple[np.ndarray, str]:
         star = _star_ears(xy, k)
         if star is not None:
             return star, "star"
-    ranks = _sweep_rank(xy[:, 0], xy[:, 1]), _sweep_rank(xy[:, 1], -xy[:, 0])
-    got = _sweep(xy, ranks)
+    got = _sweep(xy)
     return (fan, "fan") if got is None else (got, "sweep")
 
 
@@ -180,8 +179,7 @@ def _star_ears(xy: np.ndarray, k: np.ndarray) -> np.ndarray | None:
 _START, _SPLIT, _END, _MERGE, _LOWER, _UPPER = range(6)
 
 
-def _sweep(xy: np.ndarray, ranks: tuple[tuple[np.ndarray, int], tuple[np.ndarray, int]]
-           | None = None) -> np.ndarray | None:
+def _sweep(xy: np.ndarray) -> np.ndarray | None:
     """Triangles (local indices, counter-clockwise) of a simple polygon
     (counter-clockwise, (n, 2)), or None when it is not simple.
 
@@ -194,8 +192,7 @@ def _sweep(xy: np.ndarray, ranks: tuple[tuple[np.ndarray, int], tuple[np.ndarray
     flat triangles first; the sweep runs along x, or along y when fewer
     corners turn back that way (the status holds at most one edge per such
     corner). About O(n log n) time (bisection and short walks), O(n)
-    memory. ``ranks``: the two
-    :func:`_sweep_rank` of xy when already known.
+    memory.
     """
     n = len(xy)
     keep = (xy != np.roll(xy, 1, axis=0)).any(axis=1)
@@ -210,9 +207,8 @@ def _sweep(xy: np.ndarray, ranks: tuple[tuple[np.ndarray, int], tuple[np.ndarray
         drop = np.flatnonzero(~keep)
         after = kept[np.searchsorted(kept, drop) % kept.size]
         return np.concatenate([kept[inner], np.stack([(drop - 1) % n, drop, after], axis=1)])
-    if ranks is None:
-        ranks = _sweep_rank(xy[:, 0], xy[:, 1]), _sweep_rank(xy[:, 1], -xy[:, 0])
-    (rank_x, turns_x), (rank_y, turns_y) = ranks
+    (rank_x, turns_x), (rank_y, turns_y) = (_sweep_rank(xy[:, 0], xy[:, 1]),
+                                            _sweep_rank(xy[:, 1], -xy[:, 0]))
     if turns_y < turns_x:  # a quarter turn, exact: (x, y) -> (y, -x)
         q, rank = np.stack([xy[:, 1], -xy[:, 0]], axis=1), rank_y
     else:
