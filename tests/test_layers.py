@@ -18,6 +18,7 @@ ENGINE = Path(__file__).resolve().parent.parent / "engine"
 
 #: (module prefix, layer): the longest matching prefix decides.
 LAYERS = {
+    "engine.asset": 0,  # the neutral asset model every format feeds
     "engine.formats": 0,
     "engine.outputs": 0,  # safe writes: used from every layer, imports only formats.errors
     "engine.animation": 1,
