@@ -39,7 +39,7 @@ from engine.formats import load_bvh, load_obj
 from engine.formats.model import Material, Model
 from engine.formats.motion import Motion
 from engine.skinning.cpu import CpuSkinner
-from engine.skinning.incremental import REANCHOR_EVERY, IncrementalPalettes
+from engine.skinning.incremental import REANCHOR_EVERY, IncrementalPalettes, PaletteStream
 from engine.skinning.layout import SkinLayout, build_layout
 from engine.skinning.palette import Form
 
@@ -662,7 +662,7 @@ class CpuSceneSkinner:
             for b in self.batches
         ]
         self._version = self.scene.version
-        self._incremental: IncrementalPalettes | None = None
+        self._stream = PaletteStream(self.batches, reanchor_every=self.reanchor_every)
 
     def outputs(self) -> list[SkinnedBatch]:
         """Per batch, the last result."""
@@ -672,39 +672,29 @@ class CpuSceneSkinner:
     def reset_incremental(self) -> IncrementalPalettes:
         """Put every vertex at its rest pose, where incremental playback starts; returns
         the new incremental state."""
-        incremental = IncrementalPalettes(self.batches, reanchor_every=self.reanchor_every)
-        incremental.start(self._palettes)
+        self._stream.start(self._palettes)
         for sk, pal in zip(self.skinners, self._palettes, strict=True):
             sk.absolute(pal)
-        self._incremental = incremental
-        return incremental
+        assert self._stream.incremental is not None
+        return self._stream.incremental
 
     def skin(self, form: Form = "absolute") -> list[SkinnedBatch]:
         """Skin the current pose in ``form``; returns :meth:`outputs`.
 
         The incremental form starts from the rest pose the first time (and after an
         absolute call), then applies one increment per call, re-anchoring as
-        ``reanchor_every`` says.
+        ``reanchor_every`` says (:class:`PaletteStream`).
         """
         if form not in ("absolute", "incremental"):
             raise ValueError(f"form: expected 'absolute' or 'incremental', got {form!r}")
         if self.scene.version != self._version:
             self._build()
-        if form == "incremental":
-            incremental = self._incremental or self.reset_incremental()
-            form = incremental.next(self._palettes)
-            for batch, pal in zip(self.batches, self._palettes, strict=True):
-                if batch.weighted:  # no incremental form: the pose itself
-                    batch.palettes(pal)
-        else:
-            self._incremental = None
-            for batch, pal in zip(self.batches, self._palettes, strict=True):
-                batch.palettes(pal)
-        for sk, pal in zip(self.skinners, self._palettes, strict=True):
-            if form == "incremental":
-                sk.incremental(pal)
-            else:
-                sk.absolute(pal)
+        for applied in self._stream.frame(self._palettes, form):
+            for sk, pal in zip(self.skinners, self._palettes, strict=True):
+                if applied == "incremental":
+                    sk.incremental(pal)
+                else:
+                    sk.absolute(pal)
         return self.outputs()
 
 

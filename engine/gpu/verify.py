@@ -227,7 +227,7 @@ def compare(
     rewound. ``progress(done, total)`` is called once a frame.
     """
     from engine.skinning.cpu import CpuSkinner
-    from engine.skinning.incremental import IncrementalPalettes
+    from engine.skinning.incremental import PaletteStream
 
     batches = scene.batches()
     if frames is not None and int(frames) < 1:
@@ -271,9 +271,9 @@ def compare(
             _restart(scene, start_animation)
             state: list[tuple[np.ndarray, np.ndarray]] = []
             # The seed's pure form (never re-anchored): its drift is what is measured.
-            increments = IncrementalPalettes(batches, reanchor_every=None)
+            stream = PaletteStream(batches, reanchor_every=None)
             if incremental:
-                increments.start(views)
+                stream.start(views)
                 skin.run(form="absolute")
                 state = [(skin.read_positions(b), skin.read_normals(b))
                          for b in range(len(batches))]
@@ -283,11 +283,7 @@ def compare(
                     scene.next_frame()
                 elif step == "switch":  # the seed's way: through the rest pose
                     scene.next_animation()
-                if incremental:
-                    increments.next(views)
-                else:
-                    for batch, view in zip(batches, views, strict=True):
-                        batch.palettes(view)
+                stream.next(views, "incremental" if incremental else "absolute")
                 for b, batch in enumerate(batches):
                     if incremental:
                         # One step from the state the GPU is in.

@@ -16,7 +16,7 @@ skins from the rest pose again through the absolute form, which is exact;
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 
@@ -95,3 +95,86 @@ class IncrementalPalettes:
         else:
             self.since_anchor += 1
         return form
+
+
+class PaletteStream:
+    """One consumer's palettes frame after frame, in the form it asks for: the one
+    place the absolute / incremental / re-anchoring steps are decided.
+
+    Each :meth:`frame` writes into ``outs`` (one (N, S, 4, 4) float32 per batch) and
+    yields the form in which the consumer applies them, once, or twice on the first
+    incremental frame (the rest pose's absolute palettes first, then the first step):
+
+    * ``"absolute"`` asked: the current pose's palettes, applied to the rest
+      vertices; the incremental state is dropped (the next incremental frame starts
+      from the rest pose again);
+    * ``"incremental"`` asked: the frame-to-frame steps of :class:`IncrementalPalettes`,
+      applied to the vertices the last frame left, or the absolute pose where it
+      re-anchors. A batch with no incremental form (``weighted``: blended vertices)
+      gets its absolute pose in every step; a consumer that applies one form to
+      every batch asks for ``"absolute"`` when it has such a batch.
+
+    Usage::
+
+        stream = PaletteStream(batches)
+        for form in stream.frame(outs, "incremental"):
+            skin(outs, form)            # rest vertices (absolute) or last frame's
+
+    Consumers that drive the steps themselves call :meth:`start` and :meth:`next`.
+
+    Args:
+        batches: the batches, in the order of ``outs``.
+        reanchor_every: see :class:`IncrementalPalettes` (None: the seed's pure form).
+    """
+
+    def __init__(self, batches: Sequence[PosedBatch], *,
+                 reanchor_every: int | None = REANCHOR_EVERY) -> None:
+        self.batches = list(batches)
+        self.reanchor_every = reanchor_every
+        self._absolute_only = [bool(getattr(b, "weighted", False)) for b in self.batches]
+        self.incremental: IncrementalPalettes | None = None
+
+    @property
+    def started(self) -> bool:
+        """Whether incremental steps are under way (the vertices follow them)."""
+        return self.incremental is not None
+
+    def reset(self) -> None:
+        """The next incremental frame starts from the rest pose."""
+        self.incremental = None
+
+    def start(self, outs: Sequence[np.ndarray]) -> None:
+        """The rest pose's absolute palettes into ``outs``: the consumer skins the rest
+        vertices with them, where incremental steps start."""
+        self.incremental = IncrementalPalettes(self.batches,
+                                               reanchor_every=self.reanchor_every)
+        self.incremental.start(outs)
+
+    def next(self, outs: Sequence[np.ndarray], form: Form = "absolute") -> Form:
+        """The current pose's palettes in ``form`` into ``outs``; returns the form to
+        apply them in (``"absolute"`` where an incremental step re-anchors).
+        ``form="incremental"`` needs :meth:`start` first."""
+        if form == "absolute":
+            self.incremental = None
+            for batch, out in zip(self.batches, outs, strict=True):
+                batch.palettes(out)
+            return "absolute"
+        if form != "incremental":
+            raise ValueError(f"form: expected 'absolute' or 'incremental', got {form!r}")
+        if self.incremental is None:
+            raise ValueError("incremental: call start() first (the vertices must be at rest)")
+        applied = self.incremental.next(outs)
+        if applied == "incremental":
+            for batch, out, absolute in zip(self.batches, outs, self._absolute_only,
+                                            strict=True):
+                if absolute:  # no incremental form: the pose itself
+                    batch.palettes(out)
+        return applied
+
+    def frame(self, outs: Sequence[np.ndarray], form: Form = "absolute") -> Iterator[Form]:
+        """Write this frame's palettes into ``outs`` and yield the form to apply them in,
+        after the rest pose's (``"absolute"``) on the first incremental frame."""
+        if form == "incremental" and self.incremental is None:
+            self.start(outs)
+            yield "absolute"
+        yield self.next(outs, form)
