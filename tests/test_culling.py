@@ -203,7 +203,7 @@ def test_closed_parts_are_culled_and_open_ones_stay_two_sided(ctx):
     r = SceneRenderer(ctx, scene, SWEEP_SIZE, samples=0)
     try:
         by_material: dict[str, set[bool]] = {}
-        for d in r._opaque:
+        for d in r.draw_list.opaque:
             by_material.setdefault(d.material.name, set()).add(d.cull)
     finally:
         r.release()

@@ -140,11 +140,11 @@ def test_far_characters_draw_fewer_triangles_and_near_ones_all_of_theirs(ctx):
         r.lod_thresholds = (110.0, 35.0)  # the default's, for a 360-pixel-high view
         r.camera.look_at((0.0, 1.5, 6.0), (0.0, 1.0, 0.0))
         r.render_image()
-        assert set(r._inst_level.tolist()) == {0}
+        assert set(r.visibility.levels.tolist()) == {0}
         near = r.stats["drawn"]
         r.camera.look_at((0.0, 30.0, 400.0), (0.0, 1.0, 0.0))
         r.render_image()
-        assert set(r._inst_level.tolist()) == {len(LEVEL_KEEP) - 1}
+        assert set(r.visibility.levels.tolist()) == {len(LEVEL_KEEP) - 1}
         far = r.stats["drawn"]
         assert far < 0.2 * near
         r.lod = False  # switched off: full detail again at any distance
@@ -171,11 +171,11 @@ def test_walking_away_and_back_switches_levels_at_different_distances(ctx):
         for d in distances:
             r.camera.look_at(target + [0.0, 0.0, d], target)
             r.draw()
-            out.append(int(r._inst_level[0]))
+            out.append(int(r.visibility.levels[0]))
         for d in distances[::-1]:
             r.camera.look_at(target + [0.0, 0.0, d], target)
             r.draw()
-            back.append(int(r._inst_level[0]))
+            back.append(int(r.visibility.levels[0]))
         back = back[::-1]
         assert out[0] == back[0] == 0 and out[-1] == back[-1] == 2
         assert np.all(np.diff(out) >= 0) and np.all(np.diff(back) >= 0)  # no popping
@@ -219,8 +219,8 @@ def test_dense_closed_props_get_levels_and_boxes_and_the_ground_keep_theirs(ctx)
     scene.add_static(demo.models["ground"])
     r = SceneRenderer(ctx, scene, (320, 180), samples=0, lod=True)
     try:
-        levels = {d.material.name: set() for d in r._opaque}
-        for d in r._opaque:
+        levels = {d.material.name: set() for d in r.draw_list.opaque}
+        for d in r.draw_list.opaque:
             levels[d.material.name].add(d.level)
         assert levels["marble"] == {0, 1, 2}  # columns, fountain: dense and closed
         for name in ("tile_light", "tile_dark", "lawn"):

@@ -51,7 +51,15 @@ class SkinnedBatch(PosedBatch, Protocol):
     """Instances sharing one model, binding and layout."""
 
     @property
+    def model(self) -> Model: ...
+
+    @property
     def layout(self) -> SkinLayout: ...
+
+    @property
+    def weighted(self) -> bool:
+        """Whether the layout blends weights (no incremental form)."""
+        ...
 
     @property
     def characters(self) -> Sequence[Instance]: ...
@@ -75,6 +83,10 @@ class StaticModel(Protocol):
 
     @property
     def placement(self) -> Placed: ...
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(min (3,), max (3,)) float64 world bounds."""
+        ...
 
 
 class View(Protocol):
