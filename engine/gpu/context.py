@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import os
+from typing import Any
 
 import moderngl
 
@@ -44,7 +45,9 @@ def create_headless(*, backend: str | None = None) -> moderngl.Context:
     """
     backend = backend or os.environ.get("GPUSKIN_GL_BACKEND", "egl")
     try:
-        ctx = moderngl.create_context(standalone=True, backend=backend, require=REQUIRED_VERSION)
+        # moderngl's stubs type ``backend`` as a dict; glcontext takes the name
+        options: dict[str, Any] = {"backend": backend}
+        ctx = moderngl.create_context(standalone=True, require=REQUIRED_VERSION, **options)
     except Exception as exc:  # moderngl/glcontext raise bare Exceptions here
         raise ContextError(
             f"cannot create a headless OpenGL 4.3 context through {backend}: {exc} "

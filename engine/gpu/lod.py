@@ -52,7 +52,7 @@ def simplify_cluster(positions: np.ndarray, triangles: np.ndarray,
     tri = np.asarray(triangles, np.int64).reshape(-1, 3)
     if keep >= 1.0 or len(tri) < MIN_TRIANGLES:
         return tri
-    import fast_simplification
+    import fast_simplification  # type: ignore[import-untyped]
 
     used, local = np.unique(tri.reshape(-1), return_inverse=True)
     local = local.reshape(-1, 3)

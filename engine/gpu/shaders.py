@@ -209,7 +209,9 @@ def _parse_log(message: str, source: ShaderSource) -> tuple[str, str | None, int
                 break
     if not out:
         return message.strip(), None, None
-    return "\n".join(out), *(first or (None, None))
+    if first is None:
+        return "\n".join(out), None, None
+    return "\n".join(out), first[0], first[1]
 
 
 def _raise_compile_error(exc: Exception, stages: Mapping[str, ShaderSource]) -> None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 import os
 from collections.abc import Callable
+from typing import Any
 
 import moderngl
 
@@ -29,6 +30,7 @@ _IS = ctypes.CFUNCTYPE(ctypes.c_ubyte, ctypes.c_uint)
 
 def _probe(ctx: moderngl.Context, kind: str) -> int:
     """The name the driver hands out next for ``kind`` (one past the highest so far)."""
+    obj: Any
     if kind == "buffers":
         obj = ctx.buffer(reserve=4)
     elif kind == "textures":
@@ -64,7 +66,7 @@ def _probe(ctx: moderngl.Context, kind: str) -> int:
 
 
 def live_gl_objects(
-    ctx: moderngl.Context, get_proc_address: Callable[[str], int]
+    ctx: moderngl.Context, get_proc_address: Callable[[str], Any]
 ) -> dict[str, int]:
     """How many buffers, textures, vertex arrays, framebuffers, renderbuffers and
     programs exist now in ``ctx`` (which must be current).
@@ -74,7 +76,8 @@ def live_gl_objects(
     """
     counts: dict[str, int] = {}
     for kind, fname in _KINDS.items():
-        address = get_proc_address(fname)
+        address = get_proc_address(fname)  # an int or a c_void_p
+        address = getattr(address, "value", address)
         if not address:
             raise RuntimeError(f"{fname} is not available")
         is_object = _IS(address)

@@ -91,6 +91,14 @@ class DynamicResolution:
             self._size = (0, 0)
 
 
+def _address(pointer: Any) -> int:
+    """A function pointer (glfw returns a ``c_void_p`` or an int) as an int."""
+    value = getattr(pointer, "value", pointer)
+    if not value:
+        raise RuntimeError("GL function not found")
+    return int(value)
+
+
 def _blit(ctx: Any, src: Any, dst: Any, src_size: tuple[int, int],
           dst_size: tuple[int, int]) -> None:
     """Stretch ``src`` onto ``dst`` with linear filtering (glBlitFramebuffer)."""
@@ -99,9 +107,9 @@ def _blit(ctx: Any, src: Any, dst: Any, src_size: tuple[int, int],
     import glfw
 
     blit = ctypes.CFUNCTYPE(None, *([ctypes.c_int] * 8), ctypes.c_uint, ctypes.c_uint)(
-        glfw.get_proc_address("glBlitFramebuffer"))
+        _address(glfw.get_proc_address("glBlitFramebuffer")))
     bind = ctypes.CFUNCTYPE(None, ctypes.c_uint, ctypes.c_uint)(
-        glfw.get_proc_address("glBindFramebuffer"))
+        _address(glfw.get_proc_address("glBindFramebuffer")))
     read_fb, draw_fb = 0x8CA8, 0x8CA9
     bind(read_fb, src.glo)
     bind(draw_fb, dst.glo)

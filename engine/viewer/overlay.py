@@ -7,6 +7,8 @@ redrawn when the text changes, so a steady HUD costs one textured quad a frame.
 
 from __future__ import annotations
 
+from typing import Any
+
 import moderngl
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
@@ -39,17 +41,18 @@ class TextOverlay:
 
     def __init__(self, ctx: moderngl.Context, *, font_size: int = 14) -> None:
         self.ctx = ctx
+        self._font: Any
         try:
             self._font = ImageFont.load_default(size=font_size)
         except TypeError:  # Pillow < 10.1: the fixed bitmap font only
             self._font = ImageFont.load_default()
-        self._prog = ctx.program(vertex_shader=_VERT, fragment_shader=_FRAG)
+        self._prog: Any = ctx.program(vertex_shader=_VERT, fragment_shader=_FRAG)
         self._vao = ctx.vertex_array(self._prog, [])
         self._texture: moderngl.Texture | None = None
         self._text: str | None = None
         # One scope for the life of the overlay: creating one a frame would
         # leak a moderngl object a frame (contexts here have no gc mode).
-        self._scope: moderngl.Scope | None = None
+        self._scope: Any = None  # moderngl.Scope
         self._scope_fbo: moderngl.Framebuffer | None = None
 
     def set_text(self, text: str) -> None:
@@ -113,7 +116,7 @@ class TextOverlay:
         with self._scope:
             self.ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
             self._vao.render(moderngl.TRIANGLE_STRIP, vertices=4)
-            self.ctx.blend_func = moderngl.DEFAULT_BLENDING
+            self.ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA  # default
 
     def release(self) -> None:
         if self._texture is not None:

@@ -22,7 +22,7 @@ import time
 from collections.abc import Callable, Iterable
 from datetime import datetime
 from pathlib import Path
-from typing import TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 import glfw
 import numpy as np
@@ -40,6 +40,12 @@ from engine.viewer.diagnostics import live_gl_objects, resident_memory
 from engine.viewer.dynres import DynamicResolution
 from engine.viewer.egl_current import SuspendedEGL
 from engine.viewer.timing import FpsMeter, FrameLimiter
+
+if TYPE_CHECKING:
+    import moderngl
+
+    from engine.gpu.render import SceneRenderer
+    from engine.viewer.overlay import TextOverlay
 
 log = logging.getLogger(__name__)
 
@@ -94,7 +100,7 @@ class ViewerError(GpuskinError):
 _last_glfw_error: list[str] = []
 
 
-def _on_glfw_error(code: int, description: bytes) -> None:
+def _on_glfw_error(code: int, description: str | bytes) -> None:
     text = description.decode(errors="replace") if isinstance(description, bytes) else description
     _last_glfw_error[:] = [f"{text} (glfw error {code:#x})"]
     log.debug("glfw: %s", _last_glfw_error[0])
@@ -182,11 +188,11 @@ class Viewer:
         self._pending_after_draw: list[Request] = []
         self._glfw_up = False
         self._egl: SuspendedEGL | None = None
-        self._window = None
+        self._window: Any = None  # a glfw window handle (ctypes pointer)
         self._fb_size = (0, 0)
-        self.ctx = None
-        self.renderer = None
-        self._overlay = None
+        self._ctx: moderngl.Context | None = None
+        self._renderer: SceneRenderer | None = None
+        self._overlay: TextOverlay | None = None
         self._status = ""
         self._status_shown = ""
         self._status_key: tuple | None = None
@@ -197,8 +203,8 @@ class Viewer:
             self.close()
             raise
         state = ViewerState(
-            camera=self.renderer.camera,
-            light=[float(v) for v in self.renderer.light_position],
+            camera=self._r.camera,
+            light=[float(v) for v in self._r.light_position],
             scale=float(scene.extent()),
             size=self.window_size,
         )
@@ -215,6 +221,7 @@ class Viewer:
     def _open(self, size: tuple[int, int]) -> None:
         from engine.gpu.context import wrap_current
         from engine.gpu.render import SceneRenderer
+        from engine.viewer.overlay import TextOverlay
 
         if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
             raise ViewerError(no_display_message())
@@ -236,24 +243,22 @@ class Viewer:
         glfw.swap_interval(0)  # pacing is the FPS limiter's job, not vsync's
         # Caps Lock arrives in mods, so "A" (the typed character) is exact.
         glfw.set_input_mode(self._window, glfw.LOCK_KEY_MODS, True)
-        self.ctx = wrap_current()
-        info = self.ctx.info
+        self._ctx = wrap_current()
+        info = self._gl.info
         log.info("window context: %s, %s", info["GL_RENDERER"], info["GL_VERSION"])
         fb = self._fb_size = self.framebuffer_size
-        self.ctx.screen.viewport = (0, 0, *fb)
-        self.renderer = SceneRenderer(self.ctx, self.scene, fb, lod=self.lod)
+        self._gl.screen.viewport = (0, 0, *fb)
+        self._renderer = SceneRenderer(self._gl, self.scene, fb, lod=self.lod)
         # Aim at the pose the first frame shows (the renderer aims at the rest
         # pose, where a BVH's root often is not: CMU files stand at y = 0 in
         # the rest pose and walk at hip height).
-        if not self.renderer.apply_scene_view(self.scene):  # a scene file's [camera] first
+        if not self._r.apply_scene_view(self.scene):  # a scene file's [camera] first
             # Characters alone (a BVH on its bone mesh, OBJ+BVH files): frame the whole
             # path they walk, so that none walks out of view.
             lo, hi = (path_bounds(self.scene) if self.scene.characters and not
-                      self.scene.statics else self.renderer.current_bounds())
-            self.renderer.camera.frame_bounds(lo, hi)
-        from engine.viewer.overlay import TextOverlay
-
-        self._overlay = TextOverlay(self.ctx)
+                      self.scene.statics else self._r.current_bounds())
+            self._r.camera.frame_bounds(lo, hi)
+        self._overlay = TextOverlay(self._gl)
 
     def close(self) -> None:
         """Release the renderer, the GL context and the window, and terminate glfw.
@@ -267,10 +272,10 @@ class Viewer:
             self._overlay = None
         if self.dynamic is not None:
             self.dynamic.release()
-        if self.renderer is not None:
-            self.renderer.release()
-            self.renderer = None
-        if self.ctx is not None:
+        if self._renderer is not None:
+            self._renderer.release()
+            self._renderer = None
+        if self._ctx is not None:
             try:
                 self.leftover_gl_objects = self.gl_objects()
             except Exception as exc:  # diagnostics must never block a clean close
@@ -281,8 +286,8 @@ class Viewer:
             leaked = {k: n for k, n in self.leftover_gl_objects.items() if n and k != "programs"}
             if leaked:
                 log.warning("GL objects left alive at close: %s", leaked)
-            self.ctx.release()
-            self.ctx = None
+            self._ctx.release()
+            self._ctx = None
         if self._window is not None:
             glfw.destroy_window(self._window)
             self._window = None
@@ -292,6 +297,28 @@ class Viewer:
         if self._egl is not None:
             self._egl.restore()
             self._egl = None
+
+    @property
+    def ctx(self) -> moderngl.Context | None:
+        """The window's GL context; None once closed."""
+        return self._ctx
+
+    @property
+    def renderer(self) -> SceneRenderer | None:
+        """The scene renderer drawing into the window; None once closed."""
+        return self._renderer
+
+    @property
+    def _gl(self) -> moderngl.Context:
+        if self._ctx is None:
+            raise ViewerError("the viewer is closed")
+        return self._ctx
+
+    @property
+    def _r(self) -> SceneRenderer:
+        if self._renderer is None:
+            raise ViewerError("the viewer is closed")
+        return self._renderer
 
     def __enter__(self) -> Viewer:
         return self
@@ -362,8 +389,8 @@ class Viewer:
         """The framebuffer is now ``width`` x ``height`` pixels (0 x 0 when minimised)."""
         self._fb_size = (int(width), int(height))
         if width > 0 and height > 0:
-            self.ctx.screen.viewport = (0, 0, width, height)
-            self.renderer.resize(width, height)
+            self._gl.screen.viewport = (0, 0, width, height)
+            self._r.resize(width, height)
 
     # -- the frame -----------------------------------------------------------------
 
@@ -418,11 +445,11 @@ class Viewer:
             self.scene.advance(dt)
         w, h = self._fb_size
         if w > 0 and h > 0:  # minimised: keep playing, draw nothing
-            self.renderer.update()
+            self._r.update()
             if self.dynamic is not None:
-                self.dynamic.draw(self.renderer, self.ctx, self._fb_size)
+                self.dynamic.draw(self._r, self._gl, self._fb_size)
             else:
-                self.renderer.draw(self.ctx.screen)
+                self._r.draw(self._gl.screen)
             if Request.SCREENSHOT in self._pending_after_draw:
                 self._pending_after_draw.remove(Request.SCREENSHOT)
                 try:
@@ -476,14 +503,14 @@ class Viewer:
             elif r is Request.FRAME_SCENE:
                 # The animated characters as posed now (not the rest pose, where
                 # they are not, nor the ground, which would make them specks).
-                lo, hi = self.renderer.current_bounds(statics=not self.scene.characters)
-                self.renderer.camera.frame_bounds(lo, hi)
+                lo, hi = self._r.current_bounds(statics=not self.scene.characters)
+                self._r.camera.frame_bounds(lo, hi)
             elif r is Request.SCREENSHOT:
                 self._pending_after_draw.append(r)  # after the scene is drawn, before the HUD
         return posed
 
     def _push_state(self) -> None:
-        s, r = self.state, self.renderer
+        s, r = self.state, self._r
         r.light_position = np.asarray(s.light, dtype=np.float64)
         r.show_axes = s.axes
         r.wireframe = s.wireframe
@@ -503,7 +530,7 @@ class Viewer:
             else:
                 frame = f"{int(player.frame) + 1}/{player.track.num_frames}"
         state = f"{s.speed:g}x paused" if s.paused else f"{s.speed:g}x"
-        stats = self.renderer.stats
+        stats = self._r.stats
         tris = f"{_count(stats['drawn'])}/{_count(stats['submitted'])} tris"
         if self.dynamic is not None and self.dynamic.scale < 1.0:
             tris += f" | res {self.dynamic.scale:.0%}"
@@ -522,8 +549,9 @@ class Viewer:
             text = "\n".join([self._status, "", *(f"{k}\t{what}" for k, what in HELP)])
         else:
             text = ""
-        self._overlay.set_text(text)
-        self._overlay.draw(self.ctx.screen, self._fb_size)
+        if self._overlay is not None:
+            self._overlay.set_text(text)
+            self._overlay.draw(self._gl.screen, self._fb_size)
 
     def read_pixels(self) -> np.ndarray:
         """The window's back buffer as (H, W, 3) uint8, top row first."""
@@ -531,10 +559,10 @@ class Viewer:
         # Reading the default framebuffer directly makes moderngl select
         # GL_COLOR_ATTACHMENT0 as its read buffer, an error there: blit it into
         # an offscreen target and read that instead.
-        color = self.ctx.renderbuffer((w, h), 4)
-        target = self.ctx.framebuffer([color])
+        color = self._gl.renderbuffer((w, h), 4)
+        target = self._gl.framebuffer([color])
         try:
-            self.ctx.copy_framebuffer(target, self.ctx.screen)
+            self._gl.copy_framebuffer(target, self._gl.screen)
             raw = target.read(components=3, alignment=1)
         finally:
             target.release()  # a framebuffer's release leaves its attachments alive
@@ -560,12 +588,12 @@ class Viewer:
 
     def gl_objects(self) -> dict[str, int]:
         """Live GL objects in the window's context, by kind (see :mod:`.diagnostics`)."""
-        return live_gl_objects(self.ctx, glfw.get_proc_address)
+        return live_gl_objects(self._gl, glfw.get_proc_address)
 
     def report(self) -> dict:
         """Frames run, seconds open (on the viewer's clock), resident memory (bytes)
         and live GL objects after the first frame and now, the pending GL error."""
-        stats = self.renderer.stats
+        stats = self._r.stats
         return {
             "frames": self.frames,
             "seconds": self._clock() - self._started,
@@ -577,7 +605,7 @@ class Viewer:
             "rss_now": resident_memory(),
             "gl_objects_start": self._gl_objects_start,
             "gl_objects": self.gl_objects(),
-            "gl_error": self.ctx.error,
+            "gl_error": self._gl.error,
         }
 
     # -- the loop ------------------------------------------------------------------
