@@ -35,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from engine.asset import MorphTargets
+from engine.formats import gltf_ext
 from engine.formats.errors import LoadWarning, ParseError
 from engine.formats.model import (
     CLAMP_TO_EDGE,
@@ -148,6 +150,21 @@ class GltfAsset:
     clips: list[Clip] = field(default_factory=list)
     skins: int = 0
     source: str = "<gltf>"
+    morph: MorphTargets | None = None
+    morph_nodes: dict[int, tuple[int, int]] = field(default_factory=dict)
+
+    def morph_weights(self, clip: Clip | None = None, time: float = 0.0) -> np.ndarray:
+        """(T,) float64 weight of every morph target (:attr:`morph`) at ``time``: the
+        defaults, overridden by ``clip``'s ``weights`` channels."""
+        if self.morph is None:
+            return np.zeros(0)
+        w = np.array(self.morph.default_weights, np.float64)
+        if clip is not None:
+            for ch in clip.channels:
+                if ch.path == "weights" and ch.node in self.morph_nodes:
+                    first, count = self.morph_nodes[ch.node]
+                    w[first:first + count] = sample_channel(ch, time)
+        return w
 
     @property
     def num_nodes(self) -> int:
@@ -164,7 +181,7 @@ class GltfAsset:
         s = self.rest_scale.copy()
         if clip is not None:
             for ch in clip.channels:
-                if self.has_matrix[ch.node]:
+                if ch.path == "weights" or self.has_matrix[ch.node]:
                     continue
                 v = sample_channel(ch, time)
                 {"translation": t, "rotation": r, "scale": s}[ch.path][ch.node] = v
@@ -434,6 +451,10 @@ def _buffers(doc: _Doc, base_dir: str | None, blob: bytes | None) -> list[bytes]
         length = doc.integer(path, buf, "byteLength")
         uri = buf.get("uri")
         if uri is None:
+            ext = buf.get("extensions")
+            if isinstance(ext, dict) and any(k in ext for k in gltf_ext.MESHOPT):
+                name = next(k for k in gltf_ext.MESHOPT if k in ext)
+                raise doc.error(path, gltf_ext.REFUSED[name])
             if blob is None or i != 0:
                 raise doc.error(path, f"buffers[{i}] has no uri and there is no GLB BIN chunk")
             data = blob
@@ -661,8 +682,12 @@ def _scene_nodes(doc: _Doc, parents: np.ndarray, order: np.ndarray) -> set[int]:
 # ------------------------------------------------------------------ materials
 
 
-def _materials(doc: _Doc, base_dir: str | None, acc: _Accessors) -> list[Material]:
+def _materials(doc: _Doc, base_dir: str | None, acc: _Accessors
+               ) -> tuple[list[Material], list[tuple[np.ndarray | None, int]]]:
+    """The materials, and per material its base colour texture's (KHR_texture_transform
+    map or None, texture coordinate set)."""
     out = []
+    uv_maps: list[tuple[np.ndarray | None, int]] = []
     for i, m in enumerate(doc.list("materials")):
         path: tuple[str | int, ...] = ("materials", i)
         if not isinstance(m, dict):
@@ -675,16 +700,16 @@ def _materials(doc: _Doc, base_dir: str | None, acc: _Accessors) -> list[Materia
         base = doc.numbers(path + ("pbrMetallicRoughness",), pbr, "baseColorFactor", 4,
                            (1.0, 1.0, 1.0, 1.0))
         emissive = doc.numbers(path, m, "emissiveFactor", 3, (0.0, 0.0, 0.0))
+        emissive = emissive * gltf_ext.emissive_strength(m, path, doc.error)
         alpha_mode = m.get("alphaMode", "OPAQUE")
         d = float(base[3]) if alpha_mode == "BLEND" else 1.0
         map_kd, image, sampler = None, None, None
         tex = pbr.get("baseColorTexture")
+        uv_map: tuple[np.ndarray | None, int] = (None, 0)
         if isinstance(tex, dict) and "index" in tex:
             tpath = path + ("pbrMetallicRoughness", "baseColorTexture", "index")
             texture = doc.ref(tpath, tex["index"], "textures")
-            if isinstance(tex.get("texCoord", 0), int) and tex.get("texCoord", 0) != 0:
-                doc.warn("base colour textures on TEXCOORD_1 or later are read with "
-                         "TEXCOORD_0")
+            uv_map = gltf_ext.texture_transform(tex, tpath[:-1], doc.error)
             sampler = _sampler(doc, texture, tex["index"])
             src = texture.get("source")
             if src is not None:
@@ -693,7 +718,8 @@ def _materials(doc: _Doc, base_dir: str | None, acc: _Accessors) -> list[Materia
                             ke=(float(emissive[0]), float(emissive[1]), float(emissive[2])),
                             d=d, ks=(0.04, 0.04, 0.04), ns=32.0, map_kd=map_kd,
                             base_dir=base_dir, map_kd_image=image, map_kd_sampler=sampler))
-    return out
+        uv_maps.append(uv_map)
+    return out, uv_maps
 
 
 _MAG_FILTERS = (NEAREST, LINEAR)
@@ -831,20 +857,25 @@ def _parse_gltf(data: bytes, source: str, base_dir: str | None) -> GltfAsset:
         raise ParseError(source, 1, "a glTF document is a JSON object")
     doc = _Doc(root, text, source, line0)
     asset = root.get("asset")
+    v1 = gltf_ext.glTF1_message(root)
+    if v1 is not None:
+        raise doc.error(("asset", "version"), v1)
     if not isinstance(asset, dict) or not isinstance(asset.get("version"), str):
         raise doc.error(("asset",), "missing asset.version")
     if not asset["version"].startswith("2."):
         raise doc.error(("asset", "version"), f"glTF version {asset['version']!r}, only 2.x "
                         "is supported")
     required = root.get("extensionsRequired", [])
-    if isinstance(required, list) and required:
-        raise doc.error(("extensionsRequired",), "required extensions are not supported: "
-                        + ", ".join(map(str, required)))
+    if not isinstance(required, list):
+        raise doc.error(("extensionsRequired",), "extensionsRequired must be an array")
+    refusal = gltf_ext.required_refusal(required)
+    if refusal is not None:
+        raise doc.error(("extensionsRequired",), refusal)
     buffers = _buffers(doc, base_dir, blob)
     acc = _Accessors(doc, buffers)
     names, parents, order, t, r, s, node_mat, has = _nodes(doc)
     visible = _scene_nodes(doc, parents, order)
-    materials = _materials(doc, base_dir, acc)
+    materials, uv_maps = _materials(doc, base_dir, acc)
 
     # palette entries: (node, inverse bind) pairs
     entry_of: dict[tuple[str, int, int], int] = {}
@@ -891,6 +922,13 @@ def _parse_gltf(data: bytes, source: str, base_dir: str | None) -> GltfAsset:
     base = 0
     n_tris = 0
     max_k = 4
+    mesh_targets = 0
+    # morph targets: node -> (its first target, count); per primitive (first vertex,
+    # first target, position deltas, normal deltas)
+    morph_nodes: dict[int, tuple[int, int]] = {}
+    morph_names: list[str] = []
+    morph_defaults: list[np.ndarray] = []
+    morph_parts: list[tuple[int, int, np.ndarray, np.ndarray | None]] = []
     doc.list("meshes")  # validates the member before the nodes refer to it
     for ni in (int(i) for i in order):
         node = doc.obj("nodes", ni)
@@ -912,8 +950,6 @@ def _parse_gltf(data: bytes, source: str, base_dir: str | None) -> GltfAsset:
             if not isinstance(attrs, dict) or "POSITION" not in attrs:
                 raise doc.error(path, "primitive without a POSITION attribute")
             mode = prim.get("mode", 4)
-            if "targets" in prim:
-                doc.warn("morph targets are ignored")
             pos = acc.get(attrs["POSITION"], path + ("attributes", "POSITION"))
             if pos.shape[1] != 3:
                 raise doc.error(path + ("attributes", "POSITION"), "POSITION must be VEC3")
@@ -950,11 +986,27 @@ def _parse_gltf(data: bytes, source: str, base_dir: str | None) -> GltfAsset:
             else:
                 ln = np.linalg.norm(nrm, axis=1, keepdims=True)
                 nrm = np.where(ln > 1e-12, nrm / np.where(ln > 1e-12, ln, 1.0), (0.0, 0.0, 1.0))
-            uv = attr("TEXCOORD_0", 2)
+            mat_index = prim.get("material")
+            if mat_index is not None:
+                doc.ref(path + ("material",), mat_index, "materials")
+            uv_map, uv_set = uv_maps[mat_index] if mat_index is not None else (None, 0)
+            uv = attr(f"TEXCOORD_{uv_set}", 2)
+            if uv is None and uv_set != 0:
+                doc.warn("base colour textures on a missing TEXCOORD_n are read with "
+                         "TEXCOORD_0")
+                uv = attr("TEXCOORD_0", 2)
             if uv is None:
                 uv = np.zeros((nv, 2))
             else:
+                uv = gltf_ext.apply_uv_transform(uv, uv_map)
                 uv = uv * (1.0, -1.0) + (0.0, 1.0)  # glTF's v runs down, OBJ's up
+            morph = gltf_ext.read_targets(prim, path, nv, acc.get, doc.error)
+            n_targets = 0 if morph is None else morph[0].shape[0]
+            if pi == 0:
+                mesh_targets = n_targets
+            elif n_targets != mesh_targets:
+                raise doc.error(path + ("targets",), f"{n_targets} morph targets, primitive 0 "
+                                f"of the mesh has {mesh_targets}")
             j_sets, w_sets = [], []
             for k in range(4):
                 jn, wn = f"JOINTS_{k}", f"WEIGHTS_{k}"
@@ -997,17 +1049,23 @@ def _parse_gltf(data: bytes, source: str, base_dir: str | None) -> GltfAsset:
                     doc.warn("skinned primitives without JOINTS_0/WEIGHTS_0 follow their node")
                 pj = np.full((nv, 1), entry(("node", ni, 0), ni, np.eye(4)), np.int64)
                 ww = np.ones((nv, 1))
+            if n_targets:
+                if ni not in morph_nodes:
+                    morph_nodes[ni] = (len(morph_names), n_targets)
+                    morph_names.extend(gltf_ext.target_names(mesh, n_targets, str(mesh_name)))
+                    morph_defaults.append(gltf_ext.default_weights(
+                        mesh, node, n_targets, ("meshes", mi), ("nodes", ni), doc.error))
+                assert morph is not None
+                morph_parts.append((base, morph_nodes[ni][0], morph[0], morph[1]))
             positions.append(pos)
             normals.append(nrm)
             uvs.append(uv)
             joints_l.append(pj)
             weights_l.append(ww)
             tris.append(tri + base)
-            mat_index = prim.get("material")
             if mat_index is None:
                 material = Material(name="default")
             else:
-                doc.ref(path + ("material",), mat_index, "materials")
                 material = materials[mat_index]
             used_materials.setdefault(material.name, material)
             parts.append(Part(material.name, n_tris, tri.shape[0]))
@@ -1050,7 +1108,8 @@ def _parse_gltf(data: bytes, source: str, base_dir: str | None) -> GltfAsset:
     model = Model(positions=P, normals=N, uvs=UV, triangles=T, groups=groups,
                   group_sets=group_sets, triangle_group_set=TG.astype(np.int32),
                   materials=dict(used_materials), parts=merged, source=source)
-    clips = _clips(doc, acc, len(names))
+    morph_targets = _morph_targets(morph_names, morph_defaults, morph_parts, P.shape[0])
+    clips = _clips(doc, acc, len(names), morph_nodes)
     doc.flush_warnings()
     ibm = np.array(p_ibm, np.float64).reshape(-1, 4, 4)
     log.info("%s: %d vertices, %d triangles, %d nodes, %d palette entries, %d clips", source,
@@ -1060,10 +1119,34 @@ def _parse_gltf(data: bytes, source: str, base_dir: str | None) -> GltfAsset:
         node_order=order, rest_translation=t, rest_rotation=r, rest_scale=s, node_matrix=node_mat,
         has_matrix=has, palette_nodes=np.array(p_nodes, np.int32), inverse_bind=ibm,
         palette_names=[names[i] for i in p_nodes], clips=clips, skins=len(skin_entries),
-        source=source)
+        source=source, morph=morph_targets, morph_nodes=morph_nodes)
 
 
-def _clips(doc: _Doc, acc: _Accessors, num_nodes: int) -> list[Clip]:
+def _morph_targets(names: list[str], defaults: list[np.ndarray],
+                   parts: list[tuple[int, int, np.ndarray, np.ndarray | None]],
+                   num_vertices: int) -> MorphTargets | None:
+    """Every mesh instance's targets as one list over the whole model's vertices (a
+    target moves only its own instance's vertices)."""
+    if not names:
+        return None
+    pos = np.zeros((len(names), num_vertices, 3), np.float32)
+    nrm = np.zeros_like(pos) if any(p[3] is not None for p in parts) else None
+    for first_v, first_t, dp, dn in parts:
+        t, v = dp.shape[:2]
+        pos[first_t:first_t + t, first_v:first_v + v] = dp
+        if dn is not None and nrm is not None:
+            nrm[first_t:first_t + t, first_v:first_v + v] = dn
+    for a in (pos, nrm):
+        if a is not None:
+            a.flags.writeable = False
+    w = np.concatenate(defaults)
+    w.flags.writeable = False
+    return MorphTargets(names=tuple(names), positions=pos, normals=nrm, default_weights=w)
+
+
+def _clips(doc: _Doc, acc: _Accessors, num_nodes: int,
+           morph_nodes: dict[int, tuple[int, int]] | None = None) -> list[Clip]:
+    morph_nodes = morph_nodes or {}
     clips = []
     named: list[bool] = []
     for ai, anim in enumerate(doc.list("animations")):
@@ -1083,10 +1166,7 @@ def _clips(doc: _Doc, acc: _Accessors, num_nodes: int) -> list[Clip]:
             tpath = tgt.get("path")
             if not isinstance(tpath, str):
                 tpath = repr(tpath)
-            if tpath == "weights":
-                doc.warn("morph target weight animation is ignored")
-                continue
-            if tpath not in _PATH_WIDTH:
+            if tpath not in _PATH_WIDTH and tpath != "weights":
                 raise doc.error(cpath + ("target", "path"), f"target path {tpath!r} is not "
                                 "translation, rotation, scale or weights")
             if "node" not in tgt:
@@ -1094,6 +1174,10 @@ def _clips(doc: _Doc, acc: _Accessors, num_nodes: int) -> list[Clip]:
             node = doc.integer(cpath + ("target",), tgt, "node")
             if node >= num_nodes:
                 raise doc.error(cpath + ("target", "node"), f"node {node} does not exist")
+            if tpath == "weights" and node not in morph_nodes:
+                doc.warn("weights animations of nodes without morph targets (or not in the "
+                         "scene) are ignored")
+                continue
             si = doc.integer(cpath, ch, "sampler")
             if si >= len(samplers) or not isinstance(samplers[si], dict):
                 raise doc.error(cpath + ("sampler",), f"sampler {si} does not exist")
@@ -1110,10 +1194,18 @@ def _clips(doc: _Doc, acc: _Accessors, num_nodes: int) -> list[Clip]:
             times = times[:, 0]
             if np.any(np.diff(times) <= 0):
                 raise doc.error(spath + ("input",), "sampler input times must increase")
-            width = _PATH_WIDTH[tpath]
+            per_key = 3 if interp == "CUBICSPLINE" else 1
+            width = _PATH_WIDTH.get(tpath, 0)
+            if tpath == "weights":
+                width = morph_nodes[node][1]
+                if (values.ndim != 2 or values.shape[1] != 1
+                        or values.shape[0] != times.shape[0] * per_key * width):
+                    raise doc.error(spath + ("output",), f"weights: {values.shape[0]} outputs "
+                                    f"for {times.shape[0]} keys of {width} morph targets "
+                                    f"({interp}: {per_key * width} a key)")
+                values = values.reshape(-1, width)
             if values.ndim != 2 or values.shape[1] != width:
                 raise doc.error(spath + ("output",), f"{tpath} needs VEC{width} output")
-            per_key = 3 if interp == "CUBICSPLINE" else 1
             if values.shape[0] != times.shape[0] * per_key:
                 raise doc.error(spath + ("output",), f"{values.shape[0]} outputs for "
                                 f"{times.shape[0]} keys ({interp} needs {per_key} per key)")

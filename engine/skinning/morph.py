@@ -1,0 +1,67 @@
+"""Morph targets on the numpy path, and the per-frame list of the active ones.
+
+A vertex's morphed rest pose is ``p + sum_t w_t dp_t`` and its normal
+``normalize(n + sum_t w_t dn_t)`` (glTF's rule, three.js's ``morphTargetsRelative``);
+skinning then poses that as it poses the rest. Only targets whose weight is not
+zero cost anything: :func:`active_targets` lists them, and both the numpy path and
+the compute pass blend that list alone.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from engine.asset import MorphTargets
+
+#: Weights whose magnitude is at or below this are treated as 0 (not blended).
+ZERO_WEIGHT = 0.0
+
+
+def active_targets(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """((A,) int32 indices, (A,) float32 weights) of the targets with a non-zero weight."""
+    w = np.asarray(weights, np.float64).reshape(-1)
+    idx = np.flatnonzero(np.abs(w) > ZERO_WEIGHT).astype(np.int32)
+    return idx, w[idx].astype(np.float32)
+
+
+def check_weights(morph: MorphTargets | None, weights: np.ndarray) -> np.ndarray:
+    """``weights`` as (T,) float64, or ``ValueError`` naming it when it does not have one
+    finite weight per target."""
+    w = np.asarray(weights, np.float64).reshape(-1)
+    count = 0 if morph is None else len(morph.names)
+    if w.shape[0] != count:
+        raise ValueError(f"weights: expected {count} morph weights, got {w.shape[0]}")
+    if not np.all(np.isfinite(w)):
+        raise ValueError("weights: not finite")
+    return w
+
+
+def apply_morph(positions: np.ndarray, normals: np.ndarray, morph: MorphTargets | None,
+                weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The morphed rest pose.
+
+    Args:
+        positions: (V, 3) float rest positions.
+        normals: (V, 3) float rest unit normals.
+        morph: the targets ((T, V, 3) deltas), or None.
+        weights: (T,) float weights.
+
+    Returns:
+        ((V, 3) float32 positions, (V, 3) float32 unit normals); copies of the inputs when
+        no weight is active.
+    """
+    p = np.array(positions, np.float32)
+    n = np.array(normals, np.float32)
+    if morph is None:
+        return p, n
+    w = check_weights(morph, weights)
+    idx, wa = active_targets(w)
+    if idx.size == 0:
+        return p, n
+    # (A,) x (A, V, 3): one pass per active target, in float32 like the compute pass
+    p += np.tensordot(wa, morph.positions[idx], axes=1).astype(np.float32)
+    if morph.normals is not None:
+        n += np.tensordot(wa, morph.normals[idx], axes=1).astype(np.float32)
+        ln = np.linalg.norm(n, axis=1, keepdims=True)
+        n = np.where(ln > 1e-12, n / np.where(ln > 1e-12, ln, 1.0), n).astype(np.float32)
+    return p, n

@@ -1,0 +1,221 @@
+"""glTF extensions and morph targets: real files (gltfpack's output, Khronos samples)
+against their uncompressed originals and the extensions' own formulas, and malformed
+extension data refused with the place."""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+from test_gltf import broken, two_bone_doc
+from test_gltf_corpus import Ref
+
+from engine.formats.errors import ParseError
+from engine.formats.gltf import load_gltf, parse_gltf
+
+DATA = Path(__file__).parent / "data" / "gltf"
+
+
+def quiet_load(path: Path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return load_gltf(path)
+
+
+# ---------------------------------------------------------------- KHR_mesh_quantization
+
+
+def test_gltfpack_quantized_figure_poses_like_the_original() -> None:
+    """gltfpack's default output (14-bit positions, 8-bit normals and weights, the
+    dequantisation folded into the inverse bind matrices, animation resampled) poses
+    like the float file to its quantisation step."""
+    from engine.commands.bake import bake_gltf
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        a = bake_gltf(str(DATA / "RiggedFigure.gltf"), (0, 40, 13), 30)
+        b = bake_gltf(str(DATA / "RiggedFigure_q.glb"), (0, 40, 13), 30)
+    size = np.ptp(a["positions"][0], axis=0).max()
+    for f in range(a["positions"].shape[0]):
+        d = cKDTree(a["positions"][f]).query(b["positions"][f])[0]
+        assert d.max() <= 5e-4 * size, f
+
+
+def test_quantized_texcoords_and_transform_give_the_original_uvs() -> None:
+    """gltfpack writes uint16 normalised TEXCOORD_0 and a KHR_texture_transform that
+    scales it back: the loaded uvs are the float file's."""
+    o = quiet_load(DATA / "ext" / "BoxTextured" / "BoxTextured.gltf")
+    q = quiet_load(DATA / "ext" / "BoxTextured_q.glb")
+    orig, qm = o.model, q.model
+
+    def world(asset):  # vertices and normals in world space (the nodes hold the
+        # dequantisation, and the original's Z-up turn)
+        m = asset.world_matrices()[asset.palette_nodes[asset.joints[:, 0]]]
+        p = np.einsum("vij,vj->vi", m[:, :3, :3], asset.model.positions) + m[:, :3, 3]
+        n = np.einsum("vij,vj->vi", m[:, :3, :3], asset.model.normals)
+        return np.c_[p / np.ptp(p, axis=0).max(), n / np.linalg.norm(n, axis=1)[:, None]]
+
+    key_o, key_q = world(o), world(q)
+    d, idx = cKDTree(key_o).query(key_q)
+    assert d.max() < 1e-2
+    # gltfpack may move a chart by whole texture repeats (the sampler repeats)
+    shift = qm.uvs - orig.uvs[idx]
+    # to half of gltfpack's 12-bit step over the uv range (16 / 4095 / 2)
+    np.testing.assert_allclose(shift, np.rint(shift), atol=2e-3)
+    [sampler] = [m.map_kd_sampler for m in qm.materials.values()]
+    for axis, wrap in enumerate((sampler.wrap_s, sampler.wrap_t)):
+        if wrap == 33648:  # MIRRORED_REPEAT repeats every 2
+            assert np.all(np.rint(shift[:, axis]) % 2 == 0)
+        elif wrap != 10497:  # CLAMP_TO_EDGE: no shift at all
+            assert np.all(np.rint(shift[:, axis]) == 0)
+    assert np.ptp(orig.uvs) > 0.5
+
+
+def test_texture_transform_sample_follows_the_extension_formula() -> None:
+    """Khronos' TextureTransformTest: each material's uvs are the file's through
+    ``T(offset) R(rotation) S(scale)`` as the extension writes it (3x3, v down)."""
+    path = DATA / "ext" / "TextureTransformTest" / "TextureTransformTest.gltf"
+    ref = Ref(path)
+    asset = quiet_load(path)
+    model = asset.model
+    start = 0
+    checked = 0
+    for _, prim in ref.primitives():
+        raw = ref.accessor(prim["attributes"]["TEXCOORD_0"])
+        n = raw.shape[0]
+        mat = ref.doc["materials"][prim["material"]]
+        tt = mat["pbrMetallicRoughness"]["baseColorTexture"].get("extensions", {}).get(
+            "KHR_texture_transform", {})
+        ox, oy = tt.get("offset", [0, 0])
+        r = tt.get("rotation", 0.0)
+        sx, sy = tt.get("scale", [1, 1])
+        t = np.array([[1, 0, ox], [0, 1, oy], [0, 0, 1]])
+        rot = np.array([[math.cos(r), math.sin(r), 0], [-math.sin(r), math.cos(r), 0],
+                        [0, 0, 1]])
+        s = np.array([[sx, 0, 0], [0, sy, 0], [0, 0, 1]])
+        want = (t @ rot @ s @ np.c_[raw, np.ones(n)].T).T[:, :2]
+        got = model.uvs[start:start + n] * (1, -1) + (0, 1)  # back to glTF's v down
+        np.testing.assert_allclose(got, want, atol=1e-6)
+        checked += bool(tt)
+        start += n
+    assert checked == 6
+
+
+def test_emissive_strength_multiplies_the_emissive_factor(tmp_path) -> None:
+    doc, blob, _ = two_bone_doc(tmp_path)
+
+    def add(d: dict) -> None:
+        d["materials"][0].update({"emissiveFactor": [0.5, 0.25, 1.0], "extensions": {
+            "KHR_materials_emissive_strength": {"emissiveStrength": 4.0}}})
+        d["extensionsUsed"] = ["KHR_materials_emissive_strength"]
+        d["extensionsRequired"] = ["KHR_materials_emissive_strength"]
+
+    asset = parse_gltf(broken(doc, blob, add), source="e.gltf")
+    assert asset.model.materials["skin"].ke == (2.0, 1.0, 4.0)
+
+
+def test_a_texture_coordinate_set_other_than_0_is_read(tmp_path) -> None:
+    doc, blob, _ = two_bone_doc(tmp_path)
+    prim = doc["meshes"][0]["primitives"][0]
+    n = doc["accessors"][prim["attributes"]["POSITION"]]["count"]
+    uv1 = np.tile([[0.25, 0.75]], (n, 1)).astype(np.float32)
+    blob2 = blob + uv1.tobytes()
+
+    def add(d: dict) -> None:
+        d["buffers"][0]["byteLength"] = len(blob2)
+        d["bufferViews"].append({"buffer": 0, "byteOffset": len(blob),
+                                 "byteLength": uv1.nbytes})
+        d["accessors"].append({"bufferView": len(d["bufferViews"]) - 1, "componentType": 5126,
+                               "count": n, "type": "VEC2"})
+        d["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_1"] = len(d["accessors"]) - 1
+        d["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]["texCoord"] = 1
+
+    asset = parse_gltf(broken(doc, blob2, add), source="uv1.gltf")
+    np.testing.assert_allclose(asset.model.uvs[:n], np.tile([[0.25, 0.25]], (n, 1)))
+
+
+# ---------------------------------------------------------------- refusals
+
+
+@pytest.mark.parametrize("name, message", [
+    ("RiggedFigure_meshopt.glb", "meshopt-compressed buffers (EXT_meshopt_compression) are not "
+                                 "supported"),
+    ("gltf1_Cube_v1.gltf", "glTF 1.0 is not supported"),
+])
+def test_refused_real_files_say_why_in_one_line(name: str, message: str, capsys) -> None:
+    from engine.cli import main
+
+    path = DATA / "refused" / name
+    with pytest.raises(ParseError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        load_gltf(path)
+    assert main(["info", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("version", [1, 1.0, "1.0", "1"])
+def test_gltf1_is_named_as_such(tmp_path, version) -> None:
+    doc, blob, _ = two_bone_doc(tmp_path)
+    data = broken(doc, blob, lambda d: d["asset"].update(version=version))
+    with pytest.raises(ParseError, match="glTF 1.0 is not supported"):
+        parse_gltf(data, source="v1.gltf")
+
+
+def test_draco_and_unknown_required_extensions_are_refused(tmp_path) -> None:
+    doc, blob, _ = two_bone_doc(tmp_path)
+    data = broken(doc, blob, lambda d: d.update(extensionsRequired=[
+        "KHR_mesh_quantization", "KHR_draco_mesh_compression"]))
+    with pytest.raises(ParseError, match="Draco"):
+        parse_gltf(data, source="d.gltf")
+    data = broken(doc, blob, lambda d: d.update(extensionsRequired=["EXT_fancy"]))
+    with pytest.raises(ParseError, match="required extensions are not supported: EXT_fancy"):
+        parse_gltf(data, source="d.gltf")
+
+
+def _material_with(ext: dict) -> object:
+    def add(d: dict) -> None:
+        d["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]["extensions"] = {
+            "KHR_texture_transform": ext}
+    return add
+
+
+@pytest.mark.parametrize("ext, message", [
+    ({"offset": [1]}, "offset: expected 2 numbers"),
+    ({"scale": "big"}, "scale: expected 2 numbers"),
+    ({"rotation": [0.3]}, "rotation: expected a number"),
+    ({"texCoord": -1}, "texCoord: expected an integer"),
+    ("not an object", "must be an object"),
+])
+def test_malformed_texture_transform_is_refused_at_its_line(tmp_path, ext, message) -> None:
+    doc, blob, _ = two_bone_doc(tmp_path)
+    data = broken(doc, blob, _material_with(ext))
+    with pytest.raises(ParseError, match=message) as info:
+        parse_gltf(data, source="tt.gltf")
+    text = data.decode()
+    line = int(str(info.value).split(":")[1])
+    assert "KHR_texture_transform" in "\n".join(text.splitlines()[line - 2:line + 1])
+
+
+def test_malformed_emissive_strength_is_refused(tmp_path) -> None:
+    doc, blob, _ = two_bone_doc(tmp_path)
+    data = broken(doc, blob, lambda d: d["materials"][0].update(extensions={
+        "KHR_materials_emissive_strength": {"emissiveStrength": -2}}))
+    with pytest.raises(ParseError, match="emissiveStrength: expected a number >= 0"):
+        parse_gltf(data, source="es.gltf")
+
+
+def test_cli_refuses_malformed_extension_data_in_one_line(tmp_path, capsys) -> None:
+    from engine.cli import main
+
+    doc, blob, _ = two_bone_doc(tmp_path)
+    path = tmp_path / "bad_tt.gltf"
+    path.write_bytes(broken(doc, blob, _material_with({"offset": "x"})))
+    assert main(["info", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"{path}:") and err.count("\n") == 1
+    json.loads(path.read_text())
