@@ -274,7 +274,8 @@ def test_many_players_posed_together_equal_each_alone(walk, wave):
 def test_interpolated_pose_on_a_deep_tree_matches_the_joint_by_joint_hierarchy():
     from anim_helpers import random_motion
 
-    from engine.animation import pose, quat
+    from engine.animation import pose
+    from engine.asset import quat
 
     rng = np.random.default_rng(11)
     m = random_motion(rng, num_joints=25, num_frames=4, frame_time=FT)

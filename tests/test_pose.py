@@ -196,7 +196,7 @@ def test_local_rotations_match_per_joint_products(rnd_motion):
 
 
 def test_local_quaternions_are_the_local_rotations(rnd_motion):
-    from engine.animation import quat
+    from engine.asset import quat
 
     q = pose.local_quaternions(rnd_motion)
     np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1.0, atol=1e-14)

@@ -68,7 +68,7 @@ def _unit(rng, shape):
 
 
 def test_slerp_rows_and_rotations_into_equal_the_reference_forms():
-    from engine.animation import quat
+    from engine.asset import quat
 
     rng = np.random.default_rng(1)
     q0, q1 = _unit(rng, (7, 5)), _unit(rng, (7, 5))

@@ -30,8 +30,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from engine.animation import quat
 from engine.animation.track import LocalPose, Track, frame_pair
+from engine.asset import quat
 from engine.formats.motion import Motion
 
 MODES = ("loop", "once", "pingpong")

@@ -27,7 +27,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from engine.animation import pose, quat
+from engine.animation import pose
+from engine.asset import quat
 from engine.formats.motion import Motion
 
 if TYPE_CHECKING:

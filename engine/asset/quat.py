@@ -1,8 +1,95 @@
-"""Unit quaternions ``(w, x, y, z)`` for sampling between frames. float64, vectorised."""
+"""The one quaternion module: unit quaternions ``(w, x, y, z)``, float64, vectorised.
+
+Every format converts to this order at load (glTF's and FBX's ``(x, y, z, w)``
+through :func:`from_xyzw`); the asset model, the sampler and playback use it alone.
+Rotations act on column vectors; ``multiply(a, b)`` is the rotation ``R_a · R_b``.
+"""
 
 from __future__ import annotations
 
 import numpy as np
+
+__all__ = [
+    "IDENTITY",
+    "axis_quaternions",
+    "euler_quaternions",
+    "from_matrices",
+    "from_xyzw",
+    "multiply",
+    "normalize",
+    "rotations_into",
+    "slerp",
+    "slerp_rows",
+    "to_matrices",
+    "to_xyzw",
+]
+
+#: The identity rotation.
+IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
+IDENTITY.flags.writeable = False
+
+
+def from_xyzw(q: np.ndarray) -> np.ndarray:
+    """(..., 4) ``(x, y, z, w)`` quaternions (glTF, FBX) in this module's ``(w, x, y, z)``."""
+    q = np.asarray(q, np.float64)
+    return np.concatenate([q[..., 3:], q[..., :3]], axis=-1)
+
+
+def to_xyzw(q: np.ndarray) -> np.ndarray:
+    """(..., 4) ``(w, x, y, z)`` quaternions as ``(x, y, z, w)`` (for writing glTF)."""
+    q = np.asarray(q, np.float64)
+    return np.concatenate([q[..., 1:], q[..., :1]], axis=-1)
+
+
+def normalize(q: np.ndarray) -> np.ndarray:
+    """(..., 4) ``q`` scaled to unit length (a zero quaternion stays zero)."""
+    q = np.asarray(q, np.float64)
+    n = np.sqrt(np.sum(q * q, axis=-1, keepdims=True))
+    return q / np.where(n > 0.0, n, 1.0)
+
+
+def euler_quaternions(axes: np.ndarray, degrees: np.ndarray) -> np.ndarray:
+    """(..., 4) the rotation ``R_axes[0](d0) · R_axes[1](d1) · ...`` of Euler angles.
+
+    Args:
+        axes: (..., k) int, 0 = X, 1 = Y, 2 = Z, the order the angles apply in
+            (a BVH joint's channel order), broadcast against ``degrees``.
+        degrees: (..., k) angles in degrees.
+    """
+    q = axis_quaternions(np.asarray(axes), np.asarray(degrees, np.float64))
+    out = q[..., 0, :]
+    for i in range(1, q.shape[-2]):
+        out = multiply(out, q[..., i, :])
+    return out
+
+
+def from_matrices(r: np.ndarray) -> np.ndarray:
+    """(..., 4) unit quaternions (w >= 0) of (..., 3, 3) rotation matrices.
+
+    Shepperd's method: the largest of ``4w², 4x², 4y², 4z²`` (the diagonal's
+    combinations) picks the stable formula, so the result is exact to rounding
+    for every rotation, half-turns included.
+    """
+    r = np.asarray(r, np.float64)
+    m00, m11, m22 = r[..., 0, 0], r[..., 1, 1], r[..., 2, 2]
+    cand = np.stack([1.0 + m00 + m11 + m22, 1.0 + m00 - m11 - m22,
+                     1.0 - m00 + m11 - m22, 1.0 - m00 - m11 + m22], axis=-1)
+    k = np.argmax(cand, axis=-1)
+    s = np.sqrt(np.maximum(np.take_along_axis(cand, k[..., None], -1)[..., 0], 1e-300)) * 2.0
+    a = r[..., 2, 1] - r[..., 1, 2]
+    b = r[..., 0, 2] - r[..., 2, 0]
+    c = r[..., 1, 0] - r[..., 0, 1]
+    xy = r[..., 0, 1] + r[..., 1, 0]
+    xz = r[..., 0, 2] + r[..., 2, 0]
+    yz = r[..., 1, 2] + r[..., 2, 1]
+    q = np.stack([
+        np.choose(k, [s / 4.0, a / s, b / s, c / s]),
+        np.choose(k, [a / s, s / 4.0, xy / s, xz / s]),
+        np.choose(k, [b / s, xy / s, s / 4.0, yz / s]),
+        np.choose(k, [c / s, xz / s, yz / s, s / 4.0]),
+    ], axis=-1)
+    q = np.where(q[..., :1] < 0.0, -q, q)
+    return normalize(q)
 
 
 def axis_quaternions(axis: np.ndarray, degrees: np.ndarray) -> np.ndarray:
