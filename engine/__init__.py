@@ -11,7 +11,10 @@ Only :mod:`engine.gpu` (and the viewer) import moderngl / glfw: importing
 ``engine`` does not; ``engine.SceneRenderer`` and ``engine.create_headless``
 import the GPU layer when first asked for.
 
-    from engine import CpuSceneSkinner, Placement, Scene, load_bvh, load_obj
+    from engine import CpuSceneSkinner, Placement, Scene, load, load_bvh, load_obj
+
+``engine.load(path)`` reads any format gpuskin knows (OBJ, BVH, glTF/GLB) into the
+format-neutral :class:`engine.asset.Asset`.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from engine.formats import (
     parse_mtl,
     parse_obj,
 )
+from engine.formats.registry import load
 from engine.scene import CpuSceneSkinner, Placement, Scene
 from engine.scenefile import load_scene
 
@@ -71,6 +75,7 @@ __all__ = [
     "SceneRenderer",
     "__version__",
     "create_headless",
+    "load",
     "load_bvh",
     "load_mtl",
     "load_obj",

@@ -32,11 +32,16 @@ The types hold no GL handles and are immutable: arrays are read-only copies.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from functools import cached_property
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from engine.formats.model import Model
+from engine.asset.hierarchy import Hierarchy
+
+if TYPE_CHECKING:  # engine.formats imports this package: no import back at run time
+    from engine.asset.sample import LocalPose
+    from engine.formats.model import Model
 
 __all__ = [
     "INTERPOLATIONS",
@@ -98,6 +103,18 @@ class Skeleton:
     def num_joints(self) -> int:
         return len(self.names)
 
+    @cached_property
+    def hierarchy(self) -> Hierarchy:
+        """The posing plan of the tree (built once: the skeleton is immutable)."""
+        return Hierarchy(self.parents)
+
+    def index(self, name: str) -> int:
+        """The joint called ``name``; ``KeyError`` if there is none."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"no joint {name!r} in {self.source}") from None
+
 
 @dataclass(frozen=True, eq=False)
 class JointTrack:
@@ -140,6 +157,10 @@ class Clip:
         skeleton: index of its skeleton in :attr:`Asset.skeletons`.
         tracks: the animated properties.
         start, end: seconds; ``end >= start``.
+        frame_time: for a clip sampled at a fixed rate from ``start`` (a BVH's
+            frames), the seconds between samples; None for keyed clips (glTF).
+            A looping player may close such a clip's loop over one more frame
+            (last frame blending into the first), as BVH players do.
     """
 
     name: str
@@ -147,10 +168,23 @@ class Clip:
     tracks: tuple[JointTrack, ...]
     start: float
     end: float
+    frame_time: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "tracks", tuple(self.tracks))
+        object.__setattr__(self, "start", float(self.start))
+        object.__setattr__(self, "end", float(self.end))
 
     @property
     def duration(self) -> float:
         return self.end - self.start
+
+    def sample(self, skeleton: Skeleton, t: float | np.ndarray) -> LocalPose:
+        """The local pose of ``skeleton`` at absolute time(s) ``t``
+        (:func:`engine.asset.sample.sample`)."""
+        from engine.asset.sample import sample
+
+        return sample(self, skeleton, t)
 
 
 @dataclass(frozen=True, eq=False)

@@ -48,8 +48,9 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from engine.asset import Asset
 from engine.formats.errors import LoadWarning, ParseError
-from engine.formats.motion import CHANNEL_NAMES, Motion
+from engine.formats.motion import CHANNEL_NAMES, Motion, motion_asset
 from engine.formats.text import NUMBER_TEXT as _NUMBER
 from engine.formats.text import decode_text, read_bytes
 
@@ -105,6 +106,12 @@ def load_bvh(path: str | os.PathLike[str]) -> Motion:
     source = os.fspath(path)
     data = read_bytes(source)
     return parse_bvh(decode_text(data, source), source=source)
+
+
+def load_bvh_asset(path: str | os.PathLike[str]) -> Asset:
+    """A BVH file in the neutral model (:func:`~engine.formats.motion.motion_asset`): its
+    skeleton (OFFSETs as rest translations) and one clip of its frames."""
+    return motion_asset(load_bvh(path))
 
 
 def _cut(token: str) -> str:

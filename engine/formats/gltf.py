@@ -35,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from engine.asset import Asset, JointTrack, Skeleton, SkinnedMesh, quat
+from engine.asset import Clip as AssetClip
 from engine.formats.errors import LoadWarning, ParseError
 from engine.formats.model import (
     CLAMP_TO_EDGE,
@@ -81,7 +83,8 @@ class Channel:
 
     Attributes:
         node: the node index.
-        path: ``"translation"``, ``"rotation"`` (quaternion xyzw) or ``"scale"``.
+        path: ``"translation"``, ``"rotation"`` (quaternion (w, x, y, z): the file's
+            (x, y, z, w) reordered at load) or ``"scale"``.
         interpolation: ``"LINEAR"``, ``"STEP"`` or ``"CUBICSPLINE"``.
         times: (K,) float64 key times in seconds, increasing.
         values: (K, C) float64 key values; for CUBICSPLINE (K, 3, C): in-tangent,
@@ -120,7 +123,7 @@ class GltfAsset:
         node_names: (N,) names (``node<i>`` where the file has none).
         node_parents: (N,) int32, parent node, -1 for a root.
         node_order: (N,) int32 node indices, parents before children.
-        rest_translation, rest_rotation, rest_scale: (N, 3), (N, 4) xyzw, (N, 3)
+        rest_translation, rest_rotation, rest_scale: (N, 3), (N, 4) (w, x, y, z), (N, 3)
             float64 rest TRS (identity where the node has a matrix).
         node_matrix: (N, 4, 4) float64 the node's ``matrix`` (identity when absent).
         has_matrix: (N,) bool.
@@ -191,45 +194,16 @@ class GltfAsset:
 # ------------------------------------------------------------------ maths
 
 
-def quat_matrices(q: np.ndarray) -> np.ndarray:
-    """(..., 4) xyzw quaternions (normalised here) -> (..., 3, 3) rotation matrices."""
-    q = np.asarray(q, np.float64)
-    n = np.linalg.norm(q, axis=-1, keepdims=True)
-    q = q / np.where(n > 0, n, 1.0)
-    x, y, z, w = (q[..., i] for i in range(4))
-    out = np.empty(q.shape[:-1] + (3, 3))
-    out[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    out[..., 0, 1] = 2 * (x * y - z * w)
-    out[..., 0, 2] = 2 * (x * z + y * w)
-    out[..., 1, 0] = 2 * (x * y + z * w)
-    out[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    out[..., 1, 2] = 2 * (y * z - x * w)
-    out[..., 2, 0] = 2 * (x * z - y * w)
-    out[..., 2, 1] = 2 * (y * z + x * w)
-    out[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return out
-
-
 def trs_matrices(t: np.ndarray, r: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """(..., 4, 4) ``T @ R @ S`` from (..., 3) translations, (..., 4) xyzw, (..., 3) scales."""
+    """(..., 4, 4) ``T @ R @ S`` from (..., 3) translations, (..., 4) (w, x, y, z)
+    quaternions (normalised here) and (..., 3) scales."""
     t = np.asarray(t, np.float64)
     out = np.zeros(t.shape[:-1] + (4, 4))
-    out[..., :3, :3] = quat_matrices(r) * np.asarray(s, np.float64)[..., None, :]
+    scale = np.asarray(s, np.float64)[..., None, :]
+    out[..., :3, :3] = quat.to_matrices(quat.normalize(r)) * scale
     out[..., :3, 3] = t
     out[..., 3, 3] = 1.0
     return out
-
-
-def _slerp(a: np.ndarray, b: np.ndarray, u: float) -> np.ndarray:
-    d = float(np.dot(a, b))
-    if d < 0.0:
-        b, d = -b, -d
-    if d > 0.9995:
-        q = a + u * (b - a)
-    else:
-        th = np.arccos(min(d, 1.0))
-        q = (np.sin((1 - u) * th) * a + np.sin(u * th) * b) / np.sin(th)
-    return q / np.linalg.norm(q)
 
 
 def sample_channel(ch: Channel, time: float) -> np.ndarray:
@@ -259,8 +233,7 @@ def sample_channel(ch: Channel, time: float) -> np.ndarray:
             v = v / max(float(np.linalg.norm(v)), 1e-30)
         return np.asarray(v, np.float64)
     if ch.path == "rotation":
-        return _slerp(np.asarray(ch.values[k], np.float64),
-                      np.asarray(ch.values[k + 1], np.float64), u)
+        return quat.normalize(quat.slerp(ch.values[k], ch.values[k + 1], u))
     return (1 - u) * ch.values[k] + u * ch.values[k + 1]
 
 
@@ -592,7 +565,7 @@ def _nodes(doc: _Doc) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray, np
     names: list[str] = []
     parents = np.full(n, -1, np.int32)
     t = np.zeros((n, 3))
-    r = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+    r = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
     s = np.ones((n, 3))
     mat = np.tile(np.eye(4), (n, 1, 1))
     has = np.zeros(n, bool)
@@ -608,7 +581,7 @@ def _nodes(doc: _Doc) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray, np
             if not np.allclose(mat[i, 3], (0, 0, 0, 1), atol=1e-6):
                 raise doc.error(path + ("matrix",), "matrix is not affine (last row != 0 0 0 1)")
         t[i] = doc.numbers(path, node, "translation", 3, (0.0, 0.0, 0.0))
-        r[i] = doc.numbers(path, node, "rotation", 4, (0.0, 0.0, 0.0, 1.0))
+        r[i] = quat.from_xyzw(doc.numbers(path, node, "rotation", 4, (0.0, 0.0, 0.0, 1.0)))
         s[i] = doc.numbers(path, node, "scale", 3, (1.0, 1.0, 1.0))
         if np.linalg.norm(r[i]) < 1e-6:
             raise doc.error(path + ("rotation",), "rotation quaternion has zero length")
@@ -1117,6 +1090,8 @@ def _clips(doc: _Doc, acc: _Accessors, num_nodes: int) -> list[Clip]:
             if values.shape[0] != times.shape[0] * per_key:
                 raise doc.error(spath + ("output",), f"{values.shape[0]} outputs for "
                                 f"{times.shape[0]} keys ({interp} needs {per_key} per key)")
+            if tpath == "rotation":
+                values = quat.from_xyzw(values)
             if per_key == 3:
                 values = values.reshape(-1, 3, width)
             out.append(Channel(node, tpath, interp, times, values.astype(np.float64)))
@@ -1154,3 +1129,66 @@ def load_gltf(path: str | os.PathLike[str]) -> GltfAsset:
     except OSError as exc:
         raise ParseError(p, 1, f"cannot read: {exc.strerror or exc}") from None
     return parse_gltf(data, source=p, base_dir=os.path.dirname(os.path.abspath(p)))
+
+
+# ------------------------------------------------------------------ the neutral model
+
+
+def _decompose(m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """A node ``matrix`` as translation, unit quaternion, scale, and whether it had a
+    shear that TRS cannot hold (then the nearest rotation is kept)."""
+    a = m[:3, :3]
+    s = np.linalg.norm(a, axis=0)
+    if np.linalg.det(a) < 0:
+        s[0] = -s[0]
+    r = a / np.where(s != 0.0, s, 1.0)
+    u, _, vt = np.linalg.svd(r)
+    nearest = u @ vt
+    sheared = not np.allclose(r, nearest, atol=1e-6)
+    return m[:3, 3].copy(), quat.from_matrices(nearest if sheared else r), s, sheared
+
+
+def gltf_to_asset(g: GltfAsset) -> Asset:
+    """A parsed glTF in the neutral model: the node tree as one :class:`Skeleton`
+    (joints in parents-first order, a node's ``matrix`` decomposed into TRS), each
+    animation as a :class:`~engine.asset.Clip` (channels one to one, rotations already
+    (w, x, y, z)), and the meshes as one :class:`SkinnedMesh` whose palette entries
+    (``skin_joints``, ``inverse_bind``) are the skins' joints and the nodes that carry
+    unskinned meshes (identity inverse bind, so such a mesh follows its node)."""
+    n = g.num_nodes
+    order = np.asarray(g.node_order, np.int64)
+    joint_of = np.empty(n, np.int64)
+    joint_of[order] = np.arange(n)
+    node_parents = np.asarray(g.node_parents, np.int64)[order]
+    parents = np.where(node_parents >= 0, joint_of[np.maximum(node_parents, 0)], -1)
+    seen: Counter[str] = Counter(g.node_names)
+    names = tuple(g.node_names[i] if seen[g.node_names[i]] == 1 else f"{g.node_names[i]}#{i}"
+                  for i in order.tolist())
+    t, r, s = g.rest_translation.copy(), g.rest_rotation.copy(), g.rest_scale.copy()
+    for i in np.flatnonzero(g.has_matrix).tolist():
+        t[i], r[i], s[i], sheared = _decompose(g.node_matrix[i])
+        if sheared:
+            warnings.warn(f"{g.source}: node {i}'s matrix has a shear, played as its "
+                          "nearest rotation and scale", LoadWarning, stacklevel=2)
+    skeleton = Skeleton(names=names, parents=parents, translation=t[order],
+                        rotation=quat.normalize(r[order]), scale=s[order], source=g.source)
+    clips = []
+    for c in g.clips:
+        tracks = tuple(JointTrack(int(joint_of[ch.node]), ch.path,  # type: ignore[arg-type]
+                                  ch.interpolation,  # type: ignore[arg-type]
+                                  ch.times, ch.values)
+                       for ch in c.channels if not g.has_matrix[ch.node])
+        clips.append(AssetClip(name=c.name, skeleton=0, tracks=tracks, start=c.start, end=c.end))
+    meshes = []
+    if g.model.num_vertices:
+        meshes.append(SkinnedMesh(model=g.model, skeleton=0, joints=g.joints, weights=g.weights,
+                                  skin_joints=joint_of[g.palette_nodes].astype(np.int32),
+                                  inverse_bind=g.inverse_bind,
+                                  name=os.path.basename(g.source)))
+    return Asset(source=g.source, meshes=meshes, skeletons=[skeleton], clips=clips,
+                 meters_per_unit=1.0)
+
+
+def load_gltf_asset(path: str | os.PathLike[str]) -> Asset:
+    """Read a ``.gltf`` / ``.glb`` into the neutral model (:func:`gltf_to_asset`)."""
+    return gltf_to_asset(load_gltf(path))

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from engine.asset import Asset, Clip, JointTrack, Skeleton, quat
+
 #: The six channel names, normalised to this spelling whatever case the file used.
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 
@@ -101,3 +103,69 @@ class Motion:
             return self.joint_names.index(name)
         except ValueError:
             raise KeyError(name) from None
+
+
+# ------------------------------------------------------------------ the neutral model
+
+_AXIS = {"X": 0, "Y": 1, "Z": 2}
+
+
+def motion_skeleton(motion: Motion) -> Skeleton:
+    """The skeleton of a motion: its joints, OFFSETs as rest translations, identity
+    rotations and unit scales (the BVH rest pose)."""
+    nj = motion.num_joints
+    rotation = np.zeros((nj, 4))
+    rotation[:, 0] = 1.0
+    return Skeleton(names=tuple(motion.joint_names), parents=motion.parents,
+                    translation=motion.offsets, rotation=rotation, scale=np.ones((nj, 3)),
+                    source=motion.source)
+
+
+def motion_clip(motion: Motion, name: str | None = None, skeleton: int = 0) -> Clip:
+    """A motion's frames as a :class:`~engine.asset.Clip`, converted once (as three.js's
+    BVHLoader does): per joint with rotation channels a LINEAR rotation track whose
+    keys are the product of its Euler rotations in the file's channel order, per joint
+    with position channels a translation track (an axis without a channel keeps its
+    OFFSET component), per joint with scale channels a scale track. Keys at
+    ``frame_index * frame_time`` from 0; the clip's :attr:`~engine.asset.Clip.frame_time`
+    is the motion's."""
+    nf = motion.num_frames
+    times = np.arange(nf, dtype=np.float64) * motion.frame_time
+    frames = motion.frames
+    tracks: list[JointTrack] = []
+    for j, chans in enumerate(motion.channels):
+        if nf == 0 or not chans:
+            continue
+        start = int(motion.channel_start[j])
+        rot = [(start + i, _AXIS[c[0]]) for i, c in enumerate(chans) if c.endswith("rotation")]
+        pos = {_AXIS[c[0]]: start + i for i, c in enumerate(chans) if c.endswith("position")}
+        scl = {_AXIS[c[0]]: start + i for i, c in enumerate(chans) if c.endswith("scale")}
+        if rot:
+            cols = [c for c, _ in rot]
+            axes = np.array([a for _, a in rot])
+            q = quat.euler_quaternions(np.broadcast_to(axes, (nf, len(rot))), frames[:, cols])
+            tracks.append(JointTrack(j, "rotation", "LINEAR", times, q))
+        if pos:
+            t = np.tile(motion.offsets[j], (nf, 1))
+            for axis, col in pos.items():
+                t[:, axis] = frames[:, col]
+            tracks.append(JointTrack(j, "translation", "LINEAR", times, t))
+        if scl:
+            s = np.ones((nf, 3))
+            for axis, col in scl.items():
+                s[:, axis] = frames[:, col]
+            tracks.append(JointTrack(j, "scale", "LINEAR", times, s))
+    return Clip(name=name if name is not None else _clip_name(motion.source), skeleton=skeleton,
+                tracks=tuple(tracks), start=0.0, end=motion.duration,
+                frame_time=motion.frame_time)
+
+
+def _clip_name(source: str) -> str:
+    base = source.replace("\\", "/").rsplit("/", 1)[-1]
+    return base.rsplit(".", 1)[0] if "." in base else base
+
+
+def motion_asset(motion: Motion) -> Asset:
+    """A BVH motion as an :class:`~engine.asset.Asset`: one skeleton and one clip."""
+    clips = [motion_clip(motion)] if motion.num_frames else []
+    return Asset(source=motion.source, skeletons=[motion_skeleton(motion)], clips=clips)
