@@ -38,6 +38,7 @@ from engine.animation.units import detect_unit_scale
 from engine.formats import load_bvh, load_obj
 from engine.formats.model import Material, Model
 from engine.formats.motion import Motion
+from engine.skinning import methods as skin_methods
 from engine.skinning.cpu import CpuSkinner
 from engine.skinning.incremental import REANCHOR_EVERY, IncrementalPalettes
 from engine.skinning.layout import SkinLayout, build_layout
@@ -232,7 +233,7 @@ def _pose(characters: Sequence[Character]) -> None:
 
 
 #: How a character is skinned (``Scene.add_character(skin=...)``).
-SKINS = ("rigid", "smooth", "dqs")
+SKINS = skin_methods.NAMES
 
 
 class SkinBatch:
@@ -265,7 +266,7 @@ class SkinBatch:
     @property
     def weighted(self) -> bool:
         """Whether the layout blends weights (smooth, dqs, glTF skins)."""
-        return hasattr(self.layout, "weights")
+        return self.layout.kind == "weighted"
 
     @property
     def method(self) -> str | None:

@@ -88,6 +88,7 @@ from engine.formats.errors import LoadWarning, ParseError
 from engine.formats.model import Model
 from engine.formats.motion import Motion
 from engine.formats.text import file_kind, read_bytes
+from engine.skinning import methods as skin_methods
 
 log = logging.getLogger(__name__)
 
@@ -395,7 +396,7 @@ _INSTANCE_KEYS = ("name", "model", "motion", "motions", "position", "rotation", 
 _STATIC_KEYS = ("name", "model", "position", "rotation", "scale")
 _MODES = ("loop", "once", "pingpong")
 _BINDS = ("names", "auto")
-_SKINS = ("rigid", "smooth", "dqs")
+_SKINS = skin_methods.NAMES
 _TYPE_NAMES = {str: "a string", bool: "true or false", dict: "a table", list: "an array",
                int: "an integer", float: "a number"}
 

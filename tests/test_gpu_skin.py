@@ -7,7 +7,7 @@ import pytest
 
 from engine.formats.model import Part
 from engine.gpu.skin import SkinPass, pack_normals, unpack_normals
-from engine.skinning.layout import SkinLayout
+from engine.skinning.layout import RigidLayout, SkinLayout
 
 pytestmark = pytest.mark.gl
 
@@ -21,7 +21,7 @@ def random_layout(rng: np.random.Generator, num_vertices: int, num_joints: int) 
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     starts = np.searchsorted(slot, np.arange(num_joints + 1), side="left")
     stops = np.searchsorted(slot, np.arange(num_joints + 1), side="right")
-    return SkinLayout(
+    return RigidLayout(
         rest_positions=rng.uniform(-50, 50, (num_vertices, 3)).astype(np.float32),
         rest_normals=normals.astype(np.float32),
         uvs=np.zeros((num_vertices, 2), np.float32),

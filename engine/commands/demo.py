@@ -14,6 +14,7 @@ from pathlib import Path
 
 from engine.commands._scene_args import parse_size
 from engine.formats.errors import GpuskinError
+from engine.skinning import methods
 
 CLIP = "gpuskin-demo.mp4"
 STILL = "gpuskin-demo.png"
@@ -44,7 +45,7 @@ def register(subparsers) -> None:
                         f"gpuskin-demo-2.mp4 and so on beside them)")
     p.add_argument("--export", default=None, metavar="DIR",
                    help="write the demo's OBJ/MTL/BVH files and scene.toml to DIR and exit")
-    p.add_argument("--skin", choices=("rigid", "smooth", "dqs"), default="rigid",
+    p.add_argument("--skin", choices=methods.NAMES, default="rigid",
                    help="rigid (each body part follows its joint: the seed's way), smooth "
                         "(automatic weights, linear blend) or dqs (dual quaternions)")
     p.add_argument("--detail", type=float, default=1.0, metavar="F",

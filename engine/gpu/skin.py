@@ -39,14 +39,16 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
+from typing import cast
 
 import moderngl
 import numpy as np
 
 from engine.gpu import bindings
 from engine.gpu.shaders import compute_shader
+from engine.skinning import methods as skin_methods
 from engine.skinning.layout import SkinLayout
-from engine.skinning.palette import FORMS
+from engine.skinning.palette import FORMS, Form
 from engine.skinning.weighted import (
     METHODS,
     WeightedLayout,
@@ -59,8 +61,10 @@ log = logging.getLogger(__name__)
 
 DEFAULT_WORKGROUP_SIZE = 64
 
-#: bit 16 of a workgroup's vertex count: its instance is skinned with dual quaternions.
-DQS_FLAG = 0x10000
+#: The flag bit of a workgroup's vertex count that makes its instance blend dual
+#: quaternions (from the skin methods table, injected into the shader).
+DQS_FLAG = skin_methods.shader_flag("dqs")
+COUNT_MASK = skin_methods.COUNT_MASK
 
 #: moderngl's cap on one dispatch dimension is 65535 workgroups; larger scenes use y.
 _MAX_GROUPS_X = 65535
@@ -82,8 +86,8 @@ def pack_normals(normals: np.ndarray) -> np.ndarray:
 def unpack_normals(words: np.ndarray) -> np.ndarray:
     """(...,) uint32 snorm 10:10:10:2 words -> (..., 3) float32."""
     w = np.asarray(words, dtype=np.uint32)
-    out = np.stack([(w >> s) & 0x3FF for s in (0, 10, 20)], axis=-1).astype(np.int32)
-    out = np.where(out >= 512, out - 1024, out).astype(np.float32) / 511.0
+    q = np.stack([(w >> s) & 0x3FF for s in (0, 10, 20)], axis=-1).astype(np.int32)
+    out = np.where(q >= 512, q - 1024, q).astype(np.float32) / 511.0
     return np.maximum(out, -1.0)
 
 
@@ -92,8 +96,10 @@ def _interleaved_base(positions: np.ndarray, normals: np.ndarray) -> np.ndarray 
     ``[..., 3:]`` is ``normals`` (as :class:`~engine.skinning.cpu.CpuSkinner` lays them
     out), or None when they are not two such views of one array."""
     base = getattr(positions, "base", None)
-    if (not isinstance(base, np.ndarray) or getattr(normals, "base", None) is not base
-            or base.dtype != np.float32 or not base.flags.c_contiguous
+    # (ids compared, not ``is``: mypy would narrow ``base`` to the other's type)
+    if not isinstance(base, np.ndarray) or id(getattr(normals, "base", None)) != id(base):
+        return None
+    if (base.dtype != np.float32 or not base.flags.c_contiguous
             or base.shape != positions.shape[:-1] + (6,)):
         return None
     start = base.__array_interface__["data"][0]
@@ -154,7 +160,7 @@ class SkinPass:
         self.workgroup_size = int(workgroup_size)
         self.packed_normals = bool(packed_normals)
         self.slot_groups = bool(slot_groups)
-        self.weighted = any(isinstance(lay, WeightedLayout) for lay in self.layouts)
+        self.weighted = any(lay.kind == "weighted" for lay in self.layouts)
         self.methods = [str(m) for m in (methods or [getattr(lay, "method", "lbs")
                                                       for lay in self.layouts])]
         if len(self.methods) != len(self.layouts) or any(m not in METHODS for m in
@@ -183,7 +189,7 @@ class SkinPass:
         palette_base = np.cumsum([0] + slots)
         self.num_matrices = int(palette_base[-1])
 
-        groups = []
+        groups: list[tuple[int, int, int, int]] = []
         inst_rows = [0]  # per instance (over all batches): its first row, then the end
         inst_dst: list[int] = []  # per instance: its first output vertex
         wg = self.workgroup_size
@@ -199,7 +205,7 @@ class SkinPass:
                                        first_matrix + int(slot))
                                       for start in range(a, b_, wg))
                 else:
-                    flag = DQS_FLAG if self.weighted and self.methods[b] == "dqs" else 0
+                    flag = skin_methods.shader_flag(self.methods[b]) if self.weighted else 0
                     groups.extend((src + start, min(wg, lay.num_vertices - start) | flag,
                                    dst + start, first_matrix)
                                   for start in range(0, lay.num_vertices, wg))
@@ -271,7 +277,7 @@ class SkinPass:
         ]
         defines = {"WORKGROUP_SIZE": wg, "PACKED_NORMALS": int(packed_normals),
                    "SLOT_GROUPS": int(slot_groups), "WEIGHTED": int(self.weighted),
-                   "INFLUENCES": self.influences}
+                   "INFLUENCES": self.influences, **skin_methods.shader_defines()}
         if self.weighted:
             program = compute_shader(ctx, "compute/skin.comp", {**defines, "INCREMENTAL": 0})
             self._programs = {form: program for form in FORMS}
@@ -354,8 +360,8 @@ class SkinPass:
             left = need - self._row_start
             keep = left > 0
             table = table[keep].copy()
-            count = table[:, 1] & np.uint32(0xFFFF)
-            table[:, 1] = (table[:, 1] & ~np.uint32(0xFFFF)) | np.minimum(
+            count = table[:, 1] & np.uint32(COUNT_MASK)
+            table[:, 1] = (table[:, 1] & ~np.uint32(COUNT_MASK)) | np.minimum(
                 count, left[keep].astype(np.uint32))
         self.num_active_groups = len(table)
         if len(table):
@@ -395,7 +401,7 @@ class SkinPass:
         start = 0
         for b, view in enumerate(self._views):
             n, ns = view.shape[0], view.shape[1]
-            if self.methods[b] == "dqs":
+            if skin_methods.by_blend(self.methods[b]).encoding == "dual_quaternion":
                 rows, rigid = dqs_rows(view)
                 block = self._rows[start:start + n * ns].reshape(n, ns, 3, 4)
                 block[rigid] = rows[rigid]
@@ -406,7 +412,7 @@ class SkinPass:
                 for i in np.flatnonzero(fallback != self._fallback[b]):
                     g = self._first_instance[b] + i
                     rows_i = self._group_table[self._inst_rows[g]:self._inst_rows[g + 1], 1]
-                    rows_i[:] = (rows_i & 0xFFFF) | (0 if fallback[i] else DQS_FLAG)
+                    rows_i[:] = (rows_i & COUNT_MASK) | (0 if fallback[i] else DQS_FLAG)
                     changed = True
                 self._fallback[b] = fallback
             start += n * ns
@@ -435,7 +441,7 @@ class SkinPass:
             return
         gx = min(self.num_active_groups, _MAX_GROUPS_X)
         gy = -(-self.num_active_groups // gx)
-        self._programs[form].run(gx, gy, 1)
+        self._programs[cast(Form, form)].run(gx, gy, 1)
         # Without this the draw may read stale vertices (bgfx #3878, shadPS4 #4611).
         self.ctx.memory_barrier(BARRIERS)
 
@@ -446,7 +452,8 @@ class SkinPass:
             raise ValueError("dispatch_copy: needs a rigid pass with unpacked normals")
         if self._copy is None:
             self._copy = compute_shader(self.ctx, "compute/copy.comp",
-                                        {"WORKGROUP_SIZE": self.workgroup_size})
+                                        {"WORKGROUP_SIZE": self.workgroup_size,
+                                         **skin_methods.shader_defines()})
         if not self.num_active_groups:
             return
         self.rest.bind_to_storage_buffer(bindings.SSBO_REST)

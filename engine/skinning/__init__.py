@@ -1,7 +1,7 @@
 """Skinning: the shared vertex layout, bone palettes and the numpy CPU path."""
 
 from engine.skinning.cpu import CpuSkinner, skin
-from engine.skinning.layout import SkinLayout, build_layout
+from engine.skinning.layout import RigidLayout, SkinLayout, build_layout
 from engine.skinning.palette import (
     FORMS,
     Form,
@@ -15,6 +15,7 @@ __all__ = [
     "FORMS",
     "Form",
     "CpuSkinner",
+    "RigidLayout",
     "SkinLayout",
     "absolute_palette",
     "build_layout",

@@ -26,15 +26,23 @@ The CPU path (:class:`engine.skinning.cpu.CpuSkinner`) writes one interleaved
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from engine.formats.model import Model, Part
+from engine.skinning.methods import LayoutKind
 
 
 @dataclass
 class SkinLayout:
-    """A model's vertices laid out for skinning.
+    """A model's vertices laid out for skinning: what both kinds share.
+
+    The two kinds are sibling types, told apart by :attr:`kind`:
+    :class:`RigidLayout` (``"rigid"``: one palette slot a vertex) and
+    :class:`~engine.skinning.weighted.WeightedLayout` (``"weighted"``: up to 4 or 8
+    weighted slots a vertex). The skin methods table
+    (:mod:`engine.skinning.methods`) says which kind each method needs.
 
     Attributes:
         rest_positions: (V, 3) float32, rest-pose positions, slot-contiguous.
@@ -59,6 +67,19 @@ class SkinLayout:
     vertex_source: np.ndarray
     num_joints: int
 
+    #: ``"rigid"`` or ``"weighted"`` (set by each subclass).
+    kind: ClassVar[LayoutKind]
+
+    def __post_init__(self) -> None:
+        if not hasattr(self, "kind"):
+            raise TypeError("SkinLayout is the layouts' base: make a RigidLayout "
+                            "(build_layout) or a WeightedLayout (build_weighted_layout)")
+
+    @property
+    def weighted(self) -> bool:
+        """Whether the vertices blend weighted slots (``kind == "weighted"``)."""
+        return self.kind == "weighted"
+
     @property
     def num_vertices(self) -> int:
         return int(self.rest_positions.shape[0])
@@ -80,7 +101,15 @@ class SkinLayout:
         return np.flatnonzero(self.bone_ranges[:, 1] > self.bone_ranges[:, 0])
 
 
-def build_layout(model: Model, triangle_slot: np.ndarray, num_joints: int) -> SkinLayout:
+@dataclass
+class RigidLayout(SkinLayout):
+    """The rigid (segmented) layout: every vertex follows exactly one palette slot
+    (``bone_index``), each slot's vertices contiguous (``bone_ranges``)."""
+
+    kind: ClassVar[LayoutKind] = "rigid"
+
+
+def build_layout(model: Model, triangle_slot: np.ndarray, num_joints: int) -> RigidLayout:
     """Lay ``model`` out for skinning.
 
     Args:
@@ -107,7 +136,7 @@ def build_layout(model: Model, triangle_slot: np.ndarray, num_joints: int) -> Sk
     bone = (uniq // nv).astype(np.uint32)
     starts = np.searchsorted(bone, np.arange(num_joints + 1), side="left")
     stops = np.searchsorted(bone, np.arange(num_joints + 1), side="right")
-    return SkinLayout(
+    return RigidLayout(
         rest_positions=np.ascontiguousarray(model.positions[src], dtype=np.float32),
         rest_normals=np.ascontiguousarray(model.normals[src], dtype=np.float32),
         uvs=np.ascontiguousarray(model.uvs[src], dtype=np.float32),

@@ -1,7 +1,8 @@
 """Weighted skinning on the CPU: linear blend (LBS) and dual quaternions (DQS).
 
-A :class:`WeightedLayout` is a :class:`~engine.skinning.layout.SkinLayout` whose
-vertices carry up to K = 4 (or 8) palette slots and weights instead of one slot.
+A :class:`WeightedLayout` (kind ``"weighted"``) is the sibling of
+:class:`~engine.skinning.layout.RigidLayout`: its vertices carry up to K = 4 (or 8)
+palette slots and weights instead of one slot.
 Vertices are the model's own (no splitting by slot), so vertices that coincide
 at rest and have the same weights stay together when posed.
 
@@ -24,6 +25,7 @@ from __future__ import annotations
 import logging
 import warnings
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import scipy.sparse as sp
@@ -31,10 +33,12 @@ import scipy.sparse as sp
 from engine.formats.errors import LoadWarning
 from engine.formats.model import Model
 from engine.skinning.layout import SkinLayout
+from engine.skinning.methods import BLENDS, LayoutKind, by_blend
 
 log = logging.getLogger(__name__)
 
-METHODS = ("lbs", "dqs")
+#: The blends a weighted layout takes (``lbs``, ``dqs``), from the skin methods table.
+METHODS = BLENDS
 
 
 @dataclass
@@ -59,6 +63,8 @@ class WeightedLayout(SkinLayout):
     joints: np.ndarray
     weights: np.ndarray
     method: str = "lbs"
+
+    kind: ClassVar[LayoutKind] = "weighted"
 
     @property
     def num_influences(self) -> int:
@@ -134,6 +140,8 @@ def build_weighted_layout(model: Model, joints: np.ndarray, weights: np.ndarray,
 
 def rigid_as_weighted(layout: SkinLayout, num_influences: int = 4) -> WeightedLayout:
     """A rigid layout as a weighted one (weight 1 on its slot), for a mixed dispatch."""
+    if layout.kind != "rigid":
+        raise ValueError(f"layout: expected a rigid layout, got a {layout.kind} one")
     nv = layout.num_vertices
     j = np.zeros((nv, num_influences), np.uint32)
     j[:] = np.asarray(layout.bone_index, np.uint32)[:, None]
@@ -293,7 +301,7 @@ class WeightedSkinner:
         shape = (self.num_instances, self.layout.num_slots, 4, 4)
         if pal.shape != shape:
             raise ValueError(f"palettes: expected {shape}, got {pal.shape}")
-        if self.method == "dqs":
+        if by_blend(self.method).encoding == "dual_quaternion":
             scale, rigid = palette_scales(pal)
             if not rigid.all() and not self._warned:
                 self._warned = True

@@ -28,7 +28,7 @@ void main() {
     }
     uvec4 g = groups[group];
     uint local = gl_LocalInvocationID.x;
-    if (local >= (g.y & 0xffffu)) {
+    if (local >= (g.y & SKIN_COUNT_MASK)) {
         return;
     }
     uint src = g.x + local;

@@ -82,10 +82,11 @@ layout(std430, binding = BINDING_SSBO_JOINTS) readonly restrict buffer Joints {
 layout(std430, binding = BINDING_SSBO_WEIGHTS) readonly restrict buffer Weights {
     vec4 weights[];
 };
-// Groups flagged DQS (bit 16 of groups[].y) read each palette entry as a unit dual
-// quaternion instead of a matrix: row 0 the real part (w, x, y, z), row 1 the dual part,
-// row 2 x the instance's uniform scale, applied to the rest vertex first.
-const uint DQS_FLAG = 0x10000u;
+// Groups flagged SKIN_FLAG_DQS (a bit of groups[].y above SKIN_COUNT_MASK; both
+// defined by Python from the skin methods table, engine/skinning/methods.py) read each
+// palette entry as a unit dual quaternion instead of a matrix: row 0 the real part
+// (w, x, y, z), row 1 the dual part, row 2 x the instance's uniform scale, applied to
+// the rest vertex first.
 #endif
 
 // The skinned vertices, bound as the raster pass's VBO: per vertex position xyz then
@@ -146,7 +147,7 @@ void main() {
     }
     uvec4 g = groups[group];
     uint local = gl_LocalInvocationID.x;
-    if (local >= (g.y & 0xffffu)) {
+    if (local >= (g.y & SKIN_COUNT_MASK)) {
         return;
     }
     uint src = g.x + local;
@@ -166,7 +167,7 @@ void main() {
     float w[4] = float[4](wa.x, wa.y, wa.z, wa.w);
 #endif
     vec3 p, nn;
-    if ((g.y & DQS_FLAG) == 0u) {
+    if ((g.y & SKIN_FLAG_DQS) == 0u) {
         mat3x4 m = w[0] * load_matrix(g.w + slot[0]);
         for (int k = 1; k < INFLUENCES; ++k) {
             // Most vertices use two or three influences: skip the loads of the others
