@@ -14,9 +14,7 @@ import the GPU layer when first asked for.
     from engine import CpuSceneSkinner, Placement, Scene, load_bvh, load_obj
 """
 
-from __future__ import annotations
-
-from typing import TYPE_CHECKING, Any
+import typing as _typing
 
 from engine.formats import (
     GpuskinError,
@@ -36,7 +34,7 @@ from engine.formats import (
 from engine.scene import CpuSceneSkinner, Placement, Scene
 from engine.scenefile import load_scene
 
-if TYPE_CHECKING:
+if _typing.TYPE_CHECKING:
     from engine.gpu.context import create_headless
     from engine.gpu.render import SceneRenderer
 
@@ -46,7 +44,7 @@ __version__ = "0.2.0"
 _LAZY = {"SceneRenderer": "engine.gpu.render", "create_headless": "engine.gpu.context"}
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'engine' has no attribute {name!r}")
@@ -79,3 +77,8 @@ __all__ = [
     "parse_mtl",
     "parse_obj",
 ]
+
+
+def __dir__() -> list[str]:
+    # The public names only: not the subpackages imported on the way, nor helpers.
+    return sorted(__all__)

@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from engine.cli import main
-from engine.commands.bake import bake_gltf, frame_range, write_npz_atomic
+from engine.commands.bake import frame_range
 from engine.formats.gltf import load_gltf
+from engine.pipeline.bake import bake_gltf
+from engine.pipeline.bake import write_npz as write_npz_atomic
 
 DATA = Path(__file__).parent / "data" / "gltf"
 

@@ -1,6 +1,7 @@
 """The house's layers hold: data flows one way through ``engine/``.
 
-    formats <- animation <- skinning <- gpu <- scene <- (demo, viewer, commands, ...)
+    formats <- animation <- skinning <- gpu <- scene <- pipeline (demo, benchmarks)
+            <- (viewer, commands, batch, cli)
 
 Every ``import`` in every module (lazy ones inside functions included) is read
 with :mod:`ast`; a module may import its own layer and the layers below it, never
@@ -26,12 +27,13 @@ LAYERS = {
     "engine.gpu": 3,
     "engine.scene": 4,
     "engine.scenefile": 4,
+    "engine.pipeline": 5,  # what the commands and batch share: scenes from files, bake ...
     "engine.demo": 5,
     "engine.benchmarks": 5,
-    "engine.viewer": 5,
-    "engine.commands": 5,
-    "engine.batch": 5,  # the batch command's driver and tasks call the other commands
-    "engine.cli": 5,
+    "engine.viewer": 6,
+    "engine.commands": 6,
+    "engine.batch": 6,
+    "engine.cli": 6,
 }
 GPU_LIBRARIES = ("moderngl", "glfw", "glcontext")
 
@@ -81,6 +83,15 @@ def test_no_module_imports_a_layer_above_its_own():
             if own < LAYERS["engine.gpu"] and target.split(".")[0] in GPU_LIBRARIES:
                 upward.append(f"{path.relative_to(ENGINE.parent)}:{line}: {mod} imports {target}")
     assert not upward, "imports against the layer order:\n" + "\n".join(upward)
+
+
+def test_batch_imports_no_command_module():
+    found = []
+    for path in sorted((ENGINE / "batch").rglob("*.py")):
+        package = module_name(path).rpartition(".")[0]
+        found += [f"{path.name}:{line}: {t}" for line, t in imports(path, package)
+                  if t == "engine.commands" or t.startswith("engine.commands.")]
+    assert not found, found
 
 
 def test_the_walk_sees_imports_inside_functions(tmp_path):

@@ -87,9 +87,9 @@ def test_render_honours_each_instances_phase(ctx, data_dir):
     instance starts where its phase puts it, not rewound to its first frame."""
     from gpu_scenes import joint_boxes_model
 
-    from engine.commands import render
     from engine.formats import load_bvh
     from engine.gpu.render import SceneRenderer
+    from engine.pipeline import render
     from engine.scene import Scene
 
     motion = load_bvh(data_dir / "bvh" / "cmu_01_01.bvh")
@@ -101,9 +101,9 @@ def test_render_honours_each_instances_phase(ctx, data_dir):
     assert start > 0
     renderer = SceneRenderer(ctx, scene, (32, 32), samples=0)
     try:
-        clock = render._Clock(scene)
+        clock = render.Clock(scene)
         scene.advance(1.0)  # wherever the scene was, frame N starts from the load state
-        render._go_to(clock, renderer, 30, "absolute")
+        render.go_to(clock, renderer, 30, "absolute")
         ft = motion.frame_time
         assert plain.player.time == pytest.approx(30 * ft)
         assert shifted.player.time == pytest.approx(start + 2 * 30 * ft)

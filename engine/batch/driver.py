@@ -15,6 +15,7 @@ from typing import Any
 from engine.batch import tasks
 from engine.batch.inputs import Input, Problem, discover, is_fresh, output_suffix
 from engine.formats.errors import GpuskinError
+from engine.pipeline.files import kind_of
 
 #: Options each kind takes (those of its subcommand), beyond ``model``/``out``/``force``.
 OPTIONS: dict[str, frozenset[str]] = {
@@ -93,7 +94,7 @@ class Batch:
             model = os.fspath(model)
             if not os.path.isfile(model):
                 raise GpuskinError(f"{model}: no such file")
-            if not model.lower().endswith(".obj"):
+            if kind_of(model) != "model":
                 raise GpuskinError(f"--model {model}: BVH clips play on an OBJ model (a glTF "
                                    "file plays its own animations: give it as an input)")
             options["model"] = model
@@ -246,31 +247,33 @@ def _suffix(kind: str | tasks.KindFunction, options: dict[str, Any]) -> str:
 
 
 def _validate(kind: str | tasks.KindFunction, options: dict[str, Any]) -> None:
-    from engine.commands._scene_args import _unit_scale
+    from engine.pipeline.files import check_skin, check_spacing, parse_unit_scale
 
     if "unit_scale" in options:
-        _unit_scale(str(options["unit_scale"]))
+        options["unit_scale"] = parse_unit_scale(options["unit_scale"])
+    if options.get("spacing") is not None:
+        options["spacing"] = check_spacing(float(options["spacing"]))
+    check_skin(options.get("skin"))
     frames = options.get("frames")
     if kind == "check" and frames is not None and int(frames) < 1:
         raise GpuskinError(f"--frames: must be >= 1, got {frames}")
-    from engine.commands.bake import SKINS
-
-    if options.get("skin") not in (None, *SKINS):
-        raise GpuskinError(f"--skin: expected one of {', '.join(SKINS)}")
     if kind == "bake":
         if frames is None:
             raise GpuskinError("batch bake: --frames A:B[:STEP] is required")
-        a, b, step = (tuple(frames) + (1,))[:3]
-        if a < 0 or b <= a or step < 1:
-            raise GpuskinError(f"--frames: need 0 <= A < B and STEP >= 1, got {frames}")
-        options["frames"] = (a, b, step)
+        from engine.pipeline.bake import check_fps, check_frames
+
+        options["frames"] = check_frames(frames)
+        if options.get("fps") is not None:
+            options["fps"] = check_fps(float(options["fps"]))
     if kind == "render":
-        from engine.commands.render import IMAGE, VIDEO
+        from engine.pipeline.render import IMAGE, VIDEO
 
         if int(options.get("frame", 0)) < 0:
             raise GpuskinError(f"--frame: must be >= 0, got {options['frame']}")
-        if options.get("fps") is not None and not options["fps"] > 0:
-            raise GpuskinError(f"--fps: must be > 0, got {options['fps']:g}")
+        if options.get("fps") is not None:
+            from engine.pipeline.bake import check_fps
+
+            options["fps"] = check_fps(float(options["fps"]))
         suffix = _suffix(kind, options)
         allowed = VIDEO if frames else IMAGE
         if suffix.lower() not in allowed:

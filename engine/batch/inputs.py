@@ -16,15 +16,18 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from engine.pipeline.files import extensions
+
 #: What a folder is searched for, by kind (a file named on its own is always an input).
+_SCENES = extensions("motion", "model", "asset", "scene")
 SEARCHED: dict[str, tuple[str, ...]] = {
-    "check": (".bvh", ".obj", ".gltf", ".glb", ".toml"),
-    "render": (".bvh", ".obj", ".gltf", ".glb", ".toml"),
-    "bake": (".bvh", ".obj", ".gltf", ".glb", ".toml"),
-    "info": (".bvh", ".obj", ".mtl"),
+    "check": _SCENES,
+    "render": _SCENES,
+    "bake": _SCENES,
+    "info": extensions("motion", "model", "materials"),
 }
 #: With ``--model``, folders give motions only.
-MOTIONS = (".bvh",)
+MOTIONS = extensions("motion")
 _GLOB = set("*?[")
 
 

@@ -10,7 +10,6 @@ retries it elsewhere.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import io
 import json
@@ -21,9 +20,12 @@ import time
 import warnings
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from engine.formats.errors import GpuskinError, LoadWarning
+
+if TYPE_CHECKING:
+    from engine.scene import Scene
 
 log = logging.getLogger(__name__)
 
@@ -133,20 +135,27 @@ def write_json(output: str, data: dict[str, Any]) -> None:
 # ------------------------------------------------------------------------ kinds
 
 
-def _scene_args(path: str, options: dict[str, Any]) -> argparse.Namespace:
+def _files(path: str, options: dict[str, Any]) -> list[str]:
+    """The files an input names: a BVH with ``--model`` plays on that model."""
+    from engine.pipeline.files import kind_of
+
     model = options.get("model")
-    files = [model, path] if model and path.lower().endswith(".bvh") else [path]
-    return argparse.Namespace(files=files, unit_scale=options.get("unit_scale", "auto"),
-                              spacing=options.get("spacing"), skin=options.get("skin"))
+    return [model, path] if model and kind_of(path) == "motion" else [path]
+
+
+def _scene(path: str, options: dict[str, Any]) -> Scene:
+    from engine.pipeline.files import scene_from_files
+
+    return scene_from_files(_files(path, options), unit_scale=options.get("unit_scale", "auto"),
+                            spacing=options.get("spacing"), skin=options.get("skin"))
 
 
 def check(path: str, output: str | None, options: dict[str, Any]) -> dict[str, Any]:
     """What ``gpuskin check PATH --json`` prints, for one input."""
-    from engine.commands._scene_args import scene_from_args
-    from engine.commands.check import compare_scene
     from engine.gpu.context import describe
+    from engine.pipeline.compare import compare_scene
 
-    scene = scene_from_args(_scene_args(path, options))
+    scene = _scene(path, options)
     ctx = gl_context()
     with ctx:
         data, _ = compare_scene(ctx, scene, options.get("frames"),
@@ -161,7 +170,7 @@ def check(path: str, output: str | None, options: dict[str, Any]) -> dict[str, A
 
 def info(path: str, output: str | None, options: dict[str, Any]) -> dict[str, Any]:
     """What ``gpuskin info PATH --json`` prints, for one input."""
-    from engine.commands.info import summarize
+    from engine.pipeline.summary import summarize
 
     data = summarize(path)
     if output is not None:
@@ -171,63 +180,42 @@ def info(path: str, output: str | None, options: dict[str, Any]) -> dict[str, An
 
 def render(path: str, output: str | None, options: dict[str, Any]) -> dict[str, Any]:
     """``gpuskin render PATH -o OUTPUT`` with the batch's options, for one input."""
-    from engine.commands import render as cmd
-    from engine.commands._scene_args import scene_from_args
-    from engine.gpu.render import SceneRenderer
+    from engine.pipeline.render import RenderOptions, render_scene
 
     if output is None:
         raise GpuskinError("render needs --out DIR")
-    ns = _scene_args(path, options)
     frames = options.get("frames")
-    ns.__dict__.update(frame=int(options.get("frame", 0)), frames=frames,
-                       size=tuple(options.get("size", (960, 540))), fps=options.get("fps"),
-                       form=options.get("form", "absolute"), axes=bool(options.get("axes")),
-                       skeleton=bool(options.get("skeleton")),
-                       samples=int(options.get("samples", 4)), lod=options.get("lod", "off"),
-                       output=output)
-    scene = scene_from_args(ns)
-    if frames is None:
-        cmd.check_frames(scene, ns.frame, ns.frame + 1, "--frame")
-    else:
-        cmd.check_frames(scene, *frames, "--frames")
+    opts = RenderOptions(size=tuple(options.get("size", (960, 540))),
+                         frame=int(options.get("frame", 0)),
+                         frames=None if frames is None else (int(frames[0]), int(frames[1])),
+                         fps=options.get("fps"), form=options.get("form", "absolute"),
+                         samples=int(options.get("samples", 4)),
+                         lod=options.get("lod", "off") == "on",
+                         axes=bool(options.get("axes")), skeleton=bool(options.get("skeleton")))
+    scene = _scene(path, options)
     ctx = gl_context()
     with ctx:
-        renderer = SceneRenderer(ctx, scene, ns.size, samples=ns.samples, lod=ns.lod == "on")
-        try:
-            renderer.show_axes, renderer.show_skeleton = ns.axes, ns.skeleton
-            # Both write to a temporary name and rename it (engine.outputs).
-            if frames is None:
-                cmd._render_still(scene, renderer, ns, Path(output))
-            else:
-                cmd._render_video(scene, renderer, ns, Path(output))
-        finally:
-            renderer.release()
-    figures: dict[str, Any] = {"output": output, "size": list(ns.size)}
+        # Written to a temporary name and renamed (engine.outputs).
+        render_scene(ctx, scene, output, opts)
+    out: dict[str, Any] = {"output": output, "size": list(opts.size)}
     if frames is None:
-        figures["frame"] = ns.frame
+        out["frame"] = opts.frame
     else:
-        figures["frames"] = list(frames)
-    return figures
+        out["frames"] = list(frames)
+    return out
 
 
 def bake(path: str, output: str | None, options: dict[str, Any]) -> dict[str, Any]:
     """``gpuskin bake PATH --frames A:B[:STEP] -o OUTPUT`` for one input (numpy path)."""
-    from engine.commands import bake as cmd
+    from engine.pipeline.bake import bake_files, write_npz
 
     if output is None:
         raise GpuskinError("bake needs --out DIR")
-    frames = tuple(options["frames"])
-    if path.lower().endswith((".gltf", ".glb")):
-        if not os.path.exists(path):
-            raise GpuskinError(f"{path}: no such file")
-        arrays = cmd.bake_gltf(path, frames, float(options.get("fps") or 30.0),
-                               options.get("skin") or "smooth")
-    else:
-        from engine.commands._scene_args import scene_from_args
-
-        arrays = cmd.bake_scene(scene_from_args(_scene_args(path, options)), frames,
-                                options.get("skin"))
-    cmd.write_npz_atomic(Path(output), arrays)
+    arrays = bake_files(_files(path, options), tuple(options["frames"]),
+                        fps=float(options.get("fps") or 30.0), skin=options.get("skin"),
+                        unit_scale=options.get("unit_scale", "auto"),
+                        spacing=options.get("spacing"))
+    write_npz(Path(output), arrays)
     f, v = arrays["positions"].shape[:2]
     return {"output": output, "frames": int(f), "vertices": int(v),
             "triangles": int(arrays["triangles"].shape[0])}

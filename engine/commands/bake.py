@@ -1,33 +1,19 @@
 """``gpuskin bake``: the posed meshes of a frame range, as arrays, for validation and other tools.
 
 ``gpuskin bake SCENE_OR_FILES --frames A:B[:STEP] [--fps F] [--skin rigid|smooth|dqs]
--o out.npz`` writes
-
-* ``positions`` (F, V, 3) and ``normals`` (F, V, 3) float32: every frame's skinned
-  vertices (all characters of a scene, one after the other, as the renderer draws them);
-* ``rest_positions`` (V, 3) float32 and ``triangles`` (T, 3) uint32;
-* ``times`` (F,) float64, seconds of scene time.
-
-A glTF file's first animation is sampled at ``--fps`` (default 30) from time 0, with
-its weights (``--skin smooth``, the default: linear blend; ``dqs``; ``rigid``: the
-heaviest influence alone); a scene's frames are its motions' frames (the ``render
---frame`` numbering), each character skinned as the scene or ``--skin`` says. The numpy
-path computes the vertices; the file is written to a temporary name in the target
-folder and renamed, so a half-written file never carries the final name.
+-o out.npz`` writes the arrays of :func:`engine.pipeline.bake.bake_files` (positions,
+normals, rest positions, triangles, times) to an .npz, or one OBJ a frame.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from engine.formats.errors import GpuskinError
-
-SKINS = ("rigid", "smooth", "dqs")
+from engine.pipeline.bake import bake_files, write_npz, write_obj_sequence
+from engine.pipeline.bake import bake_gltf as bake_gltf  # re-exported for older imports
 
 
 def register(subparsers) -> None:
@@ -65,65 +51,6 @@ def frame_range(text: str) -> tuple[int, int, int]:
     return a, b, step
 
 
-def write_npz_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """``np.savez`` into a temporary file beside ``path``, then renamed to ``path``
-    (:func:`engine.outputs.safe_open`)."""
-    from engine.outputs import safe_open
-
-    with safe_open(path, "wb") as fh:
-        np.savez(fh, **arrays)  # type: ignore[arg-type]
-
-
-def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
-              skin: str = "smooth") -> dict[str, np.ndarray]:
-    """The arrays of ``gpuskin bake`` for a glTF file (see the module docstring)."""
-    from engine.formats.gltf import load_gltf
-    from engine.skinning.weighted import WeightedSkinner, build_weighted_layout
-
-    if not fps > 0:
-        raise GpuskinError(f"--fps: must be > 0, got {fps}")
-    asset = load_gltf(path)
-    model = asset.model
-    p = asset.palette_nodes.shape[0]
-    j, w = asset.joints, asset.weights
-    if skin == "rigid":  # the heaviest influence alone
-        top = np.argmax(w, axis=1)
-        j = j[np.arange(len(j)), top][:, None]
-        w = np.ones((len(j), 1), np.float32)
-    layout = build_weighted_layout(model, j, w, p, max_influences=8 if j.shape[1] > 4 else 4)
-    a, b, step = frames
-    times = np.arange(a, b, step, dtype=np.float64) / fps
-    clip = asset.clips[0] if asset.clips else None
-    pal = np.tile(np.eye(4, dtype=np.float32), (len(times), p + 1, 1, 1))
-    for f, t in enumerate(times):
-        pal[f, :p] = asset.skin_matrices(clip, float(t) + (clip.start if clip else 0.0))
-    sk = WeightedSkinner(layout, len(times), "dqs" if skin == "dqs" else "lbs",
-                         name=os.path.basename(path))
-    sk.skin(pal)
-    return {"positions": np.ascontiguousarray(sk.positions),
-            "normals": np.ascontiguousarray(sk.normals),
-            "rest_positions": layout.rest_positions.copy(),
-            "triangles": layout.triangles.copy(), "times": times}
-
-
-def write_obj_sequence(pattern: str, arrays: dict[str, np.ndarray]) -> list[Path]:
-    """One OBJ a frame (``v``, ``vn``, ``f v//vn``), named by ``pattern % frame_index``,
-    each written under a temporary name and renamed."""
-    from engine.outputs import write_text
-
-    tri = arrays["triangles"].astype(np.int64) + 1
-    faces = "".join(f"f {a}//{a} {b}//{b} {c}//{c}\n" for a, b, c in tri.tolist())
-    written = []
-    for f in range(arrays["positions"].shape[0]):
-        path = Path(pattern % f)
-        body = [f"# gpuskin bake: frame {f}, t = {arrays['times'][f]:.6f} s\n"]
-        body += [f"v {x:.6g} {y:.6g} {z:.6g}\n" for x, y, z in arrays["positions"][f].tolist()]
-        body += [f"vn {x:.6g} {y:.6g} {z:.6g}\n" for x, y, z in arrays["normals"][f].tolist()]
-        write_text(path, "".join(body) + faces, quiet=f > 0)  # a created folder is said once
-        written.append(path)
-    return written
-
-
 def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     sequence = out.suffix.lower() == ".obj"
@@ -136,81 +63,13 @@ def run(args: argparse.Namespace) -> int:
                                "out/frame_%04d.obj") from None
     elif out.suffix.lower() != ".npz":
         raise GpuskinError(f"{out}: bake writes an .npz file (or DIR/frame_%04d.obj)")
-    files = [str(f) for f in args.files]
-    gltfs = [f for f in files if f.lower().endswith((".gltf", ".glb"))]
-    if gltfs and len(files) == 1:
-        if not Path(gltfs[0]).exists():
-            raise GpuskinError(f"{gltfs[0]}: no such file")
-        arrays = bake_gltf(gltfs[0], args.frames, args.fps, args.skin or "smooth")
-    else:
-        from engine.commands._scene_args import scene_from_args
-
-        scene = scene_from_args(args)
-        arrays = bake_scene(scene, args.frames)
+    arrays = bake_files(args.files, args.frames, fps=args.fps, skin=args.skin,
+                        unit_scale=args.unit_scale, spacing=args.spacing)
     if sequence:
         write_obj_sequence(str(out), arrays)
     else:
-        write_npz_atomic(out, arrays)
+        write_npz(out, arrays)
     f, v = arrays["positions"].shape[:2]
     print(f"wrote {out} ({f} frames, {v} vertices, {arrays['triangles'].shape[0]} triangles)",
           file=sys.stderr)
     return 0
-
-
-def _layout_for(batch, skin: str | None):
-    """The layout ``batch`` is baked with: its own, or for ``skin`` smooth/dqs the
-    bone-heat weights of a rigid batch (a weighted batch keeps its weights)."""
-    if skin is None or skin == "rigid":
-        return batch.layout
-    from engine.skinning.autoweights import player_rest_frame, smooth_layout
-
-    lay = batch.layout if batch.weighted else smooth_layout(
-        batch.model, batch.characters[0].motions[0],
-        player_rest_frame(batch.characters[0].player))
-    return lay.with_method("dqs" if skin == "dqs" else "lbs")
-
-
-def bake_scene(scene, frames: tuple[int, int, int],
-               skin: str | None = None) -> dict[str, np.ndarray]:
-    """The arrays of ``gpuskin bake`` for a scene's characters on the numpy path, each
-    skinned as the scene says (rigid, smooth, dqs) or as ``skin`` overrides; statics are
-    not included. Frame k is the scene after k steps of its motions' frame time."""
-    from engine.skinning.cpu import CpuSkinner
-
-    batches = scene.batches()
-    if not batches:
-        raise GpuskinError("bake: the scene has no animated character")
-    if skin is not None and skin not in SKINS:
-        raise GpuskinError(f"--skin: expected one of {', '.join(SKINS)}, got {skin!r}")
-    layouts = [_layout_for(b, skin) for b in batches]
-    skinners = [CpuSkinner(lay, b.num_instances)
-                for lay, b in zip(layouts, batches, strict=True)]
-    rest, tris = [], []
-    base = 0
-    for b, lay in zip(batches, layouts, strict=True):
-        for _ in range(b.num_instances):
-            rest.append(lay.rest_positions)
-            tris.append(lay.triangles.astype(np.int64) + base)
-            base += lay.num_vertices
-    a, stop, step = frames
-    wanted = list(range(a, stop, step))
-    ft = min(ch.player.motion.frame_time for ch in scene.characters)
-    positions = np.empty((len(wanted), base, 3), np.float32)
-    normals = np.empty_like(positions)
-    scene.rewind()
-    k = 0
-    for f, frame in enumerate(wanted):
-        while k < frame:
-            scene.next_frame()
-            k += 1
-        start = 0
-        for b, sk in zip(batches, skinners, strict=True):
-            sk.absolute(b.palettes())
-            v = sk.positions.shape[0] * sk.positions.shape[1]
-            positions[f, start:start + v] = sk.positions.reshape(-1, 3)
-            normals[f, start:start + v] = sk.normals.reshape(-1, 3)
-            start += v
-    return {"positions": positions, "normals": normals,
-            "rest_positions": np.concatenate(rest).astype(np.float32),
-            "triangles": np.concatenate(tris).astype(np.uint32),
-            "times": np.array(wanted, np.float64) * ft}

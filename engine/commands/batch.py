@@ -49,14 +49,15 @@ def register(subparsers) -> None:
                         help="submit to this Dask scheduler (tcp://host:8786) instead")
     common.add_argument("--json", action="store_true",
                         help="print each result as one JSON object per line on stdout")
-    from engine.commands.bake import SKINS, frame_range
+    from engine.commands.bake import frame_range
+    from engine.skinning import methods
 
     scene = argparse.ArgumentParser(add_help=False)
     scene.add_argument("--unit-scale", default="auto", metavar="S|auto",
                        help="scale of BVH units to the scene's (default auto)")
     scene.add_argument("--spacing", type=float, default=None, metavar="D",
                        help="distance between characters built from files")
-    scene.add_argument("--skin", choices=SKINS, default=None,
+    scene.add_argument("--skin", choices=methods.NAMES, default=None,
                        help="rigid, smooth (automatic weights) or dqs (default: rigid for "
                             "OBJ + BVH, smooth for glTF)")
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import asdict
-from typing import Any
+
+from engine.pipeline.compare import compare_scene, frames_to_compare
 
 
 def register(subparsers) -> None:
@@ -39,51 +39,22 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def compare_scene(ctx, scene, frames: int | None, *, form: str = "both",
-                  workgroup_size: int | None = None, packed_normals: bool = False,
-                  progress: bool = False) -> tuple[dict[str, Any], Any]:
-    """Both paths on ``scene``, as ``gpuskin check`` runs them, on the caller's context.
-
-    Returns ``(data, report)``: ``data`` is the object ``check --json`` prints (less
-    ``device``), ``report`` the verify module's report (a ``CheckReport``, or for a scene
-    with smooth-skinned characters ``(CheckReport, WeightedResult)``). ``gpuskin batch``
-    calls this on each worker's own context.
-    """
-    from engine.commands.render import Progress
-    from engine.gpu.verify import compare, compare_weighted, default_frames
-
-    options: dict[str, Any] = {}
-    if workgroup_size is not None:
-        options["workgroup_size"] = workgroup_size
-    total = frames or default_frames(scene)
-    if any(b.weighted for b in scene.batches()):
-        bar = Progress(total, "check") if progress else None
-        report, r = compare_weighted(ctx, scene, frames, progress=bar, **options)
-        data = {"extent": report.extent, "vertices": report.vertices,
-                "instances": report.instances, "tolerance": report.tolerance,
-                "results": [dict(asdict(r), ok=r.ok)], "ok": r.ok}
-        return data, (report, r)
-    forms = ("absolute", "incremental") if form == "both" else (form,)
-    bar = Progress(total * len(forms), "check") if progress else None
-    checked = compare(ctx, scene, frames, forms, progress=bar, packed_normals=packed_normals,
-                      **options)
-    return checked.as_dict(), checked
-
-
 def run(args: argparse.Namespace) -> int:
     from engine.commands._scene_args import scene_from_args
+    from engine.commands.render import Progress
     from engine.formats.errors import GpuskinError
     from engine.gpu.context import create_headless, describe
 
     if args.frames is not None and args.frames < 1:
         raise GpuskinError(f"--frames: must be >= 1, got {args.frames}")
     scene = scene_from_args(args)
+    bar = None if args.json else Progress(frames_to_compare(scene, args.frames, args.form),
+                                          "check")
     ctx = create_headless()
     try:
         data, report = compare_scene(ctx, scene, args.frames, form=args.form,
                                      workgroup_size=args.workgroup_size,
-                                     packed_normals=args.packed_normals,
-                                     progress=not args.json)
+                                     packed_normals=args.packed_normals, progress=bar)
         device = describe(ctx)
     finally:
         ctx.release()

@@ -140,7 +140,8 @@ def build_demo(*, detail: float = 1.0) -> Demo:
             pos = (-r, 0.0, 0.0) if yaw == 0.0 else (r, 0.0, 0.0)
         demo.spec.instances.append(InstanceSpec(
             motions=list(mots), model=styles[style_i].name, name=name,
-            position=tuple(round(float(v), 4) for v in pos), rotation=(0.0, float(yaw), 0.0),
+            position=(round(float(pos[0]), 4), round(float(pos[1]), 4), round(float(pos[2]), 4)),
+            rotation=(0.0, float(yaw), 0.0),
             scale=scale, unit_scale=UNIT_SCALE, speed=speed, phase=phase,
         ))
     demo.spec.statics.append(StaticSpec(model="ground", name="ground"))

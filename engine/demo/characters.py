@@ -22,8 +22,8 @@ def rest_positions() -> dict[str, np.ndarray]:
     """Joint name -> (3,) rest-pose (T pose) position in cm, plus ``<name>_end``
     for End Sites."""
     pos = np.zeros((len(SKELETON), 3))
-    for j, p in enumerate(_PARENTS.tolist()):
-        pos[j] = _OFFSETS[j] if p < 0 else pos[p] + _OFFSETS[j]
+    for k, p in enumerate(_PARENTS.tolist()):
+        pos[k] = _OFFSETS[k] if p < 0 else pos[p] + _OFFSETS[k]
     out = {j.name: pos[i] for i, j in enumerate(SKELETON)}
     for i, j in enumerate(SKELETON):
         if j.end_site is not None:

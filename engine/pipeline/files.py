@@ -1,0 +1,203 @@
+"""Scenes built from files: what ``render``, ``check``, ``view``, ``bake``, ``bench``
+and ``batch`` are given.
+
+The files are one scene file (``.toml``, read by :func:`engine.scenefile.load_scene`)
+or model and motion files: every OBJ becomes a character playing every BVH (side by
+side), an OBJ with no BVH a static model, a BVH with no OBJ plays on a generated bone
+mesh, and a glTF file is a character playing its own animations (or the BVHs,
+retargeted by joint name).
+
+What a file is comes from its extension, in one place: :func:`kind_of`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Literal
+
+from engine.formats.errors import GpuskinError, LoadWarning
+from engine.scenefile import MAX_VALUE
+from engine.skinning import methods
+
+if TYPE_CHECKING:
+    from engine.formats.motion import Motion
+    from engine.scene import Scene
+
+FileRole = Literal["scene", "model", "motion", "asset", "materials"]
+
+#: Extension -> what the file is (until every format reads through one loader registry).
+_KINDS: dict[str, FileRole] = {
+    ".toml": "scene", ".obj": "model", ".bvh": "motion", ".gltf": "asset", ".glb": "asset",
+    ".mtl": "materials",
+}
+
+
+def kind_of(path: str | os.PathLike[str]) -> FileRole | None:
+    """What ``path`` holds by its extension (any letter case): a ``scene`` file, a
+    ``model`` (OBJ), a ``motion`` (BVH), an ``asset`` with its own skin and animations
+    (glTF), ``materials`` (MTL), or None for an extension gpuskin does not read."""
+    return _KINDS.get(os.path.splitext(os.fspath(path))[1].lower())
+
+
+def extensions(*kinds: FileRole) -> tuple[str, ...]:
+    """The extensions of files of ``kinds`` (all kinds when none is given)."""
+    return tuple(ext for ext, k in _KINDS.items() if not kinds or k in kinds)
+
+
+def parse_unit_scale(value: float | str) -> float | str:
+    """``--unit-scale``: ``"auto"`` or a finite number in (0, 1e9]; GpuskinError otherwise."""
+    if value == "auto":
+        return "auto"
+    try:
+        scale = float(value)
+    except (TypeError, ValueError):
+        raise GpuskinError(f"--unit-scale: expected a number or 'auto', got {value!r}") from None
+    if not (math.isfinite(scale) and 0 < scale <= MAX_VALUE):
+        raise GpuskinError(f"--unit-scale: must be a finite number > 0 and <= {MAX_VALUE:g}, "
+                           f"got {value!r}")
+    return scale
+
+
+def check_spacing(value: float | None) -> float | None:
+    """``--spacing``: None (the default) or a finite distance in [0, 1e9]."""
+    if value is None:
+        return None
+    if not (math.isfinite(value) and 0 <= value <= MAX_VALUE):
+        raise GpuskinError(f"--spacing: must be a finite number >= 0 and <= {MAX_VALUE:g}, "
+                           f"got {value:g}")
+    return float(value)
+
+
+def check_skin(value: str | None) -> str | None:
+    """``--skin``: None or one of the skin methods table's names."""
+    if value is None:
+        return None
+    try:
+        return methods.method(value).name
+    except ValueError as exc:
+        raise GpuskinError(f"--{exc}") from None
+
+
+def scene_from_files(files: Sequence[str | os.PathLike[str]], *, unit_scale: float | str = "auto",
+                     spacing: float | None = None, skin: str | None = None) -> Scene:
+    """The :class:`engine.scene.Scene` that ``files`` name (loading every file).
+
+    Args:
+        files: one scene ``.toml``, or OBJ, BVH, glTF/GLB files (see the module docstring).
+        unit_scale: BVH units to the scene's, or ``"auto"`` (files only).
+        spacing: distance between characters built from files (default: 1.2 times the
+            widest model).
+        skin: a skin method's name (:mod:`engine.skinning.methods`); default rigid for
+            OBJ + BVH, smooth for glTF. A scene file says it per instance.
+
+    Raises:
+        GpuskinError: a missing file, an unknown extension, a mix that cannot be played.
+    """
+    paths = [os.fspath(f) for f in files]
+    if not paths:
+        raise GpuskinError("give a scene file, or model and motion files")
+    for f in paths:
+        if not Path(f).exists() and not Path(f).is_symlink():  # a loop: the loader says so
+            raise GpuskinError(f"{f}: no such file")
+    by_kind: dict[FileRole | None, list[str]] = {}
+    for f in paths:
+        by_kind.setdefault(kind_of(f), []).append(f)
+    skin = check_skin(skin)
+    scale = parse_unit_scale(unit_scale)
+    gap = check_spacing(spacing)
+    tomls = by_kind.get("scene", [])
+    if tomls:
+        if len(paths) != 1:
+            raise GpuskinError(f"{tomls[0]}: give one scene file, or OBJ and BVH files, not both")
+        if skin is not None:
+            raise GpuskinError(f"--skin: {tomls[0]} sets skin = \"...\" per [[instance]]; "
+                               "--skin is for characters built from files")
+        from engine.scenefile import load_scene
+
+        return load_scene(tomls[0])
+    other = [f for k, fs in by_kind.items() if k not in ("model", "motion", "asset")
+             for f in fs]
+    if other:
+        raise GpuskinError(f"{other[0]}: not a .toml, .obj or .bvh file, nor a .gltf or .glb")
+    objs, bvhs, gltfs = (by_kind.get(k, []) for k in ("model", "motion", "asset"))
+    from engine.scene import Scene
+
+    if gltfs:
+        if objs:
+            raise GpuskinError(f"{gltfs[0]}: give glTF files with BVH files (retargeted onto "
+                               "their skins by joint name) or on their own, not with OBJ files")
+        return _gltf_scene(gltfs, bvhs, skin or "smooth", gap)
+    if objs:
+        _same_skeletons(bvhs)
+        scene = Scene.from_files(objs, bvhs, spacing=gap, unit_scale=scale,
+                                 skin=skin or "rigid")
+        if bvhs:
+            _warn_size_mismatch(scene, objs, bvhs[0])
+        return scene
+    from engine.demo.bonemesh import bone_mesh_scene
+    from engine.formats import load_bvh
+
+    return bone_mesh_scene([load_bvh(p) for p in bvhs], unit_scale=scale)
+
+
+def _same_skeletons(bvhs: list[str]) -> None:
+    """Every OBJ plays every BVH: they must share one skeleton (else one line, exit 2)."""
+    if len(bvhs) < 2:
+        return
+    from engine.animation.clock import same_skeleton
+    from engine.formats import load_bvh
+
+    motions: list[Motion] = [load_bvh(p) for p in bvhs]
+    for path, m in zip(bvhs[1:], motions[1:], strict=True):
+        if not same_skeleton(motions[0], m):
+            raise GpuskinError(
+                f"{path}: a different skeleton from {bvhs[0]} ({m.num_joints} joints against "
+                f"{motions[0].num_joints}); a model plays motions of one skeleton: give them "
+                f"with separate models in a scene file")
+
+
+def _gltf_scene(paths: list[str], bvhs: list[str], skin: str, gap: float | None) -> Scene:
+    """Each glTF file as a character playing its animations (or the BVHs, retargeted by
+    joint name), side by side along X."""
+    import numpy as np
+
+    from engine.formats import load_bvh
+    from engine.formats.gltf import load_gltf
+    from engine.scene import Placement, Scene
+
+    assets = [load_gltf(p) for p in paths]
+    motions = [load_bvh(p) for p in bvhs]
+    if gap is None:
+        widths = [float(np.ptp(a.model.positions[:, 0])) if a.model.num_vertices else 1.0
+                  for a in assets]
+        gap = 1.2 * max(widths, default=1.0)
+    scene = Scene()
+    for i, asset in enumerate(assets):
+        try:
+            scene.add_gltf(asset, Placement(position=(i * gap, 0.0, 0.0)), skin=skin,
+                           motions=motions)
+        except ValueError as exc:  # no joint names in common
+            raise GpuskinError(str(exc)) from None
+    return scene
+
+
+def _warn_size_mismatch(scene: Scene, objs: list[str], bvh: str) -> None:
+    """One warning per model more than 3x taller or shorter than its skeleton (same
+    file units: a unit mix-up, and the mesh flies off its bones), with both sizes."""
+    import numpy as np
+
+    from engine.animation.units import SIZE_MISMATCH, rest_height, size_mismatch
+
+    for path, ch in zip(objs, scene.characters, strict=False):
+        p = ch.model.positions
+        model_h = float(np.ptp(p[:, 1])) if len(p) else 0.0
+        skel_h = rest_height(ch.motions[0])
+        if size_mismatch(model_h, skel_h):
+            warnings.warn(LoadWarning(
+                f"{path}: the model is {model_h:.4g} units tall, its skeleton {skel_h:.4g} "
+                f"({bvh}), more than {SIZE_MISMATCH:g}x apart: are they in the same unit? "
+                f"(scale the OBJ, or it will not follow its bones)"), stacklevel=2)
