@@ -135,7 +135,8 @@ def test_levels_are_prefixes_and_full_forms_skin_everything(ctx):
         for b, per_level in enumerate(r.draw_list.level_need):
             assert r.skin.orders[b] is not None
             assert per_level[0] >= per_level[1] >= per_level[2] > 0
-        assert r.draw_list.level_need[0][2] < 0.5 * r.draw_list.level_need[0][0]  # coarse levels skin less
+        need = r.draw_list.level_need[0]
+        assert need[2] < 0.5 * need[0]  # coarse levels skin less
         # the incremental form and the CPU path skin every vertex
         r.camera.look_at((0.0, 1.5, -200.0), (0.0, 1.5, -400.0))
         r.update()
@@ -164,7 +165,8 @@ def test_the_levels_follow_the_same_hysteresis_with_the_look_ahead(ctx):
                 r.camera.look_at((0.0, 2.0, float(z)), (0.0, 1.0, 0.0))
                 r.update()
                 r.draw()
-            np.testing.assert_array_equal(less.visibility.levels, full.visibility.levels, err_msg=str(z))
+            np.testing.assert_array_equal(less.visibility.levels, full.visibility.levels,
+                                          err_msg=str(z))
             seen.update(full.visibility.levels.tolist())
         assert seen == {0, 1, 2}  # the walk went through every level, both ways
     finally:
