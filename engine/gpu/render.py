@@ -67,7 +67,7 @@ from engine.gpu.lod import HYSTERESIS, THRESHOLDS_PX
 from engine.gpu.overlays import LineOverlay, line_vertices
 from engine.gpu.shaders import program
 from engine.gpu.skin import DEFAULT_WORKGROUP_SIZE, SkinPass, pack_normals
-from engine.gpu.targets import Targets
+from engine.gpu.targets import StaticCache, Targets
 from engine.gpu.textures import TextureCache, mirrored
 from engine.gpu.visibility import Settings, View, Visibility
 from engine.skinning.incremental import REANCHOR_EVERY, PaletteStream
@@ -170,14 +170,29 @@ class SceneRenderer:
         self._vaos_by: dict[bool, list[moderngl.VertexArray]] = {True: [], False: []}
         for buf in dl.buffers:
             self._upload(buf)
-        self._opaque_by_state = dl.opaque_by_state
+        # Opaque statics first, then the characters, then the transparent parts: the
+        # order a cached frame (the statics' picture kept, the rest drawn over it)
+        # gives, so that the two are the same pixels, ties in depth included.
+        moving = {i for i, buf in enumerate(dl.buffers) if buf.skinned}
+        self._opaque_groups = {
+            by_state: [sorted(group, key=lambda d: not d.cull) if by_state else group
+                       for group in ([d for d in dl.opaque if d.vao not in moving],
+                                     [d for d in dl.opaque if d.vao in moving])]
+            for by_state in (False, True)}
+        self._num_characters = sum(len(b.characters) for b in self.batches)
+        #: keep the opaque statics' picture (colour + depth) while the view, the light,
+        #: the size and the settings stay the same, and draw only the characters and
+        #: the transparent parts over it each frame: the same pixels (off by default;
+        #: the viewer turns it on)
+        self.static_cache = False
+        self.cache = StaticCache(ctx)
         self.culling = bool(culling)
         self.lod = self._build_lod
         self.lod_thresholds = THRESHOLDS_PX
         self.lod_hysteresis = HYSTERESIS
         self._full_triangles = dl.clusters.full_triangles
         #: triangles of the last ``draw``: ``drawn`` of ``submitted`` (the full scene)
-        self.stats = {"drawn": 0, "submitted": self._full_triangles, "draws": 0}
+        self.stats = {"drawn": 0, "submitted": self._full_triangles, "draws": 0, "cached": 0}
         self.targets = Targets(ctx, self.samples)
         self._cpu: CpuPath | None = None
         self._pose_palettes: np.ndarray | None = None  # (rows, 4, 4) of the pose drawn
@@ -450,14 +465,51 @@ class SceneRenderer:
                 skin.dispatch("absolute")
         return visible, level
 
-    def draw(self, framebuffer: moderngl.Framebuffer | None = None) -> None:
-        """Draw the scene into ``framebuffer`` (default: the offscreen target)."""
-        fbo = framebuffer if framebuffer is not None else self.targets.pair()[0]
-        ctx = self.ctx
+    def _begin(self, fbo: moderngl.Framebuffer, viewport: bool) -> None:
         fbo.use()
-        if framebuffer is not None:
+        if viewport:
             fbo.viewport = (0, 0, *self.size)
         fbo.clear(*self.background, 1.0, depth=1.0)
+
+    def _pass(self, opaque: list[list[Draw]], visible: np.ndarray, view: View,
+              transparent: bool) -> tuple[int, int]:
+        """Draw the ``opaque`` groups in turn, then (``transparent``) the transparent
+        parts back to front with depth writes off; returns (indices, draw calls)."""
+        ctx = self.ctx
+        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
+        ctx.depth_mask = True  # type: ignore[attr-defined]
+        ctx.wireframe = self.wireframe
+        drawn = calls = 0
+        try:
+            for group in opaque:
+                more, n = self._draw_parts(group, visible, self.culling and not self.wireframe)
+                drawn, calls = drawn + more, calls + n
+            if transparent and self.draw_list.transparent:
+                ctx.enable(moderngl.BLEND)
+                ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
+                ctx.depth_mask = False  # type: ignore[attr-defined]
+                order = self.visibility.transparent_order(self.draw_list.transparent,
+                                                          view.eye, self._pose_palettes)
+                more, n = self._draw_parts(order, visible, False)
+                drawn, calls = drawn + more, calls + n
+        finally:
+            ctx.depth_mask = True  # type: ignore[attr-defined]
+            ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
+            ctx.wireframe = False
+        return drawn, calls
+
+    def _cache_key(self, view: View, level: np.ndarray, samples: int) -> tuple:
+        """Everything the opaque statics' pixels depend on (their levels included)."""
+        return (self.size, samples, view.view_projection.tobytes(), view.eye.tobytes(),
+                np.asarray(self.light_position, np.float64).tobytes(),
+                np.asarray(self.light_color, np.float64).tobytes(),
+                np.asarray(self.ambient_light, np.float64).tobytes(),
+                tuple(self.background), self.wireframe, self.culling, self.shader_variants,
+                level[self._num_characters:].tobytes())
+
+    def draw(self, framebuffer: moderngl.Framebuffer | None = None) -> None:
+        """Draw the scene into ``framebuffer`` (default: the offscreen target)."""
         view = self._view()
         vp_bytes = view.view_projection.T.astype(np.float32).tobytes()
         for prog in self._programs.values():
@@ -467,34 +519,51 @@ class SceneRenderer:
             prog["light_color"].value = tuple(self.light_color)
             prog["ambient_light"].value = tuple(self.ambient_light)
         self._programs[True]["diffuse_map"].value = bindings.TEXTURE_DIFFUSE
-        visible, _ = self._look(view)
-        ctx.enable(moderngl.DEPTH_TEST)
-        ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
-        ctx.depth_mask = True  # type: ignore[attr-defined]
-        ctx.wireframe = self.wireframe
-        try:
-            # Culling: closed parts first, open ones (ground planes, mostly behind
-            # the rest) after them, so depth rejects more of their pixels and
-            # CULL_FACE changes once. Without culling, 0.1's order.
-            opaque = self._opaque_by_state if self.culling else self.draw_list.opaque
-            drawn, draws = self._draw_parts(opaque, visible,
-                                            self.culling and not self.wireframe)
-            if self.draw_list.transparent:
-                ctx.enable(moderngl.BLEND)
-                ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
-                ctx.depth_mask = False  # type: ignore[attr-defined]
-                order = self.visibility.transparent_order(self.draw_list.transparent,
-                                                          view.eye, self._pose_palettes)
-                more, calls = self._draw_parts(order, visible, False)
-                drawn, draws = drawn + more, draws + calls
-        finally:
-            ctx.depth_mask = True  # type: ignore[attr-defined]
-            ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
-            ctx.wireframe = False
-        self.stats = {"drawn": drawn // 3, "submitted": self._full_triangles, "draws": draws}
+        visible, level = self._look(view)
+        # Culling: closed parts first, open ones (ground planes, mostly behind the
+        # rest) after them in each group. Without culling, 0.1's order in each group.
+        statics, characters = self._opaque_groups[self.culling]
+        own = framebuffer is None
+        fbo = self.targets.pair()[0] if framebuffer is None else framebuffer
+        cached = 0
+        composed = self.static_cache and not own and tuple(fbo.size) == self.size
+        if not self.static_cache or (not own and not composed):
+            self._begin(fbo, not own)
+            drawn, draws = self._pass([statics, characters], visible, view, True)
+        else:
+            samples = self.samples if own else int(fbo.samples)
+            key = self._cache_key(view, level, samples)
+            drawn = draws = 0
+            cache = self.cache.target(self.size, samples)
+            if self.cache.key != key:
+                self._begin(cache, False)
+                drawn, draws = self._pass([statics], visible, view, False)
+                self.cache.key = key
+            else:
+                cached = self._triangles(statics, visible)
+            target = fbo if own else self.cache.compose(self.size, samples)
+            self.ctx.copy_framebuffer(target, cache)  # colour and depth, sample by sample
+            target.use()
+            more, calls = self._pass([characters], visible, view, True)
+            drawn, draws = drawn + more, draws + calls
+        self.stats = {"drawn": drawn // 3, "submitted": self._full_triangles, "draws": draws,
+                      "cached": cached}
         data, axes = line_vertices(self.batches, skeleton=self.show_skeleton,
                                    axes=float(self.axes_length) if self.show_axes else None)
         self._lines.draw(data, axes, vp_bytes)
+        if composed:  # its colour alone: the window's depth format is not the cache's
+            self.ctx.copy_framebuffer(fbo, self.cache.compose_color())
+            fbo.use()
+
+    def invalidate_static_cache(self) -> None:
+        """Draw the statics again next frame (for a change the cache cannot see)."""
+        self.cache.key = None
+
+    def _triangles(self, draws: list[Draw], visible: np.ndarray) -> int:
+        t = self.draw_list.clusters
+        k = np.concatenate([np.arange(d.clusters.start, d.clusters.stop) for d in draws]
+                           ) if draws else np.zeros(0, np.int64)
+        return int(t.count[k[visible[k]]].sum()) // 3
 
     def render_image(self) -> np.ndarray:
         """Draw into the offscreen target and read it: (H, W, 3) uint8, top row first."""
@@ -509,6 +578,7 @@ class SceneRenderer:
     def release(self) -> None:
         """Free every GL object the renderer owns (safe to call twice)."""
         self.targets.release()
+        self.cache.release()
         self._lines.release()
         for obj in reversed(self._objects):
             obj.release()

@@ -75,3 +75,69 @@ class Targets:
         release_framebuffer(self.ctx, self._target)
         release_framebuffer(self.ctx, resolve)
         self._target = self._resolve = None
+
+
+class StaticCache:
+    """The opaque statics' colour and depth, kept while nothing they depend on changes.
+
+    ``key`` is what the picture was drawn for (view, light, size, settings); the
+    renderer compares it each frame and redraws the statics into :meth:`target` only
+    when it differs. The cache has the sample count of the target it is blitted into:
+    a multisample cache is copied sample for sample into a multisample target (a
+    resolved one would give every sample the pixel's average and change the edges
+    the characters later cover in part), and the final resolve happens once, as in a
+    full draw.
+
+    For a framebuffer the renderer does not own (a window's), the frame is composed
+    in :meth:`compose` (its depth format is the cache's, so depth can be copied) and
+    its colour alone blitted out (:meth:`compose_color`).
+    """
+
+    def __init__(self, ctx: moderngl.Context) -> None:
+        self.ctx = ctx
+        self.key: tuple | None = None
+        self._shape: tuple[tuple[int, int], int] | None = None
+        self._cache: moderngl.Framebuffer | None = None
+        self._compose: moderngl.Framebuffer | None = None
+        self._compose_color: moderngl.Framebuffer | None = None
+
+    def _fit(self, size: tuple[int, int], samples: int) -> None:
+        if self._shape != (size, samples):
+            self.release()
+            self._shape = (size, samples)
+
+    def _pair(self, size: tuple[int, int], samples: int) -> moderngl.Framebuffer:
+        return self.ctx.framebuffer([self.ctx.renderbuffer(size, 4, samples=samples)],
+                                    self.ctx.depth_renderbuffer(size, samples=samples))
+
+    def target(self, size: tuple[int, int], samples: int) -> moderngl.Framebuffer:
+        """The cache's framebuffer (colour + depth) for ``size`` and ``samples``."""
+        self._fit(size, samples)
+        if self._cache is None:
+            self._cache = self._pair(size, samples)
+        return self._cache
+
+    def compose(self, size: tuple[int, int], samples: int) -> moderngl.Framebuffer:
+        """A colour + depth framebuffer like the cache's, to compose a frame in."""
+        self._fit(size, samples)
+        if self._compose is None:
+            self._compose = self._pair(size, samples)
+            self._compose_color = self.ctx.framebuffer(self._compose.color_attachments)
+        return self._compose
+
+    def compose_color(self) -> moderngl.Framebuffer:
+        """The compose framebuffer's colour alone (a blit from it copies no depth)."""
+        if self._compose_color is None:
+            raise ValueError("compose_color: call compose() first")
+        return self._compose_color
+
+    def release(self) -> None:
+        if self._compose_color is not None:  # shares the compose target's colour
+            if self.ctx.fbo is self._compose_color:
+                (self.ctx.screen or self.ctx.detect_framebuffer(0)).use()
+            self._compose_color.release()
+        release_framebuffer(self.ctx, self._compose)
+        release_framebuffer(self.ctx, self._cache)
+        self._cache = self._compose = self._compose_color = None
+        self._shape = None
+        self.key = None

@@ -1,0 +1,140 @@
+"""The static cache: the opaque statics' colour and depth kept while the view, the
+light and the size stand still, the characters and the transparent parts drawn over
+it each frame. The picture must be the one a full draw gives, pixel for pixel."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from render_scenes import boxes_model
+
+from engine.demo import build_demo_scene
+from engine.formats.model import Material
+from engine.gpu.targets import release_framebuffer
+
+pytestmark = pytest.mark.gl
+
+SIZE = (240, 160)
+
+
+def _scene_with_glass():
+    """The demo (its ground, columns, fountain and props, six characters) and glass
+    panes (transparent statics) in front of and behind the first character, seen
+    from +z."""
+    scene = build_demo_scene(detail=0.5)
+    scene.advance(0.2)
+    c = np.asarray(scene.characters[0].G, np.float64)[:3, 3]
+    materials = {
+        "glass": Material("glass", kd=(0.1, 0.3, 0.9), d=0.45),
+        "mist": Material("mist", kd=(0.2, 0.9, 0.3), d=0.3, ke=(0.05, 0.1, 0.05)),
+    }
+    panes = boxes_model([
+        ("glass", tuple(c + (0.0, 0.9, 0.8)), (0.6, 0.7, 0.02)),   # in front
+        ("mist", tuple(c + (0.2, 1.0, -0.9)), (0.8, 0.8, 0.02)),   # behind
+    ], materials)
+    scene.add_static(panes)
+    return scene, c
+
+
+def _aim(r, eye, centre) -> None:
+    r.camera.near, r.camera.far = 0.05, 200.0
+    r.camera.look_at(eye, centre + (0.0, 1.0, 0.0))
+
+
+def _path(centre: np.ndarray) -> list[tuple[np.ndarray, bool]]:
+    """(eye, same as the frame before) along an orbit that stops and moves."""
+    angles = [0.0, 0.0, 0.0, 0.3, 0.6, 0.6, 0.6, 0.6, 2.8, 2.8, 3.2, 3.2]
+    out, last = [], None
+    for a in angles:
+        eye = centre + np.array([4.0 * np.sin(a), 1.6, 4.0 * np.cos(a)])
+        out.append((eye, a == last))
+        last = a
+    return out
+
+
+@pytest.mark.parametrize("samples", [0, 4])
+def test_a_cached_frame_is_a_full_draw_pixel_for_pixel(ctx, samples):
+    from engine.gpu.render import SceneRenderer
+
+    scene, centre = _scene_with_glass()
+    full = SceneRenderer(ctx, scene, SIZE, samples=samples, lod=True)
+    cached = SceneRenderer(ctx, scene, SIZE, samples=samples, lod=True)
+    cached.static_cache = True
+    assert full.draw_list.transparent and cached.samples == full.samples
+    try:
+        reused = []
+        for step, (eye, still) in enumerate(_path(centre)):
+            scene.advance(1 / 30)
+            if step == 6:  # the light moves while the camera stands still
+                for r in (full, cached):
+                    r.light_position = r.light_position + np.array([0.5, 0.0, 0.0])
+                still = False
+            for r in (full, cached):
+                _aim(r, eye, centre)
+                r.update()
+            want, got = full.render_image(), cached.render_image()
+            assert np.array_equal(want, got), f"step {step}: {(want != got).any(axis=2).sum()}"
+            assert full.stats["drawn"] > 0
+            assert (cached.stats["cached"] > 0) == still, step
+            reused.append(cached.stats["cached"] > 0)
+            # what a still frame sends to GL: the characters and the transparent parts
+            if still:
+                assert cached.stats["drawn"] + cached.stats["cached"] == full.stats["drawn"]
+        assert any(reused) and not all(reused)
+    finally:
+        full.release()
+        cached.release()
+
+
+def test_a_window_like_framebuffer_gets_the_same_pixels(ctx):
+    """Into a framebuffer the renderer does not own (as a window's): composed aside,
+    its colour blitted out."""
+    from engine.gpu.render import SceneRenderer
+
+    scene, centre = _scene_with_glass()
+    full = SceneRenderer(ctx, scene, SIZE, samples=0, lod=True)
+    cached = SceneRenderer(ctx, scene, SIZE, samples=0, lod=True)
+    cached.static_cache = True
+    fbos = [ctx.framebuffer([ctx.renderbuffer(SIZE, 4)], ctx.depth_renderbuffer(SIZE))
+            for _ in range(2)]
+    try:
+        for step, (eye, _) in enumerate(_path(centre)[:6]):
+            scene.advance(1 / 30)
+            images = []
+            for r, fbo in zip((full, cached), fbos, strict=True):
+                _aim(r, eye, centre)
+                r.update()
+                r.draw(fbo)
+                images.append(np.frombuffer(fbo.read(components=3), np.uint8))
+            assert np.array_equal(*images), step
+        assert ctx.error == "GL_NO_ERROR"
+    finally:
+        for fbo in fbos:
+            release_framebuffer(ctx, fbo)  # leaves GL on a live framebuffer
+        full.release()
+        cached.release()
+
+
+def test_the_cache_follows_a_resize_and_the_settings(ctx):
+    from engine.gpu.render import SceneRenderer
+
+    scene, centre = _scene_with_glass()
+    r = SceneRenderer(ctx, scene, SIZE, samples=0)
+    r.static_cache = True
+    try:
+        _aim(r, centre + (0.0, 1.6, 4.0), centre)
+        r.render_image()
+        r.render_image()
+        assert r.stats["cached"] > 0
+        r.resize(200, 100)
+        assert r.render_image().shape == (100, 200, 3) and r.stats["cached"] == 0
+        r.wireframe = True
+        r.render_image()
+        assert r.stats["cached"] == 0
+        r.wireframe = False
+        r.render_image()
+        r.invalidate_static_cache()
+        r.render_image()
+        assert r.stats["cached"] == 0
+    finally:
+        r.release()
