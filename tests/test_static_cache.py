@@ -41,15 +41,10 @@ def _aim(r, eye, centre) -> None:
     r.camera.look_at(eye, centre + (0.0, 1.0, 0.0))
 
 
-def _path(centre: np.ndarray) -> list[tuple[np.ndarray, bool]]:
-    """(eye, same as the frame before) along an orbit that stops and moves."""
-    angles = [0.0, 0.0, 0.0, 0.3, 0.6, 0.6, 0.6, 0.6, 2.8, 2.8, 3.2, 3.2]
-    out, last = [], None
-    for a in angles:
-        eye = centre + np.array([4.0 * np.sin(a), 1.6, 4.0 * np.cos(a)])
-        out.append((eye, a == last))
-        last = a
-    return out
+def _path(centre: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    """(eye, angle) along an orbit that stops and moves."""
+    angles = [0.0, 0.0, 0.0, 0.3, 0.6, 0.6, 0.6, 0.6, 0.6, 2.8, 2.8, 2.8, 3.2, 3.2]
+    return [(centre + np.array([4.0 * np.sin(a), 1.6, 4.0 * np.cos(a)]), a) for a in angles]
 
 
 @pytest.mark.parametrize("samples", [0, 4])
@@ -62,13 +57,15 @@ def test_a_cached_frame_is_a_full_draw_pixel_for_pixel(ctx, samples):
     cached.static_cache = True
     assert full.draw_list.transparent and cached.samples == full.samples
     try:
-        reused = []
-        for step, (eye, still) in enumerate(_path(centre)):
+        reused, views = [], []
+        for step, (eye, angle) in enumerate(_path(centre)):
             scene.advance(1 / 30)
             if step == 6:  # the light moves while the camera stands still
                 for r in (full, cached):
                     r.light_position = r.light_position + np.array([0.5, 0.0, 0.0])
-                still = False
+            views.append((angle, step >= 6))
+            # drawn on the first frame of a still view, kept on its second, used after
+            still = len(views) >= 3 and views[-1] == views[-2] == views[-3]
             for r in (full, cached):
                 _aim(r, eye, centre)
                 r.update()
@@ -98,7 +95,7 @@ def test_a_window_like_framebuffer_gets_the_same_pixels(ctx):
     fbos = [ctx.framebuffer([ctx.renderbuffer(SIZE, 4)], ctx.depth_renderbuffer(SIZE))
             for _ in range(2)]
     try:
-        for step, (eye, _) in enumerate(_path(centre)[:6]):
+        for step, (eye, _) in enumerate(_path(centre)[:8]):
             scene.advance(1 / 30)
             images = []
             for r, fbo in zip((full, cached), fbos, strict=True):
@@ -123,16 +120,21 @@ def test_the_cache_follows_a_resize_and_the_settings(ctx):
     r.static_cache = True
     try:
         _aim(r, centre + (0.0, 1.6, 4.0), centre)
-        r.render_image()
-        r.render_image()
+        for _ in range(3):
+            r.render_image()
         assert r.stats["cached"] > 0
         r.resize(200, 100)
         assert r.render_image().shape == (100, 200, 3) and r.stats["cached"] == 0
+        for _ in range(2):
+            r.render_image()
+        assert r.stats["cached"] > 0
         r.wireframe = True
         r.render_image()
         assert r.stats["cached"] == 0
         r.wireframe = False
-        r.render_image()
+        for _ in range(3):
+            r.render_image()
+        assert r.stats["cached"] > 0
         r.invalidate_static_cache()
         r.render_image()
         assert r.stats["cached"] == 0

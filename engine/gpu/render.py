@@ -63,6 +63,7 @@ from engine.gpu.camera import Camera
 from engine.gpu.cpu_path import CpuPath
 from engine.gpu.culling import runs
 from engine.gpu.drawlist import BufferData, Draw, build_draw_list, placement_matrix
+from engine.gpu.far_updates import FarUpdates
 from engine.gpu.lod import HYSTERESIS, THRESHOLDS_PX
 from engine.gpu.overlays import LineOverlay, line_vertices
 from engine.gpu.shaders import program
@@ -180,12 +181,23 @@ class SceneRenderer:
                                      [d for d in dl.opaque if d.vao in moving])]
             for by_state in (False, True)}
         self._num_characters = sum(len(b.characters) for b in self.batches)
+        rows, base = [], 0
+        for b in self.batches:
+            for _ in b.characters:
+                rows.append(slice(base, base + b.layout.num_slots))
+                base += b.layout.num_slots
+        #: re-skin characters small on screen every 2nd or 4th frame, staggered
+        #: (:mod:`engine.gpu.far_updates`; off by default: the viewer turns it on)
+        self.far_updates = False
+        self._far = FarUpdates(rows, [(len(b.characters), b.layout.num_vertices)
+                                      for b in self.batches])
         #: keep the opaque statics' picture (colour + depth) while the view, the light,
         #: the size and the settings stay the same, and draw only the characters and
         #: the transparent parts over it each frame: the same pixels (off by default;
         #: the viewer turns it on)
         self.static_cache = False
         self.cache = StaticCache(ctx)
+        self._last_key: tuple | None = None
         self.culling = bool(culling)
         self.lod = self._build_lod
         self.lod_thresholds = THRESHOLDS_PX
@@ -208,6 +220,11 @@ class SceneRenderer:
     def _own(self, obj):
         self._objects.append(obj)
         return obj
+
+    @property
+    def far_skipped(self) -> int:
+        """Character updates :attr:`far_updates` has left out so far."""
+        return self._far.skipped
 
     @property
     def reanchor_every(self) -> int | None:
@@ -277,20 +294,31 @@ class SceneRenderer:
             form = "absolute"
         # Only an absolute GPU pose may leave out what the frame does not draw: the
         # incremental form and the CPU path read or write every vertex.
-        drawn_only = form == "absolute" and self.skinning == "gpu" and self.skin_drawn_only
-        if not drawn_only:
+        gpu_absolute = form == "absolute" and self.skinning == "gpu"
+        drawn_only = gpu_absolute and self.skin_drawn_only
+        far = gpu_absolute and self.far_updates
+        if not (drawn_only or far):
             skin.set_needed(None)
         self._lookahead = None
         applied: Form = form
         for applied in self._stream.frame(skin.palette_views(), form):
-            if drawn_only:  # the absolute form: one step, the pose itself
-                self._pose_palettes = skin.palette_staging
+            if drawn_only or far:  # the absolute form: one step, the pose itself
+                staging = self._pose_palettes = skin.palette_staging
                 view = self._view()
-                visible, level = self.visibility.look(view, self._settings(),
-                                                      self._pose_palettes, commit=False)
-                skin.set_needed(self._needs(visible, level))
-                # what draw() would compute again for the same view and settings
-                self._lookahead = (self._view_key(view), visible, level)
+                keep = None
+                if far:  # characters small on screen keep their last pose this frame
+                    heights = self.visibility.projected_heights(view, staging)
+                    keep = self._far.hold(staging, heights[:self._far.num])
+                if drawn_only:
+                    visible, level = self.visibility.look(view, self._settings(), staging,
+                                                          commit=False)
+                    need = self._needs(visible, level)
+                    # what draw() would compute again for the same view and settings
+                    self._lookahead = (self._view_key(view), visible, level)
+                else:
+                    need = [np.full(len(b.characters), b.layout.num_vertices, np.int64)
+                            for b in self.batches]
+                skin.set_needed(need if keep is None else self._far.leave_out(need, keep))
             self._skin_with(applied)
         if applied == "absolute":
             self._pose_palettes = skin.palette_staging
@@ -323,10 +351,19 @@ class SceneRenderer:
                                      self.draw_list.level_need)
 
     def _complete(self) -> None:
-        """Skin every vertex when the last dispatch left some out (before a read-back)."""
-        if self.skin is not None and self.skin.partial:
-            self.skin.set_needed(None)
-            self.skin.dispatch("absolute")  # the staging holds the absolute pose then
+        """Skin every vertex at the current pose when the last dispatch left some out or
+        kept far characters at an older one (before a read-back)."""
+        skin = self.skin
+        if skin is None or not (skin.partial or self._far.behind.any()):
+            return
+        if self._far.behind.any():  # the staging holds older rows for those
+            for batch, view in zip(self.batches, skin.palette_views(), strict=True):
+                batch.palettes(view)
+            skin.upload_palettes()
+        skin.set_needed(None)
+        skin.dispatch("absolute")  # the staging holds the absolute pose then
+        self._far.skinned(skin.palette_staging, None)
+        self._pose_palettes = skin.palette_staging
 
     def _skin_with(self, form: Form) -> None:
         skin = self.skin
@@ -336,10 +373,14 @@ class SceneRenderer:
             skin.dispatch(form)
             if self._cpu is not None:
                 self._cpu.current = False
-            return
-        if self._cpu is None:
-            self._cpu = CpuPath(skin, self.batches)
-        self._cpu.run(form)
+        else:
+            if self._cpu is None:
+                self._cpu = CpuPath(skin, self.batches)
+            self._cpu.run(form)
+        if form == "absolute":
+            self._far.skinned(skin.palette_staging, skin.needed)
+        else:
+            self._far.forget()
 
     def apply_scene_view(self, scene: SkinnableScene) -> bool:
         """Start from the camera and light a scene file gives (``[camera]``,
@@ -463,6 +504,7 @@ class SceneRenderer:
             if any((n > h).any() for n, h in zip(need, have, strict=True)):
                 skin.set_needed([np.maximum(n, h) for n, h in zip(need, have, strict=True)])
                 skin.dispatch("absolute")
+                self._far.skinned(skin.palette_staging, skin.needed)
         return visible, level
 
     def _begin(self, fbo: moderngl.Framebuffer, viewport: bool) -> None:
@@ -526,15 +568,23 @@ class SceneRenderer:
         own = framebuffer is None
         fbo = self.targets.pair()[0] if framebuffer is None else framebuffer
         cached = 0
-        composed = self.static_cache and not own and tuple(fbo.size) == self.size
-        if not self.static_cache or (not own and not composed):
+        samples = self.samples if own else int(fbo.samples)
+        key = self._cache_key(view, level, samples) if self.static_cache else None
+        # Cache only once the view has stood still for a frame: while it moves, a cache
+        # would be drawn every frame and never used.
+        use = key is not None and (own or tuple(fbo.size) == self.size) and (
+            key == self.cache.key or key == self._last_key)
+        self._last_key = key
+        composed = use and not own
+        if key is not None:  # made at the first frame, so their count stays the same
+            cache = self.cache.target(self.size, samples)
+            if not own:
+                self.cache.compose(self.size, samples)
+        if not use:
             self._begin(fbo, not own)
             drawn, draws = self._pass([statics, characters], visible, view, True)
         else:
-            samples = self.samples if own else int(fbo.samples)
-            key = self._cache_key(view, level, samples)
             drawn = draws = 0
-            cache = self.cache.target(self.size, samples)
             if self.cache.key != key:
                 self._begin(cache, False)
                 drawn, draws = self._pass([statics], visible, view, False)
