@@ -37,13 +37,23 @@ def register(subparsers) -> None:
                    help="close the window after S seconds")
     p.add_argument("--lod", choices=("on", "off"), default="on",
                    help="fewer triangles for far characters (default on)")
+    p.add_argument("--static-cache", choices=("on", "off"), default="on",
+                   help="keep the static models' picture while the camera and the light "
+                        "stand still, draw only what moves over it (the same pixels; "
+                        "default on)")
+    p.add_argument("--far-updates", choices=("on", "off"), default="on",
+                   help="re-pose and re-skin characters under 100 pixels tall every 2nd "
+                        "frame, under 40 every 4th, staggered (their motion is steppier; "
+                        "default on)")
     p.add_argument("--dynamic-resolution", action="store_true",
                    help="draw smaller and scale up while frames miss their budget (the title "
                         "shows the scale)")
     p.add_argument("--report", action="store_true",
-                   help="at the end print JSON: frames, resident memory and live GL objects "
-                        "after the first frame and at the end, GL error, FPS and triangles drawn "
-                        "of submitted (for long-run checks)")
+                   help="at the end print JSON: frames, FPS (and the mean after the first "
+                        "frame), which techniques were active (culling, LOD, static cache and "
+                        "the frames that reused it, far updates and the updates they left out, "
+                        "...), resident memory and live GL objects after the first frame and at "
+                        "the end, GL error, triangles drawn of submitted")
     p.set_defaults(func=run)
 
 
@@ -64,7 +74,9 @@ def run(args: argparse.Namespace) -> int:
     print("gpuskin view: H lists the keys", file=sys.stderr)
     with Viewer(scene, size=args.size, title="gpuskin view", fps_limit=args.fps_limit,
                 screenshot_dir=args.screenshot_dir, out=sys.stdout, lod=args.lod == "on",
-                dynamic_resolution=args.dynamic_resolution) as viewer:
+                dynamic_resolution=args.dynamic_resolution,
+                static_cache=args.static_cache == "on",
+                far_updates=args.far_updates == "on") as viewer:
         viewer.run(args.frames, max_seconds=args.seconds)
         report = viewer.report()
     if args.report:

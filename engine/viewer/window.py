@@ -147,6 +147,10 @@ class Viewer:
         dynamic_resolution: when a frame misses the FPS limit's budget (60 fps when
             unlimited), draw the next ones smaller and scale them up; the title
             shows the scale while it is below 1.
+        static_cache: keep the static models' picture while the view and the light
+            stand still and draw only what moves over it (the same pixels).
+        far_updates: re-pose and re-skin characters that are small on screen every
+            2nd or 4th frame, staggered (see ``SceneRenderer.far_updates``).
         out: where ``H`` prints the key list and screenshots their paths (the
             CLI passes stdout); None prints nothing.
     """
@@ -165,6 +169,8 @@ class Viewer:
         out: TextIO | None = None,
         lod: bool = True,
         dynamic_resolution: bool = False,
+        static_cache: bool = True,
+        far_updates: bool = True,
     ) -> None:
         if len(size) != 2 or min(size) <= 0:
             raise ValueError(f"size must be (width, height) > 0, got {size!r}")
@@ -175,6 +181,10 @@ class Viewer:
         self.out = out
         self.frames = 0
         self.lod = bool(lod)
+        self.static_cache = bool(static_cache)
+        self.far_updates = bool(far_updates)
+        self._cached_frames = 0
+        self._first_frame_end = 0.0
         self.dynamic = DynamicResolution() if dynamic_resolution else None
         self._rss_start = resident_memory()
         self._gl_objects_start: dict[str, int] = {}
@@ -249,6 +259,8 @@ class Viewer:
         fb = self._fb_size = self.framebuffer_size
         self._gl.screen.viewport = (0, 0, *fb)
         self._renderer = SceneRenderer(self._gl, self.scene, fb, lod=self.lod)
+        self._renderer.static_cache = self.static_cache
+        self._renderer.far_updates = self.far_updates
         # Aim at the pose the first frame shows (the renderer aims at the rest
         # pose, where a BVH's root often is not: CMU files stand at y = 0 in
         # the rest pose and walk at hip height).
@@ -458,8 +470,10 @@ class Viewer:
                     print(f"gpuskin view: {exc}", file=self.out or sys.stderr, flush=True)
             self._draw_hud()
             glfw.swap_buffers(self._window)
+            self._cached_frames += self._r.stats.get("cached", 0) > 0
         self.frames += 1
         if self.frames == 1:
+            self._first_frame_end = self._clock()
             # The baseline of a long run: after the first frame, when the
             # context, the renderer and the driver's caches all exist.
             self._rss_start = resident_memory()
@@ -593,11 +607,23 @@ class Viewer:
     def report(self) -> dict:
         """Frames run, seconds open (on the viewer's clock), resident memory (bytes)
         and live GL objects after the first frame and now, the pending GL error."""
-        stats = self._r.stats
+        r = self._r
+        stats = r.stats
+        now = self._clock()
+        after_first = now - self._first_frame_end if self.frames > 1 else 0.0
         return {
             "frames": self.frames,
-            "seconds": self._clock() - self._started,
+            "seconds": now - self._started,
             "fps": self._meter.fps,
+            # frames after the first (which builds the caches) over their time
+            "fps_mean": (self.frames - 1) / after_first if after_first > 0 else 0.0,
+            "techniques": {
+                "culling": r.culling, "lod": r.lod, "skin_drawn_only": r.skin_drawn_only,
+                "shader_variants": r.shader_variants,
+                "static_cache": r.static_cache, "static_cache_frames": self._cached_frames,
+                "far_updates": r.far_updates, "far_updates_skipped": r.far_skipped,
+                "dynamic_resolution": self.dynamic is not None,
+            },
             "triangles_drawn": stats["drawn"],
             "triangles_submitted": stats["submitted"],
             "lod": self.lod,
