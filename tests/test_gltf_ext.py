@@ -219,3 +219,154 @@ def test_cli_refuses_malformed_extension_data_in_one_line(tmp_path, capsys) -> N
     err = capsys.readouterr().err
     assert err.startswith(f"{path}:") and err.count("\n") == 1
     json.loads(path.read_text())
+
+
+# ---------------------------------------------------------------- morph targets
+
+
+def morph_doc(tmp_path) -> tuple[dict, bytes]:
+    """two_bone_doc with two morph targets on the skinned mesh (POSITION and NORMAL
+    deltas on both primitives, which share their accessors), default weights, a
+    LINEAR weights animation and a texture transform: the new reader paths at once."""
+    doc, blob, _ = two_bone_doc(tmp_path)
+    prim = doc["meshes"][0]["primitives"][0]
+    n = doc["accessors"][prim["attributes"]["POSITION"]]["count"]
+    rng = np.random.default_rng(7)
+    parts = [rng.uniform(-0.3, 0.3, (n, 3)).astype(np.float32) for _ in range(4)]
+    times = np.array([0.0, 0.5, 1.0], np.float32)
+    wts = np.array([[0.0, 1.0], [0.5, 0.25], [1.0, -0.5]], np.float32)
+    extra = b"".join(p.tobytes() for p in parts) + times.tobytes() + wts.tobytes()
+    d = json.loads(json.dumps(doc))
+    first = len(d["accessors"])
+    at = len(blob)
+    for p in parts:
+        d["bufferViews"].append({"buffer": 0, "byteOffset": at, "byteLength": p.nbytes})
+        d["accessors"].append({"bufferView": len(d["bufferViews"]) - 1, "componentType": 5126,
+                               "count": n, "type": "VEC3"})
+        at += p.nbytes
+    for arr, kind in ((times, "SCALAR"), (wts, "SCALAR")):
+        d["bufferViews"].append({"buffer": 0, "byteOffset": at, "byteLength": arr.nbytes})
+        d["accessors"].append({"bufferView": len(d["bufferViews"]) - 1, "componentType": 5126,
+                               "count": arr.size, "type": kind})
+        at += arr.nbytes
+    d["accessors"][first + 4].update(min=[0.0], max=[1.0])
+    targets = [{"POSITION": first, "NORMAL": first + 1},
+               {"POSITION": first + 2, "NORMAL": first + 3}]
+    for p in d["meshes"][0]["primitives"]:
+        p["targets"] = targets
+    d["meshes"][0]["weights"] = [0.25, 0.5]
+    d["meshes"][0]["extras"] = {"targetNames": ["smile", "blink"]}
+    d["animations"][0]["samplers"].append({"input": first + 4, "output": first + 5})
+    d["animations"][0]["channels"].append({"sampler": len(d["animations"][0]["samplers"]) - 1,
+                                           "target": {"node": 3, "path": "weights"}})
+    d["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]["extensions"] = {
+        "KHR_texture_transform": {"offset": [0.1, 0.2], "rotation": 0.3, "scale": [2, 3]}}
+    d["extensionsUsed"] = ["KHR_texture_transform"]
+    d["buffers"][0]["byteLength"] = at
+    return d, blob + extra
+
+
+def test_morph_targets_are_read_with_names_defaults_and_animation(tmp_path) -> None:
+    doc, blob = morph_doc(tmp_path)
+    asset = parse_gltf(broken(doc, blob, lambda d: None), source="m.gltf")
+    m = asset.morph
+    assert m is not None and m.names == ("smile", "blink")
+    assert m.positions.shape == (2, asset.model.num_vertices, 3)
+    np.testing.assert_array_equal(m.default_weights, [0.25, 0.5])
+    np.testing.assert_allclose(asset.morph_weights(), [0.25, 0.5])
+    np.testing.assert_allclose(asset.morph_weights(asset.clips[0], 0.75), [0.75, -0.125])
+    np.testing.assert_allclose(asset.morph_weights(asset.clips[0], 5.0), [1.0, -0.5])
+    # the second mesh (no targets) has zero deltas
+    n = doc["accessors"][doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"]]["count"]
+    assert not m.positions[:, 2 * n:].any() and m.positions[:, :2 * n].any()
+
+
+def test_animated_morph_cube_bakes_as_the_spec_says() -> None:
+    """Khronos' AnimatedMorphCube, read here by json and numpy: the posed vertex is
+    ``W_node (p + sum_t w_t(t) dp_t)`` with the weights interpolated linearly."""
+    from engine.commands.bake import bake_gltf
+
+    path = DATA / "morph" / "AnimatedMorphCube.gltf"
+    ref = Ref(path)
+    [(node, prim)] = ref.primitives()
+    p = ref.accessor(prim["attributes"]["POSITION"])
+    deltas = np.array([ref.accessor(t["POSITION"]) for t in prim["targets"]])
+    smp = ref.doc["animations"][0]["samplers"][0]
+    times = ref.accessor(smp["input"])[:, 0]
+    keys = ref.accessor(smp["output"]).reshape(len(times), -1)
+    world = ref.world(node, {})
+    baked = bake_gltf(str(path), (0, 127, 7), 30)
+    moved = 0.0
+    for f, t in enumerate(baked["times"]):
+        w = np.array([np.interp(t, times, keys[:, k]) for k in range(keys.shape[1])])
+        want = (world @ np.c_[p + np.tensordot(w, deltas, 1), np.ones(len(p))].T).T[:, :3]
+        size = np.ptp(want, axis=0).max()
+        assert np.abs(baked["positions"][f] - want).max() <= 1e-5 * size, f
+        moved = max(moved, float(np.abs(baked["positions"][f] - baked["positions"][0]).max()))
+    assert moved > 0.5  # the targets move it (the cube is 2 units wide)
+
+
+def test_quantized_morph_cube_morphs_like_the_original() -> None:
+    """gltfpack's quantised deltas and 8-bit weights: the same cube to the weights' step
+    (two targets, each weight to 1/255, times the largest delta, 1.9 units: 1.5e-2; the
+    cube is 2 units wide)."""
+    from engine.commands.bake import bake_gltf
+
+    a = bake_gltf(str(DATA / "morph" / "AnimatedMorphCube.gltf"), (0, 127, 9), 30)
+    b = bake_gltf(str(DATA / "morph" / "AnimatedMorphCube_q.glb"), (0, 127, 9), 30)
+    for f in range(a["positions"].shape[0]):
+        d = cKDTree(a["positions"][f]).query(b["positions"][f])[0]
+        assert d.max() <= 1.5e-2, f
+
+
+@pytest.mark.parametrize("mutate, message", [
+    (lambda d: d["meshes"][0]["primitives"][0]["targets"][0].update(POSITION=0),
+     None),  # accessor 0 is the VEC3 positions: a valid count, accepted
+    (lambda d: d["meshes"][0]["primitives"][0]["targets"][1].update(POSITION=5),
+     "morph target 1 POSITION must be VEC3"),
+    (lambda d: d["meshes"][0].update(weights=[1.0]), "weights: 1 of them for 2 morph targets"),
+    (lambda d: d["meshes"][0]["primitives"][1].update(
+        targets=d["meshes"][0]["primitives"][1]["targets"][:1]),
+     "1 morph targets, primitive 0 of the mesh has 2"),
+    (lambda d: d["nodes"][3].update(weights=["a", 2]), "weights: expected an array of numbers"),
+    (lambda d: d["meshes"][0]["primitives"][0].update(targets={}), "targets must be an array"),
+    (lambda d: d["meshes"][0]["primitives"][0]["targets"].__setitem__(0, 3),
+     "morph target 0 must be an object"),
+])
+def test_morph_targets_with_wrong_shapes_are_refused(tmp_path, mutate, message) -> None:
+    doc, blob = morph_doc(tmp_path)
+    data = broken(doc, blob, mutate)
+    if message is None:
+        parse_gltf(data, source="m.gltf")
+        return
+    with pytest.raises(ParseError, match=message):
+        parse_gltf(data, source="m.gltf")
+
+
+def test_morph_targets_with_a_wrong_vertex_count_are_refused(tmp_path, capsys) -> None:
+    from engine.cli import main
+
+    doc, blob = morph_doc(tmp_path)
+
+    def short(d: dict) -> None:
+        acc = d["meshes"][0]["primitives"][0]["targets"][0]["POSITION"]
+        d["accessors"][acc]["count"] -= 1
+
+    path = tmp_path / "short.gltf"
+    path.write_bytes(broken(doc, blob, short))
+    with pytest.raises(ParseError, match="morph target 0 POSITION has 11 deltas, the "
+                                         "primitive has 12 vertices"):
+        load_gltf(path)
+    assert main(["info", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_weights_animation_with_the_wrong_output_count_is_refused(tmp_path) -> None:
+    doc, blob = morph_doc(tmp_path)
+
+    def cut(d: dict) -> None:
+        d["accessors"][-1]["count"] = 5
+
+    with pytest.raises(ParseError, match="weights: 5 outputs for 3 keys of 2 morph targets"):
+        parse_gltf(broken(doc, blob, cut), source="m.gltf")

@@ -97,11 +97,24 @@ def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
     pal = np.tile(np.eye(4, dtype=np.float32), (len(times), p + 1, 1, 1))
     for f, t in enumerate(times):
         pal[f, :p] = asset.skin_matrices(clip, float(t) + (clip.start if clip else 0.0))
-    sk = WeightedSkinner(layout, len(times), "dqs" if skin == "dqs" else "lbs",
-                         name=os.path.basename(path))
-    sk.skin(pal)
-    return {"positions": np.ascontiguousarray(sk.positions),
-            "normals": np.ascontiguousarray(sk.normals),
+    method = "dqs" if skin == "dqs" else "lbs"
+    if asset.morph is not None:  # morph targets: each frame's own morphed rest pose
+        from engine.skinning.morph import morphed_layout
+
+        positions = np.empty((len(times), layout.num_vertices, 3), np.float32)
+        normals = np.empty_like(positions)
+        for f, t in enumerate(times):
+            weights = asset.morph_weights(clip, float(t) + (clip.start if clip else 0.0))
+            sk = WeightedSkinner(morphed_layout(layout, asset.morph, weights), 1, method,
+                                 name=os.path.basename(path))
+            sk.skin(pal[f:f + 1])
+            positions[f], normals[f] = sk.positions[0], sk.normals[0]
+    else:
+        sk = WeightedSkinner(layout, len(times), method, name=os.path.basename(path))
+        sk.skin(pal)
+        positions, normals = sk.positions, sk.normals
+    return {"positions": np.ascontiguousarray(positions),
+            "normals": np.ascontiguousarray(normals),
             "rest_positions": layout.rest_positions.copy(),
             "triangles": layout.triangles.copy(), "times": times}
 

@@ -9,9 +9,15 @@ the compute pass blend that list alone.
 
 from __future__ import annotations
 
+import dataclasses
+from typing import TypeVar
+
 import numpy as np
 
 from engine.asset import MorphTargets
+from engine.skinning.layout import SkinLayout
+
+L = TypeVar("L", bound=SkinLayout)
 
 #: Weights whose magnitude is at or below this are treated as 0 (not blended).
 ZERO_WEIGHT = 0.0
@@ -65,3 +71,16 @@ def apply_morph(positions: np.ndarray, normals: np.ndarray, morph: MorphTargets 
         ln = np.linalg.norm(n, axis=1, keepdims=True)
         n = np.where(ln > 1e-12, n / np.where(ln > 1e-12, ln, 1.0), n).astype(np.float32)
     return p, n
+
+
+def morphed_layout(layout: L, morph: MorphTargets | None, weights: np.ndarray) -> L:
+    """``layout`` with its rest pose morphed by ``weights`` (T,) (the deltas follow the
+    layout's ``vertex_source``); ``layout`` itself when no weight is active."""
+    if morph is None or active_targets(check_weights(morph, weights))[0].size == 0:
+        return layout
+    src = layout.vertex_source
+    sub = MorphTargets(names=morph.names, positions=morph.positions[:, src],
+                       normals=None if morph.normals is None else morph.normals[:, src],
+                       default_weights=morph.default_weights)
+    p, n = apply_morph(layout.rest_positions, layout.rest_normals, sub, weights)
+    return dataclasses.replace(layout, rest_positions=p, rest_normals=n)
