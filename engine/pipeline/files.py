@@ -7,7 +7,8 @@ side), an OBJ with no BVH a static model, a BVH with no OBJ plays on a generated
 mesh, and a glTF file is a character playing its own animations (or the BVHs,
 retargeted by joint name).
 
-What a file is comes from its extension, in one place: :func:`kind_of`.
+What a file is comes from its extension through the loader registry
+(:mod:`engine.formats.registry`), in one place: :func:`kind_of`.
 """
 
 from __future__ import annotations
@@ -29,23 +30,36 @@ if TYPE_CHECKING:
 
 FileRole = Literal["scene", "model", "motion", "asset", "materials"]
 
-#: Extension -> what the file is (until every format reads through one loader registry).
-_KINDS: dict[str, FileRole] = {
-    ".toml": "scene", ".obj": "model", ".bvh": "motion", ".gltf": "asset", ".glb": "asset",
-    ".mtl": "materials",
-}
+#: Formats of the loader registry that carry less than a whole asset: an OBJ is a mesh
+#: (a model characters are built from), a BVH a skeleton and its motion. Every other
+#: format the registry reads (glTF, GLB, and any added later) is an ``asset``: meshes
+#: with their own skins and animations.
+_PARTIAL: dict[str, FileRole] = {".obj": "model", ".bvh": "motion"}
+#: Files that are not assets: scene files and MTL libraries.
+_OTHER: dict[str, FileRole] = {".toml": "scene", ".mtl": "materials"}
 
 
 def kind_of(path: str | os.PathLike[str]) -> FileRole | None:
     """What ``path`` holds by its extension (any letter case): a ``scene`` file, a
     ``model`` (OBJ), a ``motion`` (BVH), an ``asset`` with its own skin and animations
-    (glTF), ``materials`` (MTL), or None for an extension gpuskin does not read."""
-    return _KINDS.get(os.path.splitext(os.fspath(path))[1].lower())
+    (every other format of the loader registry, :mod:`engine.formats.registry`),
+    ``materials`` (MTL), or None for an extension gpuskin does not read."""
+    from engine.formats.registry import LOADERS
+
+    ext = os.path.splitext(os.fspath(path))[1].lower()
+    if ext in _OTHER:
+        return _OTHER[ext]
+    if ext in LOADERS:
+        return _PARTIAL.get(ext, "asset")
+    return None
 
 
 def extensions(*kinds: FileRole) -> tuple[str, ...]:
-    """The extensions of files of ``kinds`` (all kinds when none is given)."""
-    return tuple(ext for ext, k in _KINDS.items() if not kinds or k in kinds)
+    """The extensions of files of ``kinds`` (all kinds when none is given), sorted."""
+    from engine.formats.registry import LOADERS
+
+    every = sorted({*LOADERS, *_OTHER})
+    return tuple(ext for ext in every if not kinds or kind_of("x" + ext) in kinds)
 
 
 def parse_unit_scale(value: float | str) -> float | str:
@@ -122,7 +136,8 @@ def scene_from_files(files: Sequence[str | os.PathLike[str]], *, unit_scale: flo
     other = [f for k, fs in by_kind.items() if k not in ("model", "motion", "asset")
              for f in fs]
     if other:
-        raise GpuskinError(f"{other[0]}: not a .toml, .obj or .bvh file, nor a .gltf or .glb")
+        raise GpuskinError(f"{other[0]}: not a scene file (.toml) nor a model or motion file "
+                           f"({', '.join(extensions('model', 'motion', 'asset'))})")
     objs, bvhs, gltfs = (by_kind.get(k, []) for k in ("model", "motion", "asset"))
     from engine.scene import Scene
 
