@@ -17,9 +17,7 @@ import the GPU layer when first asked for.
 format-neutral :class:`engine.asset.Asset`.
 """
 
-from __future__ import annotations
-
-from typing import TYPE_CHECKING, Any
+import typing as _typing
 
 from engine.formats import (
     GpuskinError,
@@ -40,7 +38,7 @@ from engine.formats.registry import load
 from engine.scene import CpuSceneSkinner, Placement, Scene
 from engine.scenefile import load_scene
 
-if TYPE_CHECKING:
+if _typing.TYPE_CHECKING:
     from engine.gpu.context import create_headless
     from engine.gpu.render import SceneRenderer
 
@@ -50,7 +48,7 @@ __version__ = "0.2.0"
 _LAZY = {"SceneRenderer": "engine.gpu.render", "create_headless": "engine.gpu.context"}
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'engine' has no attribute {name!r}")
@@ -84,3 +82,8 @@ __all__ = [
     "parse_mtl",
     "parse_obj",
 ]
+
+
+def __dir__() -> list[str]:
+    # The public names only: not the subpackages imported on the way, nor helpers.
+    return sorted(__all__)

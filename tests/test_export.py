@@ -32,7 +32,7 @@ def part_order(model) -> np.ndarray:
 
 
 def reopened(path: Path, frames: tuple[int, int, int], fps: float) -> dict:
-    from engine.commands.bake import bake_gltf
+    from engine.pipeline.bake import bake_gltf
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -50,8 +50,8 @@ def export(args: list[str], out: Path) -> None:
 def test_obj_and_bvh_export_reopens_with_the_baked_vertices(demo_files, tmp_path, skin,
                                                             suffix) -> None:
     from engine.commands._scene_args import scene_from_args
-    from engine.commands.bake import bake_scene
-    from engine.commands.export import _layout_model
+    from engine.pipeline.bake import bake_scene
+    from engine.pipeline.export import _layout_model
 
     files = [str(demo_files / "alex.obj"), str(demo_files / "walk.bvh")]
     out = tmp_path / f"alex{suffix}"

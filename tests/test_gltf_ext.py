@@ -34,7 +34,7 @@ def test_gltfpack_quantized_figure_poses_like_the_original() -> None:
     """gltfpack's default output (14-bit positions, 8-bit normals and weights, the
     dequantisation folded into the inverse bind matrices, animation resampled) poses
     like the float file to its quantisation step."""
-    from engine.commands.bake import bake_gltf
+    from engine.pipeline.bake import bake_gltf
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -284,7 +284,7 @@ def test_morph_targets_are_read_with_names_defaults_and_animation(tmp_path) -> N
 def test_animated_morph_cube_bakes_as_the_spec_says() -> None:
     """Khronos' AnimatedMorphCube, read here by json and numpy: the posed vertex is
     ``W_node (p + sum_t w_t(t) dp_t)`` with the weights interpolated linearly."""
-    from engine.commands.bake import bake_gltf
+    from engine.pipeline.bake import bake_gltf
 
     path = DATA / "morph" / "AnimatedMorphCube.gltf"
     ref = Ref(path)
@@ -310,7 +310,7 @@ def test_quantized_morph_cube_morphs_like_the_original() -> None:
     """gltfpack's quantised deltas and 8-bit weights: the same cube to the weights' step
     (two targets, each weight to 1/255, times the largest delta, 1.9 units: 1.5e-2; the
     cube is 2 units wide)."""
-    from engine.commands.bake import bake_gltf
+    from engine.pipeline.bake import bake_gltf
 
     a = bake_gltf(str(DATA / "morph" / "AnimatedMorphCube.gltf"), (0, 127, 9), 30)
     b = bake_gltf(str(DATA / "morph" / "AnimatedMorphCube_q.glb"), (0, 127, 9), 30)
