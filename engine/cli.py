@@ -19,7 +19,7 @@ import warnings
 from engine.formats.errors import GpuskinError, LoadWarning, one_line
 
 #: Subcommand modules under engine.commands, in the order ``--help`` lists them.
-COMMANDS = ("demo", "view", "render", "check", "info", "bench", "batch", "bake")
+COMMANDS = ("demo", "view", "render", "check", "info", "bench", "batch", "bake", "retarget")
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
