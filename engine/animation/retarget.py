@@ -456,7 +456,7 @@ def retarget(src: Posed, target: Skeleton, *,
     # a bone straight to its tip points along the source's (whose own path may bend)
     for r in common:
         tip = tips[r]
-        if tip is None or int(target.parents[tr[tip]]) != tr[r]:
+        if tip is None or int(target.parents[tr[tip]]) != tr[r] or not correct_rest:
             continue
         j = tr[r]
         local_dir = t_rest_r[j].T @ (t_rest_p[tr[tip]] - t_rest_p[j])
@@ -473,7 +473,7 @@ def retarget(src: Posed, target: Skeleton, *,
             continue
         tpath = rigs.path_between(target.parents, tr[r], tr[tip])
         spath = rigs.path_between(src.skeleton.parents, sr[r], sr[tip])
-        if tpath is None or spath is None or len(tpath) <= 2:
+        if tpath is None or spath is None or len(tpath) <= 2 or not correct_rest:
             continue
         inner = tpath[1:-1]
         if any(j in goal_world for j in inner):
