@@ -35,6 +35,9 @@ from typing import Any
 
 import numpy as np
 
+from engine.asset import Asset, JointTrack, MorphTargets, Skeleton, SkinnedMesh, quat
+from engine.asset import Clip as AssetClip
+from engine.formats import gltf_ext
 from engine.formats.errors import LoadWarning, ParseError
 from engine.formats.model import (
     CLAMP_TO_EDGE,
@@ -81,7 +84,8 @@ class Channel:
 
     Attributes:
         node: the node index.
-        path: ``"translation"``, ``"rotation"`` (quaternion xyzw) or ``"scale"``.
+        path: ``"translation"``, ``"rotation"`` (quaternion (w, x, y, z): the file's
+            (x, y, z, w) reordered at load) or ``"scale"``.
         interpolation: ``"LINEAR"``, ``"STEP"`` or ``"CUBICSPLINE"``.
         times: (K,) float64 key times in seconds, increasing.
         values: (K, C) float64 key values; for CUBICSPLINE (K, 3, C): in-tangent,
@@ -120,7 +124,7 @@ class GltfAsset:
         node_names: (N,) names (``node<i>`` where the file has none).
         node_parents: (N,) int32, parent node, -1 for a root.
         node_order: (N,) int32 node indices, parents before children.
-        rest_translation, rest_rotation, rest_scale: (N, 3), (N, 4) xyzw, (N, 3)
+        rest_translation, rest_rotation, rest_scale: (N, 3), (N, 4) (w, x, y, z), (N, 3)
             float64 rest TRS (identity where the node has a matrix).
         node_matrix: (N, 4, 4) float64 the node's ``matrix`` (identity when absent).
         has_matrix: (N,) bool.
@@ -148,6 +152,21 @@ class GltfAsset:
     clips: list[Clip] = field(default_factory=list)
     skins: int = 0
     source: str = "<gltf>"
+    morph: MorphTargets | None = None
+    morph_nodes: dict[int, tuple[int, int]] = field(default_factory=dict)
+
+    def morph_weights(self, clip: Clip | None = None, time: float = 0.0) -> np.ndarray:
+        """(T,) float64 weight of every morph target (:attr:`morph`) at ``time``: the
+        defaults, overridden by ``clip``'s ``weights`` channels."""
+        if self.morph is None:
+            return np.zeros(0)
+        w = np.array(self.morph.default_weights, np.float64)
+        if clip is not None:
+            for ch in clip.channels:
+                if ch.path == "weights" and ch.node in self.morph_nodes:
+                    first, count = self.morph_nodes[ch.node]
+                    w[first:first + count] = sample_channel(ch, time)
+        return w
 
     @property
     def num_nodes(self) -> int:
@@ -164,7 +183,7 @@ class GltfAsset:
         s = self.rest_scale.copy()
         if clip is not None:
             for ch in clip.channels:
-                if self.has_matrix[ch.node]:
+                if ch.path == "weights" or self.has_matrix[ch.node]:
                     continue
                 v = sample_channel(ch, time)
                 {"translation": t, "rotation": r, "scale": s}[ch.path][ch.node] = v
@@ -191,45 +210,16 @@ class GltfAsset:
 # ------------------------------------------------------------------ maths
 
 
-def quat_matrices(q: np.ndarray) -> np.ndarray:
-    """(..., 4) xyzw quaternions (normalised here) -> (..., 3, 3) rotation matrices."""
-    q = np.asarray(q, np.float64)
-    n = np.linalg.norm(q, axis=-1, keepdims=True)
-    q = q / np.where(n > 0, n, 1.0)
-    x, y, z, w = (q[..., i] for i in range(4))
-    out = np.empty(q.shape[:-1] + (3, 3))
-    out[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    out[..., 0, 1] = 2 * (x * y - z * w)
-    out[..., 0, 2] = 2 * (x * z + y * w)
-    out[..., 1, 0] = 2 * (x * y + z * w)
-    out[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    out[..., 1, 2] = 2 * (y * z - x * w)
-    out[..., 2, 0] = 2 * (x * z - y * w)
-    out[..., 2, 1] = 2 * (y * z + x * w)
-    out[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return out
-
-
 def trs_matrices(t: np.ndarray, r: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """(..., 4, 4) ``T @ R @ S`` from (..., 3) translations, (..., 4) xyzw, (..., 3) scales."""
+    """(..., 4, 4) ``T @ R @ S`` from (..., 3) translations, (..., 4) (w, x, y, z)
+    quaternions (normalised here) and (..., 3) scales."""
     t = np.asarray(t, np.float64)
     out = np.zeros(t.shape[:-1] + (4, 4))
-    out[..., :3, :3] = quat_matrices(r) * np.asarray(s, np.float64)[..., None, :]
+    scale = np.asarray(s, np.float64)[..., None, :]
+    out[..., :3, :3] = quat.to_matrices(quat.normalize(r)) * scale
     out[..., :3, 3] = t
     out[..., 3, 3] = 1.0
     return out
-
-
-def _slerp(a: np.ndarray, b: np.ndarray, u: float) -> np.ndarray:
-    d = float(np.dot(a, b))
-    if d < 0.0:
-        b, d = -b, -d
-    if d > 0.9995:
-        q = a + u * (b - a)
-    else:
-        th = np.arccos(min(d, 1.0))
-        q = (np.sin((1 - u) * th) * a + np.sin(u * th) * b) / np.sin(th)
-    return q / np.linalg.norm(q)
 
 
 def sample_channel(ch: Channel, time: float) -> np.ndarray:
@@ -259,8 +249,7 @@ def sample_channel(ch: Channel, time: float) -> np.ndarray:
             v = v / max(float(np.linalg.norm(v)), 1e-30)
         return np.asarray(v, np.float64)
     if ch.path == "rotation":
-        return _slerp(np.asarray(ch.values[k], np.float64),
-                      np.asarray(ch.values[k + 1], np.float64), u)
+        return quat.normalize(quat.slerp(ch.values[k], ch.values[k + 1], u))
     return (1 - u) * ch.values[k] + u * ch.values[k + 1]
 
 
@@ -434,6 +423,10 @@ def _buffers(doc: _Doc, base_dir: str | None, blob: bytes | None) -> list[bytes]
         length = doc.integer(path, buf, "byteLength")
         uri = buf.get("uri")
         if uri is None:
+            ext = buf.get("extensions")
+            if isinstance(ext, dict) and any(k in ext for k in gltf_ext.MESHOPT):
+                name = next(k for k in gltf_ext.MESHOPT if k in ext)
+                raise doc.error(path, gltf_ext.REFUSED[name])
             if blob is None or i != 0:
                 raise doc.error(path, f"buffers[{i}] has no uri and there is no GLB BIN chunk")
             data = blob
@@ -592,7 +585,7 @@ def _nodes(doc: _Doc) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray, np
     names: list[str] = []
     parents = np.full(n, -1, np.int32)
     t = np.zeros((n, 3))
-    r = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+    r = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
     s = np.ones((n, 3))
     mat = np.tile(np.eye(4), (n, 1, 1))
     has = np.zeros(n, bool)
@@ -608,7 +601,7 @@ def _nodes(doc: _Doc) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray, np
             if not np.allclose(mat[i, 3], (0, 0, 0, 1), atol=1e-6):
                 raise doc.error(path + ("matrix",), "matrix is not affine (last row != 0 0 0 1)")
         t[i] = doc.numbers(path, node, "translation", 3, (0.0, 0.0, 0.0))
-        r[i] = doc.numbers(path, node, "rotation", 4, (0.0, 0.0, 0.0, 1.0))
+        r[i] = quat.from_xyzw(doc.numbers(path, node, "rotation", 4, (0.0, 0.0, 0.0, 1.0)))
         s[i] = doc.numbers(path, node, "scale", 3, (1.0, 1.0, 1.0))
         if np.linalg.norm(r[i]) < 1e-6:
             raise doc.error(path + ("rotation",), "rotation quaternion has zero length")
@@ -661,8 +654,12 @@ def _scene_nodes(doc: _Doc, parents: np.ndarray, order: np.ndarray) -> set[int]:
 # ------------------------------------------------------------------ materials
 
 
-def _materials(doc: _Doc, base_dir: str | None, acc: _Accessors) -> list[Material]:
+def _materials(doc: _Doc, base_dir: str | None, acc: _Accessors
+               ) -> tuple[list[Material], list[tuple[np.ndarray | None, int]]]:
+    """The materials, and per material its base colour texture's (KHR_texture_transform
+    map or None, texture coordinate set)."""
     out = []
+    uv_maps: list[tuple[np.ndarray | None, int]] = []
     for i, m in enumerate(doc.list("materials")):
         path: tuple[str | int, ...] = ("materials", i)
         if not isinstance(m, dict):
@@ -675,16 +672,16 @@ def _materials(doc: _Doc, base_dir: str | None, acc: _Accessors) -> list[Materia
         base = doc.numbers(path + ("pbrMetallicRoughness",), pbr, "baseColorFactor", 4,
                            (1.0, 1.0, 1.0, 1.0))
         emissive = doc.numbers(path, m, "emissiveFactor", 3, (0.0, 0.0, 0.0))
+        emissive = emissive * gltf_ext.emissive_strength(m, path, doc.error)
         alpha_mode = m.get("alphaMode", "OPAQUE")
         d = float(base[3]) if alpha_mode == "BLEND" else 1.0
         map_kd, image, sampler = None, None, None
         tex = pbr.get("baseColorTexture")
+        uv_map: tuple[np.ndarray | None, int] = (None, 0)
         if isinstance(tex, dict) and "index" in tex:
             tpath = path + ("pbrMetallicRoughness", "baseColorTexture", "index")
             texture = doc.ref(tpath, tex["index"], "textures")
-            if isinstance(tex.get("texCoord", 0), int) and tex.get("texCoord", 0) != 0:
-                doc.warn("base colour textures on TEXCOORD_1 or later are read with "
-                         "TEXCOORD_0")
+            uv_map = gltf_ext.texture_transform(tex, tpath[:-1], doc.error)
             sampler = _sampler(doc, texture, tex["index"])
             src = texture.get("source")
             if src is not None:
@@ -693,7 +690,8 @@ def _materials(doc: _Doc, base_dir: str | None, acc: _Accessors) -> list[Materia
                             ke=(float(emissive[0]), float(emissive[1]), float(emissive[2])),
                             d=d, ks=(0.04, 0.04, 0.04), ns=32.0, map_kd=map_kd,
                             base_dir=base_dir, map_kd_image=image, map_kd_sampler=sampler))
-    return out
+        uv_maps.append(uv_map)
+    return out, uv_maps
 
 
 _MAG_FILTERS = (NEAREST, LINEAR)
@@ -831,20 +829,25 @@ def _parse_gltf(data: bytes, source: str, base_dir: str | None) -> GltfAsset:
         raise ParseError(source, 1, "a glTF document is a JSON object")
     doc = _Doc(root, text, source, line0)
     asset = root.get("asset")
+    v1 = gltf_ext.glTF1_message(root)
+    if v1 is not None:
+        raise doc.error(("asset", "version"), v1)
     if not isinstance(asset, dict) or not isinstance(asset.get("version"), str):
         raise doc.error(("asset",), "missing asset.version")
     if not asset["version"].startswith("2."):
         raise doc.error(("asset", "version"), f"glTF version {asset['version']!r}, only 2.x "
                         "is supported")
     required = root.get("extensionsRequired", [])
-    if isinstance(required, list) and required:
-        raise doc.error(("extensionsRequired",), "required extensions are not supported: "
-                        + ", ".join(map(str, required)))
+    if not isinstance(required, list):
+        raise doc.error(("extensionsRequired",), "extensionsRequired must be an array")
+    refusal = gltf_ext.required_refusal(required)
+    if refusal is not None:
+        raise doc.error(("extensionsRequired",), refusal)
     buffers = _buffers(doc, base_dir, blob)
     acc = _Accessors(doc, buffers)
     names, parents, order, t, r, s, node_mat, has = _nodes(doc)
     visible = _scene_nodes(doc, parents, order)
-    materials = _materials(doc, base_dir, acc)
+    materials, uv_maps = _materials(doc, base_dir, acc)
 
     # palette entries: (node, inverse bind) pairs
     entry_of: dict[tuple[str, int, int], int] = {}
@@ -891,6 +894,13 @@ def _parse_gltf(data: bytes, source: str, base_dir: str | None) -> GltfAsset:
     base = 0
     n_tris = 0
     max_k = 4
+    mesh_targets = 0
+    # morph targets: node -> (its first target, count); per primitive (first vertex,
+    # first target, position deltas, normal deltas)
+    morph_nodes: dict[int, tuple[int, int]] = {}
+    morph_names: list[str] = []
+    morph_defaults: list[np.ndarray] = []
+    morph_parts: list[tuple[int, int, np.ndarray, np.ndarray | None]] = []
     doc.list("meshes")  # validates the member before the nodes refer to it
     for ni in (int(i) for i in order):
         node = doc.obj("nodes", ni)
@@ -912,8 +922,6 @@ def _parse_gltf(data: bytes, source: str, base_dir: str | None) -> GltfAsset:
             if not isinstance(attrs, dict) or "POSITION" not in attrs:
                 raise doc.error(path, "primitive without a POSITION attribute")
             mode = prim.get("mode", 4)
-            if "targets" in prim:
-                doc.warn("morph targets are ignored")
             pos = acc.get(attrs["POSITION"], path + ("attributes", "POSITION"))
             if pos.shape[1] != 3:
                 raise doc.error(path + ("attributes", "POSITION"), "POSITION must be VEC3")
@@ -950,11 +958,27 @@ def _parse_gltf(data: bytes, source: str, base_dir: str | None) -> GltfAsset:
             else:
                 ln = np.linalg.norm(nrm, axis=1, keepdims=True)
                 nrm = np.where(ln > 1e-12, nrm / np.where(ln > 1e-12, ln, 1.0), (0.0, 0.0, 1.0))
-            uv = attr("TEXCOORD_0", 2)
+            mat_index = prim.get("material")
+            if mat_index is not None:
+                doc.ref(path + ("material",), mat_index, "materials")
+            uv_map, uv_set = uv_maps[mat_index] if mat_index is not None else (None, 0)
+            uv = attr(f"TEXCOORD_{uv_set}", 2)
+            if uv is None and uv_set != 0:
+                doc.warn("base colour textures on a missing TEXCOORD_n are read with "
+                         "TEXCOORD_0")
+                uv = attr("TEXCOORD_0", 2)
             if uv is None:
                 uv = np.zeros((nv, 2))
             else:
+                uv = gltf_ext.apply_uv_transform(uv, uv_map)
                 uv = uv * (1.0, -1.0) + (0.0, 1.0)  # glTF's v runs down, OBJ's up
+            morph = gltf_ext.read_targets(prim, path, nv, acc.get, doc.error)
+            n_targets = 0 if morph is None else morph[0].shape[0]
+            if pi == 0:
+                mesh_targets = n_targets
+            elif n_targets != mesh_targets:
+                raise doc.error(path + ("targets",), f"{n_targets} morph targets, primitive 0 "
+                                f"of the mesh has {mesh_targets}")
             j_sets, w_sets = [], []
             for k in range(4):
                 jn, wn = f"JOINTS_{k}", f"WEIGHTS_{k}"
@@ -997,17 +1021,23 @@ def _parse_gltf(data: bytes, source: str, base_dir: str | None) -> GltfAsset:
                     doc.warn("skinned primitives without JOINTS_0/WEIGHTS_0 follow their node")
                 pj = np.full((nv, 1), entry(("node", ni, 0), ni, np.eye(4)), np.int64)
                 ww = np.ones((nv, 1))
+            if n_targets:
+                if ni not in morph_nodes:
+                    morph_nodes[ni] = (len(morph_names), n_targets)
+                    morph_names.extend(gltf_ext.target_names(mesh, n_targets, str(mesh_name)))
+                    morph_defaults.append(gltf_ext.default_weights(
+                        mesh, node, n_targets, ("meshes", mi), ("nodes", ni), doc.error))
+                assert morph is not None
+                morph_parts.append((base, morph_nodes[ni][0], morph[0], morph[1]))
             positions.append(pos)
             normals.append(nrm)
             uvs.append(uv)
             joints_l.append(pj)
             weights_l.append(ww)
             tris.append(tri + base)
-            mat_index = prim.get("material")
             if mat_index is None:
                 material = Material(name="default")
             else:
-                doc.ref(path + ("material",), mat_index, "materials")
                 material = materials[mat_index]
             used_materials.setdefault(material.name, material)
             parts.append(Part(material.name, n_tris, tri.shape[0]))
@@ -1050,7 +1080,8 @@ def _parse_gltf(data: bytes, source: str, base_dir: str | None) -> GltfAsset:
     model = Model(positions=P, normals=N, uvs=UV, triangles=T, groups=groups,
                   group_sets=group_sets, triangle_group_set=TG.astype(np.int32),
                   materials=dict(used_materials), parts=merged, source=source)
-    clips = _clips(doc, acc, len(names))
+    morph_targets = _morph_targets(morph_names, morph_defaults, morph_parts, P.shape[0])
+    clips = _clips(doc, acc, len(names), morph_nodes)
     doc.flush_warnings()
     ibm = np.array(p_ibm, np.float64).reshape(-1, 4, 4)
     log.info("%s: %d vertices, %d triangles, %d nodes, %d palette entries, %d clips", source,
@@ -1060,10 +1091,34 @@ def _parse_gltf(data: bytes, source: str, base_dir: str | None) -> GltfAsset:
         node_order=order, rest_translation=t, rest_rotation=r, rest_scale=s, node_matrix=node_mat,
         has_matrix=has, palette_nodes=np.array(p_nodes, np.int32), inverse_bind=ibm,
         palette_names=[names[i] for i in p_nodes], clips=clips, skins=len(skin_entries),
-        source=source)
+        source=source, morph=morph_targets, morph_nodes=morph_nodes)
 
 
-def _clips(doc: _Doc, acc: _Accessors, num_nodes: int) -> list[Clip]:
+def _morph_targets(names: list[str], defaults: list[np.ndarray],
+                   parts: list[tuple[int, int, np.ndarray, np.ndarray | None]],
+                   num_vertices: int) -> MorphTargets | None:
+    """Every mesh instance's targets as one list over the whole model's vertices (a
+    target moves only its own instance's vertices)."""
+    if not names:
+        return None
+    pos = np.zeros((len(names), num_vertices, 3), np.float32)
+    nrm = np.zeros_like(pos) if any(p[3] is not None for p in parts) else None
+    for first_v, first_t, dp, dn in parts:
+        t, v = dp.shape[:2]
+        pos[first_t:first_t + t, first_v:first_v + v] = dp
+        if dn is not None and nrm is not None:
+            nrm[first_t:first_t + t, first_v:first_v + v] = dn
+    for a in (pos, nrm):
+        if a is not None:
+            a.flags.writeable = False
+    w = np.concatenate(defaults)
+    w.flags.writeable = False
+    return MorphTargets(names=tuple(names), positions=pos, normals=nrm, default_weights=w)
+
+
+def _clips(doc: _Doc, acc: _Accessors, num_nodes: int,
+           morph_nodes: dict[int, tuple[int, int]] | None = None) -> list[Clip]:
+    morph_nodes = morph_nodes or {}
     clips = []
     named: list[bool] = []
     for ai, anim in enumerate(doc.list("animations")):
@@ -1083,10 +1138,7 @@ def _clips(doc: _Doc, acc: _Accessors, num_nodes: int) -> list[Clip]:
             tpath = tgt.get("path")
             if not isinstance(tpath, str):
                 tpath = repr(tpath)
-            if tpath == "weights":
-                doc.warn("morph target weight animation is ignored")
-                continue
-            if tpath not in _PATH_WIDTH:
+            if tpath not in _PATH_WIDTH and tpath != "weights":
                 raise doc.error(cpath + ("target", "path"), f"target path {tpath!r} is not "
                                 "translation, rotation, scale or weights")
             if "node" not in tgt:
@@ -1094,6 +1146,10 @@ def _clips(doc: _Doc, acc: _Accessors, num_nodes: int) -> list[Clip]:
             node = doc.integer(cpath + ("target",), tgt, "node")
             if node >= num_nodes:
                 raise doc.error(cpath + ("target", "node"), f"node {node} does not exist")
+            if tpath == "weights" and node not in morph_nodes:
+                doc.warn("weights animations of nodes without morph targets (or not in the "
+                         "scene) are ignored")
+                continue
             si = doc.integer(cpath, ch, "sampler")
             if si >= len(samplers) or not isinstance(samplers[si], dict):
                 raise doc.error(cpath + ("sampler",), f"sampler {si} does not exist")
@@ -1110,13 +1166,23 @@ def _clips(doc: _Doc, acc: _Accessors, num_nodes: int) -> list[Clip]:
             times = times[:, 0]
             if np.any(np.diff(times) <= 0):
                 raise doc.error(spath + ("input",), "sampler input times must increase")
-            width = _PATH_WIDTH[tpath]
+            per_key = 3 if interp == "CUBICSPLINE" else 1
+            width = _PATH_WIDTH.get(tpath, 0)
+            if tpath == "weights":
+                width = morph_nodes[node][1]
+                if (values.ndim != 2 or values.shape[1] != 1
+                        or values.shape[0] != times.shape[0] * per_key * width):
+                    raise doc.error(spath + ("output",), f"weights: {values.shape[0]} outputs "
+                                    f"for {times.shape[0]} keys of {width} morph targets "
+                                    f"({interp}: {per_key * width} a key)")
+                values = values.reshape(-1, width)
             if values.ndim != 2 or values.shape[1] != width:
                 raise doc.error(spath + ("output",), f"{tpath} needs VEC{width} output")
-            per_key = 3 if interp == "CUBICSPLINE" else 1
             if values.shape[0] != times.shape[0] * per_key:
                 raise doc.error(spath + ("output",), f"{values.shape[0]} outputs for "
                                 f"{times.shape[0]} keys ({interp} needs {per_key} per key)")
+            if tpath == "rotation":
+                values = quat.from_xyzw(values)
             if per_key == 3:
                 values = values.reshape(-1, 3, width)
             out.append(Channel(node, tpath, interp, times, values.astype(np.float64)))
@@ -1154,3 +1220,89 @@ def load_gltf(path: str | os.PathLike[str]) -> GltfAsset:
     except OSError as exc:
         raise ParseError(p, 1, f"cannot read: {exc.strerror or exc}") from None
     return parse_gltf(data, source=p, base_dir=os.path.dirname(os.path.abspath(p)))
+
+
+# ------------------------------------------------------------------ the neutral model
+
+
+def _decompose(m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """A node ``matrix`` as translation, unit quaternion, scale, and whether it had a
+    shear that TRS cannot hold (then the nearest rotation is kept)."""
+    a = m[:3, :3]
+    s = np.linalg.norm(a, axis=0)
+    if np.linalg.det(a) < 0:
+        s[0] = -s[0]
+    r = a / np.where(s != 0.0, s, 1.0)
+    u, _, vt = np.linalg.svd(r)
+    nearest = u @ vt
+    sheared = not np.allclose(r, nearest, atol=1e-6)
+    return m[:3, 3].copy(), quat.from_matrices(nearest if sheared else r), s, sheared
+
+
+def gltf_to_asset(g: GltfAsset) -> Asset:
+    """A parsed glTF in the neutral model: the node tree as one :class:`Skeleton`
+    (joints in parents-first order, a node's ``matrix`` decomposed into TRS), each
+    animation as a :class:`~engine.asset.Clip` (channels one to one, rotations already
+    (w, x, y, z)), and the meshes as one :class:`SkinnedMesh` whose palette entries
+    (``skin_joints``, ``inverse_bind``) are the skins' joints and the nodes that carry
+    unskinned meshes (identity inverse bind, so such a mesh follows its node)."""
+    n = g.num_nodes
+    order = np.asarray(g.node_order, np.int64)
+    joint_of = np.empty(n, np.int64)
+    joint_of[order] = np.arange(n)
+    node_parents = np.asarray(g.node_parents, np.int64)[order]
+    parents = np.where(node_parents >= 0, joint_of[np.maximum(node_parents, 0)], -1)
+    seen: Counter[str] = Counter(g.node_names)
+    names = tuple(g.node_names[i] if seen[g.node_names[i]] == 1 else f"{g.node_names[i]}#{i}"
+                  for i in order.tolist())
+    t, r, s = g.rest_translation.copy(), g.rest_rotation.copy(), g.rest_scale.copy()
+    for i in np.flatnonzero(g.has_matrix).tolist():
+        t[i], r[i], s[i], sheared = _decompose(g.node_matrix[i])
+        if sheared:
+            warnings.warn(f"{g.source}: node {i}'s matrix has a shear, played as its "
+                          "nearest rotation and scale", LoadWarning, stacklevel=2)
+    skeleton = Skeleton(names=names, parents=parents, translation=t[order],
+                        rotation=quat.normalize(r[order]), scale=s[order], source=g.source)
+    clips = []
+    for c in g.clips:
+        tracks = tuple(JointTrack(int(joint_of[ch.node]), ch.path,  # type: ignore[arg-type]
+                                  ch.interpolation,  # type: ignore[arg-type]
+                                  ch.times, ch.values)
+                       for ch in c.channels
+                       if ch.path != "weights" and not g.has_matrix[ch.node])
+        weights = _weights_track(g, c)
+        if weights is not None:
+            tracks += (weights,)
+        clips.append(AssetClip(name=c.name, skeleton=0, tracks=tracks, start=c.start, end=c.end))
+    meshes = []
+    if g.model.num_vertices:
+        meshes.append(SkinnedMesh(model=g.model, skeleton=0, joints=g.joints, weights=g.weights,
+                                  skin_joints=joint_of[g.palette_nodes].astype(np.int32),
+                                  inverse_bind=g.inverse_bind, morph=g.morph,
+                                  name=os.path.basename(g.source)))
+    return Asset(source=g.source, meshes=meshes, skeletons=[skeleton], clips=clips,
+                 meters_per_unit=1.0)
+
+
+def _weights_track(g: GltfAsset, clip: Clip) -> JointTrack | None:
+    """The clip's ``weights`` channels as one track of every morph target of the one
+    mesh (joint 0): a single channel as it is; several (morph targets on several mesh
+    nodes) sampled together at the union of their key times, exact for LINEAR and
+    STEP keys (a CUBICSPLINE one is sampled there, linear in between)."""
+    chans = [ch for ch in clip.channels if ch.path == "weights" and ch.node in g.morph_nodes]
+    if not chans or g.morph is None:
+        return None
+    total = len(g.morph.names)
+    if len(chans) == 1 and g.morph_nodes[chans[0].node] == (0, total):
+        ch = chans[0]
+        return JointTrack(0, "weights", ch.interpolation,  # type: ignore[arg-type]
+                          ch.times, ch.values)
+    times = np.unique(np.concatenate([ch.times for ch in chans]))
+    step = all(ch.interpolation == "STEP" for ch in chans)
+    values = np.array([g.morph_weights(clip, float(t)) for t in times])
+    return JointTrack(0, "weights", "STEP" if step else "LINEAR", times, values)
+
+
+def load_gltf_asset(path: str | os.PathLike[str]) -> Asset:
+    """Read a ``.gltf`` / ``.glb`` into the neutral model (:func:`gltf_to_asset`)."""
+    return gltf_to_asset(load_gltf(path))
