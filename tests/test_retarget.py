@@ -12,11 +12,11 @@ import pytest
 
 from engine.animation import ik, rigs
 from engine.animation import retarget as rt
-from engine.animation.quat import to_matrices
 from engine.asset import Skeleton
+from engine.asset.quat import to_matrices
 from engine.cli import main
 from engine.formats import load_bvh, parse_bvh
-from engine.formats.gltf import load_gltf
+from engine.formats.registry import load
 
 DATA = Path(__file__).parent / "data"
 CMU = DATA / "bvh" / "cmu_01_01.bvh"
@@ -64,8 +64,9 @@ def _humanoid(spine: int, arm_drop_deg: float, rolls: bool, scale: float = 1.0,
     hips = add("Hips", -1, (0, 1.0, 0))
     prev = hips
     for k in range(spine):
-        prev = add("Spine" + ("" if k == 0 else str(k)), prev, (0, 1.0 + 0.4 * (k + 1) / (spine + 1), 0))
-    chest = add("Spine" + str(spine), prev, (0, 1.4, 0)) if spine else add("Spine", hips, (0, 1.4, 0))
+        height = 1.0 + 0.4 * (k + 1) / (spine + 1)
+        prev = add("Spine" + ("" if k == 0 else str(k)), prev, (0, height, 0))
+    chest = add("Spine" + str(spine) if spine else "Spine", prev, (0, 1.4, 0))
     neck = add("Neck", chest, (0, 1.5, 0))
     add("Head", neck, (0, 1.6, 0))
     drop = np.radians(arm_drop_deg)
@@ -92,7 +93,7 @@ def _animate(sk: Skeleton, frames: int = 40, walk: float = 0.0) -> rt.Posed:
     rng = np.random.default_rng(3)
     t = np.arange(frames) / 30.0
     rot = np.broadcast_to(np.asarray(sk.rotation), (frames, sk.num_joints, 4)).copy()
-    from engine.animation.quat import multiply
+    from engine.asset.quat import multiply
 
     for j in range(1, sk.num_joints):
         axis = rng.normal(size=3)
@@ -193,7 +194,7 @@ def test_presets_name_the_common_rigs():
 def test_topology_finds_riggedfigure_roles_and_sides():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        sk = rt.skeleton_from_gltf(load_gltf(FIGURE))
+        sk = load(FIGURE).skeletons[0]
     _, pos = rt.rest_world(sk)
     roles = rigs.find_roles(sk.names, sk.parents, pos)
     assert not roles.missing()
@@ -277,7 +278,7 @@ def cmu() -> rt.Posed:
 def targets() -> dict[str, tuple[Skeleton, float | None]]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        figure = rt.skeleton_from_gltf(load_gltf(FIGURE))
+        figure = load(FIGURE).skeletons[0]
     return {"mixamo": (rt.skeleton_from_motion(load_bvh(MIXAMO)), None),
             "riggedfigure": (figure, 1.0), "demo": (_demo_skeleton(), None)}
 

@@ -48,8 +48,8 @@ from typing import Any
 import numpy as np
 
 from engine.animation import ik, rigs
-from engine.animation.quat import to_matrices
-from engine.asset import Clip, JointTrack, Skeleton
+from engine.asset import Asset, Clip, JointTrack, Skeleton
+from engine.asset.quat import from_matrices, slerp, to_matrices
 from engine.formats.errors import GpuskinError
 
 __all__ = [
@@ -157,25 +157,7 @@ def rest_world(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
 
 def matrices_to_quaternions(m: np.ndarray) -> np.ndarray:
     """(..., 3, 3) rotation matrices -> (..., 4) unit quaternions (w, x, y, z), w >= 0."""
-    m = np.asarray(m, np.float64)
-    tr = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
-    cand = np.stack([
-        np.stack([1 + tr, m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0],
-                  m[..., 1, 0] - m[..., 0, 1]], -1),
-        np.stack([m[..., 2, 1] - m[..., 1, 2], 1 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2],
-                  m[..., 0, 1] + m[..., 1, 0], m[..., 0, 2] + m[..., 2, 0]], -1),
-        np.stack([m[..., 0, 2] - m[..., 2, 0], m[..., 0, 1] + m[..., 1, 0],
-                  1 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2], m[..., 1, 2] + m[..., 2, 1]], -1),
-        np.stack([m[..., 1, 0] - m[..., 0, 1], m[..., 0, 2] + m[..., 2, 0],
-                  m[..., 1, 2] + m[..., 2, 1], 1 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2]], -1),
-    ], -2)  # (..., 4, 4): row k is 4 q q_k, best conditioned where |q_k| is largest
-    diag = np.stack([1 + tr, 1 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2],
-                     1 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2],
-                     1 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2]], -1)
-    k = np.argmax(diag, axis=-1)
-    q = np.take_along_axis(cand, k[..., None, None], axis=-2)[..., 0, :]
-    q /= np.linalg.norm(q, axis=-1, keepdims=True)
-    return q * np.where(q[..., :1] < 0, -1.0, 1.0)
+    return from_matrices(m)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -191,8 +173,6 @@ def _frame(d: np.ndarray, side: np.ndarray) -> np.ndarray:
 
 
 def _slerp_matrices(a: np.ndarray, b: np.ndarray, t: float) -> np.ndarray:
-    from engine.animation.quat import slerp
-
     qa, qb = matrices_to_quaternions(a), matrices_to_quaternions(b)
     return to_matrices(slerp(qa, qb, t))
 
@@ -717,117 +697,94 @@ def _descendants(parents: np.ndarray, j: int) -> list[int]:
 # --------------------------------------------------------------------------- sources
 
 
-def skeleton_from_motion(motion: Any) -> Skeleton:
-    """A BVH :class:`~engine.formats.motion.Motion`'s skeleton in the asset model
-    (rest rotations zero, translations the OFFSETs)."""
-    nj = motion.num_joints
-    rot = np.zeros((nj, 4))
-    rot[:, 0] = 1.0
-    return Skeleton(tuple(motion.joint_names), motion.parents, motion.offsets, rot,
-                    np.ones((nj, 3)), source=motion.source)
+def posed_from_asset(asset: Asset, clip: int | str | None = None, fps: float = 30.0
+                     ) -> Posed:
+    """An asset's clip (default: its first; none: the rest pose of its first
+    skeleton) sampled on its own frames (a BVH's) or every ``1/fps`` seconds."""
+    from engine.asset.sample import sample
+
+    chosen = None
+    if clip is not None:
+        try:
+            chosen = asset.clip(clip)
+        except KeyError as exc:
+            raise GpuskinError(str(exc.args[0])) from None
+    elif asset.clips:
+        chosen = asset.clips[0]
+    if chosen is None:
+        if not asset.skeletons:
+            raise GpuskinError(f"{asset.source}: has no skeleton to retarget from")
+        sk = asset.skeletons[0]
+        return Posed(sk, np.zeros(1), np.asarray(sk.rotation)[None],
+                     np.asarray(sk.translation)[None], metres=asset.meters_per_unit)
+    sk = asset.skeletons[chosen.skeleton]
+    step = getattr(chosen, "frame_time", None) or 1.0 / fps
+    n = max(int(np.floor(chosen.duration / step + 1e-6)) + 1, 1)
+    times = chosen.start + np.arange(n) * step
+    pose = sample(chosen, sk, times)
+    return Posed(sk, times, np.asarray(pose.rotation), np.asarray(pose.translation),
+                 metres=asset.meters_per_unit)
 
 
-def posed_from_motion(motion: Any) -> Posed:
-    """Every frame of a BVH motion as a :class:`Posed` (End Sites as tips)."""
-    from engine.animation import pose
-
+def end_site_tips(motion: Any) -> np.ndarray:
+    """(J, 3) each joint's End Site OFFSET (NaN where it has none)."""
     tips = np.full((motion.num_joints, 3), np.nan)
     for j, off in zip(np.asarray(motion.end_site_parents).tolist(),
                       np.asarray(motion.end_site_offsets), strict=True):
         tips[j] = off
-    times = np.arange(motion.num_frames) * motion.frame_time
-    return Posed(skeleton_from_motion(motion), times, pose.local_quaternions(motion),
-                 pose.local_translations(motion), tips)
+    return tips
 
 
-def skeleton_from_gltf(asset: Any) -> Skeleton:
-    """A glTF file's node tree as a :class:`Skeleton` (a node's ``matrix`` split into
-    translation, rotation and scale)."""
-    order = [int(i) for i in asset.node_order]
-    new = {old: k for k, old in enumerate(order)}
-    parents = np.array([new[int(asset.node_parents[o])] if asset.node_parents[o] >= 0 else -1
-                        for o in order], np.int32)
-    t = np.asarray(asset.rest_translation, np.float64)[order].copy()
-    xyzw = np.asarray(asset.rest_rotation, np.float64)[order]
-    r = np.concatenate([xyzw[:, 3:], xyzw[:, :3]], axis=1)
-    sc = np.asarray(asset.rest_scale, np.float64)[order].copy()
-    for k, o in enumerate(order):
-        if asset.has_matrix[o]:
-            m = np.asarray(asset.node_matrix[o], np.float64)
-            lin = m[:3, :3]
-            s = np.linalg.norm(lin, axis=0)
-            t[k] = m[:3, 3]
-            r[k] = matrices_to_quaternions(lin / np.where(s > 1e-12, s, 1.0))
-            sc[k] = s
-    names = tuple(asset.node_names[o] for o in order)
-    return Skeleton(names, parents, t, r, sc, source=asset.source)
+def posed_from_motion(motion: Any) -> Posed:
+    """Every frame of a BVH :class:`~engine.formats.motion.Motion` (End Sites as tips)."""
+    from engine.formats.motion import motion_asset
+
+    posed = posed_from_asset(motion_asset(motion))
+    return Posed(posed.skeleton, posed.times, posed.rotations, posed.translations,
+                 end_site_tips(motion))
 
 
-def posed_from_gltf(asset: Any, clip: Any = None, fps: float = 30.0) -> Posed:
-    """A glTF clip (default: the first; none: the rest pose) sampled every ``1/fps``
-    seconds as a :class:`Posed` of :func:`skeleton_from_gltf`'s skeleton."""
-    skeleton = skeleton_from_gltf(asset)
-    order = [int(i) for i in asset.node_order]
-    if clip is None and asset.clips:
-        clip = asset.clips[0]
-    if clip is None:
-        times = np.zeros(1)
-    else:
-        n = max(int(np.floor(clip.duration * fps + 1e-9)) + 1, 1)
-        times = clip.start + np.arange(n) / fps
-    rot = np.empty((len(times), len(order), 4))
-    trans = np.empty((len(times), len(order), 3))
-    for i, t in enumerate(times):
-        local = np.asarray(asset.local_matrices(clip, float(t)))[order]
-        lin = local[:, :3, :3]
-        s = np.linalg.norm(lin, axis=1)
-        rot[i] = matrices_to_quaternions(lin / np.where(s > 1e-12, s, 1.0)[:, None, :])
-        trans[i] = local[:, :3, 3]
-    return Posed(skeleton, times, rot, trans, metres=1.0)
+def skeleton_from_motion(motion: Any) -> Skeleton:
+    """A BVH motion's skeleton in the asset model."""
+    from engine.formats.motion import motion_skeleton
+
+    return motion_skeleton(motion)
 
 
 def load_posed(path: str, clip: str | None = None, fps: float = 30.0) -> Posed:
-    """The clip of a BVH or glTF file (``clip``: a glTF animation's name or index)."""
-    low = str(path).lower()
-    if low.endswith(".bvh"):
+    """The clip (name or index; default the first) of any file :func:`engine.load`
+    reads, with End Sites as tips for a BVH."""
+    from engine.formats.registry import load
+
+    asset = load(path)
+    posed = posed_from_asset(asset, clip, fps)
+    if str(path).lower().endswith(".bvh"):
         from engine.formats import load_bvh
 
-        return posed_from_motion(load_bvh(path))
-    if low.endswith((".gltf", ".glb")):
-        from engine.formats.gltf import load_gltf
-
-        asset = load_gltf(path)
-        chosen = None
-        if clip is not None:
-            names = [c.name for c in asset.clips]
-            if clip in names:
-                chosen = asset.clips[names.index(clip)]
-            elif clip.isdigit() and int(clip) < len(asset.clips):
-                chosen = asset.clips[int(clip)]
-            else:
-                raise GpuskinError(f"{path}: no clip {clip!r} (clips: "
-                                   f"{', '.join(map(repr, names)) or 'none'})")
-        return posed_from_gltf(asset, chosen, fps)
-    raise GpuskinError(f"{path}: not a clip file this build reads (.bvh, .gltf, .glb)")
+        posed = Posed(posed.skeleton, posed.times, posed.rotations, posed.translations,
+                      end_site_tips(load_bvh(path)), posed.metres)
+    return posed
 
 
 def load_target(path: str) -> tuple[Skeleton, np.ndarray | None, float | None]:
-    """The skeleton of a BVH or glTF file, its End Site tips (BVH) and metres per
-    unit (glTF: 1; BVH: None, unknown)."""
-    low = str(path).lower()
-    if low.endswith(".bvh"):
+    """The skeleton to drive in any file :func:`engine.load` reads (a skin's, or the
+    file's first), its End Site tips (BVH) and metres per unit (None: unknown)."""
+    from engine.formats.registry import load
+
+    asset = load(path)
+    skins = [m.skeleton for m in asset.meshes if m.skeleton is not None]
+    if not asset.skeletons:
+        if str(path).lower().endswith(".obj"):
+            raise GpuskinError(f"{path}: an OBJ has no skeleton; give the BVH (or glTF) whose "
+                               "skeleton it is bound to")
+        raise GpuskinError(f"{path}: has no skeleton to retarget onto")
+    sk = asset.skeletons[skins[0] if skins else 0]
+    tips = None
+    if str(path).lower().endswith(".bvh"):
         from engine.formats import load_bvh
 
-        posed = posed_from_motion(load_bvh(path))
-        return posed.skeleton, posed.tips, None
-    if low.endswith((".gltf", ".glb")):
-        from engine.formats.gltf import load_gltf
-
-        return skeleton_from_gltf(load_gltf(path)), None, 1.0
-    if low.endswith(".obj"):
-        raise GpuskinError(f"{path}: an OBJ has no skeleton; give the BVH (or glTF) whose "
-                           "skeleton it is bound to")
-    raise GpuskinError(f"{path}: not a skeleton file this build reads (.bvh, .gltf, .glb)")
+        tips = end_site_tips(load_bvh(path))
+    return sk, tips, asset.meters_per_unit
 
 
 # --------------------------------------------------------------------------- map files

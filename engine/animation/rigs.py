@@ -234,23 +234,6 @@ def common_ancestor(parents: np.ndarray, a: int, b: int) -> int:
     return -1
 
 
-def rest_positions(parents: np.ndarray, translation: np.ndarray, rotation: np.ndarray,
-                   scale: np.ndarray) -> np.ndarray:
-    """(J, 3) rest world positions from rest local TRS (rotation (w, x, y, z))."""
-    from engine.animation.quat import to_matrices
-
-    r = to_matrices(np.asarray(rotation, np.float64)) * np.asarray(scale)[:, None, :]
-    world_r = np.empty_like(r)
-    pos = np.empty((len(parents), 3))
-    for j, p in enumerate(np.asarray(parents).tolist()):
-        if p < 0:
-            world_r[j], pos[j] = r[j], translation[j]
-        else:
-            world_r[j] = world_r[p] @ r[j]
-            pos[j] = pos[p] + world_r[p] @ translation[j]
-    return pos
-
-
 # --------------------------------------------------------------------------- by name
 
 
