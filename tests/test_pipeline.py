@@ -42,7 +42,7 @@ def test_scene_from_files_names_the_problem(tmp_path, data_dir):
         files.scene_from_files([tmp_path / "missing.obj"])
     other = tmp_path / "notes.txt"
     other.write_text("hello")
-    with pytest.raises(GpuskinError, match="not a .toml"):
+    with pytest.raises(GpuskinError, match="not a scene file"):
         files.scene_from_files([other])
     with pytest.raises(GpuskinError, match="--skin"):
         files.scene_from_files([data_dir / "bvh" / "cmu_01_01.bvh"], skin="lbs")
