@@ -304,9 +304,10 @@ class _Writer:
                 targets = []
                 for t in range(len(sm.morph.names)):
                     tgt = {"POSITION": b.accessor(sm.morph.positions[t][used], _FLOAT,
-                                                  minmax=True)}
+                                                  minmax=True, target=_ARRAY_BUFFER)}
                     if sm.morph.normals is not None:
-                        tgt["NORMAL"] = b.accessor(sm.morph.normals[t][used], _FLOAT)
+                        tgt["NORMAL"] = b.accessor(sm.morph.normals[t][used], _FLOAT,
+                                                   target=_ARRAY_BUFFER)
                     targets.append(tgt)
                 prim["targets"] = targets
             prims.append(prim)
