@@ -19,7 +19,9 @@ def register(subparsers) -> None:
             "Skin the scene with the compute pass and with numpy over N frames, in both "
             "forms, and read the GPU buffers back. Agreement: at every frame both paths "
             "take one step from the same state; positions must agree to 1e-6 of each "
-            "animated instance's extent, normals to 1e-5. Drift: the incremental form "
+            "animated instance's extent (or, far from the origin, to the float32 rounding "
+            "of its coordinates; for smooth and dqs skins, of the blend), normals to 1e-5. "
+            "Drift: the incremental form "
             "against the absolute one, with its growth per 1000 frames, must stay under "
             "a bound linear in the frame count (8 * 2^-24 * frames * the largest "
             "coordinate). NaN or inf is a failure. Exit status 1 on any failure."
@@ -61,7 +63,8 @@ def compare_scene(ctx, scene, frames: int | None, *, form: str = "both",
         report, r = compare_weighted(ctx, scene, frames, progress=bar, **options)
         data = {"extent": report.extent, "vertices": report.vertices,
                 "instances": report.instances, "tolerance": report.tolerance,
-                "results": [dict(asdict(r), ok=r.ok)], "ok": r.ok}
+                "extents": report.extents,
+                "results": [dict(asdict(r), ok=r.ok, agrees=r.agrees)], "ok": r.ok}
         return data, (report, r)
     forms = ("absolute", "incremental") if form == "both" else (form,)
     bar = Progress(total * len(forms), "check") if progress else None
@@ -131,11 +134,21 @@ def _print_rigid(device: dict[str, str], report) -> None:
 
 
 def _print_weighted(device: dict[str, str], report, r) -> None:
+    extents = report.extents or [report.extent]
+    span = (f"{min(extents):.4g}" if max(extents) == min(extents)
+            else f"{min(extents):.4g} to {max(extents):.4g}")
     print(f"{device['renderer']}: {report.instances} instances, {report.vertices} vertices, "
-          f"extent {report.extent:.4g}")
+          f"extent per animated instance {span}")
     print(f"{r.method:<12} {r.frames} frames  positions {r.position_error:.3e} of extent"
-          f" (worst at frame {r.worst_frame})  normals {r.normal_error:.3e}  seam_gap "
-          f"{r.seam_gap:.3e}" + ("" if r.ok else "  DISAGREE"))
-    print("ok: GPU and CPU agree, seams closed" if r.ok else
-          f"FAIL: GPU and CPU differ, or a seam opens, by more than {report.tolerance:g} "
-          "of the extent")
+          f" (limit {r.position_tolerance:.3g}; worst at frame {r.worst_frame}, instance "
+          f"{r.worst_instance})  normals {r.normal_error:.3e}  seam_gap {r.seam_gap:.3e}"
+          + ("" if r.agrees and r.seams_closed else "  DISAGREE"))
+    if r.nonfinite:
+        print(f"{'':<12} not finite: {r.nonfinite}")
+    if r.ok:
+        print("ok: GPU and CPU agree, seams closed")
+    elif r.nonfinite:
+        print("FAIL: NaN or inf in the output")
+    else:
+        print(f"FAIL: GPU and CPU differ, or a seam opens, by more than "
+              f"{r.position_tolerance:.3g} of the extent")

@@ -364,7 +364,7 @@ def compare(
                 result.drift_ok = bool((d <= bound).all() and (dn <= nbound).all())
             report.results.append(result)
             report.extents = [float(e) for e in extents]
-            report.extent = float(extents.min(initial=0.0))
+            report.extent = float(extents.min()) if extents.size else 0.0
             log.info("%s: %d frames, agreement %.3g of extent", form, compared,
                      result.position_error)
     finally:
@@ -388,11 +388,21 @@ class WeightedResult:
     Attributes:
         method: "lbs" or "dqs".
         frames: frames compared.
-        position_error: max |GPU - numpy| / extent.
+        position_error: max |GPU - numpy| / instance extent (the diagonal of each skinned
+            instance's bounds over the compared frames).
         normal_error: max |GPU - numpy| of the normals.
         worst_frame: the frame where ``position_error`` was reached.
+        worst_instance: the instance (scene order of the batches) where it was.
+        position_tolerance: the largest position limit applied, relative to its
+            instance's extent (see :func:`weighted_limit`).
+        positions_agree: every instance's error within its limit.
         seam_gap: the largest distance, relative to the extent, between posed vertices
             that coincide at rest (0 when no seam opens), over both paths.
+        seam_tolerance, seams_closed: the limit the gap is judged against (that of
+            the positions: vertices that coincide at rest with the same weights are the
+            same arithmetic), and whether every batch's gap is within it.
+        nonfinite: ``None``, or where the first NaN/inf appeared
+            ("frame F, instance I, vertex V: GPU position is nan").
     """
 
     method: str
@@ -400,13 +410,74 @@ class WeightedResult:
     position_error: float = 0.0
     normal_error: float = 0.0
     worst_frame: int = 0
+    worst_instance: int = 0
+    position_tolerance: float = AGREEMENT_TOLERANCE
+    normal_tolerance: float = NORMAL_TOLERANCE
+    positions_agree: bool = True
     seam_gap: float = 0.0
+    seam_tolerance: float = AGREEMENT_TOLERANCE
+    seams_closed: bool = True
+    nonfinite: str | None = None
+
+    @property
+    def agrees(self) -> bool:
+        return self.positions_agree and self.normal_error <= self.normal_tolerance
 
     @property
     def ok(self) -> bool:
-        return (self.position_error <= POSITION_TOLERANCE
-                and self.normal_error <= NORMAL_TOLERANCE
-                and self.seam_gap <= POSITION_TOLERANCE)
+        return self.nonfinite is None and self.agrees and self.seams_closed
+
+
+def blend_magnitude(palettes: np.ndarray, slots: np.ndarray, rest_reach: float) -> np.ndarray:
+    """(N,) per instance, the largest magnitude a weighted blend rounds on: over the
+    palette ``slots`` the vertices use, ``|R_k|_inf * rest_reach + |t_k|_inf`` (the
+    largest absolute row sum of a slot's 3x3 times the largest rest coordinate, plus
+    the largest coordinate of its translation), from (N, S, 4, 4) ``palettes``."""
+    pal = np.asarray(palettes, np.float64)[:, slots]
+    if pal.shape[1] == 0:
+        return np.zeros(pal.shape[0])
+    rows = np.abs(pal[..., :3, :3]).sum(axis=-1).max(axis=-1)  # (N, k)
+    trans = np.abs(pal[..., :3, 3]).max(axis=-1)
+    return (rows * rest_reach + trans).max(axis=1)
+
+
+def weighted_limit(extent: np.ndarray, magnitude: np.ndarray, influences: int,
+                   method: str = "lbs") -> np.ndarray:
+    """The agreement limit (absolute, world units) of weighted instances.
+
+    ``AGREEMENT_TOLERANCE`` of each one's ``extent``, or where that is more the float32
+    rounding of its blend, ``c u M``: ``u = 2^-24``, ``M`` its
+    :func:`blend_magnitude` over the run (the scale of the coordinates, far from the
+    origin that of the position) and ``c`` :func:`rounding_count` (``K`` influences
+    per vertex).
+    """
+    return np.maximum(AGREEMENT_TOLERANCE * np.asarray(extent, np.float64),
+                      rounding_count(influences, method) * U32
+                      * np.asarray(magnitude, np.float64))
+
+
+def rounding_count(influences: int, method: str = "lbs") -> int:
+    """``c`` of :func:`weighted_limit`: ulps of ``M`` the two paths may differ by.
+
+    Each path sums ``K`` palette rows (LBS) or dual quaternions (DQS), each rounded
+    to float32 once (the palette's rounding: the GPU reads float32 rows), then
+    applies the blend to ``[p, 1]``; every operation rounds by at most half an ulp
+    of partial sums up to ``M``. Counting them: LBS, the ``K`` products and sums of
+    the blend and the 4-term dot product on the GPU against ``K`` by 4 products
+    summed in float32 on the CPU, ``2K + 4`` ulps when half of them fall one way;
+    DQS adds the normalisation (a dot product and ``inversesqrt``, whose relative
+    error reaches the position twice, as the rotation and the translation are
+    quadratic in the blended quaternion) and the translation ``2 (w q_d - w_d q + q
+    x q_d)``, ``2K + 12``. (Every rounding in one direction, ``5K + 5`` and more, does
+    not happen: they are independent and partly cancel. The worst measured on the
+    demo's clips, near the origin and 40 and 200 m from it, is 6.3 ulps of ``M``
+    for LBS and 8.5 for DQS, K = 4.) An error of ``1e-5`` of the extent stays above
+    the limit while ``M`` is under ``1e-5 / (c u)`` extents: 14 for LBS, 8 for DQS
+    (K = 4); so the walk's 11 m path at 40 m from the origin, not a 2 m character
+    standing there, whose float32 coordinates are only 0.1 mm apart.
+    """
+    k = int(influences)
+    return 2 * k + (12 if method == "dqs" else 4)
 
 
 def compare_weighted(ctx: moderngl.Context, scene, frames: int | None,
@@ -415,7 +486,10 @@ def compare_weighted(ctx: moderngl.Context, scene, frames: int | None,
                      **skin_options) -> tuple[CheckReport, WeightedResult]:
     """Skin ``frames`` frames of ``scene`` in the absolute form with its batches' layouts
     (weighted ones blended by their own method) on the GPU and with numpy, compare them
-    and measure the seam gap of the weighted ones. The scene is left rewound."""
+    and measure the seam gap of the weighted ones. Positions must agree to
+    :func:`weighted_limit` of each instance (rigid layouts in the same scene to the
+    rigid comparison's limit); NaN or inf in either path fails, with its place. The
+    scene is left rewound."""
     from engine.skinning.autoweights import seam_gap
     from engine.skinning.cpu import CpuSkinner
 
@@ -426,19 +500,40 @@ def compare_weighted(ctx: moderngl.Context, scene, frames: int | None,
                       if hasattr(lay, "weights")})
     method = "+".join(methods) or "rigid"
     steps = _plan(scene, frames)
-    extent = scene.extent() or 1.0
-    report = CheckReport(extent=extent,
+    instances = sum(b.num_instances for b in batches)
+    report = CheckReport(extent=0.0,
                          vertices=sum(lay.num_vertices * b.num_instances
                                       for lay, b in zip(layouts, batches, strict=True)),
-                         instances=sum(b.num_instances for b in batches))
+                         instances=instances)
     result = WeightedResult(method, len(steps))
     if not batches:
         return report, result
+    first = np.cumsum([0] + [b.num_instances for b in batches])[:-1]
+    # Per layout: the palette slots its vertices use, its largest rest coordinate, K.
+    used, rest_reach, influences, blends = [], [], [], []
+    for lay in layouts:
+        if hasattr(lay, "weights"):
+            slots = np.unique(np.asarray(lay.joints)[np.asarray(lay.weights) > 0])
+            influences.append(int(lay.joints.shape[1]))
+        else:
+            slots = np.unique(np.asarray(lay.bone_index))
+            influences.append(0)
+        blends.append(getattr(lay, "method", "lbs"))
+        used.append(slots.astype(np.int64))
+        rp = np.asarray(lay.rest_positions)
+        rest_reach.append(float(np.abs(rp).max(initial=0.0)))
+    err = np.zeros((len(steps), instances))
+    magnitude = np.zeros(instances)
+    reach = np.zeros(instances)
+    lo = np.full((instances, 3), np.inf)
+    hi = np.full((instances, 3), -np.inf)
+    gaps = np.zeros(len(batches))  # per batch, the largest absolute seam gap
     skin = SkinPass(ctx, list(layouts), [b.num_instances for b in batches],
                     names=[b.model.source for b in batches], **skin_options)
     cpu = [CpuSkinner(lay, b.num_instances) for lay, b in zip(layouts, batches, strict=True)]
     views = skin.palette_views()
     start_animation = [ch.player.index for ch in scene.characters]
+    compared = len(steps)
     try:
         _restart(scene, start_animation)
         for frame, step in enumerate(steps):
@@ -449,22 +544,71 @@ def compare_weighted(ctx: moderngl.Context, scene, frames: int | None,
             for b, batch in enumerate(batches):
                 views[b][...] = batch.palettes()
                 cpu[b].absolute(views[b])
+                i0 = int(first[b])
+                i1 = i0 + batch.num_instances
+                mag = blend_magnitude(views[b], used[b], rest_reach[b])
+                magnitude[i0:i1] = np.maximum(magnitude[i0:i1],
+                                              np.where(np.isfinite(mag), mag, 0.0))
             skin.run(form="absolute")
+            bad = None
             for b, lay in enumerate(layouts):
                 gp, gn = skin.read_positions(b), skin.read_normals(b)
-                err = float(np.abs(gp - cpu[b].positions).max(initial=0.0)) / extent
-                if err > result.position_error:
-                    result.position_error, result.worst_frame = err, frame
+                i0 = int(first[b])
+                i1 = i0 + batches[b].num_instances
+                bad = _first_nonfinite((("GPU position", gp), ("GPU normal", gn),
+                                        ("CPU position", cpu[b].positions),
+                                        ("CPU normal", cpu[b].normals)), frame, i0)
+                if bad:
+                    break
+                err[frame, i0:i1] = _per_instance_max(gp - cpu[b].positions)
                 result.normal_error = max(result.normal_error,
                                           float(np.abs(gn - cpu[b].normals).max(initial=0.0)))
+                rp = cpu[b].positions
+                if rp.shape[1]:
+                    lo[i0:i1] = np.minimum(lo[i0:i1], rp.min(axis=1))
+                    hi[i0:i1] = np.maximum(hi[i0:i1], rp.max(axis=1))
+                    reach[i0:i1] = np.maximum(reach[i0:i1], _per_instance_max(rp))
                 if not hasattr(lay, "weights"):
                     continue  # a rigid layout splits vertices by slot: seams are its own
-                for posed in (gp, cpu[b].positions):
-                    result.seam_gap = max(result.seam_gap,
-                                          seam_gap(lay.rest_positions, posed, extent))
+                for posed in (gp, cpu[b].positions):  # relative to 1: the absolute gap
+                    gaps[b] = max(gaps[b], seam_gap(lay.rest_positions, posed, 1.0))
             if progress is not None:
                 progress(frame + 1, len(steps))
+            if bad:
+                result.nonfinite = bad
+                compared = frame + 1
+                break
     finally:
         skin.release()
         _restart(scene, start_animation)
+    extents = np.linalg.norm(np.where(np.isfinite(hi - lo), hi - lo, 0.0), axis=1)
+    extents = np.where(extents > 0, extents, 1.0)
+    limit = np.empty(instances)
+    for b, k in enumerate(influences):
+        i0 = int(first[b])
+        i1 = i0 + batches[b].num_instances
+        if k:
+            limit[i0:i1] = weighted_limit(extents[i0:i1], magnitude[i0:i1], k, blends[b])
+        else:  # rigid, as compare() judges it
+            limit[i0:i1] = np.maximum(AGREEMENT_TOLERANCE * extents[i0:i1],
+                                      2.0 * np.spacing(reach[i0:i1].astype(np.float32)))
+    e = err[:compared]
+    rel = e / extents
+    worst = np.unravel_index(int(np.argmax(rel)), rel.shape) if rel.size else (0, 0)
+    result.position_error = float(rel.max(initial=0.0))
+    result.worst_frame, result.worst_instance = int(worst[0]), int(worst[1])
+    result.position_tolerance = float((limit / extents).max(initial=AGREEMENT_TOLERANCE))
+    result.positions_agree = bool((e <= limit).all())
+    # A seam is judged on the same scale: vertices that coincide at rest with the same
+    # weights are the same arithmetic, so an open seam is a real fault.
+    for b in range(len(batches)):
+        i0 = int(first[b])
+        i1 = i0 + batches[b].num_instances
+        scale, allowed = float(extents[i0:i1].min()), float(limit[i0:i1].min())
+        result.seam_gap = max(result.seam_gap, float(gaps[b]) / scale)
+        result.seam_tolerance = max(result.seam_tolerance, allowed / scale)
+        result.seams_closed = result.seams_closed and bool(gaps[b] <= allowed)
+    report.extents = [float(x) for x in extents]
+    report.extent = float(extents.min()) if extents.size else 0.0
+    report.tolerance = result.position_tolerance
     return report, result
