@@ -31,7 +31,8 @@ def test_gltf_bake_samples_the_clip_at_fps_and_matches_the_spec(tmp_path):
     assert main(["bake", str(DATA / "SimpleSkin.gltf"), "--frames", "0:40:3", "--fps", "8",
                  "-o", str(out)]) == 0
     d = np.load(out)
-    assert set(d.files) == {"positions", "normals", "rest_positions", "triangles", "times"}
+    assert set(d.files) == {"positions", "normals", "rest_positions", "triangles", "times",
+                            "uvs", "frames", "part_first", "part_count", "part_material"}
     times = np.arange(0, 40, 3) / 8.0
     np.testing.assert_allclose(d["times"], times)
     assert d["positions"].shape == (len(times), 10, 3) and d["positions"].dtype == np.float32
@@ -135,12 +136,93 @@ def test_obj_sequence_one_file_a_frame(tmp_path):
     assert main(["bake", str(DATA / "SimpleSkin.gltf"), "--frames", "0:9:4", "-o",
                  str(pattern)]) == 0
     files = sorted(p.name for p in (tmp_path / "seq").iterdir())
-    assert files == ["frame_000.obj", "frame_001.obj", "frame_002.obj"]
+    # numbered by source frame, one MTL beside them
+    assert files == ["frame.mtl", "frame_000.obj", "frame_004.obj", "frame_008.obj"]
     arrays = bake_gltf(str(DATA / "SimpleSkin.gltf"), (0, 9, 4), 30.0)
-    model = load_obj(tmp_path / "seq" / "frame_002.obj")
+    model = load_obj(tmp_path / "seq" / "frame_008.obj")
     assert model.num_triangles == 8
     got = np.sort(model.positions.round(4), axis=0)
     np.testing.assert_allclose(got, np.sort(arrays["positions"][2].round(4), axis=0),
                                atol=1e-4)
     assert main(["bake", str(DATA / "SimpleSkin.gltf"), "--frames", "0:2", "-o",
                  str(tmp_path / "plain.obj")]) == 2
+
+
+def test_rest_positions_are_placed_like_the_positions(tmp_path):
+    """The rest pose in the units and placement of the posed vertices: a centimetre
+    character played at 0.01 is 1.8 units tall at rest too, and gltfpack's quantised
+    figure (integer positions, dequantised by its bind matrices) rests where the float
+    original does."""
+    from scipy.spatial import cKDTree
+
+    from engine.pipeline.bake import bake_files
+
+    demo = tmp_path / "demo"
+    assert main(["demo", "--export", str(demo)]) == 0
+    d = bake_files([demo / "alex.obj", demo / "walk.bvh"], (0, 2))
+    rest_h = np.ptp(d["rest_positions"][:, 1])
+    posed_h = np.ptp(d["positions"][0][:, 1])
+    assert 1.0 < rest_h < 2.5 and abs(rest_h - posed_h) < 0.25 * posed_h
+    with pytest.warns(Warning):
+        a = bake_gltf(str(DATA / "RiggedFigure.gltf"), (0, 1, 1), 30.0)
+    b = bake_gltf(str(DATA / "RiggedFigure_q.glb"), (0, 1, 1), 30.0)
+    size = np.ptp(a["rest_positions"], axis=0).max()
+    assert cKDTree(a["rest_positions"]).query(b["rest_positions"])[0].max() <= 5e-4 * size
+    assert np.abs(b["rest_positions"]).max() < 10  # not the raw 0..16383 grid
+
+
+def test_obj_sequence_keeps_uvs_and_materials(tmp_path):
+    from engine.formats import load_obj
+
+    src = DATA.parent / "obj" / "spider" / "spider.obj"
+    pattern = tmp_path / "spider" / "f%02d.obj"
+    assert main(["bake", str(src), str(DATA.parent / "bvh" / "mixamo_freebvh.bvh"),
+                 "--unit-scale", "1", "--frames", "3:8:2", "-o", str(pattern)]) == 0
+    names = sorted(p.name for p in (tmp_path / "spider").iterdir())
+    assert names == ["f.mtl", "f03.obj", "f05.obj", "f07.obj"]
+    orig = load_obj(src)
+    model = load_obj(tmp_path / "spider" / "f05.obj")
+    textured = [m for m in model.materials.values() if m.map_kd]
+    assert textured and all((Path(m.base_dir) / m.map_kd).is_file() for m in textured)
+    assert sorted(model.materials) == sorted({p.material for p in orig.parts})
+    assert [p.count for p in model.parts] == [p.count for p in orig.parts] or \
+        sum(p.count for p in model.parts) == orig.num_triangles
+    assert np.ptp(model.uvs) > 0.1
+
+
+def test_obj_sequence_is_written_as_a_set(tmp_path, monkeypatch):
+    """A failure half-way leaves no new folder (or, in an existing one, the old files
+    alone) and no temporary folder."""
+    from pathlib import Path as P
+
+    from engine.pipeline.bake import write_obj_sequence
+
+    arrays = bake_gltf(str(DATA / "SimpleSkin.gltf"), (0, 9, 4), 30.0)
+    real = P.write_text
+    calls = {"n": 0}
+
+    def failing(self, *a, **k):
+        if self.suffix == ".obj":
+            calls["n"] += 1
+            if calls["n"] == 2:
+                raise OSError(28, "No space left on device")
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(P, "write_text", failing)
+    from engine.outputs import OutputError
+
+    with pytest.raises(OutputError, match="no space left"):
+        write_obj_sequence(str(tmp_path / "new" / "f_%d.obj"), arrays)
+    assert sorted(p.name for p in tmp_path.iterdir()) in ([], ["new"])
+    assert not list((tmp_path).rglob("*.obj"))
+    old = tmp_path / "old"
+    old.mkdir(exist_ok=True)
+    (old / "keep.txt").write_text("x")
+    calls["n"] = 0
+    with pytest.raises(OutputError):
+        write_obj_sequence(str(old / "f_%d.obj"), arrays)
+    assert sorted(p.name for p in old.iterdir()) == ["keep.txt"]
+    monkeypatch.setattr(P, "write_text", real)
+    write_obj_sequence(str(old / "f_%d.obj"), arrays)
+    assert sorted(p.name for p in old.iterdir()) == ["f.mtl", "f_0.obj", "f_4.obj", "f_8.obj",
+                                                     "keep.txt"]

@@ -5,23 +5,33 @@
 
 * ``positions`` (F, V, 3) and ``normals`` (F, V, 3) float32: every frame's skinned
   vertices (all characters of a scene, one after the other, as the renderer draws them);
-* ``rest_positions`` (V, 3) float32 and ``triangles`` (T, 3) uint32;
-* ``times`` (F,) float64, seconds of scene time.
+* ``rest_positions`` (V, 3) float32: the rest pose in the same units and placement as
+  ``positions`` (a scene's characters skinned with their rest palettes, ``G`` included;
+  a glTF file's mesh posed by its nodes' rest transforms and default morph weights);
+* ``triangles`` (T, 3) uint32 and ``uvs`` (V, 2) float32 (v up, as OBJ);
+* ``part_first``, ``part_count`` (P,) int64 and ``part_material`` (P,) str: the
+  triangle ranges of each material;
+* ``frames`` (F,) int64, the source frame of each row (what an OBJ sequence is
+  numbered by), and ``times`` (F,) float64, seconds of scene time.
+
+The materials themselves (for the OBJ sequence's MTL) travel under ``_materials``, which
+:func:`write_npz` leaves out (it writes arrays only).
 
 A glTF file's first animation is sampled at ``fps`` (default 30) from time 0, with
 its weights (``smooth``, the default: linear blend; ``dqs``; ``rigid``: the heaviest
 influence alone); a scene's frames are its motions' frames (the ``render --frame``
 numbering), each character skinned as the scene or ``skin`` says. The numpy path
-computes the vertices. :func:`write_npz` and :func:`write_obj_sequence` write to
-temporary names in the target folder and rename, so a half-written file never carries
-the final name.
+computes the vertices. :func:`write_npz` writes to a temporary name in the target
+folder and renames; :func:`write_obj_sequence` writes the whole sequence (OBJs, their
+MTL and embedded textures) into a temporary folder first (see there for what is
+guaranteed), so a half-written file never carries a final name.
 """
 
 from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -31,6 +41,7 @@ from engine.formats.errors import GpuskinError
 from engine.skinning import methods
 
 if TYPE_CHECKING:
+    from engine.formats.model import Material
     from engine.scene import Scene
 
 #: The skin methods' names (``--skin``).
@@ -81,7 +92,28 @@ def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
     from engine.outputs import safe_open
 
     with safe_open(path, "wb") as fh:
-        np.savez(fh, **arrays)  # type: ignore[arg-type]
+        np.savez(fh, **{k: v for k, v in arrays.items()  # type: ignore[arg-type]
+                        if not k.startswith("_")})
+
+
+def _parts(parts, base: int, materials: dict[str, Material], taken: dict[str, Material]
+           ) -> tuple[list[int], list[int], list[str]]:
+    """Part ranges offset by ``base`` triangles, with material names unique across
+    models (``taken``: name -> the material already using it)."""
+    first, count, names = [], [], []
+    for p in parts:
+        mat = materials.get(p.material)
+        name = p.material
+        k = 1
+        while name in taken and mat is not None and taken[name] is not mat:
+            name = f"{p.material}.{k}"
+            k += 1
+        if mat is not None:
+            taken.setdefault(name, mat)
+        first.append(base + p.first)
+        count.append(p.count)
+        names.append(name)
+    return first, count, names
 
 
 def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
@@ -122,28 +154,135 @@ def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
         sk = WeightedSkinner(layout, len(times), blend, name=os.path.basename(path))
         sk.skin(pal)
         positions, normals = sk.positions, sk.normals
+    # the rest pose where the posed one is: the nodes' rest transforms, default weights
+    rest_pal = np.tile(np.eye(4, dtype=np.float32), (1, p + 1, 1, 1))
+    rest_pal[0, :p] = asset.skin_matrices(None)
+    rest_layout = layout
+    if asset.morph is not None:
+        from engine.skinning.morph import morphed_layout
+
+        rest_layout = morphed_layout(layout, asset.morph, asset.morph_weights(None))
+    rest = WeightedSkinner(rest_layout, 1, "lbs", name=os.path.basename(path))
+    rest.skin(rest_pal)
+    taken: dict[str, Material] = {}
+    first, count, names = _parts(layout.parts, 0, model.materials, taken)
     return {"positions": np.ascontiguousarray(positions),
             "normals": np.ascontiguousarray(normals),
-            "rest_positions": layout.rest_positions.copy(),
-            "triangles": layout.triangles.copy(), "times": times}
+            "rest_positions": np.ascontiguousarray(rest.positions[0]),
+            "triangles": layout.triangles.copy(), "uvs": layout.uvs.astype(np.float32),
+            "part_first": np.array(first, np.int64), "part_count": np.array(count, np.int64),
+            "part_material": np.array(names, dtype=str),
+            "frames": np.arange(a, b, step, dtype=np.int64), "times": times,
+            "_materials": taken}  # type: ignore[dict-item]
+
+
+def _mtl(materials: dict[str, Material], folder: Path, final: Path) -> tuple[str, dict]:
+    """The MTL text of ``materials`` for an OBJ set that will live in ``final`` (texture
+    paths relative to it), and the embedded images to write beside it (name -> bytes)."""
+    lines = ["# gpuskin bake\n"]
+    images: dict[str, bytes] = {}
+    for name, m in materials.items():
+        lines.append(f"\nnewmtl {name}\n")
+        lines.append("Kd {:.6g} {:.6g} {:.6g}\n".format(*m.kd))
+        lines.append("Ka {:.6g} {:.6g} {:.6g}\n".format(*m.ka))
+        lines.append("Ks {:.6g} {:.6g} {:.6g}\n".format(*m.ks))
+        if any(m.ke):
+            lines.append("Ke {:.6g} {:.6g} {:.6g}\n".format(*m.ke))
+        lines.append(f"Ns {m.ns:.6g}\nd {m.d:.6g}\nillum {m.illum}\n")
+        if m.map_kd_image is not None:
+            ext = {"image/png": ".png", "image/jpeg": ".jpg"}.get(m.map_kd_image.mime_type,
+                                                                   ".png")
+            file = "".join(c if c.isalnum() or c in "-_." else "_" for c in name) + ext
+            images[file] = m.map_kd_image.data
+            lines.append(f"map_Kd {file}\n")
+        elif m.map_kd:
+            tex = Path(m.map_kd.replace("\\", "/"))
+            if not tex.is_absolute() and m.base_dir:
+                tex = Path(m.base_dir) / tex
+            rel = os.path.relpath(os.path.abspath(tex), os.path.abspath(final))
+            lines.append(f"map_Kd {rel.replace(os.sep, '/')}\n")
+    return "".join(lines), images
 
 
 def write_obj_sequence(pattern: str, arrays: dict[str, np.ndarray]) -> list[Path]:
-    """One OBJ a frame (``v``, ``vn``, ``f v//vn``), named by ``pattern % frame_index``,
-    each written under a temporary name and renamed."""
-    from engine.outputs import write_text
+    """One OBJ a frame (``v``, ``vt``, ``vn``, ``mtllib``, ``usemtl`` a part,
+    ``f v/vt/vn``), named by ``pattern % source_frame``, with one MTL beside them
+    (``<name>.mtl``, textures referred to where they are, embedded ones written beside).
 
-    tri = arrays["triangles"].astype(np.int64) + 1
-    faces = "".join(f"f {a}//{a} {b}//{b} {c}//{c}\n" for a, b, c in tri.tolist())
-    written = []
-    for f in range(arrays["positions"].shape[0]):
-        path = Path(pattern % f)
-        body = [f"# gpuskin bake: frame {f}, t = {arrays['times'][f]:.6f} s\n"]
-        body += [f"v {x:.6g} {y:.6g} {z:.6g}\n" for x, y, z in arrays["positions"][f].tolist()]
-        body += [f"vn {x:.6g} {y:.6g} {z:.6g}\n" for x, y, z in arrays["normals"][f].tolist()]
-        write_text(path, "".join(body) + faces, quiet=f > 0)  # a created folder is said once
-        written.append(path)
-    return written
+    Written as a set: every file goes into a temporary folder first. Where the target
+    folder does not exist yet, that folder is renamed to it, so the whole set appears at
+    once (one rename) or not at all. Where it exists, the files are moved in one by one
+    (each a rename) only after all of them are written: a failure while writing leaves
+    the folder as it was; only a failure between those renames (unlikely: one file
+    system) can leave part of the new set beside the old files, each file whole.
+    """
+    import re
+    import shutil
+    import tempfile
+
+    from engine.outputs import check_target, output_error
+
+    frames = arrays.get("frames", np.arange(arrays["positions"].shape[0]))
+    names = [Path(pattern % int(f)) for f in frames]
+    final = names[0].parent
+    if any(p.parent != final for p in names):
+        raise GpuskinError(f"{pattern}: the frame number must be in the file name, not in "
+                           "its folder")
+    stem = re.sub(r"%[-+ #0-9.]*d", "", Path(pattern).name)
+    mtl_name = (Path(stem).stem.rstrip("_-. ") or "bake") + ".mtl"
+    exists = final.is_dir()
+    # creates the folder (empty) and its parents, saying so; a rename may replace an
+    # empty folder
+    check_target(final / mtl_name, quiet=exists)
+    host = final if exists else final.parent
+    try:
+        tmp = Path(tempfile.mkdtemp(dir=host, prefix=".gpuskin-bake-"))
+    except OSError as exc:
+        raise output_error(final, exc) from None
+    try:
+        mtl, images = _mtl(arrays.get("_materials", {}), tmp, final)  # type: ignore[arg-type]
+        (tmp / mtl_name).write_text(mtl, encoding="utf-8")
+        for file, data in images.items():
+            (tmp / file).write_bytes(data)
+        tri = arrays["triangles"].astype(np.int64) + 1
+        uvs = arrays.get("uvs")
+        vt = ("" if uvs is None else
+              "".join(f"vt {u:.6g} {v:.6g}\n" for u, v in uvs.tolist()))
+        ref = (lambda a: f"{a}/{a}/{a}") if uvs is not None else (lambda a: f"{a}//{a}")
+        faces = []
+        parts: Iterable[tuple[int, int, str]]
+        if "part_first" in arrays:
+            parts = zip(arrays["part_first"].tolist(), arrays["part_count"].tolist(),
+                        arrays["part_material"].tolist(), strict=True)
+        else:
+            parts = iter([(0, len(tri), "default")])
+        for first, count, material in parts:
+            faces.append(f"usemtl {material}\n")
+            faces += [f"f {ref(a)} {ref(b)} {ref(c)}\n"
+                      for a, b, c in tri[first:first + count].tolist()]
+        tail = vt + "".join(faces)
+        for f, path in enumerate(names):
+            body = [f"# gpuskin bake: frame {int(frames[f])}, t = {arrays['times'][f]:.6f} s\n",
+                    f"mtllib {mtl_name}\n"]
+            body += [f"v {x:.6g} {y:.6g} {z:.6g}\n"
+                     for x, y, z in arrays["positions"][f].tolist()]
+            body += [f"vn {x:.6g} {y:.6g} {z:.6g}\n"
+                     for x, y, z in arrays["normals"][f].tolist()]
+            body.append(tail)
+            (tmp / path.name).write_text("".join(body), encoding="utf-8")
+        if not exists:
+            os.replace(tmp, final)
+        else:
+            for child in sorted(tmp.iterdir()):
+                os.replace(child, final / child.name)
+            tmp.rmdir()
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise output_error(final, exc) from None
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return names
 
 
 def _layout_for(batch, skin: str | None):
@@ -174,13 +313,26 @@ def bake_scene(scene: Scene, frames: tuple[int, int, int],
     layouts = [_layout_for(b, skin) for b in batches]
     skinners = [CpuSkinner(lay, b.num_instances)
                 for lay, b in zip(layouts, batches, strict=True)]
-    rest, tris = [], []
+    rest, tris, uvs = [], [], []
+    first: list[int] = []
+    count: list[int] = []
+    names: list[str] = []
+    taken: dict[str, Material] = {}
     base = 0
-    for b, lay in zip(batches, layouts, strict=True):
-        for _ in range(b.num_instances):
-            rest.append(lay.rest_positions)
+    n_tris = 0
+    for b, lay, sk in zip(batches, layouts, skinners, strict=True):
+        # the rest pose in the world, as the posed one: each character's rest palette
+        sk.absolute(b.palettes(rest=True))
+        for i in range(b.num_instances):
+            rest.append(sk.positions[i].copy())
             tris.append(lay.triangles.astype(np.int64) + base)
+            uvs.append(lay.uvs)
+            f_, c_, n_ = _parts(lay.parts, n_tris, b.model.materials, taken)
+            first += f_
+            count += c_
+            names += n_
             base += lay.num_vertices
+            n_tris += lay.num_triangles
     a, stop, step = frames
     wanted = list(range(a, stop, step))
     ft = min(ch.player.motion.frame_time for ch in scene.characters)
@@ -202,4 +354,9 @@ def bake_scene(scene: Scene, frames: tuple[int, int, int],
     return {"positions": positions, "normals": normals,
             "rest_positions": np.concatenate(rest).astype(np.float32),
             "triangles": np.concatenate(tris).astype(np.uint32),
-            "times": np.array(wanted, np.float64) * ft}
+            "uvs": np.concatenate(uvs).astype(np.float32),
+            "part_first": np.array(first, np.int64), "part_count": np.array(count, np.int64),
+            "part_material": np.array(names, dtype=str),
+            "frames": np.array(wanted, np.int64),
+            "times": np.array(wanted, np.float64) * ft,
+            "_materials": taken}  # type: ignore[dict-item]
