@@ -208,8 +208,17 @@ class Character:
         return out
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """World bounds of the rest-posed model."""
-        return _transformed_bounds(self.model.positions, self.G)
+        """World bounds of the rest-posed model; for a weighted layout (a glTF skin,
+        automatic weights), of the vertices as the current pose skins them: a glTF mesh
+        is in its bind space (RiggedFigure's is Z-up under a Y-up root), which only the
+        joint matrices place."""
+        weights = getattr(self.layout, "weights", None)
+        if weights is None or self.layout.num_vertices == 0:
+            return _transformed_bounds(self.model.positions, self.G)
+        from engine.skinning.weighted import skin_weighted
+
+        p, _ = skin_weighted(self.layout, self.palette(), method="lbs")  # type: ignore[arg-type]
+        return p.min(axis=0).astype(np.float64), p.max(axis=0).astype(np.float64)
 
 
 def _stale(c: Character) -> tuple[tuple, np.ndarray] | None:
