@@ -29,6 +29,7 @@ LOADERS: dict[str, str] = {
     ".bvh": "engine.formats.bvh:load_bvh_asset",
     ".gltf": "engine.formats.gltf:load_gltf_asset",
     ".glb": "engine.formats.gltf:load_gltf_asset",
+    ".fbx": "engine.formats.fbx:load_fbx",
 }
 
 
