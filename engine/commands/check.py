@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import asdict
-from typing import Any
+
+from engine.pipeline.compare import compare_scene, frames_to_compare
 
 
 def register(subparsers) -> None:
@@ -19,7 +19,9 @@ def register(subparsers) -> None:
             "Skin the scene with the compute pass and with numpy over N frames, in both "
             "forms, and read the GPU buffers back. Agreement: at every frame both paths "
             "take one step from the same state; positions must agree to 1e-6 of each "
-            "animated instance's extent, normals to 1e-5. Drift: the incremental form "
+            "animated instance's extent (or, far from the origin, to the float32 rounding "
+            "of its coordinates; for smooth and dqs skins, of the blend), normals to 1e-5. "
+            "Drift: the incremental form "
             "against the absolute one, with its growth per 1000 frames, must stay under "
             "a bound linear in the frame count (8 * 2^-24 * frames * the largest "
             "coordinate). NaN or inf is a failure. Exit status 1 on any failure."
@@ -39,51 +41,22 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def compare_scene(ctx, scene, frames: int | None, *, form: str = "both",
-                  workgroup_size: int | None = None, packed_normals: bool = False,
-                  progress: bool = False) -> tuple[dict[str, Any], Any]:
-    """Both paths on ``scene``, as ``gpuskin check`` runs them, on the caller's context.
-
-    Returns ``(data, report)``: ``data`` is the object ``check --json`` prints (less
-    ``device``), ``report`` the verify module's report (a ``CheckReport``, or for a scene
-    with smooth-skinned characters ``(CheckReport, WeightedResult)``). ``gpuskin batch``
-    calls this on each worker's own context.
-    """
-    from engine.commands.render import Progress
-    from engine.gpu.verify import compare, compare_weighted, default_frames
-
-    options: dict[str, Any] = {}
-    if workgroup_size is not None:
-        options["workgroup_size"] = workgroup_size
-    total = frames or default_frames(scene)
-    if any(b.weighted for b in scene.batches()):
-        bar = Progress(total, "check") if progress else None
-        report, r = compare_weighted(ctx, scene, frames, progress=bar, **options)
-        data = {"extent": report.extent, "vertices": report.vertices,
-                "instances": report.instances, "tolerance": report.tolerance,
-                "results": [dict(asdict(r), ok=r.ok)], "ok": r.ok}
-        return data, (report, r)
-    forms = ("absolute", "incremental") if form == "both" else (form,)
-    bar = Progress(total * len(forms), "check") if progress else None
-    checked = compare(ctx, scene, frames, forms, progress=bar, packed_normals=packed_normals,
-                      **options)
-    return checked.as_dict(), checked
-
-
 def run(args: argparse.Namespace) -> int:
     from engine.commands._scene_args import scene_from_args
+    from engine.commands.render import Progress
     from engine.formats.errors import GpuskinError
     from engine.gpu.context import create_headless, describe
 
     if args.frames is not None and args.frames < 1:
         raise GpuskinError(f"--frames: must be >= 1, got {args.frames}")
     scene = scene_from_args(args)
+    bar = None if args.json else Progress(frames_to_compare(scene, args.frames, args.form),
+                                          "check")
     ctx = create_headless()
     try:
         data, report = compare_scene(ctx, scene, args.frames, form=args.form,
                                      workgroup_size=args.workgroup_size,
-                                     packed_normals=args.packed_normals,
-                                     progress=not args.json)
+                                     packed_normals=args.packed_normals, progress=bar)
         device = describe(ctx)
     finally:
         ctx.release()
@@ -131,11 +104,21 @@ def _print_rigid(device: dict[str, str], report) -> None:
 
 
 def _print_weighted(device: dict[str, str], report, r) -> None:
+    extents = report.extents or [report.extent]
+    span = (f"{min(extents):.4g}" if max(extents) == min(extents)
+            else f"{min(extents):.4g} to {max(extents):.4g}")
     print(f"{device['renderer']}: {report.instances} instances, {report.vertices} vertices, "
-          f"extent {report.extent:.4g}")
+          f"extent per animated instance {span}")
     print(f"{r.method:<12} {r.frames} frames  positions {r.position_error:.3e} of extent"
-          f" (worst at frame {r.worst_frame})  normals {r.normal_error:.3e}  seam_gap "
-          f"{r.seam_gap:.3e}" + ("" if r.ok else "  DISAGREE"))
-    print("ok: GPU and CPU agree, seams closed" if r.ok else
-          f"FAIL: GPU and CPU differ, or a seam opens, by more than {report.tolerance:g} "
-          "of the extent")
+          f" (limit {r.position_tolerance:.3g}; worst at frame {r.worst_frame}, instance "
+          f"{r.worst_instance})  normals {r.normal_error:.3e}  seam_gap {r.seam_gap:.3e}"
+          + ("" if r.agrees and r.seams_closed else "  DISAGREE"))
+    if r.nonfinite:
+        print(f"{'':<12} not finite: {r.nonfinite}")
+    if r.ok:
+        print("ok: GPU and CPU agree, seams closed")
+    elif r.nonfinite:
+        print("FAIL: NaN or inf in the output")
+    else:
+        print(f"FAIL: GPU and CPU differ, or a seam opens, by more than "
+              f"{r.position_tolerance:.3g} of the extent")
