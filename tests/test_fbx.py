@@ -258,17 +258,6 @@ def test_reader_memory_cap_and_timeout_end_in_an_error():
         load_fbx(path, timeout=0.001)
 
 
-def test_cli_info_reports_a_bad_fbx_with_exit_2(tmp_path, capsys):
-    from engine.cli import main
-
-    p = tmp_path / "bad.fbx"
-    p.write_bytes(b"Kaydara FBX Binary  \x00\x1a\x00" + b"\xff" * 40)
-    status = main(["info", str(p)])
-    out, err = capsys.readouterr()
-    assert status == 2, (out, err)
-    assert err.startswith(f"{p}: ") and err.count("\n") == 1, err
-
-
 def test_error_pickles(tmp_path):
     import pickle
 

@@ -19,7 +19,7 @@ def test_kind_of_is_the_one_extension_table():
     assert files.kind_of("scene.Toml") == "scene"
     assert files.kind_of("m.mtl") == "materials"
     assert files.kind_of("notes.txt") is None
-    assert set(files.extensions("asset")) == {".gltf", ".glb"}
+    assert set(files.extensions("asset")) == {".gltf", ".glb", ".fbx"}
 
 
 @pytest.mark.parametrize("value", ["inf", "-1", "0", "nan", "1e308", "x"])
