@@ -387,3 +387,23 @@ def test_cli_glb_output_refused_clearly(tmp_path, capsys):
     assert main(["retarget", str(CMU), "--to", str(FIGURE), "-o", str(out)]) == 2
     err = capsys.readouterr().err
     assert "glTF" in err and ".bvh" in err and not out.exists()
+
+
+def test_gltf_scene_plays_cmu_retargeted_and_check_has_the_figures(capsys):
+    """A glTF figure with a CMU clip: the scene plays the humanoid retarget, and the
+    figures check prints come from it."""
+    from engine.pipeline.files import scene_from_files
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scene = scene_from_files([str(FIGURE), str(CMU)])
+    figures, lines = rt.scene_figures(scene)
+    assert len(figures) == 1 and figures[0]["direction_error_deg"]["p95"] <= 2.0
+    assert lines[0].startswith("retargeted ") and "p95" in lines[0]
+
+
+@pytest.mark.gl
+def test_check_prints_retarget_figures(capsys):
+    assert main(["check", str(FIGURE), str(CMU), "--frames", "5", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["retarget"][0]["direction_error_deg"]["p95"] <= 2.0

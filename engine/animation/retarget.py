@@ -41,6 +41,7 @@ percentile over frames; the feet's slide while planted, in cm).
 from __future__ import annotations
 
 import re
+import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -692,6 +693,51 @@ def _descendants(parents: np.ndarray, j: int) -> list[int]:
             inside.add(k)
             out.append(k)
     return out
+
+
+# --------------------------------------------------------------------------- scenes
+
+#: What each retargeted motion a scene plays was made from (motions are immutable
+#: and compared by identity; the entry goes with the motion).
+_MADE: weakref.WeakKeyDictionary[Any, Retargeted] = weakref.WeakKeyDictionary()
+
+
+def remember(motion: Any, result: Retargeted) -> None:
+    """Keep ``result`` as the making of ``motion`` (for :func:`figures_of`)."""
+    _MADE[motion] = result
+
+
+def figures_of(scene: Any) -> list[Retargeted]:
+    """The retargeting results behind the motions a scene's characters play (one
+    per retargeted motion, in the characters' order), for ``check`` to print."""
+    out: list[Retargeted] = []
+    seen: set[int] = set()
+    for ch in getattr(scene, "characters", []):
+        for m in getattr(ch, "motions", []):
+            r = _MADE.get(m)
+            if r is not None and id(r) not in seen:
+                seen.add(id(r))
+                out.append(r)
+    return out
+
+
+def figures_text(scene: Any) -> list[str]:
+    """One block of lines per retargeted motion of ``scene``: its figures (empty when
+    nothing in it was retargeted)."""
+    lines: list[str] = []
+    for r in figures_of(scene):
+        worst_max, worst_p95 = r.worst()
+        lines.append(f"retargeted {r.source_name} -> {r.skeleton.source}: bone directions vs "
+                     f"source max {worst_max:.2f}°, p95 {worst_p95:.2f}° (worst bone)")
+        for foot, s in r.slide_cm.items():
+            lines.append(f"  {foot} foot slide while planted: {s['target']:.2f} cm "
+                         f"(source {s['source']:.2f} cm)")
+    return lines
+
+
+def scene_figures(scene: Any) -> tuple[list[dict[str, Any]], list[str]]:
+    """``check``'s retargeting figures of a scene: the JSON records and the lines."""
+    return [r.to_dict() for r in figures_of(scene)], figures_text(scene)
 
 
 # --------------------------------------------------------------------------- sources

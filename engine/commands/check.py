@@ -59,6 +59,11 @@ def run(args: argparse.Namespace) -> int:
     finally:
         ctx.release()
     data["device"] = device
+    from engine.animation.retarget import scene_figures
+
+    figures, figure_lines = scene_figures(scene)  # a retargeted scene: how well it fits
+    if figures:
+        data["retarget"] = figures
     if args.json:
         json.dump(data, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -66,6 +71,8 @@ def run(args: argparse.Namespace) -> int:
         _print_weighted(device, *report)
     else:
         _print_rigid(device, report)
+    if not args.json and figure_lines:
+        print("\n".join(figure_lines))
     return 0 if data["ok"] else 1
 
 

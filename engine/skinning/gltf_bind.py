@@ -239,7 +239,14 @@ def retarget_motion(asset: GltfAsset, motion: Motion) -> Motion:
     """A BVH motion driving ``asset``'s skin: a flat motion as :func:`gltf_motion` makes,
     one frame per BVH frame.
 
-    Method: joints are matched by normalised name (letter case, ``mixamorig:``-style
+    Two humanoids (both skeletons have the roles of
+    :data:`engine.animation.rigs.REQUIRED`, by rig presets or by their shape) are
+    retargeted by :func:`engine.animation.retarget.retarget` (rest-pose correction,
+    root motion by leg lengths; its figures kept for ``check``,
+    :func:`engine.animation.retarget.figures_of`). Other pairs are matched by name
+    as below.
+
+    By name: joints are matched by normalised name (letter case, ``mixamorig:``-style
     prefixes and ``_ - . space`` ignored). Each matched glTF node turns, in world space,
     by its BVH joint's rotation relative to the BVH rest pose,
     ``dR = R_bvh(t) R_bvh_rest^-1``, about its own rest position carried along by its
@@ -260,6 +267,9 @@ def retarget_motion(asset: GltfAsset, motion: Motion) -> Motion:
     Raises:
         ValueError: fewer than two joints match.
     """
+    humanoid = _humanoid_motion(asset, motion)
+    if humanoid is not None:
+        return humanoid
     from engine.animation.binding import normalise_name
     from engine.animation.pose import rest_world_matrices, world_matrices
 
@@ -315,3 +325,31 @@ def _has_matched_ancestor(asset: GltfAsset, n: int, match: dict[int, int]) -> bo
             return True
         p = int(asset.node_parents[p])
     return False
+
+
+def _humanoid_motion(asset: GltfAsset, motion: Motion) -> Motion | None:
+    """:func:`retarget_motion` for two humanoids, or None when either is none."""
+    from engine.animation import retarget as rt
+    from engine.animation import rigs
+    from engine.formats.gltf import gltf_to_asset
+
+    src = rt.posed_from_motion(motion)
+    neutral = gltf_to_asset(asset)
+    sk = neutral.skeletons[0]
+    for skeleton in (src.skeleton, sk):
+        _, pos = rt.rest_world(skeleton)
+        if rigs.find_roles(skeleton.names, skeleton.parents, pos).missing():
+            return None
+    res = rt.retarget(src, sk, target_metres=neutral.meters_per_unit)
+    world = sk.hierarchy.world_from_local(res.rotations, res.translations,
+                                          np.broadcast_to(sk.scale, res.translations.shape))
+    joint_of = np.empty(asset.num_nodes, np.int64)
+    joint_of[np.asarray(asset.node_order, np.int64)] = np.arange(asset.num_nodes)
+    nodes = asset.palette_nodes
+    mats = world[:, joint_of[nodes]] @ asset.inverse_bind[None]
+    rest_g = asset.world_matrices()
+    out = joint_motion(mats, [f"{asset.palette_names[k]}#{k}" for k in range(nodes.shape[0])],
+                       motion.frame_time, f"{motion.source} on {asset.source}",
+                       scaled=has_scale(rest_g[nodes] @ asset.inverse_bind))
+    rt.remember(out, res)
+    return out
