@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from engine.batch import Batch, Result, discover, exit_status, run, tasks
-from engine.batch.inputs import is_fresh
+from engine.batch.inputs import RECORDS, is_fresh, record_path
 from engine.cli import main
 
 BROKEN_LINE = 4
@@ -131,7 +131,7 @@ def test_execute_turns_bad_inputs_into_results_with_their_place(library, tmp_pat
     assert r["status"] == "error"
     assert r["message"].startswith(f"{broken}:{BROKEN_LINE}: ")
     r = tasks.execute("check", str(library / "notes.txt"), None, {})
-    assert r["status"] == "error" and "not a .toml, .obj or .bvh" in r["message"]
+    assert r["status"] == "error" and "not a scene file (.toml)" in r["message"]
     r = tasks.execute("info", str(tmp_path / "gone.bvh"), None, {})
     assert r["status"] == "error" and r["message"].endswith("gone.bvh: no such file")
     r = tasks.execute(lambda p, o, opts: {"ok": False}, "x", None, {})
@@ -318,6 +318,23 @@ def test_a_worker_killed_from_outside_mid_batch_loses_nothing(tmp_path, client):
     client.wait_for_workers(2, timeout=120)
 
 
+def test_the_local_cluster_takes_only_clients_with_its_certificates(client):
+    """Dask's security on the default LocalCluster: TLS only, and only with the
+    cluster's own temporary certificates (a local process cannot run code in it)."""
+    from distributed import Client
+    from distributed.security import Security
+
+    address = client.scheduler.address
+    assert address.startswith("tls://127.0.0.1:")
+    assert client.submit(lambda x: x + 1, 1).result() == 2
+    strangers = [dict(address=address.replace("tls://", "tcp://")),  # plain TCP
+                 dict(address=address),  # TLS without certificates
+                 dict(address=address, security=Security.temporary())]  # another CA
+    for how in strangers:
+        with pytest.raises((OSError, TimeoutError, TypeError, ValueError)):
+            Client(**how, timeout=3)
+
+
 @pytest.mark.gl
 def test_a_rerun_resumes_an_interrupted_batch(library, client, tmp_path):
     out = tmp_path / "out"
@@ -328,8 +345,9 @@ def test_a_rerun_resumes_an_interrupted_batch(library, client, tmp_path):
         if sum(r.status == "ok" for r in first) == 2:
             break
     stream.close()  # interrupted: the tasks not started are cancelled
-    written = {p for p in out.rglob("*") if p.is_file()}
+    written = {p for p in out.rglob("*") if p.is_file() and RECORDS not in p.parts}
     assert len(written) >= 2 and not [p for p in written if p.name.startswith(".")]
+    assert {Path(record_path(out, str(p))) for p in written} <= set(out.rglob("*.json.json"))
 
     again = _by_name(list(run("check", [library], client, frames=FRAMES, out=out)), library)
     assert len(again) == 5 and again["bad/broken.bvh"].status == "error"
@@ -340,7 +358,8 @@ def test_a_rerun_resumes_an_interrupted_batch(library, client, tmp_path):
             stored = json.loads(Path(r.output).read_text())
             assert r.figures == stored and stored["ok"] is True
             assert Path(r.output) == out / Path(name).with_suffix(".check.json")
-    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*.json")) == [
+    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*.json")
+                  if RECORDS not in p.parts) == [
         "more/jump.check.json", "more/wave.check.json", "run.check.json", "walk.check.json"]
 
     (library / "walk.bvh").touch()  # an edited input is redone
@@ -348,6 +367,54 @@ def test_a_rerun_resumes_an_interrupted_batch(library, client, tmp_path):
     assert [n for n, r in third.items() if r.status == "ok" and not r.skipped] == ["walk.bvh"]
     forced = list(run("check", [library], client, frames=FRAMES, out=out, force=True))
     assert not any(r.skipped for r in forced)
+
+
+@pytest.mark.gl
+def test_a_rerun_with_other_options_or_another_version_redoes_the_outputs(
+        library, client, tmp_path, monkeypatch):
+    from PIL import Image
+
+    import engine
+
+    out = tmp_path / "img"
+    inputs = [library / "more"]
+
+    def once(**options):
+        return {Path(r.path).name: r for r in run("render", inputs, client, out=out,
+                                                   samples=0, frame=2, **options)}
+
+    first = once(size=(64, 48))
+    assert all(r.ok and not r.skipped for r in first.values())
+    same = once(size=(64, 48))
+    assert all(r.skipped for r in same.values())
+    assert same["wave.bvh"].figures == first["wave.bvh"].figures  # kept in the record
+    smaller = once(size=(32, 24))  # "up to date" would keep the 64x48 images
+    assert not any(r.skipped for r in smaller.values())
+    assert Image.open(out / "wave.png").size == (32, 24)
+    record = json.loads(Path(record_path(out, str(out / "wave.png"))).read_text())
+    assert record["gpuskin"] == engine.__version__ and record["kind"] == "render"
+    assert record["options"]["size"] == [32, 24] and record["options"]["frame"] == 2
+    monkeypatch.setattr(engine, "__version__", "0.0.0-other")
+    assert not any(r.skipped for r in once(size=(32, 24)).values())
+    Path(record_path(out, str(out / "jump.png"))).unlink()  # no record: redone
+    monkeypatch.undo()
+    again = once(size=(32, 24))
+    assert not again["jump.bvh"].skipped and again["wave.bvh"].skipped
+
+
+@pytest.mark.gl
+def test_render_frames_all_and_clamp_fit_each_clip(library, client, tmp_path):
+    common = dict(out=tmp_path / "v", size=(32, 24), samples=0, ext=".gif")
+    whole = list(run("render", [library / "more" / "wave.bvh"], client, frames="all",
+                     **common))
+    assert [r.figures["frames"] for r in whole] == [[0, 12]], whole
+    short = list(run("render", [library / "more" / "wave.bvh"], client, frames=(5, 100),
+                     force=True, **common))
+    assert short[0].status == "error" and "beyond the clip, which has 12 frames" in (
+        short[0].message or "")
+    clamped = list(run("render", [library / "more" / "wave.bvh"], client, frames=(5, 100),
+                       clamp=True, **common))
+    assert clamped[0].ok and clamped[0].figures["frames"] == [5, 12], clamped
 
 
 @pytest.mark.gl
@@ -365,7 +432,7 @@ def test_render_writes_each_image_under_its_relative_name(library, client, tmp_p
         assert image.size == (64, 48)
         pixels = np.asarray(image).reshape(-1, 3)
         assert (pixels != pixels[0]).any()  # something was drawn on the background
-    assert sorted(p.name for p in out.iterdir()) == ["jump.png", "wave.png"]
+    assert sorted(p.name for p in out.iterdir()) == [RECORDS, "jump.png", "wave.png"]
     alone = tmp_path / "alone.png"
     assert main(["render", str(library / "more" / "wave.bvh"), "--frame", "3", "--size",
                  "64x48", "--samples", "0", "-o", str(alone)]) == 0
@@ -397,8 +464,18 @@ def test_bake_writes_the_arrays_gpuskin_bake_writes_alone(library, client, data_
 
 @pytest.mark.gl
 def test_command_streams_one_json_object_per_input_then_a_table(library, client, capsys):
-    code = main(["batch", "check", str(library), "--frames", str(FRAMES), "--json",
-                 "--scheduler", client.scheduler.address])
+    import dask
+
+    assert main(["batch", "info", str(library), "--scheduler", client.scheduler.address]
+                ) == 2  # no certificate for the TLS scheduler: one line
+    assert "a tls:// scheduler needs the client's certificate" in capsys.readouterr().err
+    sec = client.security  # the cluster's temporary certificates, given as Dask config
+    with dask.config.set({"distributed.comm.require-encryption": True,
+                          "distributed.comm.tls.ca-file": sec.tls_ca_file,
+                          "distributed.comm.tls.client.cert": sec.tls_client_cert,
+                          "distributed.comm.tls.client.key": sec.tls_client_key}):
+        code = main(["batch", "check", str(library), "--frames", str(FRAMES), "--json",
+                     "--scheduler", client.scheduler.address])
     assert code == 2  # the broken file
     out, err = capsys.readouterr()
     lines = [json.loads(line) for line in out.splitlines()]
@@ -417,7 +494,8 @@ def test_command_on_its_own_local_cluster_exits_0_when_all_is_ok(library, capsys
     assert code == 0, out + err
     assert "local cluster: 1 worker" in err
     assert "2 inputs: 2 ok, 0 failed, 0 error" in out
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["jump.info.json", "wave.info.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [RECORDS, "jump.info.json",
+                                                           "wave.info.json"]
     # a rerun finds every output up to date and starts no cluster
     assert main(["batch", "info", str(library / "more"), "--out", str(tmp_path)]) == 0
     out, err = capsys.readouterr()

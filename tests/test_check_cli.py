@@ -68,7 +68,7 @@ def test_check_bad_input_is_one_line_exit_2(tmp_path, capsys):
     bad.write_text("hello")
     assert main(["check", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "notes.txt" in err[0] and "not a .toml, .obj or .bvh" in err[0]
+    assert len(err) == 1 and "notes.txt" in err[0] and "not a scene file (.toml)" in err[0]
     assert main(["check", str(tmp_path / "absent.obj")]) == 2
 
 

@@ -27,7 +27,11 @@ def cores() -> int:
 def local_cluster(workers: int | None = None, *, dashboard: bool = False,
                   quiet: bool = True):
     """A ``distributed.LocalCluster`` of ``workers`` processes (default one per core),
-    one thread each, listening on 127.0.0.1 only.
+    one thread each, listening on 127.0.0.1 only, secured by Dask's own security:
+    every connection is TLS with certificates made for this cluster alone
+    (``distributed.security.Security.temporary()``, kept in memory), so another
+    process on the machine can neither join it nor submit code to it. A
+    ``Client(cluster)`` takes the cluster's security with it.
 
     Each worker's llvmpipe gets ``cores / workers`` threads (``LP_NUM_THREADS``,
     unless set already), so the workers do not oversubscribe the machine.
@@ -36,6 +40,7 @@ def local_cluster(workers: int | None = None, *, dashboard: bool = False,
     """
     import dask
     from distributed import LocalCluster
+    from distributed.security import Security
 
     n = workers or cores()
     if n < 1:
@@ -44,6 +49,7 @@ def local_cluster(workers: int | None = None, *, dashboard: bool = False,
     with dask.config.set(SCHEDULER_CONFIG):
         return LocalCluster(
             n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+            protocol="tls://", security=Security.temporary(),
             dashboard_address="127.0.0.1:0" if dashboard else None,
             silence_logs=logging.CRITICAL if quiet else logging.WARNING, env=env,
             preload=["engine.batch.worker"],

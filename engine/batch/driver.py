@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from engine.batch import tasks
-from engine.batch.inputs import Input, Problem, discover, is_fresh, output_suffix
+from engine.batch.inputs import Input, Problem, discover, is_fresh, output_suffix, record_path
 from engine.formats.errors import GpuskinError
 from engine.pipeline.files import kind_of
 
@@ -21,8 +21,9 @@ from engine.pipeline.files import kind_of
 OPTIONS: dict[str, frozenset[str]] = {
     "check": frozenset({"frames", "form", "workgroup_size", "packed_normals", "unit_scale",
                         "spacing", "skin"}),
-    "render": frozenset({"frame", "frames", "size", "fps", "form", "axes", "skeleton",
-                         "samples", "lod", "unit_scale", "spacing", "skin", "ext"}),
+    "render": frozenset({"frame", "frames", "clamp", "size", "fps", "form", "axes",
+                         "skeleton", "samples", "lod", "unit_scale", "spacing", "skin",
+                         "ext", "camera", "eye", "target"}),
     "bake": frozenset({"frames", "fps", "skin", "unit_scale", "spacing"}),
     "info": frozenset(),
 }
@@ -44,7 +45,9 @@ class Result:
         worker: the Dask worker's address.
         output: the file written under ``--out``.
         warnings: the loaders' ``warning:`` texts.
-        skipped: its output was newer than its input; ``figures`` are the stored ones.
+        skipped: its output was newer than its input and made by this gpuskin version
+            with the same kind and options (its record under ``OUT/.gpuskin-batch``
+            says so); ``figures`` are the stored ones.
     """
 
     path: str
@@ -149,10 +152,18 @@ class Batch:
                 client = stack.enter_context(Client(cluster))
             yield from self._submit(client, todo)
 
+    def _record(self, inp: Input) -> str | None:
+        return None if self.out is None or inp.output is None else record_path(self.out,
+                                                                               inp.output)
+
     def _stored(self, inp: Input) -> Result | None:
-        if self.force or inp.output is None or not is_fresh(inp.output, [inp.path, self.model]):
+        """The result kept from an earlier run: its output newer than its input and
+        its record saying this version made it with these options (else None: redo)."""
+        record = self._record(inp)
+        if (self.force or inp.output is None or record is None
+                or not is_fresh(inp.output, [inp.path, self.model])):
             return None
-        figures = tasks.stored(self.kind, inp.output)
+        figures = tasks.stored(self.kind, self.options, record)
         if figures is None:
             return None
         status = "failed" if figures.get("ok") is False else "ok"
@@ -177,7 +188,7 @@ class Batch:
             while waiting and len(running) < slots_now:
                 i, inp = waiting.popleft()
                 future = client.submit(tasks.execute, self.kind, inp.path, inp.output,
-                                       self.options, cwd,
+                                       self.options, cwd, record=self._record(inp),
                                        key=f"gpuskin-{name}-{batch}-{i}", pure=False)
                 running[future] = inp
                 flow.add(future)
@@ -270,6 +281,11 @@ def _validate(kind: str | tasks.KindFunction, options: dict[str, Any]) -> None:
 
         if int(options.get("frame", 0)) < 0:
             raise GpuskinError(f"--frame: must be >= 0, got {options['frame']}")
+        if frames is not None and frames != "all":
+            a, b = (int(v) for v in frames)
+            if a < 0 or b <= a:
+                raise GpuskinError(f"--frames: need 0 <= A < B, got {a}:{b}")
+            options["frames"] = (a, b)
         if options.get("fps") is not None:
             from engine.pipeline.bake import check_fps
 

@@ -111,6 +111,17 @@ def output_suffix(kind: str) -> str:
     return {"render": ".png", "bake": ".npz"}.get(kind, f".{kind}.json")
 
 
+#: The folder under ``--out`` where each output's record is kept (hidden from discovery).
+RECORDS = ".gpuskin-batch"
+
+
+def record_path(out: str | os.PathLike[str], output: str) -> str:
+    """Where the record of ``output`` (a file under ``out``) is kept:
+    ``OUT/.gpuskin-batch/<output relative to OUT>.json``."""
+    rel = os.path.relpath(output, os.fspath(out))
+    return os.path.join(os.fspath(out), RECORDS, rel + ".json")
+
+
 def is_fresh(output: str, sources: Iterable[str | None]) -> bool:
     """Whether ``output`` exists and is newer than every one of ``sources``."""
     try:

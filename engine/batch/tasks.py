@@ -62,8 +62,13 @@ def worker_name() -> str:
 
 
 def execute(kind: str | KindFunction, path: str, output: str | None,
-            options: dict[str, Any], cwd: str | None = None) -> dict[str, Any]:
+            options: dict[str, Any], cwd: str | None = None, *,
+            record: str | None = None) -> dict[str, Any]:
     """Run ``kind`` on ``path`` (writing ``output`` atomically when given).
+
+    ``record``: where to write, once ``output`` is written, what made it
+    (:func:`make_record`: the gpuskin version, the kind, the options and the
+    figures), so that a rerun redoes the outputs made otherwise.
 
     Relative paths are taken from ``cwd`` (the client's folder), so that messages and
     figures name the files as the user did; a worker without that folder (another
@@ -98,6 +103,12 @@ def execute(kind: str | KindFunction, path: str, output: str | None,
             result.update(status="error",
                           message=f"{path}: internal error: {type(exc).__name__}: {exc}")
     result["warnings"] = [str(w.message) for w in caught if issubclass(w.category, LoadWarning)]
+    if record is not None and result["status"] != "error":
+        try:
+            with _inside(cwd, record):
+                write_json(record, make_record(kind, options, result["figures"]))
+        except (OSError, GpuskinError) as exc:  # the output stands; a rerun redoes it
+            result["warnings"].append(f"{record}: cannot write the record: {exc}")
     result["time"] = time.perf_counter() - start
     result["worker"] = worker_name()
     return result
@@ -185,23 +196,29 @@ def render(path: str, output: str | None, options: dict[str, Any]) -> dict[str, 
     if output is None:
         raise GpuskinError("render needs --out DIR")
     frames = options.get("frames")
+    if frames is not None and frames != "all":
+        frames = (int(frames[0]), int(frames[1]))
     opts = RenderOptions(size=tuple(options.get("size", (960, 540))),
-                         frame=int(options.get("frame", 0)),
-                         frames=None if frames is None else (int(frames[0]), int(frames[1])),
+                         frame=int(options.get("frame", 0)), frames=frames,
+                         clamp=bool(options.get("clamp", False)),
                          fps=options.get("fps"), form=options.get("form", "absolute"),
                          samples=int(options.get("samples", 4)),
                          lod=options.get("lod", "off") == "on",
-                         axes=bool(options.get("axes")), skeleton=bool(options.get("skeleton")))
+                         axes=bool(options.get("axes")), skeleton=bool(options.get("skeleton")),
+                         camera=options.get("camera"),
+                         eye=None if options.get("eye") is None else tuple(options["eye"]),
+                         target=(None if options.get("target") is None
+                                 else tuple(options["target"])))
     scene = _scene(path, options)
     ctx = gl_context()
     with ctx:
         # Written to a temporary name and renamed (engine.outputs).
-        render_scene(ctx, scene, output, opts)
+        figures = render_scene(ctx, scene, output, opts)
     out: dict[str, Any] = {"output": output, "size": list(opts.size)}
     if frames is None:
         out["frame"] = opts.frame
     else:
-        out["frames"] = list(frames)
+        out["frames"] = list(figures["frames"])  # "all" and --clamp resolved
     return out
 
 
@@ -224,14 +241,45 @@ def bake(path: str, output: str | None, options: dict[str, Any]) -> dict[str, An
 KINDS: dict[str, KindFunction] = {"check": check, "render": render, "bake": bake, "info": info}
 
 
-def stored(kind: str | KindFunction, output: str) -> dict[str, Any] | None:
-    """The figures a finished input left in ``output`` (its JSON report), ``{}`` for
-    outputs that are not reports, or None when the report cannot be read back."""
-    if not output.endswith(".json"):
-        return {}
+#: Bumped when what a record holds changes (older records are then redone).
+RECORD_FORMAT = 1
+
+
+def kind_name(kind: str | KindFunction) -> str:
+    """``check``, ``render`` ... or a user function's ``module.qualname``."""
+    if isinstance(kind, str):
+        return kind
+    return f"{getattr(kind, '__module__', '?')}.{getattr(kind, '__qualname__', repr(kind))}"
+
+
+def _plain(value: Any) -> Any:
+    """``value`` as JSON gives it back (tuples as lists, keys sorted)."""
+    return json.loads(json.dumps(value, sort_keys=True, default=str))
+
+
+def make_record(kind: str | KindFunction, options: dict[str, Any],
+                figures: dict[str, Any]) -> dict[str, Any]:
+    """What made an output: ``{"format", "gpuskin", "kind", "options", "figures"}``."""
+    from engine import __version__
+
+    return {"format": RECORD_FORMAT, "gpuskin": __version__, "kind": kind_name(kind),
+            "options": _plain(options), "figures": _plain(figures)}
+
+
+def stored(kind: str | KindFunction, options: dict[str, Any],
+           record: str) -> dict[str, Any] | None:
+    """The figures a finished input's ``record`` holds when it was made by this gpuskin
+    version with this ``kind`` and these ``options``; None when it was made otherwise,
+    or cannot be read back (the input is then redone)."""
     try:
-        with open(output, encoding="utf-8") as f:
+        with open(record, encoding="utf-8") as f:
             data = json.load(f)
     except (OSError, ValueError):
         return None
-    return data if isinstance(data, dict) else None
+    if not isinstance(data, dict):
+        return None
+    wanted = make_record(kind, options, {})
+    if any(data.get(k) != wanted[k] for k in ("format", "gpuskin", "kind", "options")):
+        return None
+    figures = data.get("figures")
+    return figures if isinstance(figures, dict) else None

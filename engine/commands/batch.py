@@ -24,7 +24,7 @@ KINDS = ("check", "render", "bake", "info")
 
 def register(subparsers) -> None:
     from engine.commands._scene_args import parse_size
-    from engine.commands.render import _range
+    from engine.commands.render import _range, add_camera_arguments
 
     p = subparsers.add_parser(
         "batch",
@@ -39,8 +39,10 @@ def register(subparsers) -> None:
                         help="play every BVH input on this OBJ model (default: a bone mesh)")
     common.add_argument("--out", default=None, metavar="DIR",
                         help="write each input's output under DIR, named after its path "
-                             "relative to the folder it was found in; a rerun skips inputs "
-                             "whose output is newer than the input")
+                             "relative to the folder it was found in (and a record of what "
+                             "made it under DIR/.gpuskin-batch); a rerun skips inputs whose "
+                             "output is newer than the input and was made by this gpuskin "
+                             "version with the same options")
     common.add_argument("--force", action="store_true",
                         help="with --out: redo inputs whose output is up to date")
     common.add_argument("--workers", type=int, default=None, metavar="N",
@@ -74,8 +76,12 @@ def register(subparsers) -> None:
     frames = r.add_mutually_exclusive_group()
     frames.add_argument("--frame", type=int, default=0, metavar="N",
                         help="the frame to render (default 0), as a .png")
-    frames.add_argument("--frames", type=_range, default=None, metavar="A:B",
-                        help="render frames A to B-1 into a video (.mp4)")
+    frames.add_argument("--frames", type=_range, default=None, metavar="A:B|all",
+                        help="render frames A to B-1 into a video (.mp4); all: each "
+                             "input's whole clip")
+    r.add_argument("--clamp", action="store_true",
+                   help="with --frames A:B: an input whose clip is shorter than B frames "
+                        "ends its video at its last frame (default: an error for it)")
     r.add_argument("--ext", default=None, metavar=".png|.jpg|.mp4|.gif",
                    help="output type (default .png, or .mp4 with --frames)")
     r.add_argument("--size", type=parse_size, default=(960, 540), metavar="WxH")
@@ -85,6 +91,7 @@ def register(subparsers) -> None:
     r.add_argument("--skeleton", action="store_true")
     r.add_argument("--samples", type=int, default=4)
     r.add_argument("--lod", choices=("on", "off"), default="off")
+    add_camera_arguments(r)
 
     b = kinds.add_parser("bake", parents=[common, scene],
                          help="gpuskin bake on each input into --out DIR (.npz)")
@@ -173,6 +180,11 @@ class _Connection:
             except (OSError, TimeoutError) as exc:
                 raise GpuskinError(f"--scheduler {self.args.scheduler}: cannot connect "
                                    f"({exc})") from None
+            except (TypeError, ValueError) as exc:  # tls:// without Dask's TLS settings
+                raise GpuskinError(f"--scheduler {self.args.scheduler}: cannot connect "
+                                   f"({exc}); a tls:// scheduler needs the client's "
+                                   "certificate in Dask's configuration "
+                                   "(distributed.comm.tls.*)") from None
             workers = len(self.client.scheduler_info().get("workers", {}))
             print(f"scheduler {self.args.scheduler}: {workers} workers, dashboard "
                   f"{self.client.dashboard_link}", file=sys.stderr)
@@ -183,7 +195,8 @@ class _Connection:
         n = self.args.workers or cores()
         where = (f"dashboard {self.client.dashboard_link}" if dashboard else
                  "no dashboard (install gpuskin[batch] for it)")
-        print(f"local cluster: {n} worker{'s' if n != 1 else ''}, {where}", file=sys.stderr)
+        print(f"local cluster: {n} worker{'s' if n != 1 else ''} (TLS, temporary "
+              f"certificates), {where}", file=sys.stderr)
         return self.client
 
     def __exit__(self, *exc) -> None:

@@ -7,7 +7,7 @@ import sys
 import time
 
 from engine.commands._scene_args import parse_size
-from engine.pipeline.render import IMAGE, VIDEO, RenderOptions, check_output
+from engine.pipeline.render import CAMERAS, IMAGE, VIDEO, RenderOptions, check_output
 from engine.pipeline.render import step_to as _step_to  # noqa: F401  (tests pose with it)
 
 __all__ = ["IMAGE", "VIDEO", "Progress", "register", "run"]
@@ -28,8 +28,11 @@ def register(subparsers) -> None:
     frames = p.add_mutually_exclusive_group()
     frames.add_argument("--frame", type=int, default=0, metavar="N",
                         help="the frame to render (default 0)")
-    frames.add_argument("--frames", type=_range, default=None, metavar="A:B",
-                        help="render frames A to B-1 into a video")
+    frames.add_argument("--frames", type=_range, default=None, metavar="A:B|all",
+                        help="render frames A to B-1 into a video; all: the whole clip")
+    p.add_argument("--clamp", action="store_true",
+                   help="with --frames A:B: a clip shorter than B frames ends the video at "
+                        "its last frame (default: an error)")
     p.add_argument("--size", type=parse_size, default=(960, 540), metavar="WxH",
                    help="image size (default 960x540)")
     p.add_argument("--fps", type=float, default=None,
@@ -41,10 +44,41 @@ def register(subparsers) -> None:
     p.add_argument("--samples", type=int, default=4, help="MSAA samples (default 4, 0 = off)")
     p.add_argument("--lod", choices=("on", "off"), default="off",
                    help="fewer triangles for far characters (default off: full detail)")
+    add_camera_arguments(p)
     p.set_defaults(func=run)
 
 
-def _range(text: str) -> tuple[int, int]:
+def add_camera_arguments(p: argparse.ArgumentParser) -> None:
+    """``--camera``, ``--eye``, ``--target`` (``render`` and ``batch render``)."""
+    p.add_argument("--camera", choices=CAMERAS, default=None,
+                   help="path: frame the whole path the characters walk over the frames "
+                        "(the default, as the viewer does); follow: move with them, keeping "
+                        "the first frame's view; fixed: frame the first frame and stay. A "
+                        "scene file's [camera] is used when this is not given")
+    p.add_argument("--eye", type=_point, default=None, metavar="X,Y,Z",
+                   help="an explicit camera position (world units), with --target")
+    p.add_argument("--target", type=_point, default=None, metavar="X,Y,Z",
+                   help="the point the explicit camera looks at, with --eye")
+
+
+def _point(text: str) -> tuple[float, float, float]:
+    """``X,Y,Z`` -> three finite floats (an argparse ``type=``)."""
+    import math
+
+    try:
+        x, y, z = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y,Z, e.g. 0,1.5,6, got {text!r}"
+                                         ) from None
+    if not all(math.isfinite(v) and abs(v) <= 1e9 for v in (x, y, z)):
+        raise argparse.ArgumentTypeError(f"expected finite numbers up to 1e9, got {text!r}")
+    return x, y, z
+
+
+def _range(text: str) -> tuple[int, int] | str:
+    """``A:B`` -> (a, b) with 0 <= a < b, or ``all`` (an argparse ``type=``)."""
+    if text.strip().lower() == "all":
+        return "all"
     try:
         a, b = (int(v) for v in text.split(":"))
     except ValueError:
@@ -84,15 +118,16 @@ class Progress:
 def options_from_args(args: argparse.Namespace) -> RenderOptions:
     """The :class:`~engine.pipeline.render.RenderOptions` of ``render``'s arguments."""
     return RenderOptions(size=tuple(args.size), frame=args.frame, frames=args.frames,
-                         fps=args.fps, form=args.form, samples=args.samples,
-                         lod=args.lod == "on", axes=args.axes, skeleton=args.skeleton)
+                         clamp=args.clamp, fps=args.fps, form=args.form, samples=args.samples,
+                         lod=args.lod == "on", axes=args.axes, skeleton=args.skeleton,
+                         camera=args.camera, eye=args.eye, target=args.target)
 
 
 def run(args: argparse.Namespace) -> int:
     from engine.commands._scene_args import scene_from_args
     from engine.gpu.context import create_headless
     from engine.outputs import check_target
-    from engine.pipeline.render import render_scene
+    from engine.pipeline.render import frame_range, render_scene
 
     options = options_from_args(args)
     out = check_output(args.output, options)
@@ -100,7 +135,8 @@ def run(args: argparse.Namespace) -> int:
     scene = scene_from_args(args)
     progress = None
     if options.frames is not None:
-        progress = Progress(options.frames[1] - options.frames[0], f"render {out.name}")
+        a, b = frame_range(scene, options.frames, clamp=options.clamp)
+        progress = Progress(b - a, f"render {out.name}")
     ctx = create_headless()
     try:
         figures = render_scene(ctx, scene, out, options, progress)
@@ -110,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {out} (frame {options.frame}, {figures['size'][0]}x{figures['size'][1]})",
               file=sys.stderr)
     else:
-        a, b = options.frames
+        a, b = figures["frames"]
         note = "" if figures["kept"] == b - a else (f", {figures['kept']} kept for GIF "
                                                     "delays of >= 2 cs")
         print(f"wrote {out} (frames {a}:{b}, {figures['fps']:g} fps{note})", file=sys.stderr)

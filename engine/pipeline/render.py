@@ -12,13 +12,14 @@ import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 from engine.formats.errors import GpuskinError
 from engine.skinning.palette import Form
 
 if TYPE_CHECKING:
     import moderngl
+    import numpy as np
 
     from engine.gpu.render import SceneRenderer
     from engine.scene import Scene
@@ -28,6 +29,12 @@ VIDEO = (".mp4", ".gif")
 IMAGE = (".png", ".jpg", ".jpeg")
 #: The deformation forms ``render`` takes.
 FORMS = ("absolute", "incremental")
+#: How a clip's camera moves: ``path`` frames the whole path the characters walk
+#: over the clip (as the viewer does), ``follow`` keeps its offset to them frame by
+#: frame, ``fixed`` frames them as posed on the first frame and stays.
+CAMERAS = ("path", "follow", "fixed")
+#: The most frames :func:`path_bounds` poses to find the path (evenly spaced).
+PATH_SAMPLES = 240
 
 
 @dataclass
@@ -37,23 +44,33 @@ class RenderOptions:
     Attributes:
         size: (width, height) pixels.
         frame: the frame of a still image.
-        frames: ``(a, b)``: frames a to b-1 into a video (None: a still).
+        frames: ``(a, b)``: frames a to b-1 into a video; ``"all"``: the whole clip;
+            None: a still.
+        clamp: a range running past the clip ends with the clip (else an error).
         fps: the video's rate (None: from the scene's frame time).
         form: ``absolute`` or ``incremental``.
         samples: MSAA samples (0: off).
         lod: fewer triangles for far characters.
         axes, skeleton: draw the axes, the skeletons.
+        camera: one of :data:`CAMERAS`, or None: a scene file's ``[camera]`` where it
+            has one, else ``path``.
+        eye, target: an explicit camera (world units), both or neither; it wins over
+            ``camera`` and the scene file's.
     """
 
     size: tuple[int, int] = (960, 540)
     frame: int = 0
-    frames: tuple[int, int] | None = None
+    frames: tuple[int, int] | Literal["all"] | None = None
+    clamp: bool = False
     fps: float | None = None
     form: Form = "absolute"
     samples: int = 4
     lod: bool = False
     axes: bool = False
     skeleton: bool = False
+    camera: str | None = None
+    eye: tuple[float, float, float] | None = None
+    target: tuple[float, float, float] | None = None
 
 
 def check_output(out: str | Path, options: RenderOptions) -> Path:
@@ -71,6 +88,17 @@ def check_output(out: str | Path, options: RenderOptions) -> Path:
                            f"{options.fps:g}")
     if options.form not in FORMS:
         raise GpuskinError(f"--form: expected one of {', '.join(FORMS)}, got {options.form!r}")
+    if options.camera is not None and options.camera not in CAMERAS:
+        raise GpuskinError(f"--camera: expected one of {', '.join(CAMERAS)}, got "
+                           f"{options.camera!r}")
+    if (options.eye is None) != (options.target is None):
+        raise GpuskinError("--eye and --target: give both (or neither)")
+    if options.eye is not None and options.target is not None:
+        for name, v in (("--eye", options.eye), ("--target", options.target)):
+            if len(v) != 3 or not all(math.isfinite(x) and abs(x) <= 1e9 for x in v):
+                raise GpuskinError(f"{name}: expected three finite numbers X,Y,Z, got {v}")
+        if max(abs(a - b) for a, b in zip(options.eye, options.target, strict=True)) == 0:
+            raise GpuskinError("--eye and --target: must be different points")
     return out
 
 
@@ -99,6 +127,21 @@ def check_frames(scene: Scene, first: int, stop: int, option: str) -> None:
         what = f"frame {first}" if stop == first + 1 else f"frames {first}:{stop}"
         raise GpuskinError(f"{option}: {what} beyond the clip, which has {n} frames "
                            f"(0 to {n - 1})")
+
+
+def frame_range(scene: Scene, frames: tuple[int, int] | Literal["all"], *,
+                clamp: bool = False, option: str = "--frames") -> tuple[int, int]:
+    """The frames ``a .. b - 1`` a video renders: ``"all"`` is the whole clip; with
+    ``clamp`` a range past the clip's end stops at it (one that starts past it is
+    still an error); else it must lie in the clip (:func:`check_frames`)."""
+    n = clip_frames(scene)
+    if frames == "all":
+        return 0, n
+    a, b = int(frames[0]), int(frames[1])
+    if clamp and a < n:
+        return a, min(b, n)
+    check_frames(scene, a, b, option)
+    return a, b
 
 
 def step_to(scene: Scene, frame: int) -> None:
@@ -143,12 +186,99 @@ def go_to(clock: Clock, renderer: SceneRenderer, frame: int, form: Form) -> None
         renderer.update("absolute")
 
 
-def aim(scene: Scene, renderer: SceneRenderer) -> None:
-    """The camera a scene file gives, else one framing the characters as posed now
-    (ground planes and props would make them specks), or everything in a scene with
-    no characters."""
-    if not renderer.apply_scene_view(scene):
-        renderer.camera.frame_bounds(*renderer.current_bounds(statics=not scene.characters))
+def _roots(scene: Scene) -> np.ndarray:
+    """(C, 3) float64 world position of each character's root joint as posed now."""
+    import numpy as np
+
+    out = np.zeros((len(scene.characters), 3))
+    for i, ch in enumerate(scene.characters):
+        w = ch.world_matrices()
+        if len(w):
+            out[i] = (np.asarray(ch.G, np.float64) @ w[0][:, 3])[:3]
+    return out
+
+
+def path_bounds(scene: Scene, renderer: SceneRenderer, clock: Clock, first: int,
+                stop: int) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) world box holding every character over frames ``first .. stop - 1``:
+    the characters' box as posed at ``first`` (read back from the renderer), made
+    round about the vertical axis (a body turns as it goes), swept along the path
+    of each character's root joint (posed at up to :data:`PATH_SAMPLES` frames).
+    Leaves the scene posed at ``first``."""
+    import numpy as np
+
+    lo, hi = renderer.current_bounds(statics=False)
+    centre, half = (lo + hi) / 2.0, (hi - lo) / 2.0
+    r = float(np.hypot(half[0], half[2]))
+    lo = centre - np.array([r, half[1], r])
+    hi = centre + np.array([r, half[1], r])
+    wanted = set(np.linspace(first, stop - 1, min(PATH_SAMPLES, stop - first)).astype(int))
+    clock.restart()
+    for _ in range(first):
+        clock.step()
+    start = _roots(scene)
+    shift_lo = shift_hi = np.zeros(3)
+    for f in range(first, stop):
+        if f > first:
+            clock.step()
+        if f in wanted and len(start):
+            d = _roots(scene) - start
+            shift_lo = np.minimum(shift_lo, d.min(axis=0))
+            shift_hi = np.maximum(shift_hi, d.max(axis=0))
+    clock.restart()
+    for _ in range(first):
+        clock.step()
+    return lo + shift_lo, hi + shift_hi
+
+
+class Aim:
+    """Where the camera looks, frame by frame, as :class:`RenderOptions` say."""
+
+    def __init__(self, scene: Scene, renderer: SceneRenderer, options: RenderOptions,
+                 clock: Clock, first: int, stop: int) -> None:
+        """Aim the camera for frames ``first .. stop - 1``, the scene posed at ``first``
+        and skinned (the scene is left so)."""
+        import numpy as np
+
+        self.scene, self.renderer = scene, renderer
+        self.follow = False
+        cam = renderer.camera
+        if options.eye is not None and options.target is not None:
+            renderer.apply_scene_view(scene)  # the scene file's light, if any
+            cam.look_at(options.eye, options.target)
+            lo, hi = renderer.current_bounds(statics=True)
+            radius = max(float(np.linalg.norm(hi - lo)) / 2.0, 1e-3)
+            dist = cam.distance
+            cam.near = max(dist * 1e-3, 1e-4)
+            cam.far = dist + float(np.linalg.norm(np.asarray(options.eye) - (lo + hi) / 2))
+            cam.far += radius * 4.0
+            return
+        mode = options.camera
+        if mode is None:
+            if renderer.apply_scene_view(scene):  # a scene file's [camera]
+                return
+            mode = "path"
+        else:
+            renderer.apply_scene_view(scene)  # the light; the camera is ours
+        if not scene.characters:  # nothing moves: frame everything
+            cam.frame_bounds(*renderer.current_bounds(statics=True))
+            return
+        if mode == "path" and stop - first > 1:
+            cam.frame_bounds(*path_bounds(scene, renderer, clock, first, stop))
+            return
+        cam.frame_bounds(*renderer.current_bounds(statics=False))
+        if mode == "follow":
+            self.follow = True
+            self.start = _roots(scene).mean(axis=0)
+            self.eye, self.target = cam.eye.copy(), cam.target.copy()
+
+    def update(self) -> None:
+        """After the scene moved on a frame: keep the camera's offset to the
+        characters' roots (``follow``); the other modes stay where they are."""
+        if not self.follow:
+            return
+        d = _roots(self.scene).mean(axis=0) - self.start
+        self.renderer.camera.look_at(self.eye + d, self.target + d)
 
 
 def render_still(scene: Scene, renderer: SceneRenderer, options: RenderOptions,
@@ -156,8 +286,9 @@ def render_still(scene: Scene, renderer: SceneRenderer, options: RenderOptions,
     """Frame ``options.frame`` to ``out`` (written to a temporary name, then renamed)."""
     from engine.outputs import save_image
 
-    go_to(Clock(scene), renderer, options.frame, options.form)
-    aim(scene, renderer)
+    clock = Clock(scene)
+    go_to(clock, renderer, options.frame, options.form)
+    Aim(scene, renderer, options, clock, options.frame, options.frame + 1)
     save_image(out, renderer.render_image())
     return {"output": str(out), "size": list(renderer.size), "frame": options.frame}
 
@@ -171,7 +302,7 @@ def render_video(scene: Scene, renderer: SceneRenderer, options: RenderOptions, 
     from engine.outputs import GifStream, safe_output, write_mp4
 
     assert options.frames is not None
-    a, b = options.frames
+    a, b = frame_range(scene, options.frames, clamp=options.clamp)
     clock = Clock(scene)
     fps = options.fps or 1.0 / clock.dt
     gif = out.suffix.lower() == ".gif"
@@ -181,11 +312,12 @@ def render_video(scene: Scene, renderer: SceneRenderer, options: RenderOptions, 
 
     def frames() -> Iterator[int]:
         go_to(clock, renderer, a, options.form)
-        aim(scene, renderer)
+        aim = Aim(scene, renderer, options, clock, a, b)
         for i in range(a, b):
             if i > a:
                 clock.step()
                 renderer.update(options.form)
+                aim.update()
             yield i - a
             if progress is not None:
                 progress(i - a + 1)
@@ -219,7 +351,7 @@ def render_scene(ctx: moderngl.Context, scene: Scene, out: str | Path,
     if options.frames is None:
         check_frames(scene, options.frame, options.frame + 1, "--frame")
     else:
-        check_frames(scene, *options.frames, "--frames")
+        frame_range(scene, options.frames, clamp=options.clamp)  # before any GL work
     renderer = SceneRenderer(ctx, scene, options.size, samples=options.samples,
                              lod=options.lod)
     try:
