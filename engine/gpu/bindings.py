@@ -21,6 +21,11 @@ SSBO_OUT = 5
 SSBO_JOINTS = 6
 #: weighted layouts: per vertex 4 (or 8) float32 weights.
 SSBO_WEIGHTS = 7
+#: morph targets: position and normal delta (vec4 pairs) of every target and vertex.
+SSBO_MORPH_DELTAS = 8
+#: morph targets, per frame: each group's instance, per instance its active list's
+#: header, the active (target, weight) entries.
+SSBO_MORPH_TABLE = 9
 
 # -- raster pass: vertex attribute locations --
 ATTR_POSITION = 0

@@ -44,6 +44,7 @@ from typing import cast
 import moderngl
 import numpy as np
 
+from engine.asset import MorphTargets
 from engine.gpu import bindings
 from engine.gpu.shaders import compute_shader
 from engine.skinning import methods as skin_methods
@@ -133,6 +134,11 @@ class SkinPass:
         orders: per batch ``None`` (the layout's order) or a permutation of its
             vertices: GPU vertex ``k`` of an instance is layout vertex ``orders[b][k]``
             (not with ``slot_groups``, whose groups follow the layout's slot ranges).
+        morphs: per batch its morph targets (:class:`~engine.asset.MorphTargets`,
+            deltas indexed by the layout's vertices) or None; weighted passes only.
+            Each instance's weights are set with :meth:`set_morph_weights` (0 until
+            then); the shader blends the targets of non-zero weight alone
+            (``MORPH 1``, compiled only when a batch has targets).
     """
 
     def __init__(
@@ -147,6 +153,7 @@ class SkinPass:
         methods: Sequence[str] | None = None,
         names: Sequence[str] | None = None,
         orders: Sequence[np.ndarray | None] | None = None,
+        morphs: Sequence[MorphTargets | None] | None = None,
     ) -> None:
         if len(layouts) != len(counts):
             raise ValueError(f"counts: expected {len(layouts)} entries, got {len(counts)}")
@@ -275,9 +282,11 @@ class SkinPass:
                 n, lay.num_slots, 4, 4)
             for b, (lay, n) in enumerate(zip(self.layouts, self.counts, strict=True))
         ]
+        self._init_morphs(morphs, rest_base)
         defines = {"WORKGROUP_SIZE": wg, "PACKED_NORMALS": int(packed_normals),
                    "SLOT_GROUPS": int(slot_groups), "WEIGHTED": int(self.weighted),
-                   "INFLUENCES": self.influences, **skin_methods.shader_defines()}
+                   "INFLUENCES": self.influences, "MORPH": int(self.morphing),
+                   **skin_methods.shader_defines()}
         if self.weighted:
             program = compute_shader(ctx, "compute/skin.comp", {**defines, "INCREMENTAL": 0})
             self._programs = {form: program for form in FORMS}
@@ -366,6 +375,99 @@ class SkinPass:
         self.num_active_groups = len(table)
         if len(table):
             self.groups.write(np.ascontiguousarray(table, np.uint32))
+        if getattr(self, "morphing", False):
+            self._group_instance = (self._row_instance[keep] if self._needed is not None
+                                    and self.num_groups else self._row_instance)
+            self._morph_dirty = True
+
+    # -- morph targets -------------------------------------------------------------
+
+    def _init_morphs(self, morphs: Sequence[MorphTargets | None] | None,
+                     rest_base: np.ndarray) -> None:
+        """The delta buffer (every batch's targets in GPU vertex order) and the state of
+        the per-frame table."""
+        self.morphs = list(morphs) if morphs is not None else [None] * len(self.layouts)
+        if len(self.morphs) != len(self.layouts):
+            raise ValueError(f"morphs: expected {len(self.layouts)} entries, got "
+                             f"{len(self.morphs)}")
+        self.morphing = any(m is not None and len(m.names) for m in self.morphs)
+        self.morph_deltas: moderngl.Buffer | None = None
+        self.morph_table: moderngl.Buffer | None = None
+        if not self.morphing:
+            return
+        if not self.weighted:
+            raise ValueError("morphs: morph targets need a weighted pass")
+        blocks = []
+        self._delta_off = np.zeros(len(self.layouts), np.int64)  # per batch, in entries
+        at = 0
+        for b, (lay, m, order) in enumerate(zip(self.layouts, self.morphs, self.orders,
+                                                strict=True)):
+            if m is None or not len(m.names):
+                continue
+            v = lay.num_vertices
+            if m.positions.shape[1:] != (v, 3):
+                raise ValueError(f"morphs[{b}]: expected (T, {v}, 3) deltas, got "
+                                 f"{m.positions.shape}")
+            d = np.zeros((len(m.names), v, 2, 4), np.float32)
+            d[:, :, 0, :3] = np.asarray(m.positions, np.float32)[:, order]
+            if m.normals is not None:
+                d[:, :, 1, :3] = np.asarray(m.normals, np.float32)[:, order]
+            self._delta_off[b] = at - int(rest_base[b])
+            at += len(m.names) * v
+            blocks.append(d.reshape(-1, 4))
+        self.morph_deltas = self.ctx.buffer(np.concatenate(blocks).tobytes())
+        self._morph_weights = [np.zeros((n, len(m.names) if m is not None else 0))
+                               for n, m in zip(self.counts, self.morphs, strict=True)]
+        self._group_instance = self._row_instance
+        self._morph_dirty = True
+        self.morph_table = self.ctx.buffer(reserve=16)
+
+    def set_morph_weights(self, batch: int, weights: np.ndarray) -> None:
+        """Batch ``batch``'s morph weights from the next dispatch on: (N_b, T) float,
+        one row per instance (a (T,) row for every instance)."""
+        m = self.morphs[batch] if 0 <= batch < len(self.morphs) else None
+        t = 0 if m is None else len(m.names)
+        w = np.asarray(weights, np.float64)
+        if w.ndim == 1:
+            w = np.broadcast_to(w, (self.counts[batch], w.shape[0]))
+        if w.shape != (self.counts[batch], t):
+            raise ValueError(f"weights: expected ({self.counts[batch]}, {t}), got {w.shape}")
+        if not np.all(np.isfinite(w)):
+            raise ValueError("weights: not finite")
+        if not np.array_equal(w, self._morph_weights[batch]):
+            self._morph_weights[batch] = w.copy()
+            self._morph_dirty = True
+
+    def _upload_morph_table(self) -> None:
+        """[group instance ...][per instance: first, count, delta offset, V][entries]."""
+        from engine.skinning.morph import active_targets
+
+        groups = np.asarray(self._group_instance, np.uint32)
+        n_inst = int(sum(self.counts))
+        header = np.zeros((n_inst, 4), np.uint32)
+        entries: list[np.ndarray] = []
+        at = groups.size + 4 * n_inst
+        g = 0
+        for b, (lay, n) in enumerate(zip(self.layouts, self.counts, strict=True)):
+            for i in range(n):
+                if self.morphs[b] is not None:
+                    idx, wa = active_targets(self._morph_weights[b][i])
+                    e = np.empty((idx.size, 2), np.uint32)
+                    e[:, 0] = idx
+                    e[:, 1] = wa.astype(np.float32).view(np.uint32)
+                    header[g] = (at, idx.size, int(self._delta_off[b]) % (1 << 32),
+                                 lay.num_vertices)
+                    entries.append(e.reshape(-1))
+                    at += e.size
+                g += 1
+        table = np.concatenate([groups, header.reshape(-1), *entries]).astype(np.uint32)
+        assert self.morph_table is not None
+        if self.morph_table.size < max(table.nbytes, 16):
+            self.morph_table.release()
+            self.morph_table = self.ctx.buffer(reserve=max(table.nbytes, 16) * 2)
+        self.morph_table.write(table.tobytes())
+        self._morph_header_base = int(groups.size)
+        self._morph_dirty = False
 
     # -- per frame ---------------------------------------------------------------
 
@@ -439,9 +541,17 @@ class SkinPass:
             form = "absolute"
         if not self.num_active_groups:
             return
+        program = self._programs[cast(Form, form)]
+        if self.morphing:
+            if self._morph_dirty:
+                self._upload_morph_table()
+            assert self.morph_deltas is not None and self.morph_table is not None
+            self.morph_deltas.bind_to_storage_buffer(bindings.SSBO_MORPH_DELTAS)
+            self.morph_table.bind_to_storage_buffer(bindings.SSBO_MORPH_TABLE)
+            program["morph_header_base"].value = self._morph_header_base
         gx = min(self.num_active_groups, _MAX_GROUPS_X)
         gy = -(-self.num_active_groups // gx)
-        self._programs[cast(Form, form)].run(gx, gy, 1)
+        program.run(gx, gy, 1)
         # Without this the draw may read stale vertices (bgfx #3878, shadPS4 #4611).
         self.ctx.memory_barrier(BARRIERS)
 
@@ -537,7 +647,8 @@ class SkinPass:
 
     def release(self) -> None:
         """Free every GL object this pass owns."""
-        extra = [b for b in (self.joints, self.weights, self._copy) if b is not None]
+        extra = [b for b in (self.joints, self.weights, self._copy, self.morph_deltas,
+                             self.morph_table) if b is not None]
         for obj in (self.rest, self.rest_normals, self.groups, self.palette,
                     self.output, *extra, *{id(p): p for p in self._programs.values()}.values()):
             obj.release()

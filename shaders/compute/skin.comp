@@ -30,6 +30,12 @@
 #ifndef INFLUENCES
 #define INFLUENCES 4
 #endif
+// MORPH 1 (weighted passes only): morph targets are blended into the rest vertex and
+// normal before skinning, p += sum w_t dp_t, n += sum w_t dn_t, over each instance's
+// list of active targets (weight != 0), so a target at weight 0 costs nothing.
+#ifndef MORPH
+#define MORPH 0
+#endif
 
 layout(local_size_x = WORKGROUP_SIZE) in;
 
@@ -82,6 +88,20 @@ layout(std430, binding = BINDING_SSBO_JOINTS) readonly restrict buffer Joints {
 layout(std430, binding = BINDING_SSBO_WEIGHTS) readonly restrict buffer Weights {
     vec4 weights[];
 };
+#if MORPH
+// Deltas of every target of every morphing layout: entry d is position (2d) and normal
+// (2d + 1), xyz; a layout's target t, GPU vertex v is entry base + t * V + v.
+layout(std430, binding = BINDING_SSBO_MORPH_DELTAS) readonly restrict buffer MorphDeltas {
+    vec4 morph_delta[];
+};
+// Per frame: [instance of each dispatched group] [per instance: first active entry,
+// active count, delta base minus the layout's first rest vertex (mod 2^32), V]
+// [active entries: target, weight bits].
+layout(std430, binding = BINDING_SSBO_MORPH_TABLE) readonly restrict buffer MorphTable {
+    uint morph_table[];
+};
+uniform uint morph_header_base;
+#endif
 // Groups flagged SKIN_FLAG_DQS (a bit of groups[].y above SKIN_COUNT_MASK; both
 // defined by Python from the skin methods table, engine/skinning/methods.py) read each
 // palette entry as a unit dual quaternion instead of a matrix: row 0 the real part
@@ -154,6 +174,20 @@ void main() {
     uint dst = g.z + local;
     vec4 v = vec4(uintBitsToFloat(rest[src].xyz), 1.0);
     vec3 n = load_rest_normal(src);
+#if MORPH
+    {
+        uint h = morph_header_base + 4u * morph_table[group];
+        uint first = morph_table[h], count = morph_table[h + 1u];
+        uint base = morph_table[h + 2u] + src, nv = morph_table[h + 3u];
+        for (uint k = 0u; k < count; ++k) {
+            uint e = first + 2u * k;
+            float wt = uintBitsToFloat(morph_table[e + 1u]);
+            uint d = base + morph_table[e] * nv;
+            v.xyz += wt * morph_delta[2u * d].xyz;
+            n += wt * morph_delta[2u * d + 1u].xyz;
+        }
+    }
+#endif
 #if INFLUENCES == 8
     uvec4 jw = joints[src];
     uint slot[8] = uint[8](jw.x & 0xffffu, jw.x >> 16, jw.y & 0xffffu, jw.y >> 16,
