@@ -595,12 +595,19 @@ class Scene:
         spacing: float | None = None,
         unit_scale: float | str = 1.0,
         skin: str = "rigid",
+        fit: Callable[[Model, Motion], tuple[Model, int | None]] | None = None,
     ) -> Scene:
         """Every OBJ as a character playing all the BVHs (or as a static when there are none),
         side by side along X, ``spacing`` apart (default: 1.2 times the widest model);
-        ``skin`` as in :meth:`add_character`."""
+        ``skin`` as in :meth:`add_character`. ``fit(model, motion)`` places each model on
+        the first motion's skeleton and says its bind frame
+        (:func:`engine.animation.bindpose.prepare`)."""
         models = [load_obj(p) for p in obj_paths]
         motions = [load_bvh(p) for p in bvh_paths]
+        rests: list[int | None] = [None] * len(models)
+        if fit is not None and motions:
+            for i, m in enumerate(models):
+                models[i], rests[i] = fit(m, motions[0])
         scene = cls()
         if spacing is None:
             widths = [float(np.ptp(m.positions[:, 0])) if m.num_vertices else 1.0 for m in models]
@@ -614,9 +621,10 @@ class Scene:
             if motions:
                 # An OBJ whose groups match no joint follows the nearest bones
                 # instead of standing rigid (with a warning that says so).
-                binding = bind_or_autobind(m, motions[0]) if skin == "rigid" else None
+                binding = (bind_or_autobind(m, motions[0], rest_frame=rests[i])
+                           if skin == "rigid" else None)
                 scene.add_character(m, motions, pl, unit_scale=unit_scale, binding=binding,
-                                    skin=skin)
+                                    skin=skin, rest_frame=rests[i])
             else:
                 scene.add_static(m, pl)
         return scene

@@ -107,7 +107,8 @@ def autobind(model: Model, motion: Motion, *, rest_frame: int | None = None) -> 
 
 
 def bind_or_autobind(model: Model, motion: Motion,
-                     mapping: dict[str, str | None] | None = None) -> Binding:
+                     mapping: dict[str, str | None] | None = None, *,
+                     rest_frame: int | None = None) -> Binding:
     """Bind by group name; when no group matches any joint (and no ``mapping``
     is given), bind each triangle to the nearest bone instead, with a
     :class:`~engine.LoadWarning` that says so.
@@ -125,7 +126,7 @@ def bind_or_autobind(model: Model, motion: Motion,
             f"follows the nearest bone of the rest pose instead",
             LoadWarning, stacklevel=2,
         )
-        return autobind(model, motion)
+        return autobind(model, motion, rest_frame=rest_frame)
     for w in caught:  # the name binding's own warnings, passed on unchanged
         warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     return binding

@@ -41,6 +41,16 @@ def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
                              "default rigid for OBJ + BVH (OBJ groups follow their joints; "
                              "smooth and dqs weight them automatically), smooth for glTF; "
                              "a scene file says it per [[instance]]")
+    from engine.commands.retarget import add_model_arguments
+
+    add_model_arguments(parser)
+
+
+def model_options(args: argparse.Namespace):
+    """The bind pose and model transform options of ``args``, or None (automatic)."""
+    from engine.commands.retarget import model_options_of
+
+    return model_options_of(args)
 
 
 def scene_from_args(args: argparse.Namespace) -> Scene:
@@ -51,4 +61,5 @@ def scene_from_args(args: argparse.Namespace) -> Scene:
     return scene_from_files([str(f) for f in args.files],
                             unit_scale=getattr(args, "unit_scale", "auto"),
                             spacing=getattr(args, "spacing", None),
-                            skin=getattr(args, "skin", None))
+                            skin=getattr(args, "skin", None),
+                            model=model_options(args))

@@ -60,3 +60,38 @@ def run(args) -> int:
         print(res.result.report())
         print(f"wrote {args.output}")
     return 0
+
+
+def add_model_arguments(parser) -> None:
+    """The options that say how an OBJ meets its BVH's skeleton (view, render, check,
+    bake, batch): the bind pose and the model's own transform."""
+    from engine.animation.bindpose import FORWARDS, UPS
+
+    g = parser.add_argument_group(
+        "model on skeleton (OBJ + BVH)",
+        "the pose an OBJ is bound in and its placement on the skeleton, in the skeleton's "
+        "units, before --unit-scale scales the whole character (skeleton and mesh) into "
+        "the scene's; with no --model-scale or --model-offset a mesh off its bones is "
+        "aligned automatically (one warning with the numbers)")
+    g.add_argument("--bind-frame", default="auto", metavar="auto|rest|N",
+                   help="the bind pose: auto (the zero pose or the frame nearest a T or A "
+                        "pose), rest (the skeleton's zero pose) or frame N (default auto)")
+    g.add_argument("--model-scale", default=None, metavar="S",
+                   help="scale the mesh by S into the skeleton's units")
+    g.add_argument("--model-offset", default=None, metavar="X,Y,Z",
+                   help="then move it by X,Y,Z (skeleton units)")
+    g.add_argument("--up", default="Y", type=str.upper, choices=UPS,
+                   help="the mesh's up axis (default Y; Z is turned to Y)")
+    g.add_argument("--forward", default="+Z", type=str.upper, choices=FORWARDS,
+                   help="the way the mesh faces, turned to the skeleton's +Z (default +Z)")
+
+
+def model_options_of(args):
+    """:class:`~engine.animation.bindpose.ModelOptions` of parsed arguments."""
+    from engine.animation.bindpose import parse_model_options
+
+    return parse_model_options(bind_frame=getattr(args, "bind_frame", "auto"),
+                               model_scale=getattr(args, "model_scale", None),
+                               model_offset=getattr(args, "model_offset", None),
+                               up=getattr(args, "up", "Y"),
+                               forward=getattr(args, "forward", "+Z"))

@@ -25,6 +25,7 @@ from engine.scenefile import MAX_VALUE
 from engine.skinning import methods
 
 if TYPE_CHECKING:
+    from engine.animation.bindpose import ModelOptions
     from engine.formats.motion import Motion
     from engine.scene import Scene
 
@@ -97,7 +98,8 @@ def check_skin(value: str | None) -> str | None:
 
 
 def scene_from_files(files: Sequence[str | os.PathLike[str]], *, unit_scale: float | str = "auto",
-                     spacing: float | None = None, skin: str | None = None) -> Scene:
+                     spacing: float | None = None, skin: str | None = None,
+                     model: ModelOptions | None = None) -> Scene:
     """The :class:`engine.scene.Scene` that ``files`` name (loading every file).
 
     Args:
@@ -107,6 +109,8 @@ def scene_from_files(files: Sequence[str | os.PathLike[str]], *, unit_scale: flo
             widest model).
         skin: a skin method's name (:mod:`engine.skinning.methods`); default rigid for
             OBJ + BVH, smooth for glTF. A scene file says it per instance.
+        model: how an OBJ meets its BVH's skeleton: bind pose, model transforms,
+            automatic alignment (:mod:`engine.animation.bindpose`; default: automatic).
 
     Raises:
         GpuskinError: a missing file, an unknown extension, a mix that cannot be played.
@@ -148,8 +152,11 @@ def scene_from_files(files: Sequence[str | os.PathLike[str]], *, unit_scale: flo
         return _gltf_scene(gltfs, bvhs, skin or "smooth", gap)
     if objs:
         _same_skeletons(bvhs)
+        from engine.animation.bindpose import prepare
+
         scene = Scene.from_files(objs, bvhs, spacing=gap, unit_scale=scale,
-                                 skin=skin or "rigid")
+                                 skin=skin or "rigid",
+                                 fit=lambda m, motion: prepare(m, motion, model))
         if bvhs:
             _warn_size_mismatch(scene, objs, bvhs[0])
         return scene
@@ -215,4 +222,4 @@ def _warn_size_mismatch(scene: Scene, objs: list[str], bvh: str) -> None:
             warnings.warn(LoadWarning(
                 f"{path}: the model is {model_h:.4g} units tall, its skeleton {skel_h:.4g} "
                 f"({bvh}), more than {SIZE_MISMATCH:g}x apart: are they in the same unit? "
-                f"(scale the OBJ, or it will not follow its bones)"), stacklevel=2)
+                f"(--model-scale scales the OBJ, or it will not follow its bones)"), stacklevel=2)
