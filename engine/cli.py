@@ -45,7 +45,28 @@ def build_parser() -> argparse.ArgumentParser:
         if importlib.util.find_spec(modname) is None:
             continue
         importlib.import_module(modname).register(sub)
+    for name in PATH_COMMANDS:
+        if name in sub.choices:
+            _add_path_option(sub.choices[name])
     return parser
+
+
+#: Commands that read files naming other files (the option below is theirs).
+PATH_COMMANDS = ("info", "view", "render", "check", "bake", "batch", "export", "retarget")
+
+
+def _add_path_option(parser: argparse.ArgumentParser) -> None:
+    """``--allow-outside-paths`` on ``parser`` (and on each of its own subcommands)."""
+    kinds = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if kinds:
+        for child in kinds[0].choices.values():
+            _add_path_option(child)
+        return
+    parser.add_argument(
+        "--allow-outside-paths", action="store_true",
+        help="read files that a file names (glTF buffers and images, mtllib, map_Kd; a "
+             "scene's files under batch) outside that file's folder too: absolute paths, "
+             "'..' or symlinks out of it (refused by default)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,8 +81,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     warnings.showwarning = _show_warning
     warnings.simplefilter("default", LoadWarning)
+    from engine.formats.text import allow_outside_paths
+
     try:
-        return int(args.func(args) or 0)
+        with allow_outside_paths(bool(getattr(args, "allow_outside_paths", False))):
+            return int(args.func(args) or 0)
     except GpuskinError as exc:
         print(f"gpuskin: {exc}" if not _has_place(exc) else str(exc), file=sys.stderr)
         return 2

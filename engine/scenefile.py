@@ -87,7 +87,15 @@ from typing import Any
 from engine.formats.errors import LoadWarning, ParseError
 from engine.formats.model import Model
 from engine.formats.motion import Motion
-from engine.formats.text import file_kind, read_bytes
+from engine.formats.text import (
+    OutsideFolder,
+    confine,
+    file_kind,
+    read_bytes,
+    referenced_file,
+    scene_paths_confined,
+    short,
+)
 from engine.skinning import methods as skin_methods
 
 log = logging.getLogger(__name__)
@@ -209,9 +217,17 @@ class SceneSpec:
                         table == "motions" and name not in used_motions):
                     continue
                 path = self.path_of(rel)
+                if scene_paths_confined():  # gpuskin batch: files it was handed
+                    try:
+                        confine(self.base_dir, path)
+                    except OutsideFolder as exc:
+                        raise self._error((table, name), f"{table}.{name}: {short(rel)}: "
+                                          f"refused: {exc}") from None
                 if not os.path.isfile(path):
-                    raise self._error((table, name), f"{table}.{name}: {rel}: {_not_a_file(path)}")
-                out[name] = loader(path)
+                    raise self._error((table, name), f"{table}.{name}: {short(rel)}: "
+                                      f"{_not_a_file(path)}")
+                with referenced_file(path):  # its text is never quoted
+                    out[name] = loader(path)
         return models, motions
 
     def build(self, models: dict[str, Model] | None = None,

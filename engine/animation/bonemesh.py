@@ -19,7 +19,11 @@ from engine.formats import meshkit as mk
 from engine.formats.model import Material, Model
 from engine.formats.motion import Motion
 
-__all__ = ["RADIUS_FRACTION", "bone_mesh"]
+__all__ = ["MAX_JOINTS", "RADIUS_FRACTION", "bone_mesh"]
+
+#: The most joints a bone mesh is built for (about 200 vertices each): past it a
+#: skeleton is refused with one line rather than minutes of building capsules.
+MAX_JOINTS = 4096
 
 #: Radius as a fraction of the rest pose's largest bounding-box side.
 RADIUS_FRACTION = 0.025
@@ -59,9 +63,17 @@ def bone_mesh(motion: Motion, radius: float | None = None, *, segments: int = 12
     Returns:
         A :class:`Model` with one group per joint, named exactly after it;
         materials ``bone`` (capsules) and ``joint`` (spheres).
+
+    Raises:
+        GpuskinError: more than :data:`MAX_JOINTS` joints.
     """
     if motion.num_joints == 0:
         raise ValueError("motion: has no joints")
+    if motion.num_joints > MAX_JOINTS:
+        from engine.formats.errors import GpuskinError
+
+        raise GpuskinError(f"{motion.source}: {motion.num_joints} joints; a bone mesh is "
+                           f"built for up to {MAX_JOINTS} (give a model to play it on)")
     joints, tips = _rest_points(motion)
     every = np.concatenate([joints] + [np.array(t) for t in tips if t])
     if radius is None:

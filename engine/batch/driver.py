@@ -26,6 +26,8 @@ OPTIONS: dict[str, frozenset[str]] = {
     "bake": frozenset({"frames", "fps", "skin", "unit_scale", "spacing"}),
     "info": frozenset(),
 }
+# files that name files outside their folder (off by default; see engine.formats.text)
+OPTIONS = {kind: names | {"allow_outside_paths"} for kind, names in OPTIONS.items()}
 STATUSES = ("ok", "failed", "error")
 
 

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from engine.formats.errors import GpuskinError, LoadWarning
+from engine.formats.text import allow_outside_paths, confine_scene_paths
 
 if TYPE_CHECKING:
     from engine.scene import Scene
@@ -80,8 +81,12 @@ def execute(kind: str | KindFunction, path: str, output: str | None,
         warnings.simplefilter("always", LoadWarning)
         try:
             # The subcommands' own progress bars and "wrote ..." lines stay here.
+            # A scene's own paths stay in its folder here (the batch reads files it was
+            # handed), and referenced files in theirs, unless the batch allows more.
             with (_inside(cwd, path, output, options.get("model")),
-                  contextlib.redirect_stderr(io.StringIO())):
+                  contextlib.redirect_stderr(io.StringIO()),
+                  allow_outside_paths(bool(options.get("allow_outside_paths", False))),
+                  confine_scene_paths()):
                 figures = fn(path, output, options)
             result["figures"] = figures
             if figures.get("ok") is False:

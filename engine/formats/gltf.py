@@ -52,6 +52,7 @@ from engine.formats.model import (
     Part,
     TextureSampler,
 )
+from engine.formats.text import OutsideFolder, confine, outside_allowed, read_bytes, short
 
 log = logging.getLogger(__name__)
 
@@ -259,6 +260,16 @@ def sample_channel(ch: Channel, time: float) -> np.ndarray:
 _TOKEN = re.compile(r'"(?:[^"\\]|\\.)*"|[{}\[\]:,]|[^\s{}\[\]:,"]+')
 
 
+#: Node and material values beyond this magnitude are refused (a node translation of
+#: 1e300 or a scale of 1e200 would give world matrices of inf and NaN vertices).
+VALUE_LIMIT = 1e9
+#: Animation key times beyond this many seconds (a day) are refused.
+MAX_KEY_TIME = 86400.0
+
+
+_CLOSE = re.compile(r"\s*\]")
+
+
 class _Found(Exception):
     pass
 
@@ -292,9 +303,9 @@ def json_line(text: str, path: tuple[str | int, ...]) -> int:
         elif tok == "[":
             i = 0
             while True:
-                # peek: an empty array closes at once
-                rest = text[m.end():].lstrip()
-                if i == 0 and rest.startswith("]"):
+                # peek: an empty array closes at once (a match at m.end(), not a copy of
+                # the rest of the text per element, which made a long array quadratic)
+                if i == 0 and _CLOSE.match(text, m.end()):
                     next(tokens)
                     return
                 visit(here + (i,))
@@ -316,6 +327,8 @@ class _Doc:
     def __init__(self, root: dict[str, Any], text: str, source: str, line0: int = 0) -> None:
         self.root, self.text, self.source, self.line0 = root, text, source, line0
         self.counts: Counter[str] = Counter()
+        self.allow_outside = False
+        self.base_dir: str | None = None
 
     def error(self, path: tuple[str | int, ...], message: str) -> ParseError:
         return ParseError(self.source, self.line0 + json_line(self.text, path), message)
@@ -371,6 +384,11 @@ class _Doc:
         a = np.array(v, np.float64)
         if not np.all(np.isfinite(a)):
             raise self.error(path + (key,), f"{key}: not finite")
+        big = np.abs(a) > VALUE_LIMIT
+        if big.any():
+            # as BVH's OFFSETs: no chain of nodes can overflow its world matrices
+            raise self.error(path + (key,), f"{key}: {a[big][0]:g} is beyond "
+                             f"{VALUE_LIMIT:g} in magnitude")
         return a
 
 
@@ -444,10 +462,17 @@ def _buffers(doc: _Doc, base_dir: str | None, blob: bytes | None) -> list[bytes]
             full = name if base_dir is None or os.path.isabs(name) else os.path.join(base_dir,
                                                                                     name)
             try:
-                with open(full, "rb") as fh:
-                    data = fh.read(length + 1)
+                if base_dir is not None:
+                    confine(base_dir, full, doc.allow_outside)
+                data = read_bytes(full, length + 1)  # a FIFO or a device is refused
+            except OutsideFolder as exc:
+                raise doc.error(path + ("uri",), f"buffer '{short(name)}' refused: {exc}"
+                                ) from None
+            except ParseError as exc:
+                raise doc.error(path + ("uri",), f"buffer '{short(name)}': {exc.message}"
+                                ) from None
             except OSError as exc:
-                raise doc.error(path + ("uri",), f"cannot read buffer '{name}': "
+                raise doc.error(path + ("uri",), f"cannot read buffer '{short(name)}': "
                                 f"{exc.strerror or exc}") from None
         if len(data) < length:
             raise doc.error(path + ("byteLength",), f"buffer has {len(data)} bytes, "
@@ -601,7 +626,11 @@ def _nodes(doc: _Doc) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray, np
             if not np.allclose(mat[i, 3], (0, 0, 0, 1), atol=1e-6):
                 raise doc.error(path + ("matrix",), "matrix is not affine (last row != 0 0 0 1)")
         t[i] = doc.numbers(path, node, "translation", 3, (0.0, 0.0, 0.0))
-        r[i] = quat.from_xyzw(doc.numbers(path, node, "rotation", 4, (0.0, 0.0, 0.0, 1.0)))
+        rot = doc.numbers(path, node, "rotation", 4, (0.0, 0.0, 0.0, 1.0))
+        if np.linalg.norm(rot) < 1e-6:
+            raise doc.error(path + ("rotation",), "rotation has length 0 (a rotation is a "
+                            "unit quaternion)")
+        r[i] = quat.from_xyzw(rot)
         s[i] = doc.numbers(path, node, "scale", 3, (1.0, 1.0, 1.0))
         if np.linalg.norm(r[i]) < 1e-6:
             raise doc.error(path + ("rotation",), "rotation quaternion has zero length")
@@ -727,12 +756,22 @@ def _image(doc: _Doc, acc: _Accessors, src: Any,
     image = doc.ref(where, src, "images")
     ipath: tuple[str | int, ...] = ("images", src)
     label = image.get("name")
-    label = f"images[{src}] {label!r}" if isinstance(label, str) and label else f"images[{src}]"
+    label = (f"images[{src}] {short(label)!r}" if isinstance(label, str) and label
+             else f"images[{src}]")
     mime = image.get("mimeType")
     mime = mime if isinstance(mime, str) else ""
     uri = image.get("uri")
     if isinstance(uri, str) and not uri.startswith("data:"):
-        return urllib.parse.unquote(uri).replace("\\", "/"), None
+        name = urllib.parse.unquote(uri).replace("\\", "/")
+        if doc.base_dir is not None:
+            try:
+                confine(doc.base_dir, os.path.join(doc.base_dir, name), doc.allow_outside)
+            except OutsideFolder:
+                doc.warn("image URIs outside the asset's folder are refused (allow_outside="
+                         "True or --allow-outside-paths reads them); the base colour factor "
+                         "is used")
+                return None, None
+        return name, None
     if isinstance(uri, str):
         m = _DATA_URI.match(uri)
         data = None
@@ -785,7 +824,7 @@ def _triangles(doc: _Doc, path: tuple[str | int, ...], mode: int,
 
 
 def parse_gltf(data: bytes, *, source: str = "<gltf>",
-               base_dir: str | None = None) -> GltfAsset:
+               base_dir: str | None = None, allow_outside: bool | None = None) -> GltfAsset:
     """Parse a ``.gltf`` (JSON text) or ``.glb`` (binary) file's bytes.
 
     Args:
@@ -793,13 +832,18 @@ def parse_gltf(data: bytes, *, source: str = "<gltf>",
         source: the name errors and warnings give.
         base_dir: the folder relative buffer and image URIs resolve against
             (``None``: only data URIs and the GLB BIN chunk can be read).
+        allow_outside: read buffers and images outside ``base_dir`` too (absolute
+            URIs, ``..`` out of it, symlinks out of it); by default (None: the
+            setting of :func:`engine.formats.text.allow_outside_paths`, False unless
+            set) such a buffer is refused at its line and such an image is drawn in
+            the base colour, with a warning.
 
     Raises:
         ParseError: the file is malformed (at the line of the member at fault; a value of
             a type no check foresaw is reported at line 1 with what was found).
     """
     try:
-        return _parse_gltf(data, source, base_dir)
+        return _parse_gltf(data, source, base_dir, outside_allowed(allow_outside))
     except ParseError:
         raise
     except (TypeError, ValueError, KeyError, IndexError, AttributeError, OverflowError,
@@ -807,7 +851,8 @@ def parse_gltf(data: bytes, *, source: str = "<gltf>",
         raise ParseError(source, 1, f"malformed glTF ({type(exc).__name__}: {exc})") from None
 
 
-def _parse_gltf(data: bytes, source: str, base_dir: str | None) -> GltfAsset:
+def _parse_gltf(data: bytes, source: str, base_dir: str | None,
+                allow_outside: bool = False) -> GltfAsset:
     blob = None
     line0 = 0
     if data[:4] == b"glTF":
@@ -828,6 +873,8 @@ def _parse_gltf(data: bytes, source: str, base_dir: str | None) -> GltfAsset:
     if not isinstance(root, dict):
         raise ParseError(source, 1, "a glTF document is a JSON object")
     doc = _Doc(root, text, source, line0)
+    doc.allow_outside = allow_outside
+    doc.base_dir = base_dir
     asset = root.get("asset")
     v1 = gltf_ext.glTF1_message(root)
     if v1 is not None:
@@ -1166,6 +1213,11 @@ def _clips(doc: _Doc, acc: _Accessors, num_nodes: int,
             times = times[:, 0]
             if np.any(np.diff(times) <= 0):
                 raise doc.error(spath + ("input",), "sampler input times must increase")
+            if times.size and not np.all(np.abs(times) <= MAX_KEY_TIME):
+                # a clip sampled or played frame by frame over 1e7 s would want GiBs
+                bad = times[~(np.abs(times) <= MAX_KEY_TIME)][0]
+                raise doc.error(spath + ("input",), f"key time {bad:g} s is beyond "
+                                f"{MAX_KEY_TIME:g} s (a day)")
             per_key = 3 if interp == "CUBICSPLINE" else 1
             width = _PATH_WIDTH.get(tpath, 0)
             if tpath == "weights":
@@ -1181,7 +1233,17 @@ def _clips(doc: _Doc, acc: _Accessors, num_nodes: int,
             if values.shape[0] != times.shape[0] * per_key:
                 raise doc.error(spath + ("output",), f"{values.shape[0]} outputs for "
                                 f"{times.shape[0]} keys ({interp} needs {per_key} per key)")
+            if not np.all(np.isfinite(values)) or np.any(np.abs(values) > VALUE_LIMIT):
+                raise doc.error(spath + ("output",), f"{tpath} keys must be finite and within "
+                                f"{VALUE_LIMIT:g} in magnitude")
             if tpath == "rotation":
+                # A rotation is a unit quaternion; a key of length 0 has no direction to
+                # normalise to (it posed every vertex at NaN, or at the origin): refused.
+                keys = values.reshape(-1, per_key, 4)[:, per_key // 2]
+                zero = np.flatnonzero(np.linalg.norm(keys, axis=1) < 1e-6)
+                if zero.size:
+                    raise doc.error(spath + ("output",), f"rotation key {int(zero[0])} has "
+                                    "length 0 (a rotation is a unit quaternion)")
                 values = quat.from_xyzw(values)
             if per_key == 3:
                 values = values.reshape(-1, 3, width)
@@ -1211,15 +1273,18 @@ def _merged_split_clips(clips: list[Clip], named: list[bool]) -> list[Clip]:
                  start=min(clip.start for clip in clips), end=max(clip.end for clip in clips))]
 
 
-def load_gltf(path: str | os.PathLike[str]) -> GltfAsset:
-    """Read a ``.gltf`` or ``.glb`` file (see :func:`parse_gltf`)."""
+def load_gltf(path: str | os.PathLike[str], *, allow_outside: bool | None = None
+              ) -> GltfAsset:
+    """Read a ``.gltf`` or ``.glb`` file (see :func:`parse_gltf`): a regular file (a FIFO
+    or a device is refused before a byte is read); its buffers and images are read
+    from its own folder only, unless ``allow_outside``."""
     p = os.fspath(path)
     try:
-        with open(p, "rb") as fh:
-            data = fh.read()
+        data = read_bytes(p)
     except OSError as exc:
         raise ParseError(p, 1, f"cannot read: {exc.strerror or exc}") from None
-    return parse_gltf(data, source=p, base_dir=os.path.dirname(os.path.abspath(p)))
+    return parse_gltf(data, source=p, base_dir=os.path.dirname(os.path.abspath(p)),
+                      allow_outside=allow_outside)
 
 
 # ------------------------------------------------------------------ the neutral model
@@ -1303,6 +1368,7 @@ def _weights_track(g: GltfAsset, clip: Clip) -> JointTrack | None:
     return JointTrack(0, "weights", "STEP" if step else "LINEAR", times, values)
 
 
-def load_gltf_asset(path: str | os.PathLike[str]) -> Asset:
+def load_gltf_asset(path: str | os.PathLike[str], *, allow_outside: bool | None = None
+                    ) -> Asset:
     """Read a ``.gltf`` / ``.glb`` into the neutral model (:func:`gltf_to_asset`)."""
-    return gltf_to_asset(load_gltf(path))
+    return gltf_to_asset(load_gltf(path, allow_outside=allow_outside))

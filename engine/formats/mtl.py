@@ -47,11 +47,16 @@ from engine.formats.text import (
     INT,
     NUMBER,
     NameDecoder,
+    OutsideFolder,
+    allow_outside_paths,
     check_text,
+    confine,
     count_tokens,
     cut_comment,
+    outside_allowed,
     parse_number,
     read_bytes,
+    short,
 )
 
 log = logging.getLogger(__name__)
@@ -383,18 +388,32 @@ def check_textures(materials: dict[str, Material], source: str,
     moved: list[tuple[str, str, str]] = []
     for mat in materials.values():
         path = mat.texture_path()
+        root = obj_dir or mat.base_dir
+        if path is not None and root is not None:
+            try:
+                confine(root, path)
+            except OutsideFolder as exc:
+                warnings.warn(f"{source}: material '{short(mat.name)}': texture refused: "
+                              f"{exc}; drawing it in its colour", LoadWarning, stacklevel=3)
+                mat.map_kd = None
+                continue
         if path is None or os.path.isfile(path):
             continue
         found = None
         if mat.map_kd is not None and mat.base_dir is not None:
             found = find_file(mat.map_kd, [mat.base_dir, obj_dir])
+        if found is not None and root is not None:
+            try:  # found by name beside the MTL or the OBJ: inside, unless a symlink
+                confine(root, found[0])
+            except OutsideFolder:
+                found = None
         if found is not None:
             moved.append((mat.map_kd or "", os.path.basename(found[0]), found[1]))
             mat.map_kd = os.path.relpath(found[0], mat.base_dir)
             continue
         _REPORTED_MISSING.add(path)
         warnings.warn(f"{source}: material '{mat.name}': texture '{mat.map_kd}' "
-                      f"not found ({path})", LoadWarning, stacklevel=3)
+                      f"not found at '{path}'", LoadWarning, stacklevel=3)
     if moved:
         was, now, where = moved[0]
         n = "1 texture is" if len(moved) == 1 else f"{len(moved)} textures are"
@@ -411,14 +430,18 @@ def read_mtl(path: str | os.PathLike) -> dict[str, Material]:
     return parse_mtl(data, source=source, base_dir=base)
 
 
-def load_mtl(path: str | os.PathLike) -> dict[str, Material]:
+def load_mtl(path: str | os.PathLike, *, allow_outside: bool | None = None
+             ) -> dict[str, Material]:
     """Read an MTL file: :func:`parse_mtl` on its bytes, ``base_dir`` = its folder.
 
     Textures that do not exist give a :class:`LoadWarning` (the Material keeps
-    the name). Raises :class:`ParseError` for malformed contents and
+    the name); a texture outside the MTL's folder (an absolute path, ``..`` or a
+    symlink out of it) is refused with one warning and not drawn, unless
+    ``allow_outside``. Raises :class:`ParseError` for malformed contents and
     ``FileNotFoundError`` for a missing file.
     """
     materials = read_mtl(path)
-    check_textures(materials, os.fspath(path))
+    with allow_outside_paths(outside_allowed(allow_outside)):
+        check_textures(materials, os.fspath(path))
     log.info("%s: %d materials", os.fspath(path), len(materials))
     return materials

@@ -16,11 +16,14 @@ questions come up in all three, and are answered here once:
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import errno
 import os
 import re
 import stat
 import warnings
+from collections.abc import Iterator
 
 from engine.formats.errors import LoadWarning, ParseError
 
@@ -29,13 +32,19 @@ __all__ = [
     "NUMBER",
     "NUMBER_TEXT",
     "NameDecoder",
+    "OutsideFolder",
+    "allow_outside_paths",
     "check_text",
+    "confine",
     "count_tokens",
     "cut_comment",
     "decode_name",
     "decode_text",
     "parse_number",
+    "outside_allowed",
     "read_bytes",
+    "redact",
+    "short",
     "split_at_most",
     "strip_marks",
 ]
@@ -55,8 +64,8 @@ _CONTROL_BYTE = re.compile(rb"[\x00-\x08\x0e-\x1f]")
 _CTRL_Z = b"\x1a"
 
 
-def read_bytes(path: str | os.PathLike[str]) -> bytes:
-    """The bytes of the regular file at ``path``.
+def read_bytes(path: str | os.PathLike[str], limit: int | None = None) -> bytes:
+    """The bytes of the regular file at ``path`` (at most ``limit`` of them).
 
     Anything else is refused before a byte is read, as ``path:1: reason``:
     a FIFO or a device (``/dev/zero`` behind a symlink would be read forever),
@@ -78,7 +87,77 @@ def read_bytes(path: str | os.PathLike[str]) -> bytes:
         if not stat.S_ISREG(mode):
             raise ParseError(source, 1, f"not a regular file ({file_kind(mode)}); "
                                         "refusing to read it")
-        return f.read()
+        return f.read() if limit is None else f.read(limit)
+
+
+# ------------------------------------------------------------------ referenced files
+
+#: Whether files named inside other files may be read from outside the naming
+#: asset's folder (see :func:`confine`); :func:`allow_outside_paths` sets it.
+_OUTSIDE = contextvars.ContextVar("gpuskin_allow_outside_paths", default=False)
+
+
+@contextlib.contextmanager
+def allow_outside_paths(allowed: bool = True) -> Iterator[None]:
+    """Within the block, loaders called without ``allow_outside=`` follow references
+    out of an asset's folder (``allowed``) or not (the default outside any block)."""
+    token = _OUTSIDE.set(bool(allowed))
+    try:
+        yield
+    finally:
+        _OUTSIDE.reset(token)
+
+
+def outside_allowed(allow_outside: bool | None = None) -> bool:
+    """``allow_outside`` as given, or where None the setting of
+    :func:`allow_outside_paths` (False by default)."""
+    return _OUTSIDE.get() if allow_outside is None else bool(allow_outside)
+
+
+class OutsideFolder(ValueError):
+    """A referenced file that resolves outside the folder it must stay in; the
+    message is the short reason (it quotes nothing of the reference)."""
+
+
+def confine(folder: str, path: str, allow_outside: bool | None = None) -> str:
+    """``path`` (a file named inside an asset, already joined to ``folder`` where it
+    was relative) if it is inside ``folder``; OutsideFolder otherwise.
+
+    Inside means: after ``..`` and symlinks are resolved (``os.path.realpath``), the
+    file is ``folder`` or below it. A service that reads uploaded files needs this:
+    a buffer URI ``../../etc/passwd``, an absolute path, or a symlink out of the
+    folder would otherwise hand it files it should not read. ``allow_outside``
+    (or :func:`allow_outside_paths`) lifts it.
+    """
+    if outside_allowed(allow_outside):
+        return path
+    root = os.path.realpath(folder)
+    real = os.path.realpath(path)
+    if real == root or real.startswith(root.rstrip(os.sep) + os.sep):
+        return path
+    raise OutsideFolder("it is outside the asset's folder (an absolute path, a .. or a "
+                        "symlink out of it); only files inside it are read (allow_outside="
+                        "True, or --allow-outside-paths, reads others)")
+
+
+#: The most characters of a foreign file a message quotes (:func:`short`).
+QUOTE_LIMIT = 40
+_QUOTED = re.compile(r"'(?:[^'\\]|\\.)*'" + r'|"(?:[^"\\]|\\.)*"')
+
+
+def short(text: str, limit: int = QUOTE_LIMIT) -> str:
+    """``text`` as a message may quote it: one line, at most ``limit`` characters."""
+    from engine.formats.errors import one_line
+
+    text = one_line(text)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def redact(message: str) -> str:
+    """``message`` with every quoted part replaced by ``(...)``: what a message about
+    a file reached only through another file's reference may say (it may be
+    ``/etc/shadow``: its place and the kind of problem, never its text)."""
+    return _QUOTED.sub("(...)", message)
 
 
 def file_kind(mode: int) -> str:
@@ -242,3 +321,55 @@ def cut_comment(line: bytes) -> bytes:
             return line[:at]
         at = line.find(b"#", at + 1)
     return line
+
+
+#: Whether a scene file's own paths (models, motions) must stay in its folder: set by
+#: ``gpuskin batch`` (:func:`confine_scene_paths`), which reads files it was handed.
+_SCENE_CONFINED = contextvars.ContextVar("gpuskin_confine_scene_paths", default=False)
+
+
+@contextlib.contextmanager
+def confine_scene_paths(confined: bool = True) -> Iterator[None]:
+    """Within the block, scene files' paths resolve only inside the scene's folder
+    (unless :func:`allow_outside_paths` allows more)."""
+    token = _SCENE_CONFINED.set(bool(confined))
+    try:
+        yield
+    finally:
+        _SCENE_CONFINED.reset(token)
+
+
+def scene_paths_confined() -> bool:
+    """Whether scene files' paths must stay inside their folder (see above)."""
+    return _SCENE_CONFINED.get() and not _OUTSIDE.get()
+
+
+#: Warnings a referenced file's reading may print before the rest are counted.
+REFERENCED_WARNINGS = 3
+
+
+@contextlib.contextmanager
+def referenced_file(path: str) -> Iterator[None]:
+    """Read a file reached only through another file's reference (an OBJ's
+    ``mtllib``, a scene's models and motions) within this block: its errors and
+    warnings keep their place (``path:line``) and their kind but quote nothing of
+    it (:func:`redact`), and past :data:`REFERENCED_WARNINGS` warnings the rest are
+    one count. A reference to ``/etc/shadow`` thus cannot print it."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            yield
+        except ParseError as exc:
+            raise ParseError(exc.source, exc.line, redact(exc.message)) from None
+    shown = 0
+    hidden = 0
+    for w in caught:
+        if not issubclass(w.category, LoadWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        elif shown < REFERENCED_WARNINGS:
+            shown += 1
+            warnings.warn(LoadWarning(redact(str(w.message))), stacklevel=3)
+        else:
+            hidden += 1
+    if hidden:
+        warnings.warn(LoadWarning(f"{path}: {hidden} more warnings"), stacklevel=3)

@@ -25,7 +25,7 @@ import zlib
 import moderngl
 import numpy as np
 
-from engine.formats.errors import LoadWarning
+from engine.formats.errors import LoadWarning, ParseError
 from engine.formats.model import (
     LINEAR,
     LINEAR_MIPMAP_LINEAR,
@@ -36,6 +36,7 @@ from engine.formats.model import (
     TextureSampler,
 )
 from engine.formats.mtl import reported_missing
+from engine.formats.text import read_bytes
 
 log = logging.getLogger(__name__)
 
@@ -52,17 +53,38 @@ def decode_image(source: str | EmbeddedImage) -> np.ndarray:
     """
     from PIL import Image, UnidentifiedImageError
 
-    fp = io.BytesIO(source.data) if isinstance(source, EmbeddedImage) else source
+    if isinstance(source, EmbeddedImage):
+        fp = io.BytesIO(source.data)
+    else:  # a regular file only: Pillow would block on a FIFO and read a device forever
+        try:
+            fp = io.BytesIO(read_bytes(source))
+        except ParseError as exc:
+            raise ValueError(exc.message) from None
+    name = source.name if isinstance(source, EmbeddedImage) else source
     try:
-        with Image.open(fp) as image:
-            rgba = np.asarray(image.convert("RGBA"), dtype=np.uint8)
-    except UnidentifiedImageError:
-        if isinstance(source, EmbeddedImage):  # Pillow would name an anonymous BytesIO
-            raise ValueError("not an image format Pillow can read") from None
-        raise
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", Image.DecompressionBombWarning)
+            with Image.open(fp) as image:
+                rgba = np.asarray(image.convert("RGBA"), dtype=np.uint8)
+    except UnidentifiedImageError:  # Pillow would name the anonymous BytesIO
+        raise ValueError("not an image format Pillow can read") from None
     except (SyntaxError, EOFError, struct.error, zlib.error, IndexError,
             Image.DecompressionBombError) as exc:
         raise ValueError(f"{type(exc).__name__}: {exc}") from None
+    bombs = 0
+    for w in caught:
+        if issubclass(w.category, Image.DecompressionBombWarning):
+            bombs += 1
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    if bombs:
+        h, wd = rgba.shape[:2]
+        # One line of ours, not Pillow's raw warning; past twice this limit Pillow
+        # refuses (DecompressionBombError, above), and the part is drawn untextured.
+        warnings.warn(f"{name}: texture of {wd} x {h} pixels is above Pillow's "
+                      f"decompression-bomb limit ({Image.MAX_IMAGE_PIXELS} pixels); it "
+                      f"costs {4 * wd * h / 2**20:.0f} MiB to decode", LoadWarning,
+                      stacklevel=3)
     if rgba.ndim != 3 or 0 in rgba.shape:
         raise ValueError("empty image")
     return np.ascontiguousarray(rgba[::-1])

@@ -70,9 +70,29 @@ def bake_files(files: Sequence[str | os.PathLike[str]], frames: Sequence[int], *
     if len(paths) == 1 and kind_of(paths[0]) == "asset":
         if not Path(paths[0]).exists():
             raise GpuskinError(f"{paths[0]}: no such file")
-        return bake_gltf(paths[0], span, fps, methods.method(skin or "smooth").name)
-    scene = scene_from_files(paths, unit_scale=unit_scale, spacing=spacing, skin=skin)
-    return bake_scene(scene, span)
+        arrays = bake_gltf(paths[0], span, fps, methods.method(skin or "smooth").name)
+    else:
+        scene = scene_from_files(paths, unit_scale=unit_scale, spacing=spacing, skin=skin)
+        arrays = bake_scene(scene, span)
+    refuse_nonfinite(arrays, paths[0] if len(paths) == 1 else ", ".join(paths))
+    return arrays
+
+
+def refuse_nonfinite(arrays: dict[str, np.ndarray], source: str) -> None:
+    """GpuskinError (one line, exit 2) where a baked position or normal is NaN or inf:
+    a pose no file should give (a rotation key of length 0, a translation or scale
+    beyond float range), never written out as data."""
+    for name in ("positions", "normals"):
+        a = arrays[name]
+        bad = ~np.isfinite(a)
+        if bad.any():
+            f, v, _ = (int(x) for x in np.argwhere(bad)[0])
+            count = int(bad.any(axis=-1).sum())
+            raise GpuskinError(
+                f"{source}: frame {f}, vertex {v}: the posed {name[:-1]} is "
+                f"{a[f, v][bad[f, v]][0]} ({count} of {bad.shape[0] * bad.shape[1]} "
+                f"vertex {name} not finite; a rotation key of length 0, or a translation or "
+                f"scale beyond float range?); nothing written")
 
 
 def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:

@@ -112,7 +112,7 @@ from engine.formats.geometry import ear_clip, newell_normal
 from engine.formats.model import Material, Model
 from engine.formats.obj.buffer import _Text
 from engine.formats.obj.build import _build
-from engine.formats.text import check_text, read_bytes
+from engine.formats.text import allow_outside_paths, check_text, outside_allowed, read_bytes
 
 __all__ = ["ear_clip", "load_obj", "newell_normal", "parse_obj"]
 
@@ -159,15 +159,22 @@ def parse_obj(
 
 
 def load_obj(path: str | os.PathLike, *, load_materials: bool = True,
-             fast: bool = True) -> Model:
+             fast: bool = True, allow_outside: bool | None = None) -> Model:
     """Read an OBJ file and the MTL libraries it names (relative to its folder).
 
     A missing library or texture is a :class:`LoadWarning`; malformed contents
     raise :class:`ParseError` (``path:line: what is wrong``); a missing file
     raises ``FileNotFoundError``. See :func:`parse_obj` for the result.
+
+    Libraries and textures are read from the OBJ's folder (and below) only: one
+    outside it (an absolute path, ``..`` or a symlink out of it) is refused with a
+    warning, unless ``allow_outside`` (None: the setting of
+    :func:`engine.formats.text.allow_outside_paths`, False unless set). A library's
+    own text is never quoted in a message.
     """
     source = os.fspath(path)
     base = os.path.dirname(os.path.abspath(source))
     # No name holds the bytes here, so the reader can drop them once read.
-    return _build(_Text(check_text(read_bytes(source), source), source), base,
-                  load_materials, None, fast)
+    with allow_outside_paths(outside_allowed(allow_outside)):
+        return _build(_Text(check_text(read_bytes(source), source), source), base,
+                      load_materials, None, fast)

@@ -41,6 +41,7 @@ from engine.formats.obj.reference import (
     _State,
     _warn_skipped,
 )
+from engine.formats.text import OutsideFolder, confine, referenced_file, short
 
 log = logging.getLogger("engine.formats.obj")
 
@@ -235,12 +236,19 @@ def _load_libraries(text: _Text, st: _State, base_dir: str) -> dict[str, Materia
             if path in loaded:
                 continue
             loaded.add(path)
-            if not os.path.isfile(path):
-                warnings.warn(f"{text.source}:{line}: material library '{name}' not found "
-                              f"({path})", LoadWarning, stacklevel=4)
+            try:
+                confine(base_dir, path)
+            except OutsideFolder as exc:
+                warnings.warn(f"{text.source}:{line}: material library '{short(name)}' "
+                              f"refused: {exc}", LoadWarning, stacklevel=4)
                 continue
-            mats = read_mtl(path)
-            check_textures(mats, path, obj_dir=base_dir)
+            if not os.path.isfile(path):
+                warnings.warn(f"{text.source}:{line}: material library '{short(name)}' not "
+                              f"found ({path})", LoadWarning, stacklevel=4)
+                continue
+            with referenced_file(path):  # its text is never quoted
+                mats = read_mtl(path)
+                check_textures(mats, path, obj_dir=base_dir)
             found.update(mats)
     if moved:
         line, was, now = moved[0]
