@@ -37,7 +37,8 @@ def compare_scene(ctx: moderngl.Context, scene: Scene, frames: int | None, *,
         report, r = compare_weighted(ctx, scene, frames, progress=progress, **options)
         data = {"extent": report.extent, "vertices": report.vertices,
                 "instances": report.instances, "tolerance": report.tolerance,
-                "results": [dict(asdict(r), ok=r.ok)], "ok": r.ok}
+                "extents": report.extents,
+                "results": [dict(asdict(r), ok=r.ok, agrees=r.agrees)], "ok": r.ok}
         return data, (report, r)
     forms = ("absolute", "incremental") if form == "both" else (form,)
     checked = compare(ctx, scene, frames, forms, progress=progress,

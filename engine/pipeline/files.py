@@ -7,7 +7,8 @@ side), an OBJ with no BVH a static model, a BVH with no OBJ plays on a generated
 mesh, and a glTF file is a character playing its own animations (or the BVHs,
 retargeted by joint name).
 
-What a file is comes from its extension, in one place: :func:`kind_of`.
+What a file is comes from its extension through the loader registry
+(:mod:`engine.formats.registry`), in one place: :func:`kind_of`.
 """
 
 from __future__ import annotations
@@ -24,28 +25,42 @@ from engine.scenefile import MAX_VALUE
 from engine.skinning import methods
 
 if TYPE_CHECKING:
+    from engine.animation.bindpose import ModelOptions
     from engine.formats.motion import Motion
     from engine.scene import Scene
 
 FileRole = Literal["scene", "model", "motion", "asset", "materials"]
 
-#: Extension -> what the file is (until every format reads through one loader registry).
-_KINDS: dict[str, FileRole] = {
-    ".toml": "scene", ".obj": "model", ".bvh": "motion", ".gltf": "asset", ".glb": "asset",
-    ".mtl": "materials",
-}
+#: Formats of the loader registry that carry less than a whole asset: an OBJ is a mesh
+#: (a model characters are built from), a BVH a skeleton and its motion. Every other
+#: format the registry reads (glTF, GLB, and any added later) is an ``asset``: meshes
+#: with their own skins and animations.
+_PARTIAL: dict[str, FileRole] = {".obj": "model", ".bvh": "motion"}
+#: Files that are not assets: scene files and MTL libraries.
+_OTHER: dict[str, FileRole] = {".toml": "scene", ".mtl": "materials"}
 
 
 def kind_of(path: str | os.PathLike[str]) -> FileRole | None:
     """What ``path`` holds by its extension (any letter case): a ``scene`` file, a
     ``model`` (OBJ), a ``motion`` (BVH), an ``asset`` with its own skin and animations
-    (glTF), ``materials`` (MTL), or None for an extension gpuskin does not read."""
-    return _KINDS.get(os.path.splitext(os.fspath(path))[1].lower())
+    (every other format of the loader registry, :mod:`engine.formats.registry`),
+    ``materials`` (MTL), or None for an extension gpuskin does not read."""
+    from engine.formats.registry import LOADERS
+
+    ext = os.path.splitext(os.fspath(path))[1].lower()
+    if ext in _OTHER:
+        return _OTHER[ext]
+    if ext in LOADERS:
+        return _PARTIAL.get(ext, "asset")
+    return None
 
 
 def extensions(*kinds: FileRole) -> tuple[str, ...]:
-    """The extensions of files of ``kinds`` (all kinds when none is given)."""
-    return tuple(ext for ext, k in _KINDS.items() if not kinds or k in kinds)
+    """The extensions of files of ``kinds`` (all kinds when none is given), sorted."""
+    from engine.formats.registry import LOADERS
+
+    every = sorted({*LOADERS, *_OTHER})
+    return tuple(ext for ext in every if not kinds or kind_of("x" + ext) in kinds)
 
 
 def parse_unit_scale(value: float | str) -> float | str:
@@ -83,7 +98,8 @@ def check_skin(value: str | None) -> str | None:
 
 
 def scene_from_files(files: Sequence[str | os.PathLike[str]], *, unit_scale: float | str = "auto",
-                     spacing: float | None = None, skin: str | None = None) -> Scene:
+                     spacing: float | None = None, skin: str | None = None,
+                     model: ModelOptions | None = None) -> Scene:
     """The :class:`engine.scene.Scene` that ``files`` name (loading every file).
 
     Args:
@@ -93,6 +109,8 @@ def scene_from_files(files: Sequence[str | os.PathLike[str]], *, unit_scale: flo
             widest model).
         skin: a skin method's name (:mod:`engine.skinning.methods`); default rigid for
             OBJ + BVH, smooth for glTF. A scene file says it per instance.
+        model: how an OBJ meets its BVH's skeleton: bind pose, model transforms,
+            automatic alignment (:mod:`engine.animation.bindpose`; default: automatic).
 
     Raises:
         GpuskinError: a missing file, an unknown extension, a mix that cannot be played.
@@ -122,7 +140,8 @@ def scene_from_files(files: Sequence[str | os.PathLike[str]], *, unit_scale: flo
     other = [f for k, fs in by_kind.items() if k not in ("model", "motion", "asset")
              for f in fs]
     if other:
-        raise GpuskinError(f"{other[0]}: not a .toml, .obj or .bvh file, nor a .gltf or .glb")
+        raise GpuskinError(f"{other[0]}: not a scene file (.toml) nor a model or motion file "
+                           f"({', '.join(extensions('model', 'motion', 'asset'))})")
     objs, bvhs, gltfs = (by_kind.get(k, []) for k in ("model", "motion", "asset"))
     from engine.scene import Scene
 
@@ -133,8 +152,11 @@ def scene_from_files(files: Sequence[str | os.PathLike[str]], *, unit_scale: flo
         return _gltf_scene(gltfs, bvhs, skin or "smooth", gap)
     if objs:
         _same_skeletons(bvhs)
+        from engine.animation.bindpose import prepare
+
         scene = Scene.from_files(objs, bvhs, spacing=gap, unit_scale=scale,
-                                 skin=skin or "rigid")
+                                 skin=skin or "rigid",
+                                 fit=lambda m, motion: prepare(m, motion, model))
         if bvhs:
             _warn_size_mismatch(scene, objs, bvhs[0])
         return scene
@@ -200,4 +222,4 @@ def _warn_size_mismatch(scene: Scene, objs: list[str], bvh: str) -> None:
             warnings.warn(LoadWarning(
                 f"{path}: the model is {model_h:.4g} units tall, its skeleton {skel_h:.4g} "
                 f"({bvh}), more than {SIZE_MISMATCH:g}x apart: are they in the same unit? "
-                f"(scale the OBJ, or it will not follow its bones)"), stacklevel=2)
+                f"(--model-scale scales the OBJ, or it will not follow its bones)"), stacklevel=2)
