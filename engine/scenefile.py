@@ -46,6 +46,16 @@ renderer's; metres by convention). A complete example (every key shown; only
     skin = "rigid"                  # "rigid": each triangle follows its joint; "smooth":
                                     # automatic (bone heat) weights, linear blend; "dqs":
                                     # the same weights by dual quaternions
+    bind_frame = "auto"             # the bind pose: "auto" (the zero pose or the frame
+                                    # nearest a T or A pose), "rest" or a frame number;
+                                    # any of these six keys puts the model on its bones
+                                    # as `gpuskin view a.obj b.bvh` does (engine.animation
+                                    # .bindpose): with no model_scale or model_offset a
+                                    # model off its bones is aligned (align = false: not)
+    model_scale = 1.0               # the model into the skeleton's units (unit_scale then
+    model_offset = [0.0, 0.0, 0.0]  # scales the whole character into the world's)
+    up = "Y"                        # the model's up axis, "Y" or "Z"
+    forward = "+Z"                  # the way it faces: "+Z", "-Z", "+X", "-X"
     [instance.mapping]              # optional: explicit OBJ group -> joint names;
     "Bip01 L Thigh" = "LeftUpLeg"   # a group mapped to "" stays rigid with the model
 
@@ -144,6 +154,9 @@ class InstanceSpec:
     mapping: dict[str, str | None] | None = None
     skin: str = "rigid"
     line: int = 0
+    #: bind pose and model transform (:class:`engine.animation.bindpose.ModelOptions`),
+    #: or None when the instance sets none of their keys
+    model_options: Any = None
 
 
 @dataclass
@@ -258,13 +271,20 @@ class SceneSpec:
                 model = bone_meshes[key]
             else:
                 model = models[inst.model]
+            rest_frame = None
+            if inst.model_options is not None and inst.model is not None:
+                from engine.animation.bindpose import prepare
+
+                model, rest_frame = prepare(model, mots[0], inst.model_options)
             bkey = (id(model), inst.motions[0], inst.bind,
                     tuple(sorted((inst.mapping or {}).items(), key=str)))
             binding = bindings.get(bkey)
             if binding is None and inst.skin == "rigid":
                 try:
-                    binding = (autobind(model, mots[0]) if inst.bind == "auto"
-                               else bind_or_autobind(model, mots[0], inst.mapping))
+                    binding = (autobind(model, mots[0], rest_frame=rest_frame)
+                               if inst.bind == "auto"
+                               else bind_or_autobind(model, mots[0], inst.mapping,
+                                                     rest_frame=rest_frame))
                 except ValueError as exc:
                     raise self._error(("instance", k, "mapping"),
                                       f"[[instance]] {exc}") from None
@@ -276,6 +296,7 @@ class SceneSpec:
                     binding=binding, mode=inst.mode,
                     root_motion=inst.root_motion, unit_scale=inst.unit_scale,
                     name=inst.name or inst.model or inst.motions[0], skin=inst.skin,
+                    rest_frame=rest_frame,
                 )
             except ValueError as exc:
                 where: tuple = ("instance", k, "mapping") if "mapping" in str(exc) else (
@@ -406,9 +427,11 @@ def _check_nesting(text: str, source: str) -> None:
 #: values stay finite in float32.
 MAX_VALUE = 1e9
 _TOP = ("camera", "light", "models", "motions", "instance", "static")
+#: An instance's bind pose and model transform (engine.animation.bindpose).
+_MODEL_KEYS = ("bind_frame", "model_scale", "model_offset", "up", "forward", "align")
 _INSTANCE_KEYS = ("name", "model", "motion", "motions", "position", "rotation", "scale",
                   "unit_scale", "speed", "phase", "mode", "root_motion", "bind", "mapping",
-                  "skin")
+                  "skin", *_MODEL_KEYS)
 _STATIC_KEYS = ("name", "model", "position", "rotation", "scale")
 _MODES = ("loop", "once", "pingpong")
 _BINDS = ("names", "auto")
@@ -602,6 +625,20 @@ class _Checker:
                 self.fail(path + ("mapping",), "mapping names groups for bind = \"names\"; "
                                                "it has no effect with bind = \"auto\"")
             inst.mapping = mapping
+        given = [k for k in _MODEL_KEYS if k in t]
+        if given:
+            from engine.animation.bindpose import parse_model_options
+            from engine.formats.errors import GpuskinError
+
+            try:
+                inst.model_options = parse_model_options(
+                    bind_frame=t.get("bind_frame", "auto"), model_scale=t.get("model_scale"),
+                    model_offset=t.get("model_offset"), up=t.get("up", "Y"),
+                    forward=t.get("forward", "+Z"), align=t.get("align", True) is True,
+                    where="")
+            except GpuskinError as exc:
+                key = next((k for k in given if str(exc).startswith(k)), given[0])
+                self.fail(path + (key,), f"[[instance]] {exc}")
         return inst
 
     def static(self, t: Any, path: tuple) -> StaticSpec:

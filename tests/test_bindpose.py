@@ -134,3 +134,22 @@ def test_options_and_their_errors(demo_dir, capsys):
                                   forward="-z", bind_frame="7")
     assert (opts.scale, opts.offset, opts.up, opts.forward, opts.bind, opts.align) == (
         0.5, (1.0, 2.0, 3.0), "Z", "-Z", 7, False)
+
+
+def test_scene_file_keys(demo_dir, tmp_path):
+    from engine.formats.errors import ParseError
+    from engine.scenefile import load_scene
+
+    scene = tmp_path / "scene.toml"
+    base = (f'[models]\nalex = "{demo_dir / "alex.obj"}"\n[motions]\ncmu = "{CMU}"\n'
+            '[[instance]]\nmodel = "alex"\nmotions = ["cmu"]\n')
+    scene.write_text(base + 'bind_frame = "auto"\nup = "Y"\n')
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        built = load_scene(scene)
+    assert any("aligned with scale" in str(w.message) for w in caught)
+    assert _off_bones(built, 300) < 0.12
+    scene.write_text(base + 'model_offset = [1.0, 2.0]\n')
+    with pytest.raises(ParseError) as e:
+        load_scene(scene)
+    assert str(e.value).startswith(f"{scene}:8: ") and "model_offset" in str(e.value)

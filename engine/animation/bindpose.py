@@ -79,11 +79,13 @@ class ModelOptions:
 
 def parse_model_options(*, bind_frame: Any = "auto", model_scale: Any = None,
                         model_offset: Any = None, up: Any = "Y", forward: Any = "+Z",
-                        where: str = "--") -> ModelOptions:
+                        align: bool = True, where: str = "--") -> ModelOptions:
     """:class:`ModelOptions` from option values (strings or numbers); a bad value is
-    a one-line :class:`GpuskinError` naming the option (``where`` + its name)."""
+    a one-line :class:`GpuskinError` naming the option (``where`` + its name: ``--``
+    for the command line, ``""`` for scene-file keys, which use ``_``)."""
     def bad(name: str, value: Any, want: str) -> GpuskinError:
-        return GpuskinError(f"{where}{name}: expected {want}, got {value!r}")
+        key = name if where == "--" else name.replace("-", "_")
+        return GpuskinError(f"{where}{key}: expected {want}, got {value!r}")
 
     bind: str | int = "auto"
     if bind_frame is not None:
@@ -123,7 +125,7 @@ def parse_model_options(*, bind_frame: Any = "auto", model_scale: Any = None,
     if fw not in FORWARDS:
         raise bad("forward", forward, "+Z, -Z, +X or -X")
     return ModelOptions(bind=bind, scale=scale, offset=offset, up=u, forward=fw,
-                        align=scale is None and offset is None)
+                        align=bool(align) and scale is None and offset is None)
 
 
 # --------------------------------------------------------------------------- transforms
@@ -309,7 +311,10 @@ def align(model: Model, motion: Motion, frame: int | None = None, *,
     ext_m = np.maximum(hi_m - lo_m, 1e-9 * h)
     overlap = float(np.prod(inter / ext_m))  # how much of the mesh's box the skeleton's holds
     off = not (1.0 / SIZE_OFF < ratio < SIZE_OFF) or overlap < OVERLAP or before > FAR
-    if before <= SITS or not off:
+    humanoid = not _roles(motion).missing()
+    standing = mesh_h >= 0.6 * float(np.max(hi_m - lo_m))
+    if before <= SITS or not off or (kind == "vertices" and not (humanoid and standing)):
+        # vertices say less than named groups: only a standing mesh on a humanoid
         return Alignment(1.0, np.zeros(3), before, before, False, kind)
     # a guess from the boxes (height, feet on the lowest bone point, centred), then
     # least squares against the closest bone points
@@ -317,6 +322,7 @@ def align(model: Model, motion: Motion, frame: int | None = None, *,
     t = np.array([(lo_s[0] + hi_s[0]) / 2 - s * (lo_m[0] + hi_m[0]) / 2,
                   lo_s[1] - s * lo_m[1],
                   (lo_s[2] + hi_s[2]) / 2 - s * (lo_m[2] + hi_m[2]) / 2])
+    s0 = s
     for _ in range(12):
         q = s * points + t
         c = _closest(q, a, b, assigned)
@@ -324,13 +330,15 @@ def align(model: Model, motion: Motion, frame: int | None = None, *,
         var = float(np.sum((points - pm) ** 2))
         if var <= 0:
             break
-        s = max(float(np.sum((points - pm) * (c - cm)) / var), 1e-12)
+        s = float(np.sum((points - pm) * (c - cm)) / var)
+        # vertices all pulled onto the nearest bones would shrink the mesh to nothing:
+        # their scale stays near the boxes' (named groups hold it themselves)
+        s = float(np.clip(s, 0.8 * s0, 1.25 * s0)) if kind == "vertices" else max(s, 1e-12)
         t = cm - s * pm
     after = rms(s, t)
-    humanoid = not _roles(motion).missing()
     if after <= FITS and after < before:
         return Alignment(s, t, before, after, True, kind)
-    if refuse and humanoid:
+    if refuse and humanoid and kind == "group centroids":
         raise GpuskinError(
             f"{model.source}: does not sit on the bones of {motion.source} (its {kind} are "
             f"{before:.0%} of the skeleton's height from their bones; {mesh_h:.4g} units tall "

@@ -17,14 +17,16 @@ from engine.batch.inputs import Input, Problem, discover, is_fresh, output_suffi
 from engine.formats.errors import GpuskinError
 from engine.pipeline.files import kind_of
 
+#: How a model meets its skeleton (engine.animation.bindpose), for the scene kinds.
+MODEL_OPTIONS = ("bind_frame", "model_scale", "model_offset", "up", "forward")
 #: Options each kind takes (those of its subcommand), beyond ``model``/``out``/``force``.
 OPTIONS: dict[str, frozenset[str]] = {
     "check": frozenset({"frames", "form", "workgroup_size", "packed_normals", "unit_scale",
-                        "spacing", "skin"}),
+                        "spacing", "skin", *MODEL_OPTIONS}),
     "render": frozenset({"frame", "frames", "clamp", "size", "fps", "form", "axes",
                          "skeleton", "samples", "lod", "unit_scale", "spacing", "skin",
-                         "ext", "camera", "eye", "target"}),
-    "bake": frozenset({"frames", "fps", "skin", "unit_scale", "spacing"}),
+                         "ext", "camera", "eye", "target", *MODEL_OPTIONS}),
+    "bake": frozenset({"frames", "fps", "skin", "unit_scale", "spacing", *MODEL_OPTIONS}),
     "info": frozenset(),
 }
 # files that name files outside their folder (off by default; see engine.formats.text)

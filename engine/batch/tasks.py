@@ -163,7 +163,18 @@ def _scene(path: str, options: dict[str, Any]) -> Scene:
     from engine.pipeline.files import scene_from_files
 
     return scene_from_files(_files(path, options), unit_scale=options.get("unit_scale", "auto"),
-                            spacing=options.get("spacing"), skin=options.get("skin"))
+                            spacing=options.get("spacing"), skin=options.get("skin"),
+                            model=_model_options(options))
+
+
+def _model_options(options: dict[str, Any]) -> Any:
+    """How a model meets its skeleton, from the bind-pose options (engine.animation.bindpose)."""
+    from engine.animation.bindpose import parse_model_options
+
+    return parse_model_options(bind_frame=options.get("bind_frame", "auto"),
+                               model_scale=options.get("model_scale"),
+                               model_offset=options.get("model_offset"),
+                               up=options.get("up", "Y"), forward=options.get("forward", "+Z"))
 
 
 def check(path: str, output: str | None, options: dict[str, Any]) -> dict[str, Any]:
@@ -236,7 +247,7 @@ def bake(path: str, output: str | None, options: dict[str, Any]) -> dict[str, An
     arrays = bake_files(_files(path, options), tuple(options["frames"]),
                         fps=float(options.get("fps") or 30.0), skin=options.get("skin"),
                         unit_scale=options.get("unit_scale", "auto"),
-                        spacing=options.get("spacing"))
+                        spacing=options.get("spacing"), model=_model_options(options))
     write_npz(Path(output), arrays)
     f, v = arrays["positions"].shape[:2]
     return {"output": output, "frames": int(f), "vertices": int(v),

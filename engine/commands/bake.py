@@ -11,6 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from engine.commands._scene_args import model_options
 from engine.formats.errors import GpuskinError
 from engine.pipeline.bake import bake_files, write_npz, write_obj_sequence
 from engine.pipeline.bake import bake_gltf as bake_gltf  # re-exported for older imports
@@ -64,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
     elif out.suffix.lower() != ".npz":
         raise GpuskinError(f"{out}: bake writes an .npz file (or DIR/frame_%04d.obj)")
     arrays = bake_files(args.files, args.frames, fps=args.fps, skin=args.skin,
-                        unit_scale=args.unit_scale, spacing=args.spacing)
+                        unit_scale=args.unit_scale, spacing=args.spacing,
+                        model=model_options(args))
     if sequence:
         write_obj_sequence(str(out), arrays)
     else:

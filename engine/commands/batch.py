@@ -62,6 +62,9 @@ def register(subparsers) -> None:
     scene.add_argument("--skin", choices=methods.NAMES, default=None,
                        help="rigid, smooth (automatic weights) or dqs (default: rigid for "
                             "OBJ + BVH, smooth for glTF)")
+    from engine.commands.retarget import add_model_arguments
+
+    add_model_arguments(scene)
 
     c = kinds.add_parser("check", parents=[common, scene],
                          help="gpuskin check on each input (the figures of check --json)")

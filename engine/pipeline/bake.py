@@ -33,7 +33,7 @@ import math
 import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -70,7 +70,7 @@ def check_fps(fps: float, option: str = "--fps") -> float:
 
 def bake_files(files: Sequence[str | os.PathLike[str]], frames: Sequence[int], *,
                fps: float = 30.0, skin: str | None = None, unit_scale: float | str = "auto",
-               spacing: float | None = None) -> dict[str, np.ndarray]:
+               spacing: float | None = None, model: Any = None) -> dict[str, np.ndarray]:
     """The arrays of ``gpuskin bake`` for ``files`` (see the module docstring): a single
     glTF file is sampled at ``fps``; anything else is built into a scene
     (:func:`engine.pipeline.files.scene_from_files`) and stepped frame by frame."""
@@ -83,7 +83,8 @@ def bake_files(files: Sequence[str | os.PathLike[str]], frames: Sequence[int], *
             raise GpuskinError(f"{paths[0]}: no such file")
         arrays = bake_gltf(paths[0], span, fps, methods.method(skin or "smooth").name)
     else:
-        scene = scene_from_files(paths, unit_scale=unit_scale, spacing=spacing, skin=skin)
+        scene = scene_from_files(paths, unit_scale=unit_scale, spacing=spacing, skin=skin,
+                                 model=model)
         arrays = bake_scene(scene, span)
     refuse_nonfinite(arrays, paths[0] if len(paths) == 1 else ", ".join(paths))
     return arrays
