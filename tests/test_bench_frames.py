@@ -25,7 +25,8 @@ def _demo_small():
 def test_frame_view_draws_less_than_frame_naive_which_draws_everything():
     env = BenchEnv(_demo_small, size=(160, 90), crowd=3)
     try:
-        report = run_suite(env, ["frame_view", "frame_naive", "frame_crowd"],
+        report = run_suite(env, ["frame_view", "frame_naive", "frame_view_orbit",
+                                 "frame_naive_orbit", "frame_crowd"],
                            Collector(warmup=1, repeat=3, min_repeat=3, budget_s=None))
     finally:
         env.close()
@@ -44,7 +45,11 @@ def test_frame_view_draws_less_than_frame_naive_which_draws_everything():
                         view["median_ms"] / naive["median_ms"])
     assert "frame_view.crowd3/frame_naive.crowd3" in ratios
     assert "frame_view.crowd3/frame_naive.crowd3" in report["ratios_min"]
-    assert report["targets"]["frame_view/frame_naive"]["target"] == "<= 0.4"
+    assert report["targets"]["frame_view/frame_naive"]["target"] == "<= 0.25"
+    orbit, naive_orbit = res["frame_view_orbit"], res["frame_naive_orbit"]
+    assert orbit["orbit"] is True and naive_orbit["orbit"] is True and view["orbit"] is False
+    assert naive_orbit["triangles_drawn"] == naive_orbit["triangles_submitted"]
+    assert "frame_view_orbit/frame_naive_orbit" in ratios
 
 
 def test_bench_rejects_a_crowd_of_nobody(capsys):

@@ -405,12 +405,18 @@ def case_frame_static(env: BenchEnv) -> Batches:
     yield from _single(_frame_workload(env, "frame_static", None))
 
 
-def view_frame_workload(env: BenchEnv, scene: Any, name: str, *, naive: bool = False
-                        ) -> Iterator[Workload]:
+#: The orbiting camera's turn a frame (radians): one degree.
+ORBIT_STEP = 0.017453292519943295
+
+
+def view_frame_workload(env: BenchEnv, scene: Any, name: str, *, naive: bool = False,
+                        orbit: bool = False) -> Iterator[Workload]:
     """One viewer frame at ``env.size`` without MSAA, short of the swap: advance the
-    clock, pose and skin on the GPU, draw (culling and LOD on), finish. ``naive``: the
-    same frame drawn as 0.1 drew it: every triangle, no culling, one program for every
-    material (untextured ones sample a white texture)."""
+    clock, pose and skin on the GPU, draw with the viewer's defaults (culling, LOD,
+    skinning only what is drawn, the static cache, far updates), finish. ``naive``:
+    the same frame drawn as 0.1 drew it: every triangle, no culling, one program for
+    every material (untextured ones sample a white texture), nothing cached.
+    ``orbit``: the camera turns about its target by :data:`ORBIT_STEP` every frame."""
     from engine.gpu.render import SceneRenderer
 
     ctx = env.ctx
@@ -418,11 +424,15 @@ def view_frame_workload(env: BenchEnv, scene: Any, name: str, *, naive: bool = F
                       **env.skin_pass_kwargs())
     if naive:
         r.culling = r.lod = r.shader_variants = False
+    else:
+        r.static_cache = r.far_updates = True
     if not r.apply_scene_view(scene):  # the viewer's framing
         r.camera.frame_bounds(*r.current_bounds())
 
     def run() -> None:
         scene.advance(FRAME_DT)
+        if orbit:
+            r.camera.orbit(ORBIT_STEP, 0.0)
         r.update()
         r.draw()
         ctx.finish()
@@ -430,7 +440,7 @@ def view_frame_workload(env: BenchEnv, scene: Any, name: str, *, naive: bool = F
     try:
         run()
         yield Workload(name, run, extra={
-            "size": list(env.size), "samples": 0, "naive": naive,
+            "size": list(env.size), "samples": 0, "naive": naive, "orbit": orbit,
             "triangles": int(scene.num_triangles), "characters": len(scene.characters),
             "triangles_submitted": r.stats["submitted"], "triangles_drawn": r.stats["drawn"],
             "draws": r.stats["draws"]})
@@ -446,6 +456,17 @@ def case_frame_view(env: BenchEnv) -> Batches:
 def case_frame_naive(env: BenchEnv) -> Batches:
     """The same frame drawn as 0.1 drew it: every triangle, no culling, in the same order."""
     yield from _single(view_frame_workload(env, env.scene, "frame_naive", naive=True))
+
+
+def case_frame_view_orbit(env: BenchEnv) -> Batches:
+    """frame_view with the camera orbiting (one degree a frame): nothing stays cached."""
+    yield from _single(view_frame_workload(env, env.scene, "frame_view_orbit", orbit=True))
+
+
+def case_frame_naive_orbit(env: BenchEnv) -> Batches:
+    """frame_naive with the camera orbiting (one degree a frame)."""
+    yield from _single(view_frame_workload(env, env.scene, "frame_naive_orbit", naive=True,
+                                           orbit=True))
 
 
 def crowd_scene(n: int) -> Any:
@@ -642,6 +663,8 @@ CASES: dict[str, Case] = {
         Case("frame_static", case_frame_static, True, group="frame"),
         Case("frame_view", case_frame_view, True, group="frame"),
         Case("frame_naive", case_frame_naive, True, group="frame"),
+        Case("frame_view_orbit", case_frame_view_orbit, True, group="frame"),
+        Case("frame_naive_orbit", case_frame_naive_orbit, True, group="frame"),
         Case("frame_crowd", case_frame_crowd, True),
         Case("pose", case_pose, False, group="skin"),
         # On its own: OpenBLAS's and torch's worker threads keep spinning for a while
