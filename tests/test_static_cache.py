@@ -83,17 +83,20 @@ def test_a_cached_frame_is_a_full_draw_pixel_for_pixel(ctx, samples):
         cached.release()
 
 
-def test_a_window_like_framebuffer_gets_the_same_pixels(ctx):
-    """Into a framebuffer the renderer does not own (as a window's): composed aside,
-    its colour blitted out."""
+@pytest.mark.parametrize("depth", ["renderbuffer", "texture"])
+def test_a_framebuffer_of_the_callers_gets_the_same_pixels(ctx, depth):
+    """Into a framebuffer the renderer does not own: with a depth renderbuffer like the
+    cache's, the cache is blitted into it; with another depth (a window's, here a
+    depth texture), the frame is composed aside and its colour blitted out."""
     from engine.gpu.render import SceneRenderer
 
     scene, centre = _scene_with_glass()
     full = SceneRenderer(ctx, scene, SIZE, samples=0, lod=True)
     cached = SceneRenderer(ctx, scene, SIZE, samples=0, lod=True)
     cached.static_cache = True
-    fbos = [ctx.framebuffer([ctx.renderbuffer(SIZE, 4)], ctx.depth_renderbuffer(SIZE))
-            for _ in range(2)]
+    fbos = [ctx.framebuffer([ctx.renderbuffer(SIZE, 4)],
+                            ctx.depth_renderbuffer(SIZE) if depth == "renderbuffer"
+                            else ctx.depth_texture(SIZE)) for _ in range(2)]
     try:
         for step, (eye, _) in enumerate(_path(centre)[:8]):
             scene.advance(1 / 30)
@@ -104,6 +107,8 @@ def test_a_window_like_framebuffer_gets_the_same_pixels(ctx):
                 r.draw(fbo)
                 images.append(np.frombuffer(fbo.read(components=3), np.uint8))
             assert np.array_equal(*images), step
+        assert cached.stats["cached"] > 0  # the last frames reused it
+        assert (cached.cache._compose is not None) == (depth == "texture")
         assert ctx.error == "GL_NO_ERROR"
     finally:
         for fbo in fbos:

@@ -575,10 +575,14 @@ class SceneRenderer:
         use = key is not None and (own or tuple(fbo.size) == self.size) and (
             key == self.cache.key or key == self._last_key)
         self._last_key = key
-        composed = use and not own
+        # A framebuffer whose depth is not a renderbuffer like the cache's (a window's,
+        # with stencil bits) cannot take the cache's depth: the frame is composed
+        # aside and its colour copied.
+        direct = own or self._takes_depth(fbo, samples)
+        composed = use and not direct
         if key is not None:  # made at the first frame, so their count stays the same
             cache = self.cache.target(self.size, samples)
-            if not own:
+            if not direct:
                 self.cache.compose(self.size, samples)
         if not use:
             self._begin(fbo, not own)
@@ -591,7 +595,7 @@ class SceneRenderer:
                 self.cache.key = key
             else:
                 cached = self._triangles(statics, visible)
-            target = fbo if own else self.cache.compose(self.size, samples)
+            target = self.cache.compose(self.size, samples) if composed else fbo
             self.ctx.copy_framebuffer(target, cache)  # colour and depth, sample by sample
             target.use()
             more, calls = self._pass([characters], visible, view, True)
@@ -604,6 +608,12 @@ class SceneRenderer:
         if composed:  # its colour alone: the window's depth format is not the cache's
             self.ctx.copy_framebuffer(fbo, self.cache.compose_color())
             fbo.use()
+
+    @staticmethod
+    def _takes_depth(fbo: moderngl.Framebuffer, samples: int) -> bool:
+        att = fbo.depth_attachment
+        return (isinstance(att, moderngl.Renderbuffer) and att.depth
+                and att.samples == samples and att.dtype == "f4")
 
     def invalidate_static_cache(self) -> None:
         """Draw the statics again next frame (for a change the cache cannot see)."""
