@@ -33,8 +33,9 @@ import numpy as np
 from engine.animation.autobind import bind_or_autobind
 from engine.animation.binding import Binding, bind
 from engine.animation.clock import Player
-from engine.animation.track import compose_poses
+from engine.animation.track import Track, compose_poses
 from engine.animation.units import detect_unit_scale
+from engine.asset import Asset, Clip, SkinnedMesh
 from engine.formats import load_bvh, load_obj
 from engine.formats.model import Material, Model
 from engine.formats.motion import Motion
@@ -361,7 +362,7 @@ class Scene:
     def add_character(
         self,
         model: Model,
-        motions: Motion | Sequence[Motion],
+        motions: Motion | Track | Sequence[Motion | Track],
         placement: Placement | None = None,
         *,
         speed: float = 1.0,
@@ -395,27 +396,27 @@ class Scene:
         """
         if skin not in SKINS:
             raise ValueError(f"skin: expected one of {SKINS}, got {skin!r}")
-        if isinstance(motions, Motion):
+        if isinstance(motions, (Motion, Track)):
             motions = [motions]
-        motions = list(motions)
-        if not motions:
+        played = list(motions)
+        if not played:
             raise ValueError("motions: need at least one motion")
+        first = played[0]
+        motion0 = first.motion if isinstance(first, Track) else first
+        entries = first.num_entries if isinstance(first, Track) else first.num_joints
         bindings, layouts = self._model_caches(model)
         if binding is None:
-            key = (tuple(motions[0].joint_names), tuple(sorted((mapping or {}).items(), key=str)))
+            key = (tuple(motion0.joint_names), tuple(sorted((mapping or {}).items(), key=str)))
             binding = bindings.get(key)
             if binding is None and (skin != "rigid" or layout is not None):
                 # weights, not groups, drive a smooth character: no group binding to report
-                binding = Binding(triangle_slot=np.full(model.num_triangles,
-                                                        motions[0].num_joints, np.int32),
-                                  num_joints=motions[0].num_joints, note="weights")
+                binding = Binding(triangle_slot=np.full(model.num_triangles, entries, np.int32),
+                                  num_joints=entries, note="weights")
             elif binding is None:
-                binding = bindings[key] = bind(model, motions[0], mapping)
-        if binding.num_joints != motions[0].num_joints:
+                binding = bindings[key] = bind(model, motion0, mapping)
+        if binding.num_joints != entries:
             raise ValueError(
-                f"binding: made for {binding.num_joints} joints, motion has "
-                f"{motions[0].num_joints}"
-            )
+                f"binding: made for {binding.num_joints} joints, motion has {entries}")
         lkey = binding.key() + (skin, rest_frame)
         if layout is not None:
             from engine.skinning.weighted import WeightedLayout
@@ -439,13 +440,13 @@ class Scene:
 
                 smooth = layouts.get(lkey[:-2] + ("smooth", rest_frame))
                 if smooth is None:
-                    smooth = smooth_layout(model, motions[0], rest_frame)
+                    smooth = smooth_layout(model, motion0, rest_frame)
                 layout = smooth.with_method("dqs" if skin == "dqs" else "lbs")  # type: ignore[attr-defined]
             layouts[lkey] = layout
         if unit_scale == "auto":
-            unit_scale = detect_unit_scale(motions[0])
+            unit_scale = detect_unit_scale(motion0)
         player = Player(
-            motions,
+            played,
             speed=speed,
             phase=phase,
             mode=mode,
@@ -455,7 +456,7 @@ class Scene:
         )
         ch = Character(
             model,
-            motions,
+            player.motions,
             binding,
             layout,
             player,
@@ -566,24 +567,58 @@ class Scene:
     def add_gltf(self, asset: Any, placement: Placement | None = None, *,
                  skin: str = "smooth", fps: float = 30.0, name: str = "",
                  motions: Sequence[Motion] = ()) -> list[Character]:
-        """Add a glTF file's skinned meshes as a character: its weighted layout (``skin``:
-        ``"smooth"`` LBS, ``"dqs"``, or ``"rigid"`` = heaviest influence) played by its
-        clips, each sampled at ``fps``, or by BVH ``motions`` retargeted onto its skin by
-        joint name (see :mod:`engine.skinning.gltf_bind`). A file without animations
-        stands in its rest pose."""
-        from engine.skinning.gltf_bind import gltf_layout, gltf_motions, retarget_motion
+        """:meth:`add_asset` of a parsed glTF (a :class:`~engine.formats.gltf.GltfAsset`,
+        converted by :func:`~engine.formats.gltf.gltf_to_asset`, or an Asset)."""
+        if not isinstance(asset, Asset):
+            from engine.formats.gltf import gltf_to_asset
 
-        if motions:
-            played = [retarget_motion(asset, m) for m in motions]
-        else:
-            played = gltf_motions(asset, fps)
-        motions = played
-        layout = gltf_layout(asset, "rigid" if skin == "rigid" else "smooth", motions[0])
-        binding = Binding(triangle_slot=np.zeros(asset.model.num_triangles, np.int32),
-                          num_joints=motions[0].num_joints, note="glTF skin")
-        return [self.add_character(asset.model, motions, placement, binding=binding,
-                                   layout=layout, skin="dqs" if skin == "dqs" else "smooth",
-                                   name=name or asset.source)]
+            asset = gltf_to_asset(asset)
+        return self.add_asset(asset, placement, skin=skin, fps=fps, name=name, motions=motions)
+
+    def add_asset(self, asset: Asset, placement: Placement | None = None, *,
+                  skin: str = "smooth", fps: float = 30.0, name: str = "",
+                  motions: Sequence[Motion] = (), clips: Sequence[int] | None = None,
+                  **play: Any) -> list[Character]:
+        """Add an asset's skinned meshes as characters and its other meshes as statics.
+
+        A skin's palette is ``G · W[skin_joints](t) · inverse_bind``, its skeleton posed
+        by the asset's clips (all of that skeleton's, or the indices ``clips``) at
+        absolute time, looping as three.js's ``LoopRepeat`` (``fps``: the frame step of
+        ``next_frame`` and of frame counts), or by BVH ``motions`` retargeted onto it by
+        joint name (:func:`~engine.animation.name_retarget.retarget_by_name`). A skin
+        without clips stands in its rest pose. ``skin``: ``"smooth"`` (linear blend),
+        ``"dqs"``, or ``"rigid"`` (each vertex on its heaviest influence). ``play``:
+        :meth:`add_character`'s playback options (speed, phase, mode, root_motion,
+        unit_scale).
+        """
+        from engine.animation.name_retarget import retarget_by_name
+
+        if not fps > 0:
+            raise ValueError(f"fps: must be > 0, got {fps}")
+        out = []
+        for mesh in asset.meshes:
+            if mesh.kind != "skin" or mesh.skeleton is None:
+                self.add_static(mesh.model, placement)
+                continue
+            sk = asset.skeletons[mesh.skeleton]
+            played: list[Clip | None]
+            if motions:
+                played = [retarget_by_name(sk, mesh.skin_joints, m, mesh.skeleton)
+                          for m in motions]
+            else:
+                chosen = asset.clips if clips is None else [asset.clips[i] for i in clips]
+                played = [c for c in chosen if c.skeleton == mesh.skeleton] or [None]
+            tracks = [Track(skeleton=sk, clip=c, skin_joints=mesh.skin_joints,
+                            inverse_bind=mesh.inverse_bind, frame_time=1.0 / fps)
+                      for c in played]
+            layout = _skin_layout(mesh, skin)
+            binding = Binding(triangle_slot=np.zeros(mesh.model.num_triangles, np.int32),
+                              num_joints=tracks[0].num_entries, note="glTF skin")
+            out.append(self.add_character(mesh.model, tracks, placement, binding=binding,
+                                          layout=layout,
+                                          skin="dqs" if skin == "dqs" else "smooth",
+                                          name=name or asset.source, **play))
+        return out
 
     @classmethod
     def from_files(
@@ -619,6 +654,21 @@ class Scene:
             else:
                 scene.add_static(m, pl)
         return scene
+
+
+def _skin_layout(mesh: SkinnedMesh, skin: str) -> SkinLayout:
+    """The weighted layout of a skin on its palette entries (``skin="rigid"``: each
+    vertex on its heaviest influence alone)."""
+    from engine.skinning.weighted import build_weighted_layout
+
+    assert mesh.joints is not None and mesh.weights is not None
+    j, w = mesh.joints, mesh.weights
+    if skin == "rigid":
+        top = np.argmax(w, axis=1)
+        j = j[np.arange(len(j)), top][:, None]
+        w = np.ones((len(j), 1), np.float32)
+    return build_weighted_layout(mesh.model, j, w, int(mesh.skin_joints.shape[0]),
+                                 max_influences=8 if j.shape[1] > 4 else 4)
 
 
 @dataclass

@@ -16,10 +16,13 @@ renderer's; metres by convention). A complete example (every key shown; only
     [light]
     position = [6.0, 14.0, 10.0]
 
-    # name = "file.obj", or a table with the file under `obj`.
+    # name = "file", or a table with the file under `file` (or `obj`): any format
+    # gpuskin reads (OBJ, glTF/GLB, ...: engine.formats.registry).
     [models]
     alex = "alex.obj"
     ground = { obj = "ground.obj" }
+    fox = "Fox.glb"                 # a skinned glTF: an instance of it plays its own
+                                    # clips when it names no motions
 
     # name = "file.bvh", or a table with the file under `bvh`.
     [motions]
@@ -84,6 +87,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from engine.asset import Asset
 from engine.formats.errors import LoadWarning, ParseError
 from engine.formats.model import Model
 from engine.formats.motion import Motion
@@ -187,7 +191,6 @@ class SceneSpec:
     def load(self) -> tuple[dict[str, Model], dict[str, Motion]]:
         """Read every model and motion the scene names (each file once)."""
         from engine.formats.bvh import load_bvh
-        from engine.formats.obj import load_obj
 
         used_models = {i.model for i in self.instances} | {s.model for s in self.statics}
         used_motions = {m for i in self.instances for m in i.motions}
@@ -201,7 +204,7 @@ class SceneSpec:
                               f"is never played", LoadWarning, stacklevel=3)
         models: dict[str, Any] = {}
         motions: dict[str, Any] = {}
-        for table, files, loader, out in (("models", self.models, load_obj, models),
+        for table, files, loader, out in (("models", self.models, _load_model, models),
                                           ("motions", self.motions, load_bvh, motions)):
             for name, rel in files.items():
                 if (table == "models" and name not in used_models) or (
@@ -232,6 +235,10 @@ class SceneSpec:
         bindings: dict[tuple, Any] = {}  # one binding per model, skeleton and mapping
         for k, inst in enumerate(self.instances):
             mots = [motions[m] for m in inst.motions]
+            given: Any = models[inst.model] if inst.model is not None else None
+            if isinstance(given, Asset):
+                self._add_asset(scene, k, inst, given, mots)
+                continue
             if inst.model is None:
                 key = inst.motions[0]
                 if key not in bone_meshes:
@@ -265,12 +272,46 @@ class SceneSpec:
                     "instance", k, "motions")
                 raise self._error(where, f"[[instance]] {exc}") from None
         for st in self.statics:
-            scene.add_static(models[st.model], Placement(st.position, st.rotation, st.scale))
+            placement = Placement(st.position, st.rotation, st.scale)
+            model = models[st.model]
+            for m in ([mesh.model for mesh in model.meshes] if isinstance(model, Asset)
+                      else [model]):
+                scene.add_static(m, placement)
         if self.camera is not None:  # read by the viewer and the demo
             cam = self.camera
             scene.view_hint = ViewHint(cam.eye, cam.target, cam.fov)
         scene.light_hint = self.light
         return scene
+
+
+    def _add_asset(self, scene: Any, k: int, inst: InstanceSpec, asset: Asset,
+                   mots: list[Motion]) -> None:
+        """An instance of a skinned model file (glTF, ...): its own clips, or the
+        instance's BVH motions retargeted onto its skeleton by joint name."""
+        from engine.scene import Placement
+
+        if not any(m.kind == "skin" for m in asset.meshes):
+            raise self._error(("instance", k, "model"), f"[[instance]] model {inst.model!r} "
+                              f"({asset.source}) has no skin to animate: place it as a "
+                              "[[static]]")
+        try:
+            scene.add_asset(asset, Placement(inst.position, inst.rotation, inst.scale),
+                            skin=inst.skin, name=inst.name or inst.model or "", motions=mots,
+                            speed=inst.speed, phase=inst.phase, mode=inst.mode,
+                            root_motion=inst.root_motion, unit_scale=inst.unit_scale)
+        except ValueError as exc:
+            raise self._error(("instance", k, "motions"), f"[[instance]] {exc}") from None
+
+
+def _load_model(path: str) -> Model | Asset:
+    """A model file by the registry: an OBJ as its :class:`Model` (bound to motions by
+    group names), any other format as its :class:`~engine.asset.Asset`."""
+    from engine.formats.registry import load
+
+    asset = load(path)
+    if path.lower().endswith(".obj"):
+        return asset.meshes[0].model
+    return asset
 
 
 # --------------------------------------------------------------------------- loading
@@ -462,16 +503,20 @@ class _Checker:
                             f"got {_show(value)}")
         return value
 
-    def files(self, data: Any, table: str, key: str) -> dict[str, str]:
+    def files(self, data: Any, table: str, key: str,
+              others: tuple[str, ...] = ()) -> dict[str, str]:
         out = {}
         for name, value in self.table(data, (table,), f"[{table}]").items():
             path: tuple = (table, name)
             if isinstance(value, dict):
-                self.keys(value, path, (key,), f"{table}.{name}:")
-                if key not in value:
+                self.keys(value, path, (key,) + others, f"{table}.{name}:")
+                given = [k for k in (key,) + others if k in value]
+                if not given:
                     self.fail(path, f"{table}.{name}: needs `{key} = \"file.{key}\"`")
-                value = value[key]
-                path = path + (key,)
+                if len(given) > 1:
+                    self.fail(path, f"{table}.{name}: give one of {', '.join(given)}")
+                value = value[given[0]]
+                path = path + (given[0],)
             if not isinstance(value, str) or not value:
                 self.fail(path, f"{table}.{name} must be a file name (a string) or a table with "
                                 f"`{key}`, got {_show(value)}")
@@ -521,7 +566,7 @@ class _Checker:
             self.keys(light, ("light",), ("position",), "[light]")
             if "position" in light:
                 spec.light = self.vec3(light["position"], ("light", "position"), "light.position")
-        spec.models = self.files(data.get("models", {}), "models", "obj")
+        spec.models = self.files(data.get("models", {}), "models", "obj", ("file",))
         spec.motions = self.files(data.get("motions", {}), "motions", "bvh")
         for kind in ("instance", "static"):
             if kind in data and not isinstance(data[kind], list):
@@ -551,6 +596,8 @@ class _Checker:
                                                f"names, got {_show(value)}")
             motions = [self.ref(v, path + ("motions", i), "motions", spec.motions)
                        for i, v in enumerate(value)]
+        elif self._skinned_model(t):
+            motions = []  # a skinned model file plays its own clips
         else:
             self.fail(path, "[[instance]] needs `motions = [\"name\", ...]` (an instance "
                             "animates; use [[static]] for a model that does not)")
@@ -570,6 +617,8 @@ class _Checker:
             inst.bind = self.choice(t["bind"], path + ("bind",), "bind", _BINDS)
         if "skin" in t:
             inst.skin = self.choice(t["skin"], path + ("skin",), "skin", _SKINS)
+        elif self._skinned_model(t):
+            inst.skin = "smooth"  # a skin's own weights
         if "root_motion" in t:
             if not isinstance(t["root_motion"], bool):
                 self.fail(path + ("root_motion",),
@@ -586,6 +635,12 @@ class _Checker:
                                                "it has no effect with bind = \"auto\"")
             inst.mapping = mapping
         return inst
+
+    def _skinned_model(self, t: dict) -> bool:
+        """Whether the instance's model is a file of a skinned format (not an OBJ)."""
+        name = t.get("model")
+        rel = self.spec.models.get(name) if isinstance(name, str) else None
+        return rel is not None and not rel.lower().endswith(".obj")
 
     def static(self, t: Any, path: tuple) -> StaticSpec:
         spec = self.spec
@@ -819,7 +874,8 @@ def format_scene(spec: SceneSpec, *, header: str = "") -> str:
             out.append(f"name = {_val(inst.name)}")
         if inst.model is not None:
             out.append(f"model = {_val(inst.model)}")
-        out.append(f"motions = {_val(inst.motions)}")
+        if inst.motions:  # none: a skinned model file playing its own clips
+            out.append(f"motions = {_val(inst.motions)}")
         for key in ("position", "rotation", "scale", "unit_scale", "speed", "phase", "mode",
                     "root_motion", "bind", "skin"):
             value = getattr(inst, key)

@@ -393,36 +393,28 @@ def test_info_summarises_a_gltf(capsys) -> None:
 
 
 @pytest.mark.parametrize("how", ["datauri"])
-def test_gltf_motion_poses_the_engine_like_the_spec(tmp_path: Path, how: str) -> None:
-    from engine.animation.pose import world_matrices
-    from engine.skinning.gltf_bind import euler_zyx_degrees, gltf_layout, gltf_motion
+def test_the_scene_poses_a_gltf_like_the_spec(tmp_path: Path, how: str) -> None:
+    from engine.commands.render import _step_to
+    from engine.scene import Scene
     from engine.skinning.weighted import skin_weighted
 
     doc, blob, _ = two_bone_doc(tmp_path)
     asset = load_gltf(write(doc, blob, tmp_path / "two.gltf", how))
-    motion = gltf_motion(asset, fps=20.0)
-    assert motion.num_frames == 21 and motion.frame_time == pytest.approx(0.05)
-    world = world_matrices(motion)  # W_rest = I: the skin matrices themselves
-    layout = gltf_layout(asset)
-    for f in (0, 7, 13, 20):
-        sk = asset.skin_matrices(asset.clips[0], f * 0.05)
-        np.testing.assert_allclose(world[f], sk, atol=1e-9)
-        pal = np.concatenate([world[f], np.eye(4)[None]]).astype(np.float32)
-        p, _ = skin_weighted(layout, pal)
+    scene = Scene()
+    [ch] = scene.add_gltf(asset, fps=20.0)
+    assert ch.player.track.num_frames == 21
+    assert ch.player.track.frame_time == pytest.approx(0.05)
+    for f in (0, 7, 13, 19, 20, 27):
+        t = (f % 20) * 0.05  # the loop's period is the clip's end, 1 s: frame 20 is t = 0
+        sk = asset.skin_matrices(asset.clips[0], t)
+        _step_to(scene, f)
+        np.testing.assert_allclose(ch.player.skin_matrices(), sk, atol=1e-9)
+        batch = scene.batches()[0]
+        p, _ = skin_weighted(batch.layout, batch.palettes()[0])
         m = np.einsum("vk,vkij->vij", asset.weights.astype(np.float64), sk[asset.joints])
         ref = np.einsum("vij,vj->vi", m, np.c_[asset.model.positions,
                                                np.ones(asset.model.num_vertices)])[:, :3]
         assert np.abs(p - ref).max() <= 1e-5
-    rng = np.random.default_rng(0)
-    from test_weighted import random_rigid
-
-    for _ in range(20):
-        r = random_rigid(rng)[:3, :3]
-        z, y, x = np.radians(euler_zyx_degrees(r))
-        rz = np.array([[np.cos(z), -np.sin(z), 0], [np.sin(z), np.cos(z), 0], [0, 0, 1]])
-        ry = np.array([[np.cos(y), 0, np.sin(y)], [0, 1, 0], [-np.sin(y), 0, np.cos(y)]])
-        rx = np.array([[1, 0, 0], [0, np.cos(x), -np.sin(x)], [0, np.sin(x), np.cos(x)]])
-        np.testing.assert_allclose(rz @ ry @ rx, r, atol=1e-9)
 
 
 def retarget_doc() -> dict:
@@ -456,8 +448,10 @@ def retarget_doc() -> dict:
 def test_bvh_retargeted_onto_a_gltf_skin_by_normalised_names() -> None:
     from anim_helpers import make_motion
 
-    from engine.animation.pose import world_matrices
-    from engine.skinning.gltf_bind import gltf_layout, retarget_motion
+    from engine.animation.name_retarget import retarget_by_name
+    from engine.commands.render import _step_to
+    from engine.formats.gltf import gltf_to_asset
+    from engine.scene import Scene
     from engine.skinning.weighted import skin_weighted
 
     asset = parse_gltf(json.dumps(retarget_doc()).encode(), source="chain.gltf")
@@ -466,14 +460,14 @@ def test_bvh_retargeted_onto_a_gltf_skin_by_normalised_names() -> None:
                       [("Xposition", "Yposition", "Zposition", "Zrotation"), ("Zrotation",),
                        ("Zrotation",)],
                       [[0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 90, 0], [2, 0, 0, 0, 90, 0]])
-    motion = retarget_motion(asset, bvh)
-    assert motion.num_frames == 3 and motion.num_joints == 3
-    layout = gltf_layout(asset)
-    world = world_matrices(motion)
+    scene = Scene()
+    [ch] = scene.add_gltf(asset, motions=[bvh])
+    assert ch.player.track.num_frames == 3 and ch.player.num_joints == 3
     posed = []
     for f in range(3):
-        pal = np.concatenate([world[f], np.eye(4)[None]]).astype(np.float32)
-        posed.append(skin_weighted(layout, pal)[0])
+        _step_to(scene, f)
+        batch = scene.batches()[0]
+        posed.append(skin_weighted(batch.layout, batch.palettes()[0])[0])
     np.testing.assert_allclose(posed[0], asset.model.positions, atol=1e-6)  # rest = bind
     # B (at world x = 1) turns 90 degrees about z: C's vertex (2.5, 0.1) -> (0.9, 1.5)
     np.testing.assert_allclose(posed[1][0], (0.5, 0, 0), atol=1e-6)
@@ -481,9 +475,11 @@ def test_bvh_retargeted_onto_a_gltf_skin_by_normalised_names() -> None:
     np.testing.assert_allclose(posed[1][2], (0.9, 1.5, 0), atol=1e-6)
     # the root's 2 BVH units move the half-size glTF skeleton by 1
     np.testing.assert_allclose(posed[2] - posed[1], np.tile([1.0, 0, 0], (3, 1)), atol=1e-6)
+    a = gltf_to_asset(asset)
     with pytest.raises(ValueError, match="fewer than two"):
-        retarget_motion(asset, make_motion(["X", "Y"], [-1, 0], [[0, 0, 0], [1, 0, 0]],
-                                           [("Zrotation",), ()], [[0]]))
+        retarget_by_name(a.skeletons[0], a.meshes[0].skin_joints,
+                         make_motion(["X", "Y"], [-1, 0], [[0, 0, 0], [1, 0, 0]],
+                                     [("Zrotation",), ()], [[0]]))
 
 
 @pytest.mark.parametrize("names, split_same, clips", [

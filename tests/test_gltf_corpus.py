@@ -212,12 +212,22 @@ def played(doc: dict) -> list[dict]:
 
 
 def _frames(ref: Ref, anim: dict | None) -> list[int]:
-    """A few sample frames across the clip, its first and last included."""
+    """A few sample frames across three loops of the clip, the wraps included."""
     if anim is None:
         return [0]
-    a, b = ref.clip_range(anim)
-    last = int(np.floor((b - a) * FPS + 1e-9))
-    return sorted({0, 1, last // 3, (2 * last) // 3 + 1, last} & set(range(last + 1)))
+    _, b = ref.clip_range(anim)
+    last = int(np.floor(b * FPS + 1e-9))  # the loop is [0, end): three.js's duration
+    one = {0, 1, last // 3, (2 * last) // 3 + 1, last}
+    return sorted({f + k * last for f in one for k in range(3)} | {3 * last + 1})
+
+
+def three_time(ref: Ref, anim: dict | None, seconds: float) -> float:
+    """The clip time three.js's ``LoopRepeat`` plays at ``seconds`` of playback: absolute
+    key times (a clip may start after 0), looping with period = the last key time."""
+    if anim is None:
+        return 0.0
+    end = ref.clip_range(anim)[1]
+    return seconds % end
 
 
 # ---------------------------------------------------------------- the tests
@@ -277,13 +287,12 @@ def test_bake_and_the_scene_pose_it_as_the_spec_says(path: Path) -> None:
     assert len(ch.player.motions) == len(anims)
     moved = 0.0
     for k, anim in enumerate(anims):
-        start = ref.clip_range(anim)[0] if anim is not None else 0.0
         frames = _frames(ref, anim)
         baked = bake_gltf(str(path), (0, frames[-1] + 1, 1), FPS) if k == 0 else None
         ch.player.switch(k)
         first = None
         for f in frames:
-            want = ref.posed(anim, start + f / FPS)
+            want = ref.posed(anim, three_time(ref, anim, f * (1.0 / FPS)))
             extent = np.ptp(want, axis=0).max()
             _step_to(scene, f)
             batch = scene.batches()[0]

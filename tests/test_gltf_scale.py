@@ -138,33 +138,35 @@ def _scene_positions(scene, frame: int, method: str | None = None) -> np.ndarray
     return skin_weighted(batch.layout, batch.palettes()[0], method)[0]
 
 
-def test_the_motion_poses_scaled_joint_matrices_exactly_without_a_warning() -> None:
-    from engine.animation.pose import world_matrices
-    from engine.skinning.gltf_bind import gltf_motion, palette_joints
+def _player(asset, fps: float):
+    from engine.animation.clock import Player
+    from engine.animation.track import Track
+    from engine.formats.gltf import gltf_to_asset
 
+    a = gltf_to_asset(asset)
+    mesh = a.meshes[0]
+    return Player([Track(skeleton=a.skeletons[0], clip=a.clips[0], skin_joints=mesh.skin_joints,
+                         inverse_bind=mesh.inverse_bind, frame_time=1.0 / fps)])
+
+
+def test_the_clip_poses_scaled_joint_matrices_exactly_without_a_warning() -> None:
     doc, ex = scaled_doc()
     asset = _asset(doc)
     with warnings.catch_warnings():
-        warnings.simplefilter("error")  # scale plays now: nothing to warn about
-        motion = gltf_motion(asset, fps=20.0)
-    assert motion.num_joints == 6 and motion.num_frames == 21
-    world = world_matrices(motion)[:, palette_joints(motion, 3)]
-    for f in range(21):
+        warnings.simplefilter("error")  # scale plays natively: nothing to warn about
+        player = _player(asset, 20.0)
+    assert player.track.keyed and player.track.num_frames == 21
+    for f in range(20):
         _, ref = spec_pose(doc, ex, f / 20.0)
         # exact to the float32 rounding of the file's inverse bind matrices
-        assert np.abs(world[f] - ref).max() <= 1e-7 * np.abs(ref).max(), f
+        got = player.skin_matrices()
+        assert np.abs(got - ref).max() <= 1e-7 * np.abs(ref).max(), f
+        player.next_frame()
     # and the joint matrices really have non-uniform scale and shear
-    a = world[10, 2, :3, :3]
+    player.rewind()
+    player.advance(0.5)
+    a = player.skin_matrices()[2, :3, :3]
     assert np.abs(a.T @ a - np.diag(np.diag(a.T @ a))).max() > 0.05
-
-
-def test_rigid_joint_matrices_keep_the_flat_six_channel_motion() -> None:
-    from engine.skinning.gltf_bind import gltf_motion, palette_joints
-
-    doc, _ = scaled_doc(armature_scale=(1, 1, 1), mid_scales=[[1, 1, 1]] * 3)
-    motion = gltf_motion(_asset(doc), fps=10.0)
-    assert motion.num_joints == 3 and all(len(c) == 6 for c in motion.channels)
-    np.testing.assert_array_equal(palette_joints(motion, 3), [0, 1, 2])
 
 
 @pytest.mark.parametrize("armature", [(1.5, 1.5, 1.5), (1.0, 2.0, 0.5), (-1.0, 1.0, 1.0)])
@@ -181,8 +183,8 @@ def test_scene_route_poses_like_the_spec_and_bake(tmp_path: Path, armature) -> N
     scene = Scene()
     scene.add_gltf(load_gltf(path), fps=20.0)
     baked = bake_gltf(str(path), (0, 21, 1), 20.0)
-    for f in range(21):
-        ref, _ = spec_pose(doc, ex, f / 20.0)
+    for f in range(21):  # frame 20 is t = 1 s, the clip's end: the loop's start again
+        ref, _ = spec_pose(doc, ex, (f % 20) / 20.0)
         extent = np.ptp(ref, axis=0).max()
         got = _scene_positions(scene, f)
         assert np.abs(got - ref).max() <= 1e-5 * extent, f
@@ -265,22 +267,27 @@ def test_dqs_with_a_scaled_palette_falls_back_to_lbs_with_one_warning() -> None:
 def test_retargeted_bvh_keeps_a_non_uniform_rest_scale() -> None:
     from anim_helpers import make_motion
 
-    from engine.animation.pose import world_matrices
-    from engine.skinning.gltf_bind import palette_joints, retarget_motion
+    from engine.animation.clock import Player
+    from engine.animation.name_retarget import retarget_by_name
+    from engine.animation.track import Track
+    from engine.formats.gltf import gltf_to_asset
 
     doc, ex = scaled_doc(armature_scale=(1.0, 2.0, 0.5), mid_scales=[[1, 1, 1]] * 3)
-    asset = _asset(doc)
+    a = gltf_to_asset(_asset(doc))
+    mesh, sk = a.meshes[0], a.skeletons[0]
     bvh = make_motion(["root", "mid", "tip"], [-1, 0, 1],
                       [[0, 0, 0], [1, 0, 0], [1, 0, 0]],
                       [("Zrotation",), ("Zrotation",), ("Zrotation",)], [[0, 0, 0], [0, 0, 0]])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        motion = retarget_motion(asset, bvh)
-    world = world_matrices(motion)[:, palette_joints(motion, 3)]
+        clip = retarget_by_name(sk, mesh.skin_joints, bvh)
+    player = Player([Track(skeleton=sk, clip=clip, skin_joints=mesh.skin_joints,
+                           inverse_bind=mesh.inverse_bind)])
     # a BVH at its rest pose leaves the glTF at its rest pose, armature scale and all
     _, ref = spec_pose(doc, ex, 0.0)
-    for f in range(2):
-        np.testing.assert_allclose(world[f], ref, atol=1e-7)
+    for _ in range(2):
+        np.testing.assert_allclose(player.skin_matrices(), ref, atol=1e-7)
+        player.next_frame()
 
 
 @pytest.mark.gl

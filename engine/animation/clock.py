@@ -71,11 +71,22 @@ def same_skeleton(a: Motion, b: Motion) -> bool:
     return list(a.joint_names) == list(b.joint_names) and np.array_equal(a.parents, b.parents)
 
 
+def _same_tracks(a: Track, b: Track) -> bool:
+    return (a.bones.names == b.bones.names and np.array_equal(a.parents, b.parents)
+            and a.num_entries == b.num_entries)
+
+
 class Player:
-    """Plays a list of motions that share one skeleton.
+    """Plays a list of clips that share one skeleton.
 
     Args:
-        motions: at least one; all with the same joints (names and parents).
+        motions: at least one; all with the same joints (names and parents): BVH
+            motions, or :class:`~engine.animation.track.Track` s of clips
+            (:meth:`Track.of` / ``Track(skeleton=..., clip=...)``). A frame clip (a
+            BVH's) plays frame by frame as the module note says; a keyed clip (a
+            glTF's) plays at absolute time and loops with period = its timeline
+            ``[min(0, start), end)``, as three.js's ``LoopRepeat``: no frame is held at
+            the wrap, and ``next_frame`` steps its ``frame_time``.
         speed: playback speed factor (negative plays backwards).
         mode: ``'loop'``, ``'once'`` or ``'pingpong'``.
         phase: start offset as a fraction of the first motion's period (so
@@ -88,7 +99,7 @@ class Player:
 
     def __init__(
         self,
-        motions: Sequence[Motion],
+        motions: Sequence[Motion | Track],
         *,
         speed: float = 1.0,
         mode: str = "loop",
@@ -97,18 +108,19 @@ class Player:
         rest_frame: int | None = None,
         root_motion: bool = True,
     ) -> None:
-        motions = list(motions)
-        if not motions:
+        given = list(motions)
+        if not given:
             raise ValueError("motions: need at least one motion")
-        for m in motions[1:]:
-            if not same_skeleton(motions[0], m):
-                raise ValueError(
-                    f"motions: {m.source} has a different skeleton from {motions[0].source}"
-                )
         if mode not in MODES:
             raise ValueError(f"mode: expected one of {MODES}, got {mode!r}")
-        self.motions = motions
-        self.tracks = [Track.of(m, rest_frame) for m in motions]
+        self.tracks = [m if isinstance(m, Track) else Track.of(m, rest_frame) for m in given]
+        for tr in self.tracks[1:]:
+            if not _same_tracks(self.tracks[0], tr):
+                raise ValueError(
+                    f"motions: {tr.bones.source} has a different skeleton from "
+                    f"{self.tracks[0].bones.source}")
+        #: Each track's motion (a BVH's, or a clip's timeline: :attr:`Track.motion`).
+        self.motions: list[Motion] = [tr.motion for tr in self.tracks]
         self.speed = float(speed)
         self.mode = mode
         self.interpolate = bool(interpolate)
@@ -132,15 +144,18 @@ class Player:
 
     @property
     def motion(self) -> Motion:
+        """The current track's motion (:attr:`Track.motion`)."""
         return self.motions[self.index]
 
     @property
     def num_joints(self) -> int:
-        return self.track.num_joints
+        """Entries of the palette the pose drives (a BVH's joints, a skin's entries)."""
+        return self.track.num_entries
 
     @property
     def rest_world(self) -> np.ndarray:
-        """(J, 4, 4) float64 rest-pose world matrices."""
+        """(P, 4, 4) float64 world matrices of the palette's rest (bind) pose: where
+        :meth:`skin_matrices` is the identity."""
         return self.track.rest_world
 
     @property
@@ -161,6 +176,8 @@ class Player:
         return self.time >= end if self.speed >= 0 else self.time <= 0.0
 
     def _period(self, track: Track) -> float:
+        if track.keyed:
+            return 2 * track.period if self.mode == "pingpong" else track.period
         nf, ft = track.num_frames, track.frame_time
         if self.mode == "loop":
             return nf * ft
@@ -180,6 +197,10 @@ class Player:
         ft = track.frame_time
         if ft <= 0 or track.num_frames == 0:
             return 0.0
+        if track.keyed:  # no snapping to frames: a keyed clip is sampled at its time
+            if self.mode == "pingpong":
+                t = t if t <= track.period else 2 * track.period - t
+            return t / ft
         if self.mode == "pingpong":
             half = self._period(track) / 2
             t = t if t <= half else 2 * half - t
@@ -216,7 +237,13 @@ class Player:
         if ft <= 0:
             return
         before = self.time
-        self._step_frame(ft)
+        if self.track.keyed:  # one frame time on, as a caller-stepped mixer would
+            n = self.time / ft
+            r = round(n)  # on the frame grid: the next grid time (no drift over many steps)
+            self.time = self._wrap(self.track, (r + 1) * ft if abs(n - r) < _SNAP
+                                   else self.time + ft)
+        else:
+            self._step_frame(ft)
         if self.time < before:
             self.epoch += 1
 
@@ -288,7 +315,7 @@ class Player:
         crossfading. Lets many players be posed together
         (:func:`~engine.animation.track.compose_poses`)."""
         tr = self.track
-        if self.at_rest or self._fade is not None or tr.num_frames == 0:
+        if self.at_rest or self._fade is not None or tr.num_frames == 0 or tr.keyed:
             return None
         return frame_pair(self._position_in(tr, self.time), tr.num_frames, self.mode == "loop")
 
@@ -302,6 +329,12 @@ class Player:
         if src is None:
             return self.track.rest_local
         tr = self.tracks[src]
+        if tr.keyed:
+            if self.mode == "pingpong":
+                t = t if t <= tr.period else 2 * tr.period - t
+            if not self.interpolate:
+                t = math.floor(t / tr.frame_time + _SNAP) * tr.frame_time
+            return tr.at_time(tr.origin + t, self.root_motion)
         return tr.sample(self._position_in(tr, t), self.root_motion, self.mode == "loop")
 
     def local_pose(self) -> LocalPose:
@@ -323,13 +356,15 @@ class Player:
         return q, t, s
 
     def world_matrices(self) -> np.ndarray:
-        """(J, 4, 4) float64 world matrices W of the current pose (file units)."""
+        """(J, 4, 4) float64 world matrices W of the skeleton's joints in the current
+        pose (file units)."""
         if self.at_rest:
-            return self.track.rest_world
+            return self.track.joint_rest_world
         return self.track.skeleton.world_from_local(*self.local_pose())
 
     def skin_matrices(self) -> np.ndarray:
-        """(J, 4, 4) float64 ``W · W_rest^-1``: the absolute skinning matrices before G."""
+        """(P, 4, 4) float64 ``W · W_rest^-1`` (a skin: ``W[skin_joints] · inverse_bind``):
+        the absolute skinning matrices before G."""
         if self.at_rest:
             return np.broadcast_to(np.eye(4), (self.num_joints, 4, 4))
-        return self.world_matrices() @ self.track.rest_inverse
+        return self.track.palette(self.world_matrices())

@@ -10,7 +10,7 @@ Conventions (the seed's, "The mathematics"):
 * ``M_Rot`` is the product of the joint's rotation channels in the order the
   file lists them, ``R = R_first · R_second · R_third`` (degrees);
 * a joint may also have scale channels (``Xscale Yscale Zscale``, not BVH: a
-  glTF skin's motion has them, :mod:`engine.skinning.gltf_bind`); its local
+  motion converted from another format may have them); its local
   matrix is then ``M_Tr · M_Rot · M_Scale`` (glTF's T R S), an axis without a
   scale channel scaling by 1;
 * world matrices ``W = P · B``, P the parent's world matrix.

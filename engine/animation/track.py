@@ -28,8 +28,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from engine.animation import pose
-from engine.asset import quat
-from engine.formats.motion import Motion
+from engine.asset import Clip, Skeleton, quat
+from engine.asset.sample import clip_groups, sample, world_matrices
+from engine.formats.motion import Motion, motion_clip, motion_skeleton
 
 if TYPE_CHECKING:
     from engine.animation.clock import Player
@@ -46,14 +47,24 @@ _TRACKS: weakref.WeakKeyDictionary[Motion, dict[int | None, Track]] = weakref.We
 #: A local pose: quaternions (J, 4), translations (J, 3), scales (J, 3) or None.
 LocalPose = tuple[np.ndarray, np.ndarray, np.ndarray | None]
 
+_IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
+
 
 class _Rest:
-    """A BVH rest pose's read-only matrices, shared by the motions of one skeleton and
-    OFFSETs (so a crowd composes them with one broadcast product)."""
+    """A rest pose's read-only matrices, shared by the tracks of one skeleton and rest
+    transforms (so a crowd composes them with one broadcast product)."""
 
-    def __init__(self, motion: Motion) -> None:
-        self.world = _readonly(pose.rest_world_matrices(motion))
-        self.inverse = _readonly(pose.rigid_inverse(self.world))
+    def __init__(self, skeleton: Skeleton) -> None:
+        rigid = bool(np.all(skeleton.scale == 1.0))
+        if rigid and np.all(skeleton.rotation == _IDENTITY):
+            # the BVH rest pose: OFFSETs only, composed as the pose module does
+            local = pose.compose(np.broadcast_to(np.eye(3), (skeleton.num_joints, 3, 3)),
+                                 skeleton.translation)
+            self.world = _readonly(skeleton.hierarchy.world(local))
+        else:
+            self.world = _readonly(world_matrices(skeleton))
+        self.inverse = _readonly(pose.rigid_inverse(self.world) if rigid
+                                 else np.linalg.inv(self.world))
 
 
 # By (tree, OFFSETs): read-only contents, so sharing them cannot go stale.
@@ -78,63 +89,143 @@ def frame_pair(position: float, num_frames: int, loop: bool) -> tuple[int, int, 
 
 
 class Track:
-    """A motion's local pose tables (see the module note).
+    """What a player reads of one :class:`~engine.asset.Clip` on its
+    :class:`~engine.asset.Skeleton` (see the module note).
+
+    Two kinds, told apart by :attr:`keyed`:
+
+    * a *frame* clip (a BVH's: keys at ``start + k * frame_time`` on every track) is
+      played frame by frame as gpuskin always has: its keys become one table of
+      ``[quaternion, translation(, scale)]`` rows (or are read row by row when the
+      table would exceed :data:`TABLE_BYTES`) that :func:`frame_pair` samples;
+    * a *keyed* clip (glTF's) is sampled at absolute time by
+      :func:`engine.asset.sample.sample`, as three.js plays it.
+
+    The palette the track's pose drives is ``W[skin_joints] · inverse_bind``: for a
+    BVH every joint and its rest (or ``rest_frame``) pose's inverse, for a glTF skin
+    its palette entries and their inverse bind matrices.
 
     Args:
-        motion: the motion.
-        rest_frame: None for the BVH rest pose (OFFSETs only), or a frame index.
+        motion: a BVH motion (converted once: :func:`~engine.formats.motion.motion_clip`);
+            or None with ``skeleton`` and ``clip``.
+        rest_frame: None for the rest pose (a BVH's OFFSETs only), or a frame index.
+        skeleton, clip: the neutral skeleton and its clip (None: the rest pose only).
+        skin_joints, inverse_bind: a skin's palette: (P,) skeleton joints and (P, 4, 4)
+            inverse bind matrices (default: every joint, the rest pose's inverse).
+        frame_time: the frame step of a keyed clip (``next_frame``, frame counts); a
+            frame clip has its own.
     """
 
-    def __init__(self, motion: Motion, rest_frame: int | None = None) -> None:
-        self.motion = motion
+    def __init__(self, motion: Motion | None = None, rest_frame: int | None = None, *,
+                 skeleton: Skeleton | None = None, clip: Clip | None = None,
+                 skin_joints: np.ndarray | None = None, inverse_bind: np.ndarray | None = None,
+                 frame_time: float = 1.0 / 30.0) -> None:
+        if motion is not None:
+            skeleton = motion_skeleton(motion)
+            clip = motion_clip(motion) if motion.num_frames else None
+        if skeleton is None:
+            raise ValueError("Track: needs a motion, or a skeleton (and its clip)")
+        self.bones = skeleton
+        self.clip = clip
         self.rest_frame = rest_frame
-        self.skeleton = pose.Skeleton(motion.parents)
-        self.num_frames = motion.num_frames
-        self.num_joints = motion.num_joints
-        self.frame_time = motion.frame_time
-        roots = np.flatnonzero(self.skeleton.parents < 0)
-        self.roots = roots
-        #: Whether the motion has scale channels (rows then carry scales).
-        self.scaled = pose.scale_columns(motion) is not None
+        self.skeleton = skeleton.hierarchy
+        self.parents = self.skeleton.parents
+        self.num_joints = skeleton.num_joints
+        self.roots = np.flatnonzero(self.skeleton.parents < 0)
+        nf = _frame_count(clip)
+        #: Whether the clip is sampled at absolute time (glTF) rather than by frames.
+        self.keyed = clip is not None and nf is None
+        if self.keyed:
+            assert clip is not None
+            if not frame_time > 0:
+                raise ValueError(f"frame_time: must be > 0, got {frame_time}")
+            self.frame_time = float(frame_time)
+            #: The timeline played: [origin, end) of clip time (three.js: from 0).
+            self.origin = min(0.0, clip.start)
+            self.period = clip.end - self.origin
+            self.num_frames = int(math.floor(self.period / self.frame_time + 1e-9)) + 1
+        else:
+            self.frame_time = float(clip.frame_time) if clip is not None and clip.frame_time \
+                else (motion.frame_time if motion is not None else float(frame_time))
+            self.origin = clip.start if clip is not None else 0.0
+            self.num_frames = nf or 0
+            self.period = max(self.num_frames - 1, 0) * self.frame_time
+        #: The BVH motion played, or for another clip its timeline as a motion of no
+        #: channels (its joints, rest translations, frame count and frame time), for
+        #: the consumers that count frames or draw the joints.
+        self.motion = motion if motion is not None else timeline_motion(
+            skeleton, self.num_frames, self.frame_time,
+            skeleton.source if clip is None else f"{skeleton.source}#{clip.name}")
+        #: Whether rows carry scales: a scale track, a rest scale other than 1, or keyed.
+        self.scaled = self.keyed or bool(np.any(skeleton.scale != 1.0)) or (
+            clip is not None and any(tr.path == "scale" for tr in clip.tracks))
         #: Row width: 7, or 10 with scales.
         self.width = 10 if self.scaled else 7
-        #: (F, J, width) ``[quaternion, translation(, scale)]`` rows of every frame, or
-        #: None when the motion is too long for a table (then each row is read from the
-        #: file's).
+        self._rest_row = np.concatenate(
+            [skeleton.rotation, skeleton.translation] + ([skeleton.scale] if self.scaled else []),
+            axis=-1)
+        #: (F, J, width) ``[quaternion, translation(, scale)]`` rows of every frame of a
+        #: frame clip, or None (keyed, or too long for a table: rows read from the keys).
         self.table: np.ndarray | None = None
-        if self.num_frames * self.num_joints * 8 * self.width <= TABLE_BYTES:
-            self.table = _readonly(self._rows(None))
-        if rest_frame is None:
-            key = (self.skeleton.key, motion.offsets.tobytes())
+        if not self.keyed and self.num_frames * self.num_joints * 8 * self.width <= TABLE_BYTES:
+            self.table = _readonly(self._rows(np.arange(self.num_frames)))
+        self._palette_key: tuple = ()
+        if skin_joints is not None:
+            if inverse_bind is None:
+                raise ValueError("Track: skin_joints need their inverse_bind matrices")
+            #: (P,) skeleton joint of each palette entry, or None (every joint).
+            self.skin_joints: np.ndarray | None = _readonly(np.array(skin_joints, np.int64))
+            self.rest_inverse = _readonly(np.array(inverse_bind, np.float64))
+            self.rest_world = _readonly(np.linalg.inv(self.rest_inverse))
+            self._palette_key = (self.skin_joints.tobytes(), self.rest_inverse.tobytes())
+            self.joint_rest_world = _readonly(world_matrices(skeleton))
+        elif rest_frame is None:
+            self.skin_joints = None
+            key = (self.skeleton.key, skeleton.translation.tobytes(),
+                   skeleton.rotation.tobytes(), skeleton.scale.tobytes())
             rest = _RESTS.get(key)
             if rest is None:
-                rest = _RESTS[key] = _Rest(motion)
+                rest = _RESTS[key] = _Rest(skeleton)
             self._rest = rest
             self.rest_world, self.rest_inverse = rest.world, rest.inverse
+            self.joint_rest_world = self.rest_world
         else:
-            self.rest_world = _readonly(pose.rest_world_matrices(motion, rest_frame))
+            self.skin_joints = None
+            q, t, sc = self.local(int(rest_frame))
+            self.rest_world = _readonly(self.skeleton.world_from_local(q, t, sc))
             self.rest_inverse = _readonly(np.linalg.inv(self.rest_world) if self.scaled
                                           else pose.rigid_inverse(self.rest_world))
+            #: (J, 4, 4) the skeleton's rest world matrices (a BVH: :attr:`rest_world`).
+            self.joint_rest_world = self.rest_world
+        #: Palette entries (what a layout's joint slots index).
+        self.num_entries = (self.num_joints if self.skin_joints is None
+                            else int(self.skin_joints.shape[0]))
         self.rest_scales: np.ndarray | None = None
         if rest_frame is None:
-            q = np.zeros((self.num_joints, 4))
-            q[:, 0] = 1.0
-            self.rest_quats, self.rest_trans = _readonly(q), _readonly(motion.offsets.copy())
+            self.rest_quats = _readonly(skeleton.rotation.copy())
+            self.rest_trans = _readonly(skeleton.translation.copy())
             if self.scaled:
-                self.rest_scales = _readonly(np.ones((self.num_joints, 3)))
+                self.rest_scales = _readonly(skeleton.scale.copy())
         else:
             q, t, sc = self.local(int(rest_frame))
             self.rest_quats, self.rest_trans = _readonly(q.copy()), _readonly(t.copy())
             if sc is not None:
                 self.rest_scales = _readonly(sc.copy())
 
-    def _rows(self, frames: int | None) -> np.ndarray:
-        parts = [pose.local_quaternions(self.motion, frames),
-                 pose.local_translations(self.motion, frames)]
-        scales = pose.local_scales(self.motion, frames)
-        if scales is not None:
-            parts.append(scales)
-        return np.concatenate(parts, axis=-1)
+    @property
+    def group_key(self) -> tuple:
+        """Tracks with equal keys are posed in one vectorised pass."""
+        return (self.skeleton.key,) + self._palette_key
+
+    def _rows(self, frames: np.ndarray) -> np.ndarray:
+        """(n, J, width) rows of frames ``frames`` of a frame clip, read from its keys."""
+        out = np.broadcast_to(self._rest_row, (frames.shape[0],) + self._rest_row.shape).copy()
+        if self.clip is None:
+            return out
+        cols = {"rotation": slice(0, 4), "translation": slice(4, 7), "scale": slice(7, 10)}
+        for g in clip_groups(self.clip):
+            out[:, g.joints, cols[g.path]] = g.values[frames]
+        return out
 
     @property
     def rest_local(self) -> LocalPose:
@@ -151,8 +242,8 @@ class Track:
 
     def row(self, frame: int, root_motion: bool = True) -> np.ndarray:
         """(J, :attr:`width`) float64 frame ``frame``'s local pose, ``[quaternion
-        (w, x, y, z), translation(, scale)]`` per joint."""
-        r = self.table[frame] if self.table is not None else self._rows(frame)[0]
+        (w, x, y, z), translation(, scale)]`` per joint (a frame clip)."""
+        r = self.table[frame] if self.table is not None else self._rows(np.array([frame]))[0]
         if not root_motion:
             r = r.copy()
             r[self.roots, 4:7:2] = self.rest_trans[self.roots, ::2]
@@ -164,13 +255,27 @@ class Track:
 
     def local(self, frame: int, root_motion: bool = True) -> LocalPose:
         """Frame ``frame``'s local pose: (J, 4) quaternions, (J, 3) translations and
-        (J, 3) scales or None."""
+        (J, 3) scales or None (a keyed clip: at ``frame * frame_time``)."""
+        if self.keyed:
+            return self.at_time(self.origin + frame * self.frame_time, root_motion)
         return self.split(self.row(frame, root_motion))
+
+    def at_time(self, t: float, root_motion: bool = True) -> LocalPose:
+        """The local pose at clip time ``t`` seconds (absolute, clamped to the keys)."""
+        if self.clip is None:
+            return self.rest_local
+        p = sample(self.clip, self.bones, t)
+        trans = p.translation
+        if not root_motion:
+            trans[self.roots, ::2] = self.rest_trans[self.roots, ::2]
+        return p.rotation, trans, p.scale
 
     def sample(self, position: float, root_motion: bool = True,
                loop: bool = True) -> LocalPose:
         """Local pose at fractional frame ``position`` (:func:`frame_pair`): rotations
         slerped, translations and scales interpolated linearly."""
+        if self.keyed:
+            return self.at_time(self.origin + position * self.frame_time, root_motion)
         if self.num_frames == 0:
             return self.rest_local
         f0, f1, w = frame_pair(position, self.num_frames, loop)
@@ -182,6 +287,39 @@ class Track:
         rest = r0[:, 4:] + w * (r1[:, 4:] - r0[:, 4:])
         return q, rest[:, :3], (rest[:, 3:] if self.scaled else None)
 
+    def palette(self, world: np.ndarray) -> np.ndarray:
+        """(..., P, 4, 4) ``world[..., skin_joints] · inverse_bind`` of world matrices."""
+        if self.skin_joints is not None:
+            world = world[..., self.skin_joints, :, :]
+        return np.matmul(world, self.rest_inverse)
+
+
+def timeline_motion(skeleton: Skeleton, num_frames: int, frame_time: float,
+                    source: str) -> Motion:
+    """A motion of ``skeleton``'s joints with no channels and ``num_frames`` empty frames:
+    a clip's timeline for what counts frames (it poses nothing: the rest pose)."""
+    return Motion(joint_names=list(skeleton.names), parents=skeleton.parents,
+                  offsets=skeleton.translation, channels=[()] * skeleton.num_joints,
+                  channel_start=np.zeros(skeleton.num_joints, np.int64),
+                  frame_time=frame_time, frames=np.zeros((num_frames, 0)), source=source)
+
+
+def _frame_count(clip: Clip | None) -> int | None:
+    """The frame count of a frame clip (every track keyed at ``start + k * frame_time``,
+    k = 0..F-1, linearly), 0 for no clip, None for a keyed clip."""
+    if clip is None:
+        return 0
+    ft = clip.frame_time
+    if not ft or not clip.tracks:
+        return None if clip.tracks else 0
+    n = clip.tracks[0].times.shape[0]
+    want = clip.start + np.arange(n) * ft
+    for tr in clip.tracks:
+        if (tr.interpolation != "LINEAR" or tr.path == "weights" or tr.times.shape[0] != n
+                or not np.array_equal(tr.times, want)):
+            return None
+    return n
+
 
 def compose_poses(players: Sequence[Player], G: np.ndarray) -> list[np.ndarray]:
     """Per player, (J, 4, 4) float64 ``G · W · W_rest^-1`` of its current pose.
@@ -191,10 +329,11 @@ def compose_poses(players: Sequence[Player], G: np.ndarray) -> list[np.ndarray]:
     down the tree and multiplied by the rest pose's inverse together, one
     vectorised pass per skeleton shape, whatever motion each plays.
     ``G``: (n, 4, 4) placements. Equal to ``G @ player.skin_matrices()`` to rounding.
+    For a skin (a glTF's) the matrices are its palette, ``G · W[skin_joints] · inverse_bind``.
     """
-    groups: dict[tuple[int, ...], list[int]] = {}
+    groups: dict[tuple, list[int]] = {}
     for k, p in enumerate(players):
-        groups.setdefault(p.track.skeleton.key, []).append(k)
+        groups.setdefault(p.track.group_key, []).append(k)
     out: list[np.ndarray] = [G[:0]] * len(players)
     for idx in groups.values():
         poses = _compose_group([players[k] for k in idx], G[idx])
@@ -232,5 +371,7 @@ def _compose_group(players: Sequence[Player], G: np.ndarray) -> np.ndarray:
     t *= w[..., None]
     t += qt[0, ..., 4:]
     world = track.skeleton.world_from_local(q, t[..., :3], t[..., 3:] if scaled else None, G)
+    if track.skin_joints is not None:  # a skin's palette entries (one group: one palette)
+        return np.matmul(world[:, track.skin_joints], track.rest_inverse)
     shared = all(r is rest_inverse[0] for r in rest_inverse)
     return np.matmul(world, rest_inverse[0] if shared else np.stack(rest_inverse), out=world)

@@ -135,7 +135,8 @@ def _groups(clip: Clip) -> tuple[_Group, ...]:
 _GROUPS: weakref.WeakKeyDictionary[Clip, tuple[_Group, ...]] = weakref.WeakKeyDictionary()
 
 
-def _clip_groups(clip: Clip) -> tuple[_Group, ...]:
+def clip_groups(clip: Clip) -> tuple[_Group, ...]:
+    """The clip's tracks stacked by (path, interpolation, key times), built once."""
     groups = _GROUPS.get(clip)
     if groups is None:
         groups = _GROUPS[clip] = _groups(clip)
@@ -160,7 +161,7 @@ def sample(clip: Clip, skeleton: Skeleton, t: float | np.ndarray) -> LocalPose:
            "rotation": np.broadcast_to(skeleton.rotation, (n, nj, 4)).copy(),
            "scale": np.broadcast_to(skeleton.scale, (n, nj, 3)).copy()}
     weights: dict[int, np.ndarray] = {}
-    for g in _clip_groups(clip):
+    for g in clip_groups(clip):
         v = _interpolate(g.path, g.interpolation, g.times, g.values, times)  # (n, G, C)
         if g.path == "weights":
             weights[int(g.joints[0])] = v[:, 0]

@@ -8,7 +8,8 @@
 * ``rest_positions`` (V, 3) float32 and ``triangles`` (T, 3) uint32;
 * ``times`` (F,) float64, seconds of scene time.
 
-A glTF file's first animation is sampled at ``--fps`` (default 30) from time 0, with
+A glTF file's first animation is played at ``--fps`` (default 30) frames a second at
+its absolute time, looping with period = its last key time (three.js's ``LoopRepeat``), with
 its weights (``--skin smooth``, the default: linear blend; ``dqs``; ``rigid``: the
 heaviest influence alone); a scene's frames are its motions' frames (the ``render
 --frame`` numbering), each character skinned as the scene or ``--skin`` says. The numpy
@@ -76,34 +77,17 @@ def write_npz_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
 
 def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
               skin: str = "smooth") -> dict[str, np.ndarray]:
-    """The arrays of ``gpuskin bake`` for a glTF file (see the module docstring)."""
-    from engine.formats.gltf import load_gltf
-    from engine.skinning.weighted import WeightedSkinner, build_weighted_layout
+    """The arrays of ``gpuskin bake`` for a glTF file (see the module docstring): the
+    scene's own playback (:meth:`~engine.scene.Scene.add_asset`), so ``bake`` and
+    view/render/check pose one time alike."""
+    from engine.formats.registry import load
+    from engine.scene import Scene
 
     if not fps > 0:
         raise GpuskinError(f"--fps: must be > 0, got {fps}")
-    asset = load_gltf(path)
-    model = asset.model
-    p = asset.palette_nodes.shape[0]
-    j, w = asset.joints, asset.weights
-    if skin == "rigid":  # the heaviest influence alone
-        top = np.argmax(w, axis=1)
-        j = j[np.arange(len(j)), top][:, None]
-        w = np.ones((len(j), 1), np.float32)
-    layout = build_weighted_layout(model, j, w, p, max_influences=8 if j.shape[1] > 4 else 4)
-    a, b, step = frames
-    times = np.arange(a, b, step, dtype=np.float64) / fps
-    clip = asset.clips[0] if asset.clips else None
-    pal = np.tile(np.eye(4, dtype=np.float32), (len(times), p + 1, 1, 1))
-    for f, t in enumerate(times):
-        pal[f, :p] = asset.skin_matrices(clip, float(t) + (clip.start if clip else 0.0))
-    sk = WeightedSkinner(layout, len(times), "dqs" if skin == "dqs" else "lbs",
-                         name=os.path.basename(path))
-    sk.skin(pal)
-    return {"positions": np.ascontiguousarray(sk.positions),
-            "normals": np.ascontiguousarray(sk.normals),
-            "rest_positions": layout.rest_positions.copy(),
-            "triangles": layout.triangles.copy(), "times": times}
+    scene = Scene()
+    scene.add_asset(load(path), skin=skin, fps=fps, name=os.path.basename(path))
+    return bake_scene(scene, frames)
 
 
 def write_obj_sequence(pattern: str, arrays: dict[str, np.ndarray]) -> list[Path]:
