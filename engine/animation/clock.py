@@ -32,6 +32,7 @@ import numpy as np
 
 from engine.animation.track import LocalPose, Track, frame_pair
 from engine.asset import quat
+from engine.asset.sample import sample
 from engine.formats.motion import Motion
 
 MODES = ("loop", "once", "pingpong")
@@ -330,12 +331,27 @@ class Player:
             return self.track.rest_local
         tr = self.tracks[src]
         if tr.keyed:
-            if self.mode == "pingpong":
-                t = t if t <= tr.period else 2 * tr.period - t
-            if not self.interpolate:
-                t = math.floor(t / tr.frame_time + _SNAP) * tr.frame_time
-            return tr.at_time(tr.origin + t, self.root_motion)
+            return tr.at_time(self._clip_time(tr, t), self.root_motion)
         return tr.sample(self._position_in(tr, t), self.root_motion, self.mode == "loop")
+
+    def _clip_time(self, tr: Track, t: float) -> float:
+        """The clip time a keyed track plays at playback time ``t``."""
+        if self.mode == "pingpong":
+            t = t if t <= tr.period else 2 * tr.period - t
+        if not self.interpolate:
+            t = math.floor(t / tr.frame_time + _SNAP) * tr.frame_time
+        return tr.origin + t
+
+    def morph_weights(self, mesh: int = 0) -> np.ndarray | None:
+        """(T,) float64 the morph target weights of the asset's mesh ``mesh`` in the
+        current pose, where the current clip animates them (else None: the mesh's
+        defaults hold). A frame clip is read at its frame's time."""
+        tr = self.track
+        if self.at_rest or tr.clip is None:
+            return None
+        t = (self._clip_time(tr, self.time) if tr.keyed
+             else tr.origin + self._position_in(tr, self.time) * tr.frame_time)
+        return sample(tr.clip, tr.bones, t).weights.get(mesh)
 
     def local_pose(self) -> LocalPose:
         """Current local pose: (J, 4) float64 quaternions ``(w, x, y, z)``, (J, 3)
