@@ -279,3 +279,125 @@ def test_registry_lists_loader_warnings_in_the_asset():
     with pytest.warns(engine.LoadWarning, match="renormalised"):
         a = load(DATA / "gltf" / "RiggedFigure.gltf")
     assert any("renormalised" in w for w in a.warnings)
+
+
+# ------------------------------------------------------------------ playback of clips
+
+
+def test_a_bvh_tracks_table_is_the_pose_modules_rows_bit_for_bit():
+    from engine.animation.track import Track
+
+    rng = np.random.default_rng(5)
+    for motion in [random_motion(rng, num_joints=10, num_frames=7), load_bvh(BVHS[0])]:
+        tr = Track(motion)
+        want = np.concatenate([pose.local_quaternions(motion), pose.local_translations(motion)],
+                              axis=-1)
+        assert not tr.keyed and tr.table is not None
+        assert np.array_equal(tr.table, want)
+        assert np.array_equal(tr.rest_world, pose.rest_world_matrices(motion))
+
+
+def _gltf_player(path, fps=30.0, **kw):
+    from engine.animation.clock import Player
+    from engine.animation.track import Track
+
+    a = load(path)
+    mesh, sk = a.meshes[0], a.skeletons[0]
+    tracks = [Track(skeleton=sk, clip=c, skin_joints=mesh.skin_joints,
+                    inverse_bind=mesh.inverse_bind, frame_time=1.0 / fps) for c in a.clips]
+    return a, Player(tracks, **kw)
+
+
+def _palette_at(a, t):
+    mesh, sk = a.meshes[0], a.skeletons[0]
+    return skin_matrices(sk, mesh.skin_joints, mesh.inverse_bind, a.clips[0].sample(sk, t))
+
+
+@pytest.mark.filterwarnings("ignore:.*renormalised")
+@pytest.mark.parametrize("name", ["RiggedSimple.gltf", "RiggedFigure.gltf"])
+def test_a_gltf_clip_plays_at_absolute_time_and_loops_as_threejs(name):
+    a, p = _gltf_player(DATA / "gltf" / name)
+    clip = a.clips[0]
+    end = clip.end  # three.js's duration: the last key time (the clip may start after 0)
+    assert p.track.keyed and p.track.period == pytest.approx(end)
+    for t in (0.0, 0.01, 0.5, 1.0, end - 1e-3, end + 0.25, 2 * end + 0.6, 3 * end - 0.01):
+        p.rewind()
+        p.advance(t)
+        want = _palette_at(a, t % end)  # absolute clip time, no shift by the start
+        assert np.allclose(p.skin_matrices(), want, atol=1e-12), t
+    # no held frame at the wrap: just before and just after it the poses are the end's and
+    # the start's, which next_frame reaches one frame time apart
+    p.rewind()
+    steps = [p.time]
+    for _ in range(int(3 * end * 30) + 2):
+        p.next_frame()
+        steps.append(p.time)
+    want = [(s + 1 / 30) % end for s in steps[:-1]]  # one frame time on, modulo the period
+    assert np.allclose(steps[1:], want, atol=1e-9)
+    assert sum(b < a for a, b in zip(steps, steps[1:], strict=False)) == 3  # three wraps
+
+
+def test_a_gltf_clip_is_posed_by_the_crowd_composer_like_the_player():
+    from engine.animation.track import compose_poses
+
+    a, p = _gltf_player(DATA / "gltf" / "SimpleSkin.gltf")
+    _, q = _gltf_player(DATA / "gltf" / "SimpleSkin.gltf")
+    p.advance(1.3)
+    q.advance(4.9)
+    G = np.stack([np.eye(4), np.diag([2.0, 2.0, 2.0, 1.0])])
+    got = compose_poses([p, q], G)
+    assert np.allclose(got[0], p.skin_matrices(), atol=1e-12)
+    assert np.allclose(got[1], G[1] @ q.skin_matrices(), atol=1e-12)
+    # the skeleton's world matrices are the whole tree's; at rest the palette is the bind
+    assert p.world_matrices().shape[0] == a.skeletons[0].num_joints
+    p.rest_pose()
+    assert np.array_equal(p.skin_matrices(), np.broadcast_to(np.eye(4), (2, 4, 4)))
+
+
+def test_a_clip_starting_after_zero_holds_its_first_key_before_its_start():
+    a, p = _gltf_player(DATA / "gltf" / "RiggedSimple.gltf", fps=24)
+    start = a.clips[0].start
+    assert start > 0
+    first = _palette_at(a, start)
+    assert np.allclose(p.skin_matrices(), first, atol=1e-12)  # t = 0 < start: clamped
+    for _ in range(24):
+        p.next_frame()
+    assert p.time == pytest.approx(1.0)
+    assert np.allclose(p.skin_matrices(), _palette_at(a, 1.0), atol=1e-12)
+    assert not np.allclose(p.skin_matrices(), _palette_at(a, 1.0 + start), atol=1e-4)
+
+
+# ------------------------------------------------------------------ scene files
+
+
+@pytest.mark.filterwarnings("ignore:.*renormalised")
+def test_a_scene_file_names_a_gltf_model(tmp_path):
+    from engine.commands.render import _step_to
+    from engine.scenefile import format_scene, parse_spec, read_spec
+
+    fig = (DATA / "gltf" / "RiggedFigure.gltf").as_posix()
+    toml = (f'[models]\nfig = "{fig}"\nbox = {{ file = "{fig}" }}\n'
+            '[[instance]]\nmodel = "fig"\nposition = [1.0, 0.0, 0.0]\nspeed = 2.0\n'
+            '[[static]]\nmodel = "box"\n')
+    path = tmp_path / "s.toml"
+    path.write_text(toml)
+    spec = read_spec(path)
+    assert spec.instances[0].motions == [] and spec.instances[0].skin == "smooth"
+    scene = spec.build()
+    [ch] = scene.characters
+    assert len(scene.statics) == 1 and ch.player.track.keyed and ch.player.speed == 2.0
+    _step_to(scene, 9)
+    a = load(DATA / "gltf" / "RiggedFigure.gltf")
+    pal = scene.batches()[0].palettes()[0].astype(np.float64)
+    want = ch.G @ _palette_at(a, 9 / 30)
+    assert np.allclose(pal[:-1], want, atol=1e-5)
+    # written back, it reads the same
+    again = parse_spec(format_scene(spec), source="again.toml", base_dir=tmp_path)
+    assert again.instances[0].motions == [] and again.instances[0].model == "fig"
+    # a BVH whose joints match none of the glTF's: the scene's line, not a traceback
+    bvh = BVHS[0].as_posix()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(f'[models]\nfig = "{fig}"\n[motions]\nwalk = "{bvh}"\n'
+                   '[[instance]]\nmodel = "fig"\nmotions = ["walk"]\n')
+    with pytest.raises(engine.ParseError, match=r"bad.toml:\d+: .*fewer than two"):
+        read_spec(bad).build()

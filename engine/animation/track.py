@@ -197,6 +197,8 @@ class Track:
                                           else pose.rigid_inverse(self.rest_world))
             #: (J, 4, 4) the skeleton's rest world matrices (a BVH: :attr:`rest_world`).
             self.joint_rest_world = self.rest_world
+        #: Tracks with equal keys are posed in one vectorised pass.
+        self.group_key: tuple = (self.skeleton.key,) + self._palette_key
         #: Palette entries (what a layout's joint slots index).
         self.num_entries = (self.num_joints if self.skin_joints is None
                             else int(self.skin_joints.shape[0]))
@@ -212,10 +214,6 @@ class Track:
             if sc is not None:
                 self.rest_scales = _readonly(sc.copy())
 
-    @property
-    def group_key(self) -> tuple:
-        """Tracks with equal keys are posed in one vectorised pass."""
-        return (self.skeleton.key,) + self._palette_key
 
     def _rows(self, frames: np.ndarray) -> np.ndarray:
         """(n, J, width) rows of frames ``frames`` of a frame clip, read from its keys."""

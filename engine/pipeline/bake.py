@@ -92,7 +92,7 @@ def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
     view/render/check give one pose for one time."""
     from engine.formats.registry import load
     from engine.scene import Scene
-    from engine.skinning.weighted import WeightedSkinner
+    from engine.skinning.weighted import WeightedLayout, WeightedSkinner
 
     check_fps(fps)
     asset = load(path)
@@ -106,6 +106,7 @@ def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
 
     ch, batch = chars[0], scene.batches()[0]
     layout = batch.layout
+    assert isinstance(layout, WeightedLayout)  # a skin's layout
     blend = "lbs" if skin == "rigid" else methods.blend_of(skin)
     wanted = list(range(*frames))
     positions = np.empty((len(wanted), layout.num_vertices, 3), np.float32)

@@ -99,7 +99,7 @@ def scene_asset(scene: Scene, name: str = "scene") -> Asset:
             t0, r0, s0 = _placement_trs(np.asarray(ch.G, np.float64))
             q, t, s = track0.rest_local
             nsk = track0.num_joints  # the skeleton's joints (a skin's palette may differ)
-            entries = (np.arange(nj) if track0.skin_joints is None
+            palette = (np.arange(nj) if track0.skin_joints is None
                        else np.asarray(track0.skin_joints, np.int64))
             names = [f"{label}#{i}" if len(batch.characters) > 1 else label] + [
                 str(n) for n in motion.joint_names]
@@ -115,7 +115,7 @@ def scene_asset(scene: Scene, name: str = "scene") -> Asset:
                                   np.eye(4)[None]])
             asset.meshes.append(SkinnedMesh(
                 model=models[key], skeleton=k, joints=joints, weights=weights,
-                skin_joints=np.r_[entries + 1, 0].astype(np.int32),
+                skin_joints=np.r_[palette + 1, 0].astype(np.int32),
                 inverse_bind=ibm, name=names[0]))
             for m, (tr, mo) in enumerate(zip(player.tracks, player.motions, strict=True)):
                 frames = max(tr.num_frames, 1)
