@@ -209,8 +209,17 @@ class Character:
         return out
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """World bounds of the rest-posed model."""
-        return _transformed_bounds(self.model.positions, self.G)
+        """World bounds of the rest-posed model; for a weighted layout (a glTF skin,
+        automatic weights), of the vertices as the current pose skins them: a glTF mesh
+        is in its bind space (RiggedFigure's is Z-up under a Y-up root), which only the
+        joint matrices place."""
+        weights = getattr(self.layout, "weights", None)
+        if weights is None or self.layout.num_vertices == 0:
+            return _transformed_bounds(self.model.positions, self.G)
+        from engine.skinning.weighted import skin_weighted
+
+        p, _ = skin_weighted(self.layout, self.palette(), method="lbs")  # type: ignore[arg-type]
+        return p.min(axis=0).astype(np.float64), p.max(axis=0).astype(np.float64)
 
 
 def _stale(c: Character) -> tuple[tuple, np.ndarray] | None:
@@ -586,13 +595,15 @@ class Scene:
         by the asset's clips (all of that skeleton's, or the indices ``clips``) at
         absolute time, looping as three.js's ``LoopRepeat`` (``fps``: the frame step of
         ``next_frame`` and of frame counts), or by BVH ``motions`` retargeted onto it by
-        joint name (:func:`~engine.animation.name_retarget.retarget_by_name`). A skin
+        joint name or, two humanoids, by the general retargeting
+        (:func:`~engine.animation.name_retarget.retarget_onto`). A skin
         without clips stands in its rest pose. ``skin``: ``"smooth"`` (linear blend),
         ``"dqs"``, or ``"rigid"`` (each vertex on its heaviest influence). ``play``:
         :meth:`add_character`'s playback options (speed, phase, mode, root_motion,
         unit_scale).
         """
-        from engine.animation.name_retarget import retarget_by_name
+        from engine.animation import retarget as rt
+        from engine.animation.name_retarget import retarget_onto
 
         if not fps > 0:
             raise ValueError(f"fps: must be > 0, got {fps}")
@@ -603,15 +614,23 @@ class Scene:
                 continue
             sk = asset.skeletons[mesh.skeleton]
             played: list[Clip | None]
+            made: list[Any] = []
             if motions:
-                played = [retarget_by_name(sk, mesh.skin_joints, m, mesh.skeleton)
-                          for m in motions]
+                played = []
+                for m in motions:
+                    clip, record = retarget_onto(sk, mesh.skin_joints, m, skeleton=mesh.skeleton,
+                                                 meters_per_unit=asset.meters_per_unit)
+                    played.append(clip)
+                    made.append(record)
             else:
                 chosen = asset.clips if clips is None else [asset.clips[i] for i in clips]
                 played = [c for c in chosen if c.skeleton == mesh.skeleton] or [None]
             tracks = [Track(skeleton=sk, clip=c, skin_joints=mesh.skin_joints,
                             inverse_bind=mesh.inverse_bind, frame_time=1.0 / fps)
                       for c in played]
+            for tr, record in zip(tracks, made, strict=False):
+                if record is not None:  # check prints the retargeting's figures
+                    rt.remember(tr.motion, record)
             layout = _skin_layout(mesh, skin)
             binding = Binding(triangle_slot=np.zeros(mesh.model.num_triangles, np.int32),
                               num_joints=tracks[0].num_entries, note="glTF skin")
@@ -630,12 +649,19 @@ class Scene:
         spacing: float | None = None,
         unit_scale: float | str = 1.0,
         skin: str = "rigid",
+        fit: Callable[[Model, Motion], tuple[Model, int | None]] | None = None,
     ) -> Scene:
         """Every OBJ as a character playing all the BVHs (or as a static when there are none),
         side by side along X, ``spacing`` apart (default: 1.2 times the widest model);
-        ``skin`` as in :meth:`add_character`."""
+        ``skin`` as in :meth:`add_character`. ``fit(model, motion)`` places each model on
+        the first motion's skeleton and says its bind frame
+        (:func:`engine.animation.bindpose.prepare`)."""
         models = [load_obj(p) for p in obj_paths]
         motions = [load_bvh(p) for p in bvh_paths]
+        rests: list[int | None] = [None] * len(models)
+        if fit is not None and motions:
+            for i, m in enumerate(models):
+                models[i], rests[i] = fit(m, motions[0])
         scene = cls()
         if spacing is None:
             widths = [float(np.ptp(m.positions[:, 0])) if m.num_vertices else 1.0 for m in models]
@@ -649,9 +675,10 @@ class Scene:
             if motions:
                 # An OBJ whose groups match no joint follows the nearest bones
                 # instead of standing rigid (with a warning that says so).
-                binding = bind_or_autobind(m, motions[0]) if skin == "rigid" else None
+                binding = (bind_or_autobind(m, motions[0], rest_frame=rests[i])
+                           if skin == "rigid" else None)
                 scene.add_character(m, motions, pl, unit_scale=unit_scale, binding=binding,
-                                    skin=skin)
+                                    skin=skin, rest_frame=rests[i])
             else:
                 scene.add_static(m, pl)
         return scene

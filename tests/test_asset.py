@@ -394,8 +394,12 @@ def test_a_scene_file_names_a_gltf_model(tmp_path):
     # written back, it reads the same
     again = parse_spec(format_scene(spec), source="again.toml", base_dir=tmp_path)
     assert again.instances[0].motions == [] and again.instances[0].model == "fig"
-    # a BVH whose joints match none of the glTF's: the scene's line, not a traceback
-    bvh = BVHS[0].as_posix()
+    # a BVH whose joints match none of the glTF's (and no humanoid): the scene's line
+    bvh = (tmp_path / "arm.bvh").as_posix()
+    (tmp_path / "arm.bvh").write_text(
+        "HIERARCHY\nROOT X\n{\n OFFSET 0 0 0\n CHANNELS 1 Zrotation\n JOINT Y\n {\n"
+        "  OFFSET 1 0 0\n  CHANNELS 1 Zrotation\n  End Site\n  {\n   OFFSET 1 0 0\n  }\n"
+        " }\n}\nMOTION\nFrames: 2\nFrame Time: 0.1\n0 0\n10 20\n")
     bad = tmp_path / "bad.toml"
     bad.write_text(f'[models]\nfig = "{fig}"\n[motions]\nwalk = "{bvh}"\n'
                    '[[instance]]\nmodel = "fig"\nmotions = ["walk"]\n')

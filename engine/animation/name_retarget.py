@@ -1,8 +1,11 @@
-"""A BVH motion onto another skeleton (a glTF skin's), joints matched by name.
+"""A BVH motion onto another skeleton (a glTF skin's): :func:`retarget_onto` picks the
+general retargeting (:mod:`engine.animation.retarget`) for two humanoids and the match by
+joint name below for other pairs.
 
-The simple method gpuskin has always used for ``view character.gltf walk.bvh``,
-now producing a :class:`~engine.asset.Clip` of the target skeleton (local rotation
-and translation tracks, one key per BVH frame) that plays like any other clip.
+The match by name is the simple method gpuskin has always used for
+``view character.gltf walk.bvh``, now producing a :class:`~engine.asset.Clip` of the
+target skeleton (local rotation and translation tracks, one key per BVH frame) that
+plays like any other clip.
 
 Method: joints are matched by normalised name (letter case, ``mixamorig:``-style
 prefixes and ``_ - . space`` ignored). Each matched target joint turns, in world
@@ -24,6 +27,8 @@ TRS cannot hold (the nearest rotation is kept).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from engine.animation.binding import normalise_name
@@ -32,7 +37,7 @@ from engine.asset import Clip, JointTrack, Skeleton, quat
 from engine.asset.sample import world_matrices as skeleton_world
 from engine.formats.motion import Motion
 
-__all__ = ["retarget_by_name"]
+__all__ = ["retarget_by_name", "retarget_onto"]
 
 
 def retarget_by_name(target: Skeleton, skin_joints: np.ndarray, motion: Motion,
@@ -111,3 +116,34 @@ def retarget_by_name(target: Skeleton, skin_joints: np.ndarray, motion: Motion,
                 tracks=tuple(tracks), start=0.0, end=motion.duration,
                 frame_time=motion.frame_time)
 
+
+
+def retarget_onto(target: Skeleton, skin_joints: np.ndarray, motion: Motion, *,
+                  skeleton: int = 0, meters_per_unit: float | None = None
+                  ) -> tuple[Clip, Any | None]:
+    """The clip that plays ``motion`` on ``target``, and the retargeting's record.
+
+    Two humanoids (both skeletons have the roles of :data:`engine.animation.rigs.REQUIRED`,
+    by rig presets or by their shape) are retargeted by
+    :func:`engine.animation.retarget.retarget` (rest-pose correction, root motion by leg
+    lengths); its :class:`~engine.animation.retarget.Retargeted` comes back for
+    ``check``'s figures (:func:`engine.animation.retarget.remember`). Other pairs are
+    matched by name (:func:`retarget_by_name`; the record is None).
+    """
+    from engine.animation import retarget as rt
+    from engine.animation import rigs
+
+    src = rt.posed_from_motion(motion)
+    for sk in (src.skeleton, target):
+        _, pos = rt.rest_world(sk)
+        if rigs.find_roles(sk.names, sk.parents, pos).missing():
+            return retarget_by_name(target, skin_joints, motion, skeleton), None
+    res = rt.retarget(src, target, target_metres=meters_per_unit)
+    times = np.arange(res.rotations.shape[0], dtype=np.float64) * motion.frame_time
+    tracks = []
+    for j in range(target.num_joints):
+        tracks.append(JointTrack(j, "rotation", "LINEAR", times, res.rotations[:, j]))
+        tracks.append(JointTrack(j, "translation", "LINEAR", times, res.translations[:, j]))
+    return Clip(name=f"{motion.source} on {target.source}", skeleton=skeleton,
+                tracks=tuple(tracks), start=0.0, end=float(times[-1]) if times.size else 0.0,
+                frame_time=motion.frame_time), res
