@@ -35,6 +35,7 @@ from engine.animation.binding import Binding, bind
 from engine.animation.clock import Player
 from engine.animation.track import compose_poses
 from engine.animation.units import detect_unit_scale
+from engine.asset import MorphTargets
 from engine.formats import load_bvh, load_obj
 from engine.formats.model import Material, Model
 from engine.formats.motion import Motion
@@ -129,6 +130,25 @@ class StaticInstance:
         return _transformed_bounds(self.model.positions, self.G)
 
 
+def _gltf_morph_source(asset: Any, fps: float) -> Callable[[Player], np.ndarray]:
+    """The morph weights of a glTF character's pose: clip ``player.index`` at the time of
+    the player's frame position, on the clip's sample times (``gltf_motions`` samples
+    each clip there, so joints and weights stay in step)."""
+    from engine.skinning.gltf_bind import sample_times
+
+    times = [sample_times(c, fps) for c in asset.clips]
+
+    def weights(player: Player) -> np.ndarray:
+        if not asset.clips:
+            return np.asarray(asset.morph_weights(None), np.float64)
+        k = min(player.index, len(asset.clips) - 1)
+        t = times[k]
+        at = float(np.interp(player.frame, np.arange(len(t)), t))
+        return np.asarray(asset.morph_weights(asset.clips[k], at), np.float64)
+
+    return weights
+
+
 class Character:
     """A skinned model playing a skeleton's motions.
 
@@ -166,6 +186,18 @@ class Character:
         # The pose memo: (playback state, G) it was posed for, and its G · W · W_rest^-1.
         self._posed: tuple[tuple, np.ndarray] | None = None
         self._skin = np.empty((0, 4, 4))
+        #: Morph targets of the model (deltas by layout vertex), or None; their weights
+        #: at the current pose come from ``morph_source`` (see :meth:`morph_weights`).
+        self.morph: MorphTargets | None = None
+        self.morph_source: Callable[[Player], np.ndarray] | None = None
+
+    def morph_weights(self) -> np.ndarray:
+        """(T,) float64 morph weights of the current pose (T = 0 without targets)."""
+        if self.morph is None:
+            return np.zeros(0)
+        if self.morph_source is None or self.player.at_rest:
+            return np.asarray(self.morph.default_weights, np.float64)
+        return np.asarray(self.morph_source(self.player), np.float64)
 
     @property
     def G(self) -> np.ndarray:
@@ -271,6 +303,18 @@ class SkinBatch:
     @property
     def num_instances(self) -> int:
         return len(self.characters)
+
+    @property
+    def morph(self) -> MorphTargets | None:
+        """The model's morph targets (deltas by layout vertex), or None."""
+        return self.characters[0].morph if self.characters else None
+
+    def morph_weights(self) -> np.ndarray:
+        """(N, T) float64 every character's morph weights at its current pose."""
+        t = 0 if self.morph is None else len(self.morph.names)
+        if not t:
+            return np.zeros((len(self.characters), 0))
+        return np.stack([c.morph_weights() for c in self.characters])
 
     @property
     def weighted(self) -> bool:
@@ -583,6 +627,7 @@ class Scene:
         stands in its rest pose."""
         from engine.skinning.gltf_bind import gltf_layout, gltf_motions, retarget_motion
 
+        played_bvh = bool(motions)
         if motions:
             played = [retarget_motion(asset, m) for m in motions]
         else:
@@ -591,9 +636,15 @@ class Scene:
         layout = gltf_layout(asset, "rigid" if skin == "rigid" else "smooth", motions[0])
         binding = Binding(triangle_slot=np.zeros(asset.model.num_triangles, np.int32),
                           num_joints=motions[0].num_joints, note="glTF skin")
-        return [self.add_character(asset.model, motions, placement, binding=binding,
-                                   layout=layout, skin="dqs" if skin == "dqs" else "smooth",
-                                   name=name or asset.source)]
+        ch = self.add_character(asset.model, motions, placement, binding=binding,
+                                layout=layout, skin="dqs" if skin == "dqs" else "smooth",
+                                name=name or asset.source)
+        morph = getattr(asset, "morph", None)
+        if morph is not None:
+            ch.morph = morph  # the layout keeps the model's vertices (vertex_source = id)
+            if not played_bvh:
+                ch.morph_source = _gltf_morph_source(asset, fps)
+        return [ch]
 
     @classmethod
     def from_files(
@@ -708,11 +759,16 @@ class CpuSceneSkinner:
         if self.scene.version != self._version:
             self._build()
         for applied in self._stream.frame(self._palettes, form):
-            for sk, pal in zip(self.skinners, self._palettes, strict=True):
+            for b, sk, pal in zip(self.batches, self.skinners, self._palettes, strict=True):
                 if applied == "incremental":
                     sk.incremental(pal)
                 else:
                     sk.absolute(pal)
+                    if b.morph is not None:  # morph targets: weighted, absolute only
+                        from engine.skinning.morph import skin_morphed
+
+                        skin_morphed(b.layout, b.morph, b.morph_weights(), pal,
+                                     sk.positions, sk.normals)
         return self.outputs()
 
 

@@ -145,6 +145,7 @@ class SceneRenderer:
             slot_groups=slot_groups,
             names=[b.model.source for b in self.batches],
             orders=dl.orders,
+            morphs=[getattr(b, "morph", None) for b in self.batches],
         ) if self.batches else None
         if self.skin is not None and self.skin.batch_offsets != dl.batch_offsets:
             raise AssertionError("draw list and skin pass disagree on the vertex offsets")
@@ -318,6 +319,10 @@ class SceneRenderer:
         assert skin is not None
         if self.skinning == "gpu":
             skin.upload_palettes()
+            if skin.morphing:  # each character's weights at its pose
+                for b, batch in enumerate(self.batches):
+                    if getattr(batch, "morph", None) is not None:
+                        skin.set_morph_weights(b, batch.morph_weights())  # type: ignore[attr-defined]
             skin.dispatch(form)
             if self._cpu is not None:
                 self._cpu.current = False

@@ -249,8 +249,9 @@ def compare(
     quantum = PACKED_NORMAL_QUANTUM if packed else 0.0
     normal_tolerance = max(NORMAL_TOLERANCE, 1.25 * quantum)
     first = np.cumsum([0] + [b.num_instances for b in batches])[:-1]
+    morphs = [getattr(b, "morph", None) for b in batches]
     skin = SkinPass(ctx, [b.layout for b in batches], [b.num_instances for b in batches],
-                    **skin_options)
+                    morphs=morphs, **skin_options)
     cpu = [CpuSkinner(b.layout, b.num_instances) for b in batches]
     reference = [CpuSkinner(b.layout, b.num_instances) for b in batches]
     absolute = [np.empty_like(v) for v in skin.palette_views()]
@@ -294,6 +295,13 @@ def compare(
                         reference[b].absolute(absolute[b])
                     else:
                         cpu[b].absolute(views[b])
+                        if morphs[b] is not None:  # morph targets: both paths blend them
+                            from engine.skinning.morph import skin_morphed
+
+                            mw = batch.morph_weights()
+                            skin.set_morph_weights(b, mw)
+                            skin_morphed(batch.layout, morphs[b], mw, views[b],
+                                         cpu[b].positions, cpu[b].normals)
                 skin.run(form=form)
                 bad = None
                 for b in range(len(batches)):
@@ -524,8 +532,9 @@ def compare_weighted(ctx: moderngl.Context, scene, frames: int | None,
     lo = np.full((instances, 3), np.inf)
     hi = np.full((instances, 3), -np.inf)
     gaps = np.zeros(len(batches))  # per batch, the largest absolute seam gap
+    morphs = [getattr(b, "morph", None) for b in batches]
     skin = SkinPass(ctx, list(layouts), [b.num_instances for b in batches],
-                    names=[b.model.source for b in batches], **skin_options)
+                    names=[b.model.source for b in batches], morphs=morphs, **skin_options)
     cpu = [CpuSkinner(lay, b.num_instances) for lay, b in zip(layouts, batches, strict=True)]
     views = skin.palette_views()
     start_animation = [ch.player.index for ch in scene.characters]
@@ -540,6 +549,13 @@ def compare_weighted(ctx: moderngl.Context, scene, frames: int | None,
             for b, batch in enumerate(batches):
                 views[b][...] = batch.palettes()
                 cpu[b].absolute(views[b])
+                if morphs[b] is not None:  # morph targets: both paths blend them
+                    from engine.skinning.morph import skin_morphed
+
+                    mw = batch.morph_weights()
+                    skin.set_morph_weights(b, mw)
+                    skin_morphed(layouts[b], morphs[b], mw, views[b], cpu[b].positions,
+                                 cpu[b].normals)
                 i0 = int(first[b])
                 i1 = i0 + batch.num_instances
                 mag = blend_magnitude(views[b], used[b], rest_reach[b])

@@ -126,6 +126,11 @@ def scale_decomposition(mats: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
     return u_out, s_out, vt_out
 
 
+def sample_times(clip: Clip | None, fps: float) -> np.ndarray:
+    """The clip times :func:`gltf_motions` samples ``clip`` at (one a frame)."""
+    return _sample_times(clip, fps)
+
+
 def _sample_times(clip: Clip | None, fps: float) -> np.ndarray:
     if not fps > 0:
         raise ValueError(f"fps: must be > 0, got {fps}")

@@ -84,3 +84,23 @@ def morphed_layout(layout: L, morph: MorphTargets | None, weights: np.ndarray) -
                        default_weights=morph.default_weights)
     p, n = apply_morph(layout.rest_positions, layout.rest_normals, sub, weights)
     return dataclasses.replace(layout, rest_positions=p, rest_normals=n)
+
+
+def skin_morphed(layout: SkinLayout, morph: MorphTargets | None, weights: np.ndarray,
+                 palettes: np.ndarray, positions: np.ndarray, normals: np.ndarray) -> None:
+    """Overwrite the instances of ``positions``/``normals`` (N, V, 3) whose morph weights
+    (N, T) have an active target with the numpy path's result for them: the morphed rest
+    pose, skinned by their (N, S, 4, 4) absolute palettes as ``layout`` blends (a
+    weighted layout's method; a rigid one's single slot)."""
+    if morph is None:
+        return
+    from engine.skinning.weighted import WeightedLayout, rigid_as_weighted, skin_weighted
+
+    w = np.asarray(weights, np.float64).reshape(len(palettes), -1)
+    for i in range(len(palettes)):
+        if active_targets(w[i])[0].size == 0:
+            continue
+        lay = morphed_layout(layout, morph, w[i])
+        wl = lay if isinstance(lay, WeightedLayout) else rigid_as_weighted(lay)
+        p, n = skin_weighted(wl, palettes[i])
+        positions[i], normals[i] = p, n
