@@ -45,6 +45,7 @@ import numpy as np
 
 from engine.asset import Asset, Clip, JointTrack, MorphTargets, Skeleton, SkinnedMesh, quat
 from engine.formats.errors import LoadWarning, ParseError
+from engine.formats.geometry import triangulate
 from engine.formats.model import (
     CLAMP_TO_EDGE,
     DEFAULT_MATERIAL_NAME,
@@ -252,16 +253,21 @@ def _texture_file(t: dict[str, Any], base_dir: str) -> str | None:
 # ------------------------------------------------------------------ meshes
 
 
-def _triangulate(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(T, 3) corner indices of the faces' fan triangles; faces of fewer than 3
-    corners (points, lines) give none. ``faces`` is (F, 2) (first corner, count)."""
-    begin = faces[:, 0].astype(np.int64)
-    count = faces[:, 1].astype(np.int64)
-    ntri = np.maximum(count - 2, 0)
-    face = np.repeat(np.arange(faces.shape[0]), ntri)
-    k = np.arange(int(ntri.sum())) - np.repeat(np.cumsum(ntri) - ntri, ntri)
-    b = begin[face]
-    return np.stack([b, b + k + 1, b + k + 2], axis=1), face
+def _triangulate(faces: np.ndarray, verts: np.ndarray, vi: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, int]:
+    """(T, 3) corner indices of the faces' triangles, the face of each triangle and
+    how many faces were cut as fans for crossing themselves, by the triangulation
+    the OBJ reader uses (:func:`engine.formats.geometry.triangulate`: quads along
+    their convex diagonal, larger polygons ear-clipped or swept). Faces of fewer
+    than 3 corners (points, lines) give none. ``faces`` is (F, 2) (first corner,
+    count), ``vi`` each corner's vertex."""
+    keep = np.flatnonzero(faces[:, 1] >= 3)
+    counts = faces[keep, 1].astype(np.int64)
+    begin = faces[keep, 0].astype(np.int64)
+    corners = np.repeat(begin - (np.cumsum(counts) - counts), counts) + np.arange(
+        int(counts.sum()))
+    tri, fanned = triangulate(verts, vi[corners], counts)
+    return corners[tri], np.repeat(keep, counts - 2), int(fanned.size)
 
 
 class _Builder:
@@ -302,11 +308,16 @@ class _Builder:
         faces = arrays[mesh["faces"]]
         if verts.shape[0] == 0 or faces.shape[0] == 0:
             return
-        corners, face_of_tri = _triangulate(faces)
+        end = faces[:, 0].astype(np.int64) + faces[:, 1]
+        if (vi.size and vi.max() >= verts.shape[0]) or int(end.max()) > vi.shape[0]:
+            raise FbxError(self.source, f"mesh {mesh['name']!r}: an index is out of range")
+        corners, face_of_tri, fanned = _triangulate(faces, verts, vi)
         if corners.shape[0] == 0:
             return
-        if vi.size and (vi.max() >= verts.shape[0]):
-            raise FbxError(self.source, f"mesh {mesh['name']!r}: a vertex index is out of range")
+        if fanned:
+            warnings.warn(f"{self.source}: mesh {mesh['name']!r}: {fanned} polygons that "
+                          "cross or touch themselves were cut as fans", LoadWarning,
+                          stacklevel=3)
         if mesh["normals"] is not None:
             nvals, nidx = arrays[mesh["normals"][0]], arrays[mesh["normals"][1]]
             corner_n = nvals[nidx.astype(np.int64)]
