@@ -63,11 +63,12 @@ from engine.gpu.camera import Camera
 from engine.gpu.cpu_path import CpuPath
 from engine.gpu.culling import runs
 from engine.gpu.drawlist import BufferData, Draw, build_draw_list, placement_matrix
+from engine.gpu.far_updates import FarUpdates
 from engine.gpu.lod import HYSTERESIS, THRESHOLDS_PX
 from engine.gpu.overlays import LineOverlay, line_vertices
 from engine.gpu.shaders import program
 from engine.gpu.skin import DEFAULT_WORKGROUP_SIZE, SkinPass, pack_normals
-from engine.gpu.targets import Targets
+from engine.gpu.targets import StaticCache, Targets
 from engine.gpu.textures import TextureCache, mirrored
 from engine.gpu.visibility import Settings, View, Visibility
 from engine.skinning.incremental import REANCHOR_EVERY, PaletteStream
@@ -171,14 +172,40 @@ class SceneRenderer:
         self._vaos_by: dict[bool, list[moderngl.VertexArray]] = {True: [], False: []}
         for buf in dl.buffers:
             self._upload(buf)
-        self._opaque_by_state = dl.opaque_by_state
+        # Opaque statics first, then the characters, then the transparent parts: the
+        # order a cached frame (the statics' picture kept, the rest drawn over it)
+        # gives, so that the two are the same pixels, ties in depth included.
+        moving = {i for i, buf in enumerate(dl.buffers) if buf.skinned}
+        self._opaque_groups = {
+            by_state: [sorted(group, key=lambda d: not d.cull) if by_state else group
+                       for group in ([d for d in dl.opaque if d.vao not in moving],
+                                     [d for d in dl.opaque if d.vao in moving])]
+            for by_state in (False, True)}
+        self._num_characters = sum(len(b.characters) for b in self.batches)
+        rows, base = [], 0
+        for b in self.batches:
+            for _ in b.characters:
+                rows.append(slice(base, base + b.layout.num_slots))
+                base += b.layout.num_slots
+        #: re-skin characters small on screen every 2nd or 4th frame, staggered
+        #: (:mod:`engine.gpu.far_updates`; off by default: the viewer turns it on)
+        self.far_updates = False
+        self._far = FarUpdates(rows, [(len(b.characters), b.layout.num_vertices)
+                                      for b in self.batches])
+        #: keep the opaque statics' picture (colour + depth) while the view, the light,
+        #: the size and the settings stay the same, and draw only the characters and
+        #: the transparent parts over it each frame: the same pixels (off by default;
+        #: the viewer turns it on)
+        self.static_cache = False
+        self.cache = StaticCache(ctx)
+        self._last_key: tuple | None = None
         self.culling = bool(culling)
         self.lod = self._build_lod
         self.lod_thresholds = THRESHOLDS_PX
         self.lod_hysteresis = HYSTERESIS
         self._full_triangles = dl.clusters.full_triangles
         #: triangles of the last ``draw``: ``drawn`` of ``submitted`` (the full scene)
-        self.stats = {"drawn": 0, "submitted": self._full_triangles, "draws": 0}
+        self.stats = {"drawn": 0, "submitted": self._full_triangles, "draws": 0, "cached": 0}
         self.targets = Targets(ctx, self.samples)
         self._cpu: CpuPath | None = None
         self._pose_palettes: np.ndarray | None = None  # (rows, 4, 4) of the pose drawn
@@ -194,6 +221,11 @@ class SceneRenderer:
     def _own(self, obj):
         self._objects.append(obj)
         return obj
+
+    @property
+    def far_skipped(self) -> int:
+        """Character updates :attr:`far_updates` has left out so far."""
+        return self._far.skipped
 
     @property
     def reanchor_every(self) -> int | None:
@@ -263,20 +295,31 @@ class SceneRenderer:
             form = "absolute"
         # Only an absolute GPU pose may leave out what the frame does not draw: the
         # incremental form and the CPU path read or write every vertex.
-        drawn_only = form == "absolute" and self.skinning == "gpu" and self.skin_drawn_only
-        if not drawn_only:
+        gpu_absolute = form == "absolute" and self.skinning == "gpu"
+        drawn_only = gpu_absolute and self.skin_drawn_only
+        far = gpu_absolute and self.far_updates
+        if not (drawn_only or far):
             skin.set_needed(None)
         self._lookahead = None
         applied: Form = form
         for applied in self._stream.frame(skin.palette_views(), form):
-            if drawn_only:  # the absolute form: one step, the pose itself
-                self._pose_palettes = skin.palette_staging
+            if drawn_only or far:  # the absolute form: one step, the pose itself
+                staging = self._pose_palettes = skin.palette_staging
                 view = self._view()
-                visible, level = self.visibility.look(view, self._settings(),
-                                                      self._pose_palettes, commit=False)
-                skin.set_needed(self._needs(visible, level))
-                # what draw() would compute again for the same view and settings
-                self._lookahead = (self._view_key(view), visible, level)
+                keep = None
+                if far:  # characters small on screen keep their last pose this frame
+                    heights = self.visibility.projected_heights(view, staging)
+                    keep = self._far.hold(staging, heights[:self._far.num])
+                if drawn_only:
+                    visible, level = self.visibility.look(view, self._settings(), staging,
+                                                          commit=False)
+                    need = self._needs(visible, level)
+                    # what draw() would compute again for the same view and settings
+                    self._lookahead = (self._view_key(view), visible, level)
+                else:
+                    need = [np.full(len(b.characters), b.layout.num_vertices, np.int64)
+                            for b in self.batches]
+                skin.set_needed(need if keep is None else self._far.leave_out(need, keep))
             self._skin_with(applied)
         if applied == "absolute":
             self._pose_palettes = skin.palette_staging
@@ -309,10 +352,19 @@ class SceneRenderer:
                                      self.draw_list.level_need)
 
     def _complete(self) -> None:
-        """Skin every vertex when the last dispatch left some out (before a read-back)."""
-        if self.skin is not None and self.skin.partial:
-            self.skin.set_needed(None)
-            self.skin.dispatch("absolute")  # the staging holds the absolute pose then
+        """Skin every vertex at the current pose when the last dispatch left some out or
+        kept far characters at an older one (before a read-back)."""
+        skin = self.skin
+        if skin is None or not (skin.partial or self._far.behind.any()):
+            return
+        if self._far.behind.any():  # the staging holds older rows for those
+            for batch, view in zip(self.batches, skin.palette_views(), strict=True):
+                batch.palettes(view)
+            skin.upload_palettes()
+        skin.set_needed(None)
+        skin.dispatch("absolute")  # the staging holds the absolute pose then
+        self._far.skinned(skin.palette_staging, None)
+        self._pose_palettes = skin.palette_staging
 
     def _skin_with(self, form: Form) -> None:
         skin = self.skin
@@ -326,10 +378,14 @@ class SceneRenderer:
             skin.dispatch(form)
             if self._cpu is not None:
                 self._cpu.current = False
-            return
-        if self._cpu is None:
-            self._cpu = CpuPath(skin, self.batches)
-        self._cpu.run(form)
+        else:
+            if self._cpu is None:
+                self._cpu = CpuPath(skin, self.batches)
+            self._cpu.run(form)
+        if form == "absolute":
+            self._far.skinned(skin.palette_staging, skin.needed)
+        else:
+            self._far.forget()
 
     def apply_scene_view(self, scene: SkinnableScene) -> bool:
         """Start from the camera and light a scene file gives (``[camera]``,
@@ -453,16 +509,54 @@ class SceneRenderer:
             if any((n > h).any() for n, h in zip(need, have, strict=True)):
                 skin.set_needed([np.maximum(n, h) for n, h in zip(need, have, strict=True)])
                 skin.dispatch("absolute")
+                self._far.skinned(skin.palette_staging, skin.needed)
         return visible, level
+
+    def _begin(self, fbo: moderngl.Framebuffer, viewport: bool) -> None:
+        fbo.use()
+        if viewport:
+            fbo.viewport = (0, 0, *self.size)
+        fbo.clear(*self.background, 1.0, depth=1.0)
+
+    def _pass(self, opaque: list[list[Draw]], visible: np.ndarray, view: View,
+              transparent: bool) -> tuple[int, int]:
+        """Draw the ``opaque`` groups in turn, then (``transparent``) the transparent
+        parts back to front with depth writes off; returns (indices, draw calls)."""
+        ctx = self.ctx
+        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
+        ctx.depth_mask = True  # type: ignore[attr-defined]
+        ctx.wireframe = self.wireframe
+        drawn = calls = 0
+        try:
+            for group in opaque:
+                more, n = self._draw_parts(group, visible, self.culling and not self.wireframe)
+                drawn, calls = drawn + more, calls + n
+            if transparent and self.draw_list.transparent:
+                ctx.enable(moderngl.BLEND)
+                ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
+                ctx.depth_mask = False  # type: ignore[attr-defined]
+                order = self.visibility.transparent_order(self.draw_list.transparent,
+                                                          view.eye, self._pose_palettes)
+                more, n = self._draw_parts(order, visible, False)
+                drawn, calls = drawn + more, calls + n
+        finally:
+            ctx.depth_mask = True  # type: ignore[attr-defined]
+            ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
+            ctx.wireframe = False
+        return drawn, calls
+
+    def _cache_key(self, view: View, level: np.ndarray, samples: int) -> tuple:
+        """Everything the opaque statics' pixels depend on (their levels included)."""
+        return (self.size, samples, view.view_projection.tobytes(), view.eye.tobytes(),
+                np.asarray(self.light_position, np.float64).tobytes(),
+                np.asarray(self.light_color, np.float64).tobytes(),
+                np.asarray(self.ambient_light, np.float64).tobytes(),
+                tuple(self.background), self.wireframe, self.culling, self.shader_variants,
+                level[self._num_characters:].tobytes())
 
     def draw(self, framebuffer: moderngl.Framebuffer | None = None) -> None:
         """Draw the scene into ``framebuffer`` (default: the offscreen target)."""
-        fbo = framebuffer if framebuffer is not None else self.targets.pair()[0]
-        ctx = self.ctx
-        fbo.use()
-        if framebuffer is not None:
-            fbo.viewport = (0, 0, *self.size)
-        fbo.clear(*self.background, 1.0, depth=1.0)
         view = self._view()
         vp_bytes = view.view_projection.T.astype(np.float32).tobytes()
         for prog in self._programs.values():
@@ -472,34 +566,59 @@ class SceneRenderer:
             prog["light_color"].value = tuple(self.light_color)
             prog["ambient_light"].value = tuple(self.ambient_light)
         self._programs[True]["diffuse_map"].value = bindings.TEXTURE_DIFFUSE
-        visible, _ = self._look(view)
-        ctx.enable(moderngl.DEPTH_TEST)
-        ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
-        ctx.depth_mask = True  # type: ignore[attr-defined]
-        ctx.wireframe = self.wireframe
-        try:
-            # Culling: closed parts first, open ones (ground planes, mostly behind
-            # the rest) after them, so depth rejects more of their pixels and
-            # CULL_FACE changes once. Without culling, 0.1's order.
-            opaque = self._opaque_by_state if self.culling else self.draw_list.opaque
-            drawn, draws = self._draw_parts(opaque, visible,
-                                            self.culling and not self.wireframe)
-            if self.draw_list.transparent:
-                ctx.enable(moderngl.BLEND)
-                ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
-                ctx.depth_mask = False  # type: ignore[attr-defined]
-                order = self.visibility.transparent_order(self.draw_list.transparent,
-                                                          view.eye, self._pose_palettes)
-                more, calls = self._draw_parts(order, visible, False)
-                drawn, draws = drawn + more, draws + calls
-        finally:
-            ctx.depth_mask = True  # type: ignore[attr-defined]
-            ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
-            ctx.wireframe = False
-        self.stats = {"drawn": drawn // 3, "submitted": self._full_triangles, "draws": draws}
+        visible, level = self._look(view)
+        # Culling: closed parts first, open ones (ground planes, mostly behind the
+        # rest) after them in each group. Without culling, 0.1's order in each group.
+        statics, characters = self._opaque_groups[self.culling]
+        own = framebuffer is None
+        fbo = self.targets.pair()[0] if framebuffer is None else framebuffer
+        cached = 0
+        samples = self.samples if own else int(fbo.samples)
+        key = self._cache_key(view, level, samples) if self.static_cache else None
+        # Cache only once the view has stood still for a frame: while it moves, a cache
+        # would be drawn every frame and never used.
+        use = key is not None and (own or tuple(fbo.size) == self.size) and (
+            key == self.cache.key or key == self._last_key)
+        self._last_key = key
+        composed = use and not own
+        if key is not None:  # made at the first frame, so their count stays the same
+            cache = self.cache.target(self.size, samples)
+            if not own:
+                self.cache.compose(self.size, samples)
+        if not use:
+            self._begin(fbo, not own)
+            drawn, draws = self._pass([statics, characters], visible, view, True)
+        else:
+            drawn = draws = 0
+            if self.cache.key != key:
+                self._begin(cache, False)
+                drawn, draws = self._pass([statics], visible, view, False)
+                self.cache.key = key
+            else:
+                cached = self._triangles(statics, visible)
+            target = fbo if own else self.cache.compose(self.size, samples)
+            self.ctx.copy_framebuffer(target, cache)  # colour and depth, sample by sample
+            target.use()
+            more, calls = self._pass([characters], visible, view, True)
+            drawn, draws = drawn + more, draws + calls
+        self.stats = {"drawn": drawn // 3, "submitted": self._full_triangles, "draws": draws,
+                      "cached": cached}
         data, axes = line_vertices(self.batches, skeleton=self.show_skeleton,
                                    axes=float(self.axes_length) if self.show_axes else None)
         self._lines.draw(data, axes, vp_bytes)
+        if composed:  # its colour alone: the window's depth format is not the cache's
+            self.ctx.copy_framebuffer(fbo, self.cache.compose_color())
+            fbo.use()
+
+    def invalidate_static_cache(self) -> None:
+        """Draw the statics again next frame (for a change the cache cannot see)."""
+        self.cache.key = None
+
+    def _triangles(self, draws: list[Draw], visible: np.ndarray) -> int:
+        t = self.draw_list.clusters
+        k = np.concatenate([np.arange(d.clusters.start, d.clusters.stop) for d in draws]
+                           ) if draws else np.zeros(0, np.int64)
+        return int(t.count[k[visible[k]]].sum()) // 3
 
     def render_image(self) -> np.ndarray:
         """Draw into the offscreen target and read it: (H, W, 3) uint8, top row first."""
@@ -514,6 +633,7 @@ class SceneRenderer:
     def release(self) -> None:
         """Free every GL object the renderer owns (safe to call twice)."""
         self.targets.release()
+        self.cache.release()
         self._lines.release()
         for obj in reversed(self._objects):
             obj.release()
