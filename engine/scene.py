@@ -35,7 +35,7 @@ from engine.animation.binding import Binding, bind
 from engine.animation.clock import Player
 from engine.animation.track import Track, compose_poses
 from engine.animation.units import detect_unit_scale
-from engine.asset import Asset, Clip, SkinnedMesh
+from engine.asset import Asset, Clip, MorphTargets, SkinnedMesh
 from engine.formats import load_bvh, load_obj
 from engine.formats.model import Material, Model
 from engine.formats.motion import Motion
@@ -130,6 +130,16 @@ class StaticInstance:
         return _transformed_bounds(self.model.positions, self.G)
 
 
+def _morph_source(mesh: int) -> Callable[[Player], np.ndarray | None]:
+    """The morph weights of an asset's mesh ``mesh`` in a player's pose: its clip's
+    ``weights`` track at the pose's clip time (:meth:`Player.morph_weights`)."""
+
+    def weights(player: Player) -> np.ndarray | None:
+        return player.morph_weights(mesh)
+
+    return weights
+
+
 class Character:
     """A skinned model playing a skeleton's motions.
 
@@ -167,6 +177,18 @@ class Character:
         # The pose memo: (playback state, G) it was posed for, and its G · W · W_rest^-1.
         self._posed: tuple[tuple, np.ndarray] | None = None
         self._skin = np.empty((0, 4, 4))
+        #: Morph targets of the model (deltas by layout vertex), or None; their weights
+        #: at the current pose come from ``morph_source`` (see :meth:`morph_weights`).
+        self.morph: MorphTargets | None = None
+        self.morph_source: Callable[[Player], np.ndarray | None] | None = None
+
+    def morph_weights(self) -> np.ndarray:
+        """(T,) float64 morph weights of the current pose (T = 0 without targets)."""
+        if self.morph is None:
+            return np.zeros(0)
+        w = None if self.morph_source is None or self.player.at_rest else \
+            self.morph_source(self.player)
+        return np.asarray(self.morph.default_weights if w is None else w, np.float64)
 
     @property
     def G(self) -> np.ndarray:
@@ -272,6 +294,18 @@ class SkinBatch:
     @property
     def num_instances(self) -> int:
         return len(self.characters)
+
+    @property
+    def morph(self) -> MorphTargets | None:
+        """The model's morph targets (deltas by layout vertex), or None."""
+        return self.characters[0].morph if self.characters else None
+
+    def morph_weights(self) -> np.ndarray:
+        """(N, T) float64 every character's morph weights at its current pose."""
+        t = 0 if self.morph is None else len(self.morph.names)
+        if not t:
+            return np.zeros((len(self.characters), 0))
+        return np.stack([c.morph_weights() for c in self.characters])
 
     @property
     def weighted(self) -> bool:
@@ -608,7 +642,7 @@ class Scene:
         if not fps > 0:
             raise ValueError(f"fps: must be > 0, got {fps}")
         out = []
-        for mesh in asset.meshes:
+        for index, mesh in enumerate(asset.meshes):
             if mesh.kind != "skin" or mesh.skeleton is None:
                 self.add_static(mesh.model, placement)
                 continue
@@ -634,10 +668,14 @@ class Scene:
             layout = _skin_layout(mesh, skin)
             binding = Binding(triangle_slot=np.zeros(mesh.model.num_triangles, np.int32),
                               num_joints=tracks[0].num_entries, note="glTF skin")
-            out.append(self.add_character(mesh.model, tracks, placement, binding=binding,
-                                          layout=layout,
-                                          skin="dqs" if skin == "dqs" else "smooth",
-                                          name=name or asset.source, **play))
+            ch = self.add_character(mesh.model, tracks, placement, binding=binding,
+                                    layout=layout, skin="dqs" if skin == "dqs" else "smooth",
+                                    name=name or asset.source, **play)
+            if mesh.morph is not None:
+                ch.morph = mesh.morph  # the layout keeps the model's vertices
+                if not motions:  # the clip's weights tracks, at the pose's clip time
+                    ch.morph_source = _morph_source(index)
+            out.append(ch)
         return out
 
     @classmethod
@@ -768,11 +806,16 @@ class CpuSceneSkinner:
         if self.scene.version != self._version:
             self._build()
         for applied in self._stream.frame(self._palettes, form):
-            for sk, pal in zip(self.skinners, self._palettes, strict=True):
+            for b, sk, pal in zip(self.batches, self.skinners, self._palettes, strict=True):
                 if applied == "incremental":
                     sk.incremental(pal)
                 else:
                     sk.absolute(pal)
+                    if b.morph is not None:  # morph targets: weighted, absolute only
+                        from engine.skinning.morph import skin_morphed
+
+                        skin_morphed(b.layout, b.morph, b.morph_weights(), pal,
+                                     sk.positions, sk.normals)
         return self.outputs()
 
 
