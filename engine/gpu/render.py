@@ -203,6 +203,13 @@ class SceneRenderer:
     def reanchor_every(self, value: int | None) -> None:
         self._stream.reanchor_every = value
 
+    def _buffer(self, data: np.ndarray) -> Any:
+        """A GL buffer of ``data``; 16 bytes for an empty array (an empty model), as GL
+        has no empty buffers and nothing is drawn from it."""
+        if not data.nbytes:
+            return self.ctx.buffer(reserve=16)
+        return self.ctx.buffer(np.ascontiguousarray(data).tobytes())
+
     def _upload(self, buf: BufferData) -> None:
         """One VAO per program over ``buf`` (the skin pass's output when skinned)."""
         if buf.skinned:
@@ -217,8 +224,8 @@ class SceneRenderer:
                 data = words
             else:
                 data = np.hstack([buf.positions, buf.normals]).astype(np.float32)
-            vbo = self._own(self.ctx.buffer(np.ascontiguousarray(data).tobytes()))
-        uv = self._own(self.ctx.buffer(np.ascontiguousarray(buf.uvs, np.float32).tobytes()))
+            vbo = self._own(self._buffer(data))
+        uv = self._own(self._buffer(np.asarray(buf.uvs, np.float32)))
         indices = buf.indices
         if not indices.size:  # GL has no empty buffers; nothing will be drawn from it
             indices = np.zeros(3, np.uint32)

@@ -509,6 +509,8 @@ class SkinPass:
     def _read_words(self, batch: int) -> tuple[np.ndarray, int, int]:
         first, n, v = self._batch_span(batch)
         size = n * v * self.stride_words * 4
+        if not size:  # an empty model: nothing to map (GL cannot map 0 bytes)
+            return np.zeros((n, v, self.stride_words), np.uint32), n, v
         raw = self.output.read(size=size, offset=first * self.stride_words * 4)
         words = np.frombuffer(raw, np.uint32).reshape(n, v, self.stride_words)
         if not self._identity[batch]:

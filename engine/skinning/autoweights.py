@@ -257,6 +257,8 @@ def seam_gap(rest_positions: np.ndarray, posed: np.ndarray, extent: float | None
     """Largest distance, relative to the posed extent, between posed vertices that coincide
     at rest. ``posed`` is (V, 3) or (N, V, 3)."""
     p = np.asarray(posed, np.float64)
+    if not p.size:  # an empty model has no seams
+        return 0.0
     p = p.reshape((-1,) + p.shape[-2:])
     rest = np.asarray(rest_positions, np.float64)
     ext = float(np.ptp(rest, axis=0).max()) if rest.size else 1.0
