@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from engine.formats.errors import GpuskinError, LoadWarning
+from engine.formats.text import allow_outside_paths, confine_scene_paths
 
 if TYPE_CHECKING:
     from engine.scene import Scene
@@ -85,8 +86,12 @@ def execute(kind: str | KindFunction, path: str, output: str | None,
         warnings.simplefilter("always", LoadWarning)
         try:
             # The subcommands' own progress bars and "wrote ..." lines stay here.
+            # A scene's own paths stay in its folder here (the batch reads files it was
+            # handed), and referenced files in theirs, unless the batch allows more.
             with (_inside(cwd, path, output, options.get("model")),
-                  contextlib.redirect_stderr(io.StringIO())):
+                  contextlib.redirect_stderr(io.StringIO()),
+                  allow_outside_paths(bool(options.get("allow_outside_paths", False))),
+                  confine_scene_paths()):
                 figures = fn(path, output, options)
             result["figures"] = figures
             if figures.get("ok") is False:
@@ -158,7 +163,18 @@ def _scene(path: str, options: dict[str, Any]) -> Scene:
     from engine.pipeline.files import scene_from_files
 
     return scene_from_files(_files(path, options), unit_scale=options.get("unit_scale", "auto"),
-                            spacing=options.get("spacing"), skin=options.get("skin"))
+                            spacing=options.get("spacing"), skin=options.get("skin"),
+                            model=_model_options(options))
+
+
+def _model_options(options: dict[str, Any]) -> Any:
+    """How a model meets its skeleton, from the bind-pose options (engine.animation.bindpose)."""
+    from engine.animation.bindpose import parse_model_options
+
+    return parse_model_options(bind_frame=options.get("bind_frame", "auto"),
+                               model_scale=options.get("model_scale"),
+                               model_offset=options.get("model_offset"),
+                               up=options.get("up", "Y"), forward=options.get("forward", "+Z"))
 
 
 def check(path: str, output: str | None, options: dict[str, Any]) -> dict[str, Any]:
@@ -231,7 +247,7 @@ def bake(path: str, output: str | None, options: dict[str, Any]) -> dict[str, An
     arrays = bake_files(_files(path, options), tuple(options["frames"]),
                         fps=float(options.get("fps") or 30.0), skin=options.get("skin"),
                         unit_scale=options.get("unit_scale", "auto"),
-                        spacing=options.get("spacing"))
+                        spacing=options.get("spacing"), model=_model_options(options))
     write_npz(Path(output), arrays)
     f, v = arrays["positions"].shape[:2]
     return {"output": output, "frames": int(f), "vertices": int(v),

@@ -33,7 +33,7 @@ import math
 import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -70,7 +70,7 @@ def check_fps(fps: float, option: str = "--fps") -> float:
 
 def bake_files(files: Sequence[str | os.PathLike[str]], frames: Sequence[int], *,
                fps: float = 30.0, skin: str | None = None, unit_scale: float | str = "auto",
-               spacing: float | None = None) -> dict[str, np.ndarray]:
+               spacing: float | None = None, model: Any = None) -> dict[str, np.ndarray]:
     """The arrays of ``gpuskin bake`` for ``files`` (see the module docstring): a single
     glTF file is sampled at ``fps``; anything else is built into a scene
     (:func:`engine.pipeline.files.scene_from_files`) and stepped frame by frame."""
@@ -81,9 +81,30 @@ def bake_files(files: Sequence[str | os.PathLike[str]], frames: Sequence[int], *
     if len(paths) == 1 and kind_of(paths[0]) == "asset":
         if not Path(paths[0]).exists():
             raise GpuskinError(f"{paths[0]}: no such file")
-        return bake_gltf(paths[0], span, fps, methods.method(skin or "smooth").name)
-    scene = scene_from_files(paths, unit_scale=unit_scale, spacing=spacing, skin=skin)
-    return bake_scene(scene, span)
+        arrays = bake_gltf(paths[0], span, fps, methods.method(skin or "smooth").name)
+    else:
+        scene = scene_from_files(paths, unit_scale=unit_scale, spacing=spacing, skin=skin,
+                                 model=model)
+        arrays = bake_scene(scene, span)
+    refuse_nonfinite(arrays, paths[0] if len(paths) == 1 else ", ".join(paths))
+    return arrays
+
+
+def refuse_nonfinite(arrays: dict[str, np.ndarray], source: str) -> None:
+    """GpuskinError (one line, exit 2) where a baked position or normal is NaN or inf:
+    a pose no file should give (a rotation key of length 0, a translation or scale
+    beyond float range), never written out as data."""
+    for name in ("positions", "normals"):
+        a = arrays[name]
+        bad = ~np.isfinite(a)
+        if bad.any():
+            f, v, _ = (int(x) for x in np.argwhere(bad)[0])
+            count = int(bad.any(axis=-1).sum())
+            raise GpuskinError(
+                f"{source}: frame {f}, vertex {v}: the posed {name[:-1]} is "
+                f"{a[f, v][bad[f, v]][0]} ({count} of {bad.shape[0] * bad.shape[1]} "
+                f"vertex {name} not finite; a rotation key of length 0, or a translation or "
+                f"scale beyond float range?); nothing written")
 
 
 def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
