@@ -27,6 +27,7 @@ import os
 import sys
 import tempfile
 from collections.abc import Iterator
+from fractions import Fraction
 from pathlib import Path
 from typing import IO, Any
 
@@ -205,9 +206,10 @@ def free_name(path: str | os.PathLike) -> Path:
         k += 1
 
 
-def write_mp4(tmp: Path, out: Path, fps: float, images) -> None:
+def write_mp4(tmp: Path, out: Path, fps: float | Fraction, images) -> None:
     """Encode ``images`` ((H, W, 3) uint8, even sizes) with ffmpeg (libx264, yuv420p)
-    into ``tmp`` (a :func:`safe_output` name); a failing or missing ffmpeg is an
+    into ``tmp`` (a :func:`safe_output` name) at ``fps`` frames a second (a Fraction is
+    written as that exact rational rate); a failing or missing ffmpeg is an
     :class:`OutputError` naming ``out``, never a file reported as written."""
     import imageio.v2 as imageio
 

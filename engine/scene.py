@@ -348,6 +348,7 @@ class Scene:
             or None to frame the scene.
         light_hint: (3,) world position of the light (a scene file's ``[light]``),
             or None for the renderer's default.
+        background_hint: (3,) sRGB clear colour (``[light] background``), or None.
     """
 
     def __init__(self) -> None:
@@ -356,6 +357,7 @@ class Scene:
         self.speed = 1.0
         self.view_hint: ViewHint | None = None
         self.light_hint: tuple[float, float, float] | None = None
+        self.background_hint: tuple[float, float, float] | None = None
         self._version = 0
         self._batches: list[SkinBatch] | None = None
         # Per model (held here, so compared by identity): its bindings and layouts.

@@ -15,6 +15,7 @@ renderer's; metres by convention). A complete example (every key shown; only
 
     [light]
     position = [6.0, 14.0, 10.0]
+    background = [0.58, 0.68, 0.80]  # the clear colour behind the scene, sRGB 0..1
 
     # name = "file.obj", or a table with the file under `obj`.
     [models]
@@ -179,7 +180,8 @@ class SceneSpec:
         models: name -> OBJ path (as written: relative to ``base_dir``).
         motions: name -> BVH path.
         instances, statics: the placements, in file order.
-        camera: optional start view; light: optional (3,) light position.
+        camera: optional start view; light: optional (3,) light position;
+        background: optional (3,) sRGB clear colour.
         base_dir: the folder relative paths are resolved against.
         source: the scene file's path (for error messages).
     """
@@ -190,6 +192,7 @@ class SceneSpec:
     statics: list[StaticSpec] = field(default_factory=list)
     camera: CameraSpec | None = None
     light: tuple[float, float, float] | None = None
+    background: tuple[float, float, float] | None = None
     base_dir: str = "."
     source: str = "<scene>"
     _lines: _KeyLines | None = field(default=None, repr=False, compare=False)
@@ -308,6 +311,7 @@ class SceneSpec:
             cam = self.camera
             scene.view_hint = ViewHint(cam.eye, cam.target, cam.fov)
         scene.light_hint = self.light
+        scene.background_hint = self.background
         return scene
 
 
@@ -558,9 +562,15 @@ class _Checker:
             spec.camera = c
         if "light" in data:
             light = self.table(data["light"], ("light",), "[light]")
-            self.keys(light, ("light",), ("position",), "[light]")
+            self.keys(light, ("light",), ("position", "background"), "[light]")
             if "position" in light:
                 spec.light = self.vec3(light["position"], ("light", "position"), "light.position")
+            if "background" in light:
+                bg = self.vec3(light["background"], ("light", "background"), "light.background")
+                if not all(0.0 <= c <= 1.0 for c in bg):
+                    self.fail(("light", "background"),
+                              f"light.background: sRGB values 0..1, got {list(bg)}")
+                spec.background = bg
         spec.models = self.files(data.get("models", {}), "models", "obj")
         spec.motions = self.files(data.get("motions", {}), "motions", "bvh")
         for kind in ("instance", "static"):
@@ -859,8 +869,13 @@ def format_scene(spec: SceneSpec, *, header: str = "") -> str:
         c = spec.camera
         out += ["[camera]", f"eye = {_val(c.eye)}", f"target = {_val(c.target)}",
                 f"fov = {_val(c.fov)}", ""]
-    if spec.light is not None:
-        out += ["[light]", f"position = {_val(spec.light)}", ""]
+    if spec.light is not None or spec.background is not None:
+        out.append("[light]")
+        if spec.light is not None:
+            out.append(f"position = {_val(spec.light)}")
+        if spec.background is not None:
+            out.append(f"background = {_val(spec.background)}")
+        out.append("")
     for table, files in (("models", spec.models), ("motions", spec.motions)):
         if files:
             out.append(f"[{table}]")

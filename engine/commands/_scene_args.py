@@ -26,6 +26,33 @@ def parse_size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def sample_count(text: str) -> int:
+    """``--samples N``: 0 (off) or a power of two up to 64 (an argparse ``type=``; the
+    driver's GL_MAX_SAMPLES is checked once a context exists)."""
+    from engine.pipeline.limits import SAMPLE_COUNTS
+
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if n not in SAMPLE_COUNTS:
+        raise argparse.ArgumentTypeError(
+            f"expected one of {', '.join(map(str, SAMPLE_COUNTS))} (0 = off), got {n}")
+    return n
+
+
+def workgroup_size(text: str) -> int:
+    """``--workgroup-size N``: 1..1024 (an argparse ``type=``; the driver's compute limits
+    are checked once a context exists)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not 1 <= n <= 1024:
+        raise argparse.ArgumentTypeError(f"expected 1..1024 threads, got {n}")
+    return n
+
+
 def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``SCENE_OR_FILES`` and the options that shape a scene built from files."""
     parser.add_argument("files", nargs="+", metavar="SCENE_OR_FILES",

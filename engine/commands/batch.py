@@ -23,7 +23,7 @@ KINDS = ("check", "render", "bake", "info")
 
 
 def register(subparsers) -> None:
-    from engine.commands._scene_args import parse_size
+    from engine.commands._scene_args import parse_size, sample_count, workgroup_size
     from engine.commands.render import _range, add_camera_arguments
 
     p = subparsers.add_parser(
@@ -71,7 +71,7 @@ def register(subparsers) -> None:
     c.add_argument("--frames", type=int, default=None, metavar="N",
                    help="frames per form (default: every frame of every animation)")
     c.add_argument("--form", choices=("absolute", "incremental", "both"), default="both")
-    c.add_argument("--workgroup-size", type=int, default=None, metavar="N")
+    c.add_argument("--workgroup-size", type=workgroup_size, default=None, metavar="N")
     c.add_argument("--packed-normals", action="store_true")
 
     r = kinds.add_parser("render", parents=[common, scene],
@@ -92,7 +92,7 @@ def register(subparsers) -> None:
     r.add_argument("--form", choices=("absolute", "incremental"), default="absolute")
     r.add_argument("--axes", action="store_true")
     r.add_argument("--skeleton", action="store_true")
-    r.add_argument("--samples", type=int, default=4)
+    r.add_argument("--samples", type=sample_count, default=4)
     r.add_argument("--lod", choices=("on", "off"), default="off")
     add_camera_arguments(r)
 

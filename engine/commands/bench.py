@@ -9,11 +9,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
+import math
 import sys
+import time
 from pathlib import Path
 
-from engine.commands._scene_args import parse_size
+from engine.commands._scene_args import parse_size, sample_count, workgroup_size
 from engine.formats.errors import GpuskinError
+
+#: The largest triangle count of the scale case (about 10 GB to build and skin).
+MAX_SCALE_TRIANGLES = 50_000_000
 
 
 def _parse_points(text: str) -> tuple[int, ...]:
@@ -26,11 +32,13 @@ def _parse_points(text: str) -> tuple[int, ...]:
         elif w.endswith("m"):
             mult, w = 1_000_000, w[:-1]
         try:
-            n = int(float(w) * mult)
+            value = float(w) * mult
         except ValueError:
             raise argparse.ArgumentTypeError(f"not a triangle count: {word!r}") from None
-        if n <= 0:
-            raise argparse.ArgumentTypeError(f"triangle counts must be > 0: {word!r}")
+        if not (math.isfinite(value) and 1 <= value <= MAX_SCALE_TRIANGLES):
+            raise argparse.ArgumentTypeError(
+                f"triangle counts must be 1..{MAX_SCALE_TRIANGLES:,}: {word!r}")
+        n = int(value)
         out.append(n)
     return tuple(out)
 
@@ -62,13 +70,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="triangle counts of the scale case, e.g. 10k,80k,1.2M")
     p.add_argument("--size", type=parse_size, default=None, metavar="WxH",
                    help="offscreen size of the frame cases (default 1280x720)")
-    p.add_argument("--workgroup-size", type=int, metavar="N",
+    p.add_argument("--workgroup-size", type=workgroup_size, metavar="N",
                    help="compute workgroup size (default: the engine's)")
     p.add_argument("--packed-normals", action="store_true",
                    help="GPU path with snorm 10:10:10:2 normals (36 bytes a vertex, not 48)")
     p.add_argument("--crowd", type=int, default=None, metavar="N",
                    help="characters in frame_crowd's crowd (default 100, 20 with --quick)")
-    p.add_argument("--samples", type=int, metavar="N",
+    p.add_argument("--samples", type=sample_count, metavar="N",
                    help="MSAA samples of the frame cases (default: the renderer's, 4)")
     p.add_argument("--repeat", type=int, metavar="N",
                    help="the most samples per workload (default 41; --quick 7)")
@@ -89,9 +97,31 @@ def _scene_factory(args: argparse.Namespace):
     return build
 
 
+class _CaseProgress(logging.Handler):
+    """``bench: case 3/12 frame_view (4.1 s)`` on stderr as each case starts: the
+    suite says which case it begins in its log (``case NAME``)."""
+
+    def __init__(self, total: int, verbose: bool) -> None:
+        super().__init__(logging.INFO)
+        self.total, self.count, self.verbose = total, 0, verbose
+        self.start = time.perf_counter()
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if record.msg != "case %s" or self.verbose:  # -v logs it already
+            return
+        self.count += 1
+        print(f"bench: case {self.count}/{self.total} {record.getMessage()[5:]} "
+              f"({time.perf_counter() - self.start:.1f} s)", file=sys.stderr, flush=True)
+
+    def done(self) -> None:
+        print(f"bench: {self.count} cases in {time.perf_counter() - self.start:.1f} s",
+              file=sys.stderr, flush=True)
+
+
 def run(args: argparse.Namespace) -> int:
     from engine.benchmarks import suite
     from engine.benchmarks.cases import CASES, FRAME_SIZE, BenchEnv
+    from engine.pipeline.limits import SCALE_BYTES_PER_TRIANGLE, check_crowd, check_memory
 
     if args.out:
         from engine.outputs import check_target
@@ -105,10 +135,9 @@ def run(args: argparse.Namespace) -> int:
             raise GpuskinError(f"bench: unknown case {unknown[0]!r} (known: {', '.join(CASES)})")
     if args.crowd is not None and not 1 <= args.crowd <= 10_000:
         raise GpuskinError(f"bench: --crowd must be 1..10000, got {args.crowd}")
-    if args.samples is not None and args.samples < 0:
-        raise GpuskinError(f"bench: --samples must be >= 0, got {args.samples}")
-    if args.workgroup_size is not None and not 1 <= args.workgroup_size <= 1024:
-        raise GpuskinError(f"bench: --workgroup-size must be 1..1024, got {args.workgroup_size}")
+    check_crowd(args.crowd or 0)
+    for n in args.scale or ():
+        check_memory("--scale", f"{n} triangles", n * SCALE_BYTES_PER_TRIANGLE)
     env = BenchEnv(
         _scene_factory(args),
         quick=args.quick,
@@ -129,10 +158,20 @@ def run(args: argparse.Namespace) -> int:
         if not args.budget > 0:
             raise GpuskinError(f"bench: --budget must be > 0, got {args.budget}")
         collector.budget_s = args.budget
+    progress = _CaseProgress(len(cases or suite.DEFAULT_ORDER), args.verbose)
+    logger = logging.getLogger(suite.__name__)
+    logger.addHandler(progress)
+    if logger.getEffectiveLevel() > logging.INFO:
+        logger.setLevel(logging.INFO)  # the case lines reach the handler, not the root's
+        logger.propagate = args.verbose
     try:
         report = suite.run(env, cases, collector)
     finally:
+        logger.removeHandler(progress)
+        logger.setLevel(logging.NOTSET)
+        logger.propagate = True
         env.close()
+    progress.done()
     text = json.dumps(report, indent=2)
     if args.out:
         from engine.outputs import write_text

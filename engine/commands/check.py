@@ -10,7 +10,7 @@ from engine.pipeline.compare import compare_scene, frames_to_compare
 
 
 def register(subparsers) -> None:
-    from engine.commands._scene_args import add_scene_arguments
+    from engine.commands._scene_args import add_scene_arguments, workgroup_size
 
     p = subparsers.add_parser(
         "check",
@@ -34,7 +34,7 @@ def register(subparsers) -> None:
     p.add_argument("--form", choices=("absolute", "incremental", "both"), default="both",
                    help="which forms to compare (default both)")
     p.add_argument("--json", action="store_true", help="print the report as JSON on stdout")
-    p.add_argument("--workgroup-size", type=int, default=None, metavar="N",
+    p.add_argument("--workgroup-size", type=workgroup_size, default=None, metavar="N",
                    help="compute workgroup size (default: the engine's)")
     p.add_argument("--packed-normals", action="store_true",
                    help="check the snorm 10:10:10:2 normal layout")

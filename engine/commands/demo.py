@@ -72,6 +72,9 @@ def run(args: argparse.Namespace) -> int:
         raise GpuskinError(f"--crowd: must be between 1 and 10000, got {args.crowd}")
     if args.crowd is not None:
         from engine.demo.crowd import build_crowd
+        from engine.pipeline.limits import check_crowd
+
+        check_crowd(args.crowd, args.detail)
 
         demo = build_crowd(args.crowd, detail=args.detail)
     else:
@@ -80,8 +83,9 @@ def run(args: argparse.Namespace) -> int:
         inst.skin = args.skin
     if args.export is not None:
         path = export_demo(args.export, demo)
-        files = sorted(p.name for p in Path(args.export).iterdir())
-        print(f"wrote {path} and {len(files) - 1} files beside it ({', '.join(files)})")
+        beside = sorted([f"{n}{ext}" for n in demo.builders for ext in (".obj", ".mtl")]
+                        + [f"{n}.bvh" for n in demo.bvh_texts])
+        print(f"wrote {path} and {len(beside)} files beside it ({', '.join(beside)})")
         print(f"open it with: gpuskin view {path}")
         return 0
     scene = demo.scene()

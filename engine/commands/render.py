@@ -6,7 +6,7 @@ import argparse
 import sys
 import time
 
-from engine.commands._scene_args import parse_size
+from engine.commands._scene_args import parse_size, sample_count
 from engine.pipeline.render import CAMERAS, IMAGE, VIDEO, RenderOptions, check_output
 from engine.pipeline.render import step_to as _step_to  # noqa: F401  (tests pose with it)
 
@@ -41,7 +41,9 @@ def register(subparsers) -> None:
                    help="deformation form (default absolute)")
     p.add_argument("--axes", action="store_true", help="draw the axes (X red, Y green, Z blue)")
     p.add_argument("--skeleton", action="store_true", help="draw the skeletons")
-    p.add_argument("--samples", type=int, default=4, help="MSAA samples (default 4, 0 = off)")
+    p.add_argument("--samples", type=sample_count, default=4,
+                   help="MSAA samples: 0 (off), 1, 2, 4, 8 ... up to the driver's limit "
+                        "(default 4)")
     p.add_argument("--lod", choices=("on", "off"), default="off",
                    help="fewer triangles for far characters (default off: full detail)")
     add_camera_arguments(p)

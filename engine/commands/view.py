@@ -71,6 +71,11 @@ def run(args: argparse.Namespace) -> int:
     if not display_available():
         raise ViewerError(no_display_message())
     scene = scene_from_args(args)
+    from engine.pipeline.limits import check_memory, check_scene_memory, framebuffer_bytes
+
+    check_scene_memory(scene)
+    check_memory("--size", f"a {args.size[0]}x{args.size[1]} window",
+                 framebuffer_bytes(args.size, 4))
     print("gpuskin view: H lists the keys", file=sys.stderr)
     with Viewer(scene, size=args.size, title="gpuskin view", fps_limit=args.fps_limit,
                 screenshot_dir=args.screenshot_dir, out=sys.stdout, lod=args.lod == "on",

@@ -120,7 +120,7 @@ def build_demo(*, detail: float = 1.0) -> Demo:
     builders["props"] = props.build_props(detail)
     mat_values["props"] = props.prop_materials()
 
-    demo = Demo(spec=SceneSpec(camera=CAMERA, light=LIGHT, source="<demo>"))
+    demo = Demo(spec=SceneSpec(camera=CAMERA, light=LIGHT, background=SKY, source="<demo>"))
     for name, builder in builders.items():
         mtl = meshkit.mtl_text(mat_values[name], header=f"gpuskin demo: materials of {name}")
         demo.mtl_texts[name] = mtl

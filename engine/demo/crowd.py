@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from engine.demo import UNIT_SCALE, Demo, _parse_materials, build_demo, characters, meshkit
+from engine.demo import SKY, UNIT_SCALE, Demo, _parse_materials, build_demo, characters, meshkit
 from engine.demo import props as demo_props
 from engine.scenefile import CameraSpec, InstanceSpec, SceneSpec, StaticSpec
 
@@ -70,8 +70,8 @@ def build_crowd(n: int, *, detail: float = 1.0, seed: int = 0) -> Demo:
     rng = np.random.default_rng(seed)
     half = _half_size(n)
     side = max(1, math.ceil(math.sqrt(n)))
-    spec = SceneSpec(camera=crowd_camera(n), light=(0.4 * half, 2.0 * half + 8.0, 0.8 * half),
-                     source="<crowd>")
+    spec = SceneSpec(camera=crowd_camera(n), background=SKY,
+                     light=(0.4 * half, 2.0 * half + 8.0, 0.8 * half), source="<crowd>")
     demo = Demo(spec=spec)
     styles = [s.name for s in characters.STYLES]
     for name in styles:

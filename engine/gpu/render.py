@@ -398,6 +398,10 @@ class SceneRenderer:
         light = scene.light_hint
         if light is not None:
             self.light_position = np.asarray(light, np.float64)
+        background = getattr(scene, "background_hint", None)  # [light] background
+        if background is not None:
+            self.background = (float(background[0]), float(background[1]),
+                               float(background[2]))
         view = scene.view_hint
         if view is None:
             return False

@@ -68,6 +68,14 @@ def check_fps(fps: float, option: str = "--fps") -> float:
     return float(fps)
 
 
+def _check_bake_memory(frames: int, vertices: int) -> None:
+    """The baked arrays (frames x vertices x 24 bytes) against the memory limit."""
+    from engine.pipeline.limits import BAKE_BYTES_PER_VERTEX, check_memory
+
+    check_memory("--frames", f"{frames} frames of {vertices} vertices",
+                 float(frames) * vertices * BAKE_BYTES_PER_VERTEX)
+
+
 def bake_files(files: Sequence[str | os.PathLike[str]], frames: Sequence[int], *,
                fps: float = 30.0, skin: str | None = None, unit_scale: float | str = "auto",
                spacing: float | None = None, model: Any = None) -> dict[str, np.ndarray]:
@@ -154,6 +162,7 @@ def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
         w = np.ones((len(j), 1), np.float32)
     layout = build_weighted_layout(model, j, w, p, max_influences=8 if j.shape[1] > 4 else 4)
     a, b, step = frames
+    _check_bake_memory(len(range(a, b, step)), model.num_vertices)
     times = np.arange(a, b, step, dtype=np.float64) / fps
     clip = asset.clips[0] if asset.clips else None
     pal = np.tile(np.eye(4, dtype=np.float32), (len(times), p + 1, 1, 1))
@@ -355,7 +364,8 @@ def bake_scene(scene: Scene, frames: tuple[int, int, int],
             base += lay.num_vertices
             n_tris += lay.num_triangles
     a, stop, step = frames
-    wanted = list(range(a, stop, step))
+    wanted = range(a, stop, step)
+    _check_bake_memory(len(wanted), base)
     ft = min(ch.player.motion.frame_time for ch in scene.characters)
     positions = np.empty((len(wanted), base, 3), np.float32)
     normals = np.empty_like(positions)

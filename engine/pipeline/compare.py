@@ -29,7 +29,10 @@ def compare_scene(ctx: moderngl.Context, scene: Scene, frames: int | None, *,
     done (and the total).
     """
     from engine.gpu.verify import compare, compare_weighted
+    from engine.pipeline.limits import check_scene_memory, check_workgroup
 
+    check_workgroup(ctx, workgroup_size)
+    check_scene_memory(scene)
     options: dict[str, Any] = {}
     if workgroup_size is not None:
         options["workgroup_size"] = workgroup_size

@@ -136,6 +136,7 @@ def scene_from_files(files: Sequence[str | os.PathLike[str]], *, unit_scale: flo
                                "--skin is for characters built from files")
         from engine.scenefile import load_scene
 
+        _check_instances(tomls[0])
         return load_scene(tomls[0])
     other = [f for k, fs in by_kind.items() if k not in ("model", "motion", "asset")
              for f in fs]
@@ -164,6 +165,25 @@ def scene_from_files(files: Sequence[str | os.PathLike[str]], *, unit_scale: flo
     from engine.formats import load_bvh
 
     return bone_mesh_scene([load_bvh(p) for p in bvhs], unit_scale=scale)
+
+
+def _check_instances(path: str) -> None:
+    """Refuse a scene file of more than :data:`~engine.pipeline.limits.MAX_INSTANCES`
+    instances before reading it (its tables are counted in the raw text; reading and
+    building 100,000 instances would take minutes and gigabytes first)."""
+    import re
+
+    from engine.pipeline.limits import MAX_INSTANCES
+
+    if not os.path.isfile(path):
+        return  # not a regular file: the scene reader says what it is
+    with open(path, "rb") as f:
+        text = f.read(64 << 20)
+    count = len(re.findall(rb"^[ \t]*\[\[[ \t]*(?:instance|static)[ \t]*\]\]", text,
+                           re.MULTILINE))
+    if count > MAX_INSTANCES:
+        raise GpuskinError(f"{path}: {count} instances, more than gpuskin builds in one scene "
+                           f"({MAX_INSTANCES}); split it into smaller scenes")
 
 
 def _same_skeletons(bvhs: list[str]) -> None:

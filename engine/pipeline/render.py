@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -27,6 +28,10 @@ if TYPE_CHECKING:
 #: What a frame range is written as, and one frame.
 VIDEO = (".mp4", ".gif")
 IMAGE = (".png", ".jpg", ".jpeg")
+#: The fastest video rate ``--fps`` takes, and a GIF's slowest (its delays are
+#: 16-bit centiseconds: at most 655.35 s a frame).
+MAX_FPS = 1000.0
+MIN_GIF_FPS = 100 / 65535
 #: The deformation forms ``render`` takes.
 FORMS = ("absolute", "incremental")
 #: How a clip's camera moves: ``path`` frames the whole path the characters walk
@@ -83,9 +88,13 @@ def check_output(out: str | Path, options: RenderOptions) -> Path:
         raise GpuskinError(f"{out}: one frame is written as .png or .jpg (or use --frames A:B)")
     if options.frame < 0:
         raise GpuskinError(f"--frame: must be >= 0, got {options.frame}")
-    if options.fps is not None and not (math.isfinite(options.fps) and 0 < options.fps <= 1e6):
-        raise GpuskinError(f"--fps: must be a finite number > 0 and <= 1e6, got "
-                           f"{options.fps:g}")
+    if options.fps is not None:
+        if not (math.isfinite(options.fps) and 0 < options.fps <= MAX_FPS):
+            raise GpuskinError(f"--fps: must be a finite number > 0 and <= {MAX_FPS:g}, got "
+                               f"{options.fps:g}")
+        if suffix == ".gif" and options.fps < MIN_GIF_FPS:
+            raise GpuskinError(f"--fps: a GIF frame lasts at most 655.35 s, so a GIF's rate "
+                               f"must be >= {MIN_GIF_FPS:.3g} fps, got {options.fps:g}")
     if options.form not in FORMS:
         raise GpuskinError(f"--form: expected one of {', '.join(FORMS)}, got {options.form!r}")
     if options.camera is not None and options.camera not in CAMERAS:
@@ -100,6 +109,42 @@ def check_output(out: str | Path, options: RenderOptions) -> Path:
         if max(abs(a - b) for a, b in zip(options.eye, options.target, strict=True)) == 0:
             raise GpuskinError("--eye and --target: must be different points")
     return out
+
+
+def _simplest_between(lo: Fraction, hi: Fraction) -> Fraction:
+    """The fraction of smallest denominator in ``[lo, hi]`` (0 < lo <= hi)."""
+    whole = math.floor(lo)
+    if whole == lo or whole + 1 <= hi:
+        return Fraction(whole if whole == lo else whole + 1)
+    # lo and hi share their integer part: recurse on the reciprocals of the rests
+    return whole + 1 / _simplest_between(1 / (hi - whole), 1 / (lo - whole))
+
+
+def video_rate(fps: float | None, frame_time: float) -> Fraction:
+    """A video's exact frame rate: ``fps`` as written (``29.97`` is 2997/100), or else
+    the simplest rate whose frame time rounds to ``frame_time`` as the file wrote it:
+    a BVH's ``Frame Time: 0.008333`` is 120 fps, not 1/0.008333 = 120.0048 (which
+    ffmpeg would store as 750003/6250); ``0.041708`` is 24000/1001."""
+    if fps is not None:
+        return Fraction(repr(float(fps))).limit_denominator(1_000_000)
+    text = repr(float(frame_time))
+    if "e" in text or "." not in text:
+        return (1 / Fraction(text)).limit_denominator(1_000_000)
+    # Frame times are written to at least 6 decimals (0.008333, 0.0333333); a shorter
+    # one (0.01) is exact to that many.
+    ft = Fraction(text)
+    # (and a computed one, 1/7 in float, is within 1e-12 of what was meant)
+    half_ulp = max(Fraction(1, 2 * 10 ** max(len(text.split(".")[1]), 6)),
+                   ft / 10 ** 12)
+    if ft - half_ulp <= 0:
+        return (1 / ft).limit_denominator(1_000_000)
+    lo, hi = 1 / (ft + half_ulp), 1 / (ft - half_ulp)
+    best = _simplest_between(lo, hi)
+    if best.denominator > 1:  # not a whole rate: an NTSC one (24000/1001 ...) if it fits
+        for ntsc in (Fraction(k * 1000, 1001) for k in (24, 30, 48, 60, 120, 240)):
+            if lo <= ntsc <= hi:
+                return ntsc
+    return best
 
 
 def frame_time(scene: Scene) -> float:
@@ -304,7 +349,8 @@ def render_video(scene: Scene, renderer: SceneRenderer, options: RenderOptions, 
     assert options.frames is not None
     a, b = frame_range(scene, options.frames, clamp=options.clamp)
     clock = Clock(scene)
-    fps = options.fps or 1.0 / clock.dt
+    rate = video_rate(options.fps, clock.dt)
+    fps = float(rate)
     gif = out.suffix.lower() == ".gif"
     width, height = renderer.size
     if not gif:  # yuv420p needs even sizes
@@ -332,11 +378,11 @@ def render_video(scene: Scene, renderer: SceneRenderer, options: RenderOptions, 
                 stream.close()
             kept = stream.frames_written
         else:
-            write_mp4(tmp, out, fps, ((renderer.render_image()[:height, :width])
+            write_mp4(tmp, out, rate, ((renderer.render_image()[:height, :width])
                                        for _ in frames()))
             kept = b - a
     return {"output": str(out), "size": list(renderer.size), "frames": [a, b], "fps": fps,
-            "kept": kept}
+            "rate": str(rate), "kept": kept}
 
 
 def render_scene(ctx: moderngl.Context, scene: Scene, out: str | Path,
@@ -345,6 +391,8 @@ def render_scene(ctx: moderngl.Context, scene: Scene, out: str | Path,
     """Render ``scene`` to ``out`` on ``ctx`` as ``options`` say (a still, or a video of
     ``options.frames``); returns the figures of :func:`render_still` or
     :func:`render_video`. The frames must lie in the clip (:func:`check_frames`)."""
+    import moderngl
+
     from engine.gpu.render import SceneRenderer
 
     path = check_output(out, options)
@@ -352,8 +400,17 @@ def render_scene(ctx: moderngl.Context, scene: Scene, out: str | Path,
         check_frames(scene, options.frame, options.frame + 1, "--frame")
     else:
         frame_range(scene, options.frames, clamp=options.clamp)  # before any GL work
-    renderer = SceneRenderer(ctx, scene, options.size, samples=options.samples,
-                             lod=options.lod)
+    from engine.pipeline.limits import check_framebuffer, check_scene_memory
+
+    check_framebuffer(ctx, options.size, options.samples)
+    check_scene_memory(scene)
+    try:
+        renderer = SceneRenderer(ctx, scene, options.size, samples=options.samples,
+                                 lod=options.lod)
+    except moderngl.Error as exc:  # what the driver refuses beyond its stated limits
+        w, h = options.size
+        raise GpuskinError(f"--size {w}x{h} --samples {options.samples}: the driver cannot "
+                           f"make this framebuffer ({exc})") from None
     try:
         renderer.show_axes = options.axes
         renderer.show_skeleton = options.skeleton
