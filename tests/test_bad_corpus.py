@@ -1,6 +1,7 @@
 """The malformed-file corpus, tests/data/bad/: every file X (with a sidecar
 X.expected holding ``LINE: MESSAGE``) must raise ParseError at that line with
-that message, through its loader and through ``gpuskin info``."""
+that message, through its loader and through ``gpuskin info``. A binary format
+(FBX) has no lines: LINE 0, and the message reads ``path: MESSAGE``."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ import engine
 from engine.cli import main
 
 BAD = Path(__file__).parent / "data" / "bad"
-LOADERS = {".obj": engine.load_obj, ".mtl": engine.load_mtl, ".bvh": engine.load_bvh}
+LOADERS = {".obj": engine.load_obj, ".mtl": engine.load_mtl, ".bvh": engine.load_bvh,
+           ".fbx": engine.load}
 CORPUS = sorted(p for p in BAD.iterdir() if p.is_file() and p.suffix != ".expected")
 
 
@@ -32,6 +34,10 @@ def test_corpus_is_complete():
     assert not orphans
 
 
+def where(path: Path, line: int, message: str) -> str:
+    return f"{path}:{line}: {message}" if line else f"{path}: {message}"
+
+
 @pytest.mark.parametrize("path", CORPUS, ids=[p.name for p in CORPUS])
 def test_loader_raises_the_expected_error(path: Path):
     line, message = expected(path)
@@ -40,7 +46,7 @@ def test_loader_raises_the_expected_error(path: Path):
     err = info.value
     assert err.source == str(path)
     assert (err.line, err.message) == (line, message)
-    assert str(err) == f"{path}:{line}: {message}"
+    assert str(err) == where(path, line, message)
 
 
 @pytest.mark.parametrize("path", CORPUS, ids=[p.name for p in CORPUS])
@@ -50,7 +56,7 @@ def test_info_exits_2_with_the_one_line(path: Path, capsys):
     out, err = capsys.readouterr()
     assert status == 2
     assert out == ""
-    assert err == f"{path}:{line}: {message}\n"
+    assert err == where(path, line, message) + "\n"
 
 
 OVERFLOWING = ["offset_overflow_chain.bvh", "position_overflow.bvh"]

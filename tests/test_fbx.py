@@ -129,9 +129,8 @@ def test_skin_weights_are_the_clusters_largest_eight_renormalised():
     to_world = _matrix(node["node_to_world"]) @ _matrix(node["geometry_to_node"])
     pts = arrays[m["vertices"]] @ to_world[:3, :3].T + to_world[:3, 3]
     nearest = np.argmin(((mesh.model.positions[:, None, :] - pts[None]) ** 2).sum(-1), axis=1)
-    palette_cluster = {}
-    for c in range(len(skin["clusters"])):  # entries: node's own first, then one per cluster
-        palette_cluster[c + 1] = c
+    palette_cluster = dict(enumerate(range(len(skin["clusters"]))))  # one entry per cluster
+    assert len(mesh.skin_joints) == len(skin["clusters"])  # every vertex is weighted
     for v in range(0, mesh.model.num_vertices, 97):
         row = dense[nearest[v]]
         top = np.sort(row)[::-1][:8]

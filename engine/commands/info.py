@@ -29,7 +29,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "MTL (materials, their values and textures) or BVH (joints, channel orders, End Sites, "
         "frames, frame time) file holds. The type is taken from the extension.",
     )
-    p.add_argument("path", help="a .obj, .mtl, .bvh, .gltf or .glb file")
+    p.add_argument("path", help="a .obj, .mtl, .bvh, .gltf, .glb or .fbx file")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.set_defaults(func=run)
 
@@ -133,6 +133,18 @@ def _format_gltf(s: dict[str, Any]) -> list[str]:
     return out
 
 
+def _format_asset(s: dict[str, Any]) -> list[str]:
+    """Another registry format (FBX, ...): the glTF form, its unit and blend shapes."""
+    out = _format_gltf(s)
+    out[0] = f"{s['path']}: {s['type'].upper()}"
+    if s["meters_per_unit"] is not None:
+        out.insert(1, f"  unit:      {s['meters_per_unit']:g} m (Y up)")
+    if s["morph_targets"]:
+        out.append(f"  blend shapes: {len(s['morph_targets'])}: "
+                   f"{', '.join(s['morph_targets'][:MAX_LISTED_JOINTS])}")
+    return out
+
+
 # ---------------------------------------------------------------------------- MTL
 
 
@@ -156,5 +168,5 @@ def format_text(summary: dict[str, Any]) -> str:
     """The human-readable form of a :func:`summarize` result."""
     kind = summary["type"]
     lines = {"bvh": _format_bvh, "obj": _format_obj, "mtl": _format_mtl,
-             "gltf": _format_gltf}[kind](summary)
+             "gltf": _format_gltf}.get(kind, _format_asset)(summary)
     return "\n".join(lines)

@@ -371,8 +371,7 @@ class _Builder:
               arrays: dict[str, np.ndarray], nodes: list[dict[str, Any]],
               from_world: np.ndarray) -> None:
         n = control.shape[0]
-        own = self.entry(int(self.joint_of[node]),
-                         _matrix(nodes[node]["geometry_to_node"]) @ from_world)
+        own = -1  # the mesh node's entry, made where a vertex has no weight
         joints = np.full((n, MAX_INFLUENCES), own, np.int64)
         weights = np.zeros((n, MAX_INFLUENCES))
         weights[:, 0] = 1.0
@@ -402,6 +401,9 @@ class _Builder:
             if cv:
                 self._weights(np.concatenate(cv), np.concatenate(ce), np.concatenate(cw),
                               control, joints, weights)
+        if (joints[:, 0] == own).any():
+            joints[joints == own] = self.entry(
+                int(self.joint_of[node]), _matrix(nodes[node]["geometry_to_node"]) @ from_world)
         self.joints.append(joints)
         self.weights.append(weights)
 

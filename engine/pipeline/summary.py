@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from engine.asset import Asset
 from engine.formats.errors import GpuskinError
 from engine.formats.model import Material, Model
 from engine.formats.motion import Motion
@@ -44,10 +45,12 @@ def summarize(path: str) -> dict[str, Any]:
             return summarize_bvh(engine.load_bvh(path), path)
         if kind == "model":
             return summarize_obj(engine.load_obj(path), path)
-        if kind == "asset":
+        if kind == "asset" and os.path.splitext(path)[1].lower() in (".gltf", ".glb"):
             from engine.formats.gltf import load_gltf
 
             return summarize_gltf(load_gltf(path), path)
+        if kind == "asset":
+            return summarize_asset(engine.load(path), path)
         return summarize_mtl(engine.load_mtl(path), path)
     except (FileNotFoundError, IsADirectoryError):
         raise
@@ -157,6 +160,41 @@ def summarize_gltf(asset: Any, path: str) -> dict[str, Any]:
                        for c in asset.clips],
         "textures": [_texture_json(m) for m in asset.model.materials.values()
                      if m.map_kd_image is not None or m.map_kd is not None],
+    })
+    return s
+
+
+def summarize_asset(asset: Asset, path: str) -> dict[str, Any]:
+    """Any other registry format (FBX, ...) from the neutral model, in the glTF
+    summary's keys (``type`` is the extension) plus the unit and the blend shapes."""
+    meshes = [m for m in asset.meshes if m.model.num_vertices]
+    s = summarize_obj(meshes[0].model, path) if meshes else {
+        "path": path, "vertices": 0, "triangles": 0, "groups": {}, "materials": [],
+        "parts": [], "bounds": {"min": [0.0] * 3, "max": [0.0] * 3}}
+    joints: list[str] = []
+    per_vertex = slots = skins = 0
+    for m in meshes:
+        if m.weights is None or m.skeleton is None:
+            continue
+        skins += 1
+        names = asset.skeletons[m.skeleton].names
+        joints += [names[j] for j in m.skin_joints.tolist()]
+        per_vertex = max(per_vertex, int((m.weights > 0).sum(axis=1).max(initial=0)))
+        slots = max(slots, int(m.weights.shape[1]))
+    s.update({
+        "type": os.path.splitext(path)[1].lower().lstrip("."),
+        "nodes": sum(sk.num_joints for sk in asset.skeletons),
+        "skins": skins,
+        "joints": list(dict.fromkeys(joints)),
+        "influences": {"per_vertex_max": per_vertex, "slots": slots},
+        "animations": [{"name": c.name, "channels": len(c.tracks),
+                        "start": round(c.start, 6), "duration": round(c.duration, 6),
+                        "interpolation": sorted({t.interpolation for t in c.tracks})}
+                       for c in asset.clips],
+        "textures": [_texture_json(m) for mesh in meshes for m in mesh.model.materials.values()
+                     if m.map_kd_image is not None or m.map_kd is not None],
+        "morph_targets": [n for m in meshes if m.morph is not None for n in m.morph.names],
+        "meters_per_unit": asset.meters_per_unit,
     })
     return s
 
