@@ -82,3 +82,39 @@ def test_check_compares_both_paths_on_morph_targets(capsys, monkeypatch) -> None
     report = json.loads(capsys.readouterr().out)
     assert report["ok"] is False
     assert report["results"][0]["position_error"] > 0.1
+
+
+@pytest.mark.parametrize("method", ["lbs", "dqs"])
+def test_skin_morphed_equals_skinning_the_morphed_rest_pose(method) -> None:
+    """The numpy path's shortcut (LBS: M p + M3 d) and its DQS route give what skinning
+    the morphed rest pose gives, under rotations, scales and translations."""
+    from test_gpu_morph import random_morph
+    from test_gpu_weighted import random_weighted
+
+    from engine.skinning.morph import morphed_layout, skin_morphed
+    from engine.skinning.weighted import WeightedSkinner, skin_weighted
+
+    rng = np.random.default_rng(9)
+    lay = random_weighted(rng, 200, 6, 4).with_method(method)
+    morph = random_morph(rng, lay.num_vertices, 4)
+    n = 3
+    pal = np.tile(np.eye(4, dtype=np.float32), (n, lay.num_slots, 1, 1))
+    for i in range(n):
+        for s in range(lay.num_slots):
+            q = rng.normal(size=4)
+            q /= np.linalg.norm(q)
+            w, x, y, z = q
+            r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                          [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                          [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+            pal[i, s, :3, :3] = r * (1.5 if method == "lbs" else 1.0)
+            pal[i, s, :3, 3] = rng.uniform(-5, 5, 3)
+    weights = np.array([[0.0, 0.7, 0.0, -0.4], [0.0] * 4, [1.0, 0.5, 0.25, 2.0]])
+    sk = WeightedSkinner(lay, n, method)
+    sk.skin(pal)
+    skin_morphed(lay, morph, weights, pal, sk.positions, sk.normals)
+    for i in range(n):
+        p, nn = skin_weighted(morphed_layout(lay, morph, weights[i]), pal[i], method)
+        extent = np.ptp(p, axis=0).max()
+        assert np.abs(sk.positions[i] - p).max() <= 2e-6 * extent
+        assert np.abs(sk.normals[i] - nn).max() <= 2e-5

@@ -627,6 +627,13 @@ def _smooth_cases() -> list[Case]:
     ]
 
 
+def _morph_cases() -> list[Case]:
+    from engine.benchmarks import morph_cases as mc
+
+    return [Case("morph_gpu", mc.case_morph_gpu, True),
+            Case("morph_cpu", mc.case_morph_cpu, False)]
+
+
 CASES: dict[str, Case] = {
     c.name: c
     for c in (
@@ -651,5 +658,6 @@ CASES: dict[str, Case] = {
         Case("load_bvh", case_load_bvh, False, scene=False),
         Case("load_obj", case_load_obj, False, scene=False),
         *_smooth_cases(),
+        *_morph_cases(),
     )
 }

@@ -90,17 +90,35 @@ def skin_morphed(layout: SkinLayout, morph: MorphTargets | None, weights: np.nda
                  palettes: np.ndarray, positions: np.ndarray, normals: np.ndarray) -> None:
     """Overwrite the instances of ``positions``/``normals`` (N, V, 3) whose morph weights
     (N, T) have an active target with the numpy path's result for them: the morphed rest
-    pose, skinned by their (N, S, 4, 4) absolute palettes as ``layout`` blends (a
-    weighted layout's method; a rigid one's single slot)."""
+    pose, skinned by their (N, S, 4, 4) absolute palettes as ``layout`` blends.
+
+    For linear blend ``positions`` must already hold the unmorphed result: the morph is
+    added as the blended 3x3 times the blended delta (``M (p + d) = M p + M3 d``), so an
+    active target costs a pass over the vertices, not a rebuilt skinner. Dual
+    quaternions (not linear in the rest pose) skin the morphed rest pose again."""
     if morph is None:
         return
     from engine.skinning.weighted import WeightedLayout, rigid_as_weighted, skin_weighted
 
     w = np.asarray(weights, np.float64).reshape(len(palettes), -1)
+    wl = layout if isinstance(layout, WeightedLayout) else rigid_as_weighted(layout)
+    src = layout.vertex_source
+    joints = np.asarray(wl.joints, np.int64)
+    infl = np.asarray(wl.weights, np.float32)
     for i in range(len(palettes)):
-        if active_targets(w[i])[0].size == 0:
+        idx, wa = active_targets(check_weights(morph, w[i]))
+        if idx.size == 0:
             continue
-        lay = morphed_layout(layout, morph, w[i])
-        wl = lay if isinstance(lay, WeightedLayout) else rigid_as_weighted(lay)
-        p, n = skin_weighted(wl, palettes[i])
-        positions[i], normals[i] = p, n
+        if getattr(wl, "method", "lbs") != "lbs":
+            p, n = skin_weighted(morphed_layout(wl, morph, w[i]), palettes[i])
+            positions[i], normals[i] = p, n
+            continue
+        pal = np.asarray(palettes[i], np.float32)[:, :3, :3]
+        m3 = np.einsum("vk,vkij->vij", infl, pal[joints])  # (V, 3, 3)
+        dp = np.tensordot(wa, morph.positions[idx][:, src], axes=1).astype(np.float32)
+        positions[i] += np.einsum("vij,vj->vi", m3, dp)
+        if morph.normals is not None:
+            n0 = np.asarray(wl.rest_normals, np.float32) + np.tensordot(
+                wa, morph.normals[idx][:, src], axes=1).astype(np.float32)
+            n = np.einsum("vij,vj->vi", m3, n0)
+            normals[i] = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
