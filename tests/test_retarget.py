@@ -317,6 +317,9 @@ def test_cmu_feet_held_within_2_cm(cmu, targets, name):
     for side in ("left", "right"):
         k = t_idx[f"{side}_foot"]
         assert _world(held)[:, k, 1].min() >= _world(free)[:, k, 1].min() - 1e-6
+    # the hips take most of the hold: every bone still within 2 degrees (95th percentile)
+    for j in held.joints:
+        assert j.p95_deg is None or j.p95_deg <= 2.0, (j.role, j.p95_deg)
     # the arms are untouched by the legs' IK
     arms = {j.role: j.p95_deg for j in held.joints if "arm" in j.role}
     assert max(arms.values()) < 1e-4

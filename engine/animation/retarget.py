@@ -28,9 +28,11 @@ most DCC tools do the same in their ways):
    lowest the source's joints get over the clip, and the target's rest floor).
 5. **Foot contacts** (optional): where the source's foot is planted (low and
    slow, :func:`engine.animation.ik.contacts`), the target's ankle is held at
-   one place (its mean over the contact: no lower than it went), reached by
-   two-bone IK on the leg, blended in and out over a few frames; the foot keeps
-   its world orientation.
+   one place (its mean over the contact: no lower than it went), blended in and
+   out over a few frames: first the hips move by the planted feet's weighted
+   error (one foot down is then held with its leg's bones as the source has
+   them), then two-bone IK on each leg takes the rest (both feet down, out of
+   reach: the hips come down); the foot keeps its world orientation.
 
 :func:`retarget` returns a :class:`Retargeted`: the target's local rotations
 and translations per frame, the role matches and the figures (per mapped bone
@@ -655,6 +657,23 @@ def _hold_feet(target: Skeleton, trans: np.ndarray, wr: np.ndarray, wl: np.ndarr
             goal[take] = ankle[take] + ramp[take, None] * (lock - ankle[take])
             weight = np.maximum(weight, ramp)
         goals[side] = (goal, weight)
+    below = _descendants(target.parents, hips)
+    p_hips = int(target.parents[hips])
+    parent_l = wl[:, p_hips] if p_hips >= 0 else np.broadcast_to(np.eye(3), (f, 3, 3))
+    inv_parent = np.linalg.inv(parent_l)
+    # first the hips move by the planted feet's (weighted) error: one foot
+    # planted is then held with the leg as it was, so its bones keep the source's
+    # directions; the legs' IK takes what is left (both feet down)
+    shift = np.zeros((f, 3))
+    total = np.zeros(f)
+    for side, (goal, weight) in goals.items():
+        err = goal - wp[:, tr[f"{side}_foot"]]
+        shift += weight[:, None] * err
+        total += weight
+    shift /= np.maximum(total, 1.0)[:, None]
+    if np.any(shift):
+        wp[:, below] += shift[:, None, :]
+        trans[:, hips] += (inv_parent @ shift[..., None])[..., 0]
     # hips down where a goal is out of the leg's reach
     drop = np.zeros(f)
     for side, (goal, weight) in goals.items():
@@ -668,13 +687,10 @@ def _hold_feet(target: Skeleton, trans: np.ndarray, wr: np.ndarray, wl: np.ndarr
         far = (np.linalg.norm(v, axis=-1) > reach) & (weight > 0)
         drop = np.maximum(drop, np.where(far, np.maximum(need, 0.0), 0.0))
     if drop.any():
-        below = _descendants(target.parents, hips)
         wp[:, below, 1] -= drop[:, None]
-        p = int(target.parents[hips])
-        parent_l = wl[:, p] if p >= 0 else np.broadcast_to(np.eye(3), (f, 3, 3))
         down = np.zeros((f, 3))
         down[:, 1] = drop
-        trans[:, hips] -= (np.linalg.inv(parent_l) @ down[..., None])[..., 0]
+        trans[:, hips] -= (inv_parent @ down[..., None])[..., 0]
     for side, (goal, weight) in goals.items():
         a, b, c = (tr[f"{side}_{p}"] for p in ("upper_leg", "lower_leg", "foot"))
         on = weight > 0
@@ -979,6 +995,36 @@ def retarget_files(src_path: str, target_path: str, *, map_path: str | None = No
     return FileResult(result, tips, dt)
 
 
+def bvh_frames(r: Retargeted) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The result as BVH has it, whose zero pose is the target's rest pose: OFFSETs
+    the rest bones in world axes, rotations each joint's turn from its rest (relative
+    to its parent's), translations in the parent's turned frame. Positions are the
+    result's; a skeleton whose rest rotations are zero (a BVH's) comes out as it went in.
+
+    Returns:
+        (J, 3) offsets, (F, J, 4) rotations (w, x, y, z), (F, J, 3) translations.
+    """
+    sk = r.skeleton
+    rest_r, rest_p = rest_world(sk)
+    wr, wp = forward(sk, to_matrices(r.rotations), r.translations)
+    turn = wr @ np.swapaxes(rest_r, -1, -2)[None]  # (F, J, 3, 3) from rest, world
+    parents = sk.parents.tolist()
+    offsets = np.empty((sk.num_joints, 3))
+    local = np.empty_like(turn)
+    trans = np.empty(wp.shape)
+    for j, p in enumerate(parents):
+        if p < 0:
+            offsets[j] = rest_p[j]
+            local[:, j] = turn[:, j]
+            trans[:, j] = wp[:, j]
+        else:
+            offsets[j] = rest_p[j] - rest_p[p]
+            local[:, j] = np.swapaxes(turn[:, p], -1, -2) @ turn[:, j]
+            trans[:, j] = (np.swapaxes(turn[:, p], -1, -2)
+                           @ (wp[:, j] - wp[:, p])[..., None])[..., 0]
+    return offsets, from_matrices(local), trans
+
+
 def write_result(path: str, res: FileResult, *, quiet: bool = False) -> None:
     """Write a retargeted clip: ``.bvh`` (the target's skeleton and the frames).
 
@@ -999,8 +1045,13 @@ def write_result(path: str, res: FileResult, *, quiet: bool = False) -> None:
             warnings.warn(LoadWarning(f"{path}: {r.skeleton.source}'s rest pose has scale, "
                                       "which BVH cannot hold: written without it"),
                           stacklevel=2)
-        write_bvh(path, r.skeleton.names, r.skeleton.parents, r.skeleton.translation,
-                  r.rotations, r.translations, res.frame_time, tips=res.tips, quiet=quiet)
+        offsets, rot, trans = bvh_frames(r)
+        rest_t = np.asarray(r.skeleton.translation)
+        drift = np.abs(r.translations - rest_t[None]).max(axis=(0, 2), initial=0.0)
+        moving = [j for j in range(r.skeleton.num_joints)
+                  if r.skeleton.parents[j] < 0 or drift[j] > 1e-9]
+        write_bvh(path, r.skeleton.names, r.skeleton.parents, offsets, rot, trans,
+                  res.frame_time, moving=moving, tips=res.tips, quiet=quiet)
         return
     if low.endswith((".glb", ".gltf")):
         import importlib.util
