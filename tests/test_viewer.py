@@ -415,12 +415,12 @@ def test_close_releases_the_renderer_context_and_window(xvfb):
     assert xvfb.xdotool("search", "--name", "gpuskin-close-test").strip()
     v.close()
     left = v.leftover_gl_objects
-    # Everything is gone before the context goes, except what Mesa itself still
-    # references after glDeleteProgram: the current program and the last one
-    # drawn with (they end with the context).
+    # Everything is gone before the context goes. The current program is unbound first
+    # (a deleted program lives on while current); Mesa's derived draw state still holds
+    # the last one drawn with until the next draw or the context's end: at most that one.
     assert {k: n for k, n in left.items() if k != "programs"} == {
         "buffers": 0, "textures": 0, "vertex_arrays": 0, "framebuffers": 0, "renderbuffers": 0}
-    assert left["programs"] <= 2
+    assert left["programs"] <= 1
     assert v.ctx is None and v.renderer is None and v.window is None
     done = subprocess.run(["xdotool", "search", "--name", "gpuskin-close-test"],
                           env=xvfb.env(), capture_output=True, text=True)
@@ -463,19 +463,23 @@ def _view(xvfb, *args, **kw) -> subprocess.Popen:
     )
 
 
-def _read_line_with(proc: subprocess.Popen, text: str, timeout: float) -> str:
-    """Read ``proc``'s stdout up to and including the first line containing ``text``."""
+def _read_line_with(proc: subprocess.Popen, text: str, timeout: float,
+                    stream: str = "stdout") -> str:
+    """Read ``proc``'s stdout (or ``stream``) up to and including the first line
+    containing ``text``."""
     import selectors
+
+    pipe = getattr(proc, stream)
 
     seen = ""
     deadline = time.monotonic() + timeout
     with selectors.DefaultSelector() as sel:
-        sel.register(proc.stdout, selectors.EVENT_READ)
+        sel.register(pipe, selectors.EVENT_READ)
         while text not in seen:
             if time.monotonic() > deadline or proc.poll() is not None:
                 raise AssertionError(f"no {text!r} from gpuskin view; stdout so far: {seen!r}")
             if sel.select(timeout=0.1):
-                seen += proc.stdout.readline()
+                seen += pipe.readline()
     return seen
 
 
@@ -489,22 +493,23 @@ def test_gpuskin_view_plays_a_bvh_alone_driven_through_the_x_server(xvfb, data_d
                            timeout=60).split()[0]
         xvfb.xdotool("windowfocus", "--sync", wid)
         xvfb.xdotool("key", "s")
-        wrote = _read_line_with(proc, "wrote ", timeout=60)  # printed once the PNG is saved
+        # printed once the PNG is saved; with --report on stderr: stdout is the JSON alone
+        wrote = _read_line_with(proc, "wrote ", timeout=60, stream="stderr")
         xvfb.xdotool("key", "Escape")
         out, err = proc.communicate(timeout=60)
-        out = wrote + out
+        err = wrote + err
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
     assert proc.returncode == 0, err
-    report = json.loads(out[out.index("{"):])
+    report = json.loads(out)  # all of stdout: the help and "wrote" lines are on stderr
     assert report["frames"] > 0 and report["gl_error"] == "GL_NO_ERROR"
     assert report["gl_objects"] == report["gl_objects_start"]
     left = report["gl_objects_left_at_close"]
     assert all(n == 0 for k, n in left.items() if k != "programs")
     (shot,) = tmp_path.glob("*.png")
-    assert f"wrote {shot}" in out
+    assert f"wrote {shot}" in err
     image = np.asarray(Image.open(shot).convert("RGB"))
     assert image.shape == (240, 320, 3)
     assert len(np.unique(image.reshape(-1, 3), axis=0)) > 50  # the bone mesh, shaded

@@ -344,3 +344,14 @@ def test_fps_meter_counts_frames_over_its_window():
         updates += meter.tick()
     assert meter.fps == pytest.approx(30, rel=1e-6)
     assert updates >= 3  # one per half second of the two seconds, give or take rounding
+
+
+def test_after_the_rest_pose_the_first_space_plays():
+    """P while playing holds the rest pose as a pause; Space then plays (leaving it)."""
+    c, s, _ = make()
+    assert not s.paused
+    c.key("p")
+    assert s.paused and list(s.requests) == [Request.REST_POSE]
+    s.requests.clear()
+    c.key("space")
+    assert not s.paused and list(s.requests) == [Request.PLAY]

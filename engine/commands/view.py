@@ -63,7 +63,9 @@ def run(args: argparse.Namespace) -> int:
     scene = scene_from_args(args)
     print("gpuskin view: H lists the keys", file=sys.stderr)
     with Viewer(scene, size=args.size, title="gpuskin view", fps_limit=args.fps_limit,
-                screenshot_dir=args.screenshot_dir, out=sys.stdout, lod=args.lod == "on",
+                screenshot_dir=args.screenshot_dir,
+                out=sys.stderr if args.report else sys.stdout,  # --report: stdout is JSON
+                lod=args.lod == "on",
                 dynamic_resolution=args.dynamic_resolution) as viewer:
         viewer.run(args.frames, max_seconds=args.seconds)
         report = viewer.report()

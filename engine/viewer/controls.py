@@ -225,6 +225,8 @@ class Controls:
         elif name == "r":
             s.requests.append(Request.REWIND)
         elif name in ("p", "0"):
+            # The rest pose is held as a pause, so the next Space plays (leaving it).
+            s.paused = True
             s.requests.append(Request.REST_POSE)
         elif name == "tab":
             s.requests.append(Request.NEXT_ANIMATION_CROSSFADE if shift else Request.NEXT_ANIMATION)

@@ -86,6 +86,19 @@ def live_gl_objects(
     return counts
 
 
+_USE_PROGRAM = ctypes.CFUNCTYPE(None, ctypes.c_uint)
+
+
+def unbind_program(get_proc_address: Callable[[str], Any]) -> None:
+    """``glUseProgram(0)``: a deleted program stays alive while it is current (moderngl
+    binds its programs and never unbinds them), so before counting what is left at
+    close, nothing is."""
+    address = get_proc_address("glUseProgram")
+    address = getattr(address, "value", address)
+    if address:
+        _USE_PROGRAM(address)(0)
+
+
 def resident_memory() -> int:
     """This process's resident set size in bytes (Linux ``/proc``; 0 elsewhere)."""
     try:

@@ -267,6 +267,15 @@ class Viewer:
         context just before it went is kept in :attr:`leftover_gl_objects`
         (zeros when nothing leaked, except up to two ``programs`` that Mesa
         still references from context state)."""
+        if self._ctx is not None:
+            # moderngl binds programs and never unbinds them, and a deleted program lives
+            # on while it is current: unbound first, every program goes with its release.
+            from engine.viewer.diagnostics import unbind_program
+
+            try:
+                unbind_program(glfw.get_proc_address)
+            except Exception as exc:  # never block a clean close
+                log.debug("cannot unbind the program at close: %s", exc)
         if self._overlay is not None:
             self._overlay.release()
             self._overlay = None
