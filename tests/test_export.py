@@ -167,3 +167,33 @@ def test_bad_input_to_export_is_one_line(tmp_path, capsys) -> None:
     err = capsys.readouterr().err
     assert "glTF 1.0 is not supported" in err and err.count("\n") == 1
     assert not (tmp_path / "o.glb").exists()
+
+
+@pytest.mark.parametrize("name", ["huesitos.fbx", "animation_with_skeleton.fbx"])
+def test_an_fbx_export_keeps_its_skin_and_clip(tmp_path, name) -> None:
+    """An FBX through the neutral model: the glTF reopens with the posed vertices of the
+    FBX asset, sampled by the asset model at the same times."""
+    from engine.asset.sample import skin_matrices
+    from engine.formats.gltf import load_gltf
+    from engine.formats.registry import load
+
+    src = DATA / "fbx" / name
+    out = tmp_path / "fbx.glb"
+    export([str(src)], out)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        asset = load(src)
+        back = load_gltf(out)
+    [mesh] = asset.meshes
+    clip = asset.clips[0]
+    order = part_order(mesh.model)
+    for t in np.linspace(clip.start, clip.end, 5):
+        pal = skin_matrices(asset.skeletons[0], mesh.skin_joints, mesh.inverse_bind,
+                            clip.sample(asset.skeletons[0], float(t)))
+        m = np.einsum("vk,vkij->vij", mesh.weights.astype(np.float64), pal[mesh.joints])
+        want = (np.einsum("vij,vj->vi", m[:, :3, :3], mesh.model.positions) + m[:, :3, 3])
+        got_m = back.skin_matrices(back.clips[0], float(t))
+        gm = np.einsum("vk,vkij->vij", back.weights.astype(np.float64), got_m[back.joints])
+        got = np.einsum("vij,vj->vi", gm[:, :3, :3], back.model.positions) + gm[:, :3, 3]
+        size = np.ptp(want, axis=0).max()
+        assert np.abs(got - want[order]).max() <= 1e-5 * size, t

@@ -1,9 +1,9 @@
 """Export: a scene, or one glTF file, as the neutral asset model that
 :func:`engine.formats.gltf_write.write_gltf` writes (``gpuskin export``).
 
-* One glTF file on its own is taken from the neutral asset model
-  (:func:`engine.formats.gltf.load_gltf_asset`): its node tree, skin, clips (keys as
-  they are), morph targets and materials.
+* One glTF or FBX file on its own is taken from the neutral asset model
+  (:func:`engine.formats.registry.load`): its node tree, skin, clips (keys as they
+  are), morph targets and materials.
 * Anything else gpuskin plays (OBJ + BVH, a scene ``.toml``, a glTF with BVH motions
   retargeted onto it) is taken from the scene (:func:`scene_asset`): each character is
   a skeleton under a root joint that holds its placement, a skin (an OBJ's rigid groups
@@ -160,14 +160,16 @@ def export_asset(files: Sequence[str | os.PathLike[str]], *, unit_scale: float |
                  spacing: float | None = None, skin: str | None = None) -> Asset:
     """The asset ``gpuskin export`` writes for ``files`` (and the scene options of
     :func:`engine.pipeline.files.scene_from_files`)."""
+    from engine.pipeline.files import kind_of
+
     files = [os.fspath(f) for f in files]
-    if (len(files) == 1 and files[0].lower().endswith((".gltf", ".glb"))
-            and skin in (None, "smooth")):
+    if len(files) == 1 and kind_of(files[0]) == "asset" and skin in (None, "smooth"):
+        # one skinned file (glTF, FBX): its own tree, skins, clips and morph targets
         if not Path(files[0]).exists():
             raise GpuskinError(f"{files[0]}: no such file")
-        from engine.formats.gltf import load_gltf_asset
+        from engine.formats.registry import load
 
-        return load_gltf_asset(files[0])
+        return load(files[0])
     from engine.pipeline.files import scene_from_files
 
     scene = scene_from_files(files, unit_scale=unit_scale, spacing=spacing, skin=skin)
