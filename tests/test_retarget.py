@@ -385,14 +385,31 @@ def test_cli_unmatchable_clip_one_line_nothing_written(tmp_path, capsys):
     assert not out.exists() and not list(tmp_path.glob(".*partial*"))
 
 
-def test_cli_glb_output_refused_clearly(tmp_path, capsys):
+def test_cli_glb_output_carries_the_target_skin_and_the_clip(tmp_path, capsys):
+    """``-o out.glb``: the target's skin with the retargeted clip, which plays back (read
+    by the glTF reader) in the pose the report measured."""
+    from engine.asset.sample import sample
+
     out = tmp_path / "out.glb"
-    assert main(["retarget", str(CMU), "--to", str(FIGURE), "-o", str(out)]) == 2
-    err = capsys.readouterr().err
-    assert "glTF" in err and ".bvh" in err and not out.exists()
+    assert main(["retarget", str(CMU), "--to", str(FIGURE), "-o", str(out)]) == 0
+    capsys.readouterr()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        back = load(out)
+        res = rt.retarget_files(str(CMU), str(FIGURE)).result
+    assert len(back.meshes) == 1 and back.meshes[0].kind == "skin" and len(back.clips) == 1
+    sk = back.skeletons[back.clips[0].skeleton]
+    t = res.times[[0, 700, 2000]]
+    pose = sample(back.clips[0], sk, t)
+    got = rt.forward(sk, to_matrices(pose.rotation), pose.translation)[1]
+    want = _world(res)[[0, 700, 2000]]
+    names = [sk.names.index(n) for n in res.skeleton.names if n in sk.names]
+    mine = [res.skeleton.names.index(n) for n in res.skeleton.names if n in sk.names]
+    assert len(names) >= 19
+    assert np.allclose(got[:, names], want[:, mine], atol=1e-4)
 
 
-def test_gltf_scene_plays_cmu_retargeted_and_check_has_the_figures(capsys):
+def test_gltf_scene_plays_cmu_retargeted_and_check_has_the_figures():
     """A glTF figure with a CMU clip: the scene plays the humanoid retarget, and the
     figures check prints come from it."""
     from engine.pipeline.files import scene_from_files
@@ -410,3 +427,15 @@ def test_check_prints_retarget_figures(capsys):
     assert main(["check", str(FIGURE), str(CMU), "--frames", "5", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["retarget"][0]["direction_error_deg"]["p95"] <= 2.0
+
+
+@pytest.mark.gl
+def test_newcomers_obj_with_cmu_passes_check(tmp_path, capsys):
+    """render, view and check build the same scene (scene_from_files): check's GPU and
+    CPU paths agree on the aligned character."""
+    from engine.demo import export_demo
+
+    export_demo(tmp_path)
+    assert main(["check", str(tmp_path / "alex.obj"), str(CMU), "--frames", "4",
+                 "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["ok"] is True

@@ -970,6 +970,7 @@ class FileResult:
     result: Retargeted
     tips: np.ndarray | None
     frame_time: float
+    target_path: str | None = None
 
 
 def retarget_files(src_path: str, target_path: str, *, map_path: str | None = None,
@@ -992,7 +993,7 @@ def retarget_files(src_path: str, target_path: str, *, map_path: str | None = No
     result = retarget(src, target, src_roles=src_roles, tgt_roles=tgt_roles, feet=feet,
                       correct_rest=correct_rest, target_metres=metres)
     dt = float(np.median(np.diff(src.times))) if src.num_frames > 1 else 1.0 / fps
-    return FileResult(result, tips, dt)
+    return FileResult(result, tips, dt, target_path)
 
 
 def bvh_frames(r: Retargeted) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -1054,11 +1055,25 @@ def write_result(path: str, res: FileResult, *, quiet: bool = False) -> None:
                   res.frame_time, moving=moving, tips=res.tips, quiet=quiet)
         return
     if low.endswith((".glb", ".gltf")):
-        import importlib.util
+        from engine.formats.gltf_write import write_gltf
+        from engine.formats.registry import load
 
-        if importlib.util.find_spec("engine.formats.gltf_write") is None:
-            raise GpuskinError(f"{path}: this build cannot write glTF (it has no glTF "
-                               "writer); write a .bvh of the target's skeleton instead")
-        raise GpuskinError(f"{path}: writing the retargeted clip into the target's glTF is "
-                           "not wired up yet; write a .bvh of the target's skeleton instead")
-    raise GpuskinError(f"{path}: the retargeted clip is written as .bvh (or .glb)")
+        if res.target_path is None:
+            raise GpuskinError(f"{path}: a glTF output needs the target's file")
+        target = load(res.target_path)
+        index = next((k for k, sk in enumerate(target.skeletons) if sk is r.skeleton), None)
+        if index is None:  # loaded again: the same skeleton by its joints
+            index = next(k for k, sk in enumerate(target.skeletons)
+                         if sk.names == r.skeleton.names)
+        clip = r.clip(_clip_name(r.source_name))
+        clip = Clip(clip.name, index, clip.tracks, clip.start, clip.end)
+        write_gltf(Asset(source=target.source, meshes=target.meshes,
+                         skeletons=target.skeletons, clips=[clip],
+                         meters_per_unit=target.meters_per_unit), path, quiet=quiet)
+        return
+    raise GpuskinError(f"{path}: the retargeted clip is written as .bvh, .glb or .gltf")
+
+
+def _clip_name(source: str) -> str:
+    base = source.replace("\\", "/").rsplit("/", 1)[-1]
+    return base.rsplit(".", 1)[0] if "." in base else base

@@ -24,8 +24,10 @@ def register(subparsers) -> None:
     p.add_argument("--to", required=True, metavar="TARGET", dest="target",
                    help="the skeleton to drive: a .bvh (e.g. the one an OBJ is bound to), "
                         ".gltf or .glb")
-    p.add_argument("-o", "--output", required=True, metavar="OUT.bvh",
-                   help="where to write the retargeted clip (.bvh)")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.bvh|OUT.glb",
+                   help="where to write the retargeted clip: .bvh (the target's skeleton, "
+                        "its rest pose as the zero pose) or .glb/.gltf (the target's file "
+                        "with the clip as its animation)")
     p.add_argument("--map", default=None, metavar="FILE",
                    help="a mapping file (TOML: [joints] target = source, [target] and "
                         "[source] role = joint)")
