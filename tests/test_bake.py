@@ -179,8 +179,10 @@ def test_obj_sequence_keeps_uvs_and_materials(tmp_path):
     assert main(["bake", str(src), str(DATA.parent / "bvh" / "mixamo_freebvh.bvh"),
                  "--unit-scale", "1", "--frames", "3:8:2", "-o", str(pattern)]) == 0
     names = sorted(p.name for p in (tmp_path / "spider").iterdir())
-    assert names == ["f.mtl", "f03.obj", "f05.obj", "f07.obj"]
     orig = load_obj(src)
+    textures = sorted({Path(orig.materials[p.material].map_kd).name for p in orig.parts
+                       if orig.materials[p.material].map_kd})
+    assert names == sorted(["f.mtl", "f03.obj", "f05.obj", "f07.obj", *textures])
     model = load_obj(tmp_path / "spider" / "f05.obj")
     textured = [m for m in model.materials.values() if m.map_kd]
     assert textured and all((Path(m.base_dir) / m.map_kd).is_file() for m in textured)

@@ -198,8 +198,9 @@ def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
 
 
 def _mtl(materials: dict[str, Material], folder: Path, final: Path) -> tuple[str, dict]:
-    """The MTL text of ``materials`` for an OBJ set that will live in ``final`` (texture
-    paths relative to it), and the embedded images to write beside it (name -> bytes)."""
+    """The MTL text of ``materials`` for an OBJ set that will live in ``final``, and the
+    textures to write beside it (file name -> bytes): embedded images, and copies of
+    external ones (loaders read an OBJ's textures from its own folder only)."""
     lines = ["# gpuskin bake\n"]
     images: dict[str, bytes] = {}
     for name, m in materials.items():
@@ -217,18 +218,31 @@ def _mtl(materials: dict[str, Material], folder: Path, final: Path) -> tuple[str
             images[file] = m.map_kd_image.data
             lines.append(f"map_Kd {file}\n")
         elif m.map_kd:
+            # copied into the set: an OBJ's textures are read from its own folder only
             tex = Path(m.map_kd.replace("\\", "/"))
             if not tex.is_absolute() and m.base_dir:
                 tex = Path(m.base_dir) / tex
-            rel = os.path.relpath(os.path.abspath(tex), os.path.abspath(final))
-            lines.append(f"map_Kd {rel.replace(os.sep, '/')}\n")
+            file = "".join(c if c.isalnum() or c in "-_." else "_" for c in tex.name)
+            if file not in images:
+                try:
+                    images[file] = tex.read_bytes()
+                except OSError:
+                    import warnings
+
+                    from engine.formats.errors import LoadWarning
+
+                    warnings.warn(f"{m.name}: texture {tex.name} cannot be read; the OBJ "
+                                  "sequence's material has no map_Kd", LoadWarning,
+                                  stacklevel=3)
+                    continue
+            lines.append(f"map_Kd {file}\n")
     return "".join(lines), images
 
 
 def write_obj_sequence(pattern: str, arrays: dict[str, np.ndarray]) -> list[Path]:
     """One OBJ a frame (``v``, ``vt``, ``vn``, ``mtllib``, ``usemtl`` a part,
     ``f v/vt/vn``), named by ``pattern % source_frame``, with one MTL beside them
-    (``<name>.mtl``, textures referred to where they are, embedded ones written beside).
+    (``<name>.mtl``) and its textures copied beside them (embedded ones written out).
 
     Written as a set: every file goes into a temporary folder first. Where the target
     folder does not exist yet, that folder is renamed to it, so the whole set appears at
