@@ -69,6 +69,14 @@ def check_fps(fps: float, option: str = "--fps") -> float:
     return float(fps)
 
 
+def _check_bake_memory(frames: int, vertices: int) -> None:
+    """The baked arrays (frames x vertices x 24 bytes) against the memory limit."""
+    from engine.pipeline.limits import BAKE_BYTES_PER_VERTEX, check_memory
+
+    check_memory("--frames", f"{frames} frames of {vertices} vertices",
+                 float(frames) * vertices * BAKE_BYTES_PER_VERTEX)
+
+
 def bake_files(files: Sequence[str | os.PathLike[str]], frames: Sequence[int], *,
                fps: float = 30.0, skin: str | None = None, unit_scale: float | str = "auto",
                spacing: float | None = None, model: Any = None) -> dict[str, np.ndarray]:
@@ -163,6 +171,7 @@ def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
     p = int(mesh.skin_joints.shape[0])
     a, b, step = frames
     wanted = list(range(a, b, step))
+    _check_bake_memory(len(wanted), model.num_vertices)
     times = np.array(wanted, np.float64) * ch.player.track.frame_time
     pal = np.empty((len(wanted), p + 1, 4, 4), np.float32)
     morph_weights = []
@@ -213,8 +222,9 @@ def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
 
 
 def _mtl(materials: dict[str, Material], folder: Path, final: Path) -> tuple[str, dict]:
-    """The MTL text of ``materials`` for an OBJ set that will live in ``final`` (texture
-    paths relative to it), and the embedded images to write beside it (name -> bytes)."""
+    """The MTL text of ``materials`` for an OBJ set that will live in ``final``, and the
+    textures to write beside it (file name -> bytes): embedded images, and copies of
+    external ones (loaders read an OBJ's textures from its own folder only)."""
     lines = ["# gpuskin bake\n"]
     images: dict[str, bytes] = {}
     for name, m in materials.items():
@@ -232,18 +242,31 @@ def _mtl(materials: dict[str, Material], folder: Path, final: Path) -> tuple[str
             images[file] = m.map_kd_image.data
             lines.append(f"map_Kd {file}\n")
         elif m.map_kd:
+            # copied into the set: an OBJ's textures are read from its own folder only
             tex = Path(m.map_kd.replace("\\", "/"))
             if not tex.is_absolute() and m.base_dir:
                 tex = Path(m.base_dir) / tex
-            rel = os.path.relpath(os.path.abspath(tex), os.path.abspath(final))
-            lines.append(f"map_Kd {rel.replace(os.sep, '/')}\n")
+            file = "".join(c if c.isalnum() or c in "-_." else "_" for c in tex.name)
+            if file not in images:
+                try:
+                    images[file] = tex.read_bytes()
+                except OSError:
+                    import warnings
+
+                    from engine.formats.errors import LoadWarning
+
+                    warnings.warn(f"{m.name}: texture {tex.name} cannot be read; the OBJ "
+                                  "sequence's material has no map_Kd", LoadWarning,
+                                  stacklevel=3)
+                    continue
+            lines.append(f"map_Kd {file}\n")
     return "".join(lines), images
 
 
 def write_obj_sequence(pattern: str, arrays: dict[str, np.ndarray]) -> list[Path]:
     """One OBJ a frame (``v``, ``vt``, ``vn``, ``mtllib``, ``usemtl`` a part,
     ``f v/vt/vn``), named by ``pattern % source_frame``, with one MTL beside them
-    (``<name>.mtl``, textures referred to where they are, embedded ones written beside).
+    (``<name>.mtl``) and its textures copied beside them (embedded ones written out).
 
     Written as a set: every file goes into a temporary folder first. Where the target
     folder does not exist yet, that folder is renamed to it, so the whole set appears at
@@ -370,7 +393,8 @@ def bake_scene(scene: Scene, frames: tuple[int, int, int],
             base += lay.num_vertices
             n_tris += lay.num_triangles
     a, stop, step = frames
-    wanted = list(range(a, stop, step))
+    wanted = range(a, stop, step)
+    _check_bake_memory(len(wanted), base)
     ft = min(ch.player.motion.frame_time for ch in scene.characters)
     positions = np.empty((len(wanted), base, 3), np.float32)
     normals = np.empty_like(positions)
