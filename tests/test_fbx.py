@@ -275,3 +275,17 @@ def test_loader_never_imports_ufbx_in_this_process():
                          cwd=str(Path(__file__).parent.parent), check=True,
                          env=dict(os.environ, PYTHONPATH=str(Path(__file__).parent.parent)))
     assert got.stdout.strip() == "False"
+
+
+@pytest.mark.parametrize("field,what", [("Vertices", "mesh 'Body' vertices"),
+                                        ("KeyValueFloat", "stack 'Walk' keys"),
+                                        ("Transform", "cluster 'mixamorig:Hips'")])
+def test_numbers_that_are_not_finite_are_refused(tmp_path, field, what):
+    text = build()
+    at = text.index("a: ", text.index(f"{field}: *")) + 3
+    path = tmp_path / "inf.fbx"
+    path.write_text(text[:at] + "1e999" + text[text.index(",", at):], encoding="utf-8")
+    with pytest.raises(FbxError) as info:
+        load_fbx(path)
+    assert str(info.value) == (f"{path}: {what}: numbers must be finite and within 1e+09 "
+                               "in magnitude")

@@ -46,6 +46,7 @@ import numpy as np
 from engine.asset import Asset, Clip, JointTrack, MorphTargets, Skeleton, SkinnedMesh, quat
 from engine.formats.errors import LoadWarning, ParseError
 from engine.formats.geometry import triangulate
+from engine.formats.gltf import VALUE_LIMIT
 from engine.formats.model import (
     CLAMP_TO_EDGE,
     DEFAULT_MATERIAL_NAME,
@@ -139,6 +140,15 @@ def _reason(text: str) -> str:
     return "not a readable FBX file: " + text[0].lower() + text[1:]
 
 
+def _finite(source: str, what: str, a: np.ndarray) -> np.ndarray:
+    """``a``, refused (FbxError) if a number is not finite or beyond VALUE_LIMIT in
+    magnitude (as the glTF and BVH readers refuse them): no pose of it may overflow."""
+    if a.size and not (np.isfinite(a).all() and np.abs(a).max() <= VALUE_LIMIT):
+        raise FbxError(source, f"{what}: numbers must be finite and within "
+                               f"{VALUE_LIMIT:g} in magnitude")
+    return a
+
+
 # ------------------------------------------------------------------ the skeleton
 
 
@@ -169,7 +179,11 @@ def _skeleton(head: dict[str, Any], source: str) -> tuple[Skeleton, np.ndarray]:
     raw = [str(nodes[i]["name"]) or f"node{i}" for i in order]
     seen = Counter(raw)
     names = tuple(nm if seen[nm] == 1 else f"{nm}#{i}" for nm, i in zip(raw, order, strict=True))
-    local = np.array([nodes[i]["local"] for i in order], np.float64).reshape(-1, 10)
+    local = _finite(source, "node transforms",
+                    np.array([nodes[i]["local"] for i in order], np.float64).reshape(-1, 10))
+    for i in order:
+        _finite(source, f"node {nodes[i]['name']!r}",
+                np.array(nodes[i]["node_to_world"] + nodes[i]["geometry_to_node"]))
     skeleton = Skeleton(names=names, parents=parents, translation=local[:, 0:3],
                         rotation=quat.normalize(local[:, 3:7]), scale=local[:, 7:10],
                         source=source)
@@ -303,7 +317,8 @@ class _Builder:
     def add(self, mesh: dict[str, Any], node: int, arrays: dict[str, np.ndarray],
             head: dict[str, Any]) -> None:
         nodes = head["nodes"]
-        verts = arrays[mesh["vertices"]]
+        what = f"mesh {mesh['name']!r}"
+        verts = _finite(self.source, f"{what} vertices", arrays[mesh["vertices"]])
         vi = arrays[mesh["vertex_indices"]].astype(np.int64)
         faces = arrays[mesh["faces"]]
         if verts.shape[0] == 0 or faces.shape[0] == 0:
@@ -320,12 +335,12 @@ class _Builder:
                           stacklevel=3)
         if mesh["normals"] is not None:
             nvals, nidx = arrays[mesh["normals"][0]], arrays[mesh["normals"][1]]
-            corner_n = nvals[nidx.astype(np.int64)]
+            corner_n = _finite(self.source, f"{what} normals", nvals)[nidx.astype(np.int64)]
         else:
             corner_n = np.zeros((vi.shape[0], 3))
         if mesh["uvs"] is not None:
             uvals, uidx = arrays[mesh["uvs"][0]], arrays[mesh["uvs"][1]]
-            corner_uv = uvals[uidx.astype(np.int64)]
+            corner_uv = _finite(self.source, f"{what} uvs", uvals)[uidx.astype(np.int64)]
         else:
             corner_uv = np.zeros((vi.shape[0], 2))
         used = np.unique(corners.ravel())
@@ -393,8 +408,9 @@ class _Builder:
                 w = arrays[c["weights"]]
                 if v.shape != w.shape:
                     continue
-                e = self.entry(int(self.joint_of[c["bone"]]),
-                               _matrix(c["geometry_to_bone"]) @ from_world)
+                bind = _finite(self.source, f"cluster {c['name']!r}",
+                               _matrix(c["geometry_to_bone"]))
+                e = self.entry(int(self.joint_of[c["bone"]]), bind @ from_world)
                 cv.append(v)
                 cw.append(w)
                 ce.append(np.full(v.shape[0], e, np.int64))
@@ -448,9 +464,10 @@ class _Builder:
                 dense_n = np.zeros((npoints, 3)) if k["normals"] is not None else None
                 v = arrays[k["vertices"]].astype(np.int64)
                 inside = v < npoints
-                dense[v[inside]] = arrays[k["positions"]][inside]
+                what = f"blend shape channel {ch['name']!r}"
+                dense[v[inside]] = _finite(self.source, what, arrays[k["positions"]])[inside]
                 if dense_n is not None:
-                    dense_n[v[inside]] = arrays[k["normals"]][inside]
+                    dense_n[v[inside]] = _finite(self.source, what, arrays[k["normals"]])[inside]
                 self.morph_names.append(f"{mesh['name']}.{ch['name']}" if mesh["name"]
                                         else str(ch["name"]))
                 self.morph_channels.append(int(ch["element"]))
@@ -521,19 +538,22 @@ def _unique_times(times: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np
 
 
 def _clips(head: dict[str, Any], arrays: dict[str, np.ndarray], joint_of: np.ndarray,
-           skeleton: Skeleton, morph_channels: list[int], morph_defaults: list[float]
-           ) -> list[Clip]:
+           skeleton: Skeleton, morph_channels: list[int], morph_defaults: list[float],
+           source: str) -> list[Clip]:
     rest = {"translation": skeleton.translation, "rotation": skeleton.rotation,
             "scale": skeleton.scale}
     clips = []
     for si, st in enumerate(head["stacks"]):
         tracks = []
-        lo, hi = float(st["time_begin"]), float(st["time_end"])
+        lo, hi = _finite(source, f"stack {st['name']!r} time span",
+                         np.array([st["time_begin"], st["time_end"]], np.float64)).tolist()
         for tr in st["tracks"]:
             j = int(joint_of[tr["node"]])
             if j < 0:
                 continue
-            times, values = _unique_times(arrays[tr["times"]], arrays[tr["values"]])
+            what = f"stack {st['name']!r} keys"
+            times, values = _unique_times(_finite(source, what, arrays[tr["times"]]),
+                                          _finite(source, what, arrays[tr["values"]]))
             if times.size == 0:
                 continue
             if times.size == 1 and np.allclose(values[0], rest[tr["path"]][j], atol=1e-9):
@@ -545,9 +565,11 @@ def _clips(head: dict[str, Any], arrays: dict[str, np.ndarray], joint_of: np.nda
         by_channel = {int(p["element"]): p for p in st["props"]}
         animated = [i for i, e in enumerate(morph_channels) if e in by_channel]
         if animated:
-            keyed = [_unique_times(arrays[by_channel[morph_channels[i]]["times"]],
-                                   arrays[by_channel[morph_channels[i]]["values"]])
-                     for i in animated]
+            what = f"stack {st['name']!r} blend shape keys"
+            keyed = [_unique_times(
+                _finite(source, what, arrays[by_channel[morph_channels[i]]["times"]]),
+                _finite(source, what, arrays[by_channel[morph_channels[i]]["values"]]))
+                for i in animated]
             times = np.unique(np.concatenate([t for t, _ in keyed]))
             w = np.tile(np.asarray(morph_defaults, np.float64), (times.size, 1))
             for i, (t, v) in zip(animated, keyed, strict=True):
@@ -607,7 +629,7 @@ def load_fbx(path: str | os.PathLike[str], *, memory: int | None = None,
             builder.add(mesh, node, arrays, head)
     mesh_out = builder.finish()
     clips = _clips(head, arrays, joint_of, skeleton, builder.morph_channels,
-                   builder.morph_defaults)
+                   builder.morph_defaults, p)
     log.info("%s: %s, %d nodes, %d vertices, %d clips", p, head["creator"],
              skeleton.num_joints, 0 if mesh_out is None else mesh_out.model.num_vertices,
              len(clips))

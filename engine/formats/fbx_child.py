@@ -202,7 +202,7 @@ def read(path: str, out: Out) -> dict[str, Any]:
             entry["blends"].append({"name": blend.name, "channels": channels})
         head["meshes"].append(entry)
 
-    fps = head["fps"] if head["fps"] > 0 else 30.0
+    fps = head["fps"] if 0.0 < head["fps"] <= 1000.0 else 30.0  # NaN and absurd rates too
     head["stacks"] = []
     for si, st in enumerate(items(pin(scene.anim_stacks))):
         anim = pin(st.anim)
