@@ -24,7 +24,7 @@ SEARCHED: dict[str, tuple[str, ...]] = {
     "check": _SCENES,
     "render": _SCENES,
     "bake": _SCENES,
-    "info": extensions("motion", "model", "materials"),
+    "info": extensions("motion", "model", "materials", "asset"),
 }
 #: With ``--model``, folders give motions only.
 MOTIONS = extensions("motion")
