@@ -289,3 +289,23 @@ def test_numbers_that_are_not_finite_are_refused(tmp_path, field, what):
         load_fbx(path)
     assert str(info.value) == (f"{path}: {what}: numbers must be finite and within 1e+09 "
                                "in magnitude")
+
+
+def _edit_node(text: str, node: str, prop: str) -> str:
+    """``text`` with the property line ``prop`` added to the Model ``node``."""
+    at = text.index(f'"Model::{node}"')
+    at = text.index("Properties70:  {", at) + len("Properties70:  {")
+    return text[:at] + f"\n\t\t\tP: {prop}" + text[at:]
+
+
+def test_scale_inheritance_trs_cannot_hold_is_a_warning(tmp_path):
+    """A non-uniformly scaled parent whose child does not inherit its scale (FBX's
+    InheritType 2, Maya's segment scale compensation): no local TRS gives the
+    child's world matrix, so the loader says it is posed approximately."""
+    text = _edit_node(build(), "mixamorig:Hips", '"Lcl Scaling", "Lcl Scaling", "", "A",2,1,1')
+    path = tmp_path / "inherit.fbx"
+    path.write_text(_edit_node(text, "mixamorig:Spine", '"InheritType", "enum", "", "",2'),
+                    encoding="utf-8")
+    with pytest.warns(LoadWarning, match=r"2 nodes \(first 'mixamorig:Spine'\) inherit their "
+                                         "parents' scale"):
+        load_fbx(path)

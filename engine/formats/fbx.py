@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from engine.asset import Asset, Clip, JointTrack, MorphTargets, Skeleton, SkinnedMesh, quat
+from engine.asset.sample import world_matrices
 from engine.formats.errors import LoadWarning, ParseError
 from engine.formats.geometry import triangulate
 from engine.formats.gltf import VALUE_LIMIT
@@ -124,6 +125,9 @@ def _run_child(path: str, memory: int, timeout: float) -> tuple[dict[str, Any],
     if "error" in head:
         if head.get("kind") == "memory":
             raise FbxError(path, f"the FBX reader ran out of memory (its cap: {memory >> 20} MiB)")
+        if head.get("kind") == "import":
+            raise FbxError(path, f"reading FBX needs the ufbx package ({head['error']}); "
+                                 "pip install ufbx")
         raise FbxError(path, _reason(str(head["error"])))
     arrays: dict[str, np.ndarray] = {}
     for name, code, shape, nbytes in head.pop("arrays"):
@@ -187,6 +191,16 @@ def _skeleton(head: dict[str, Any], source: str) -> tuple[Skeleton, np.ndarray]:
     skeleton = Skeleton(names=names, parents=parents, translation=local[:, 0:3],
                         rotation=quat.normalize(local[:, 3:7]), scale=local[:, 7:10],
                         source=source)
+    # A node that inherits its parent's scale otherwise than T·R·S down the tree
+    # (Maya's segment scale compensation, 3ds Max's non-uniform inheritance) has a
+    # world matrix its local TRS cannot give: say so, it is played approximately.
+    want = np.array([_matrix(nodes[i]["node_to_world"]) for i in order]).reshape(-1, 4, 4)
+    off = np.abs(world_matrices(skeleton) - want).max(axis=(1, 2)) if order else np.zeros(0)
+    bad = np.flatnonzero(off > 1e-6 * max(1.0, float(np.abs(want[:, :3, 3]).max(initial=0))))
+    if bad.size:
+        warnings.warn(f"{source}: {bad.size} nodes (first {names[int(bad[0])]!r}) inherit "
+                      "their parents' scale in a way one translation, rotation and scale "
+                      "cannot hold; they are posed approximately", LoadWarning, stacklevel=3)
     return skeleton, joint_of
 
 

@@ -274,6 +274,8 @@ def main(argv: list[str]) -> None:
         head = read(path, out)
     except MemoryError:
         head, out = {"error": "out of memory", "kind": "memory"}, Out()
+    except ImportError as exc:
+        head, out = {"error": f"{exc}", "kind": "import"}, Out()
     except Exception as exc:  # noqa: BLE001 - ufbx's errors and any binding error alike
         import ufbx
 
