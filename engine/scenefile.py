@@ -239,7 +239,7 @@ class SceneSpec:
                 if not os.path.isfile(path):
                     raise self._error((table, name), f"{table}.{name}: {short(rel)}: "
                                       f"{_not_a_file(path)}")
-                with referenced_file(path):  # its text is never quoted
+                with referenced_file(path, self.base_dir):  # outside: never quoted
                     out[name] = loader(path)
         return models, motions
 

@@ -68,6 +68,19 @@ def _seeds(tmp: Path) -> dict[str, tuple[Path, bytes]]:
         b'rotation = [0.0, 90.0, 0.0]\nscale = 2.0\nunit_scale = 0.01\nspeed = 1.5\n'
         b'mode = "pingpong"\n[instance.mapping]\n"leg1" = "LeftUpLeg"\n'
         b'[[static]]\nmodel = "spider"\nposition = [0.0, 0.0, 0.0]\n'))
+    # glTF with an external buffer and an image URI: the mutations reach the paths
+    # (confined to the folder), the buffer and image reading and the error lines.
+    gl = tmp / "gltf"
+    gl.mkdir()
+    shutil.copy(DATA / "gltf" / "RiggedSimple0.bin", gl)
+    doc = json.loads((DATA / "gltf" / "RiggedSimple.gltf").read_text())
+    doc.setdefault("images", []).append({"uri": "skin.png"})
+    doc.setdefault("textures", []).append({"source": len(doc["images"]) - 1})
+    for m in doc.get("materials", []):
+        m.setdefault("pbrMetallicRoughness", {})["baseColorTexture"] = {
+            "index": len(doc["textures"]) - 1}
+    shutil.copy(DATA / "accepted" / "red.png", gl / "skin.png")
+    out["RiggedSimple.gltf"] = (gl, json.dumps(doc, indent=1).encode())
     return out
 
 
@@ -113,7 +126,7 @@ def _cap() -> None:
 
 
 SEED_NAMES = ["spider.obj", "spider.mtl", "cornell_box.obj", "cornell_box.mtl",
-              "cmu_01_01.bvh", "mixamo_freebvh.bvh", "scene.toml"]
+              "cmu_01_01.bvh", "mixamo_freebvh.bvh", "scene.toml", "RiggedSimple.gltf"]
 
 
 @pytest.mark.parametrize("seed_name", SEED_NAMES)
@@ -156,3 +169,5 @@ def test_mutated_real_files_end_in_a_result_or_one_error_line(tmp_path, seed_nam
                 f"{path}: {r['stderr']!r}")
             lines = lines[:-1]
         assert all(line.startswith("warning: ") for line in lines), f"{path}: {lines}"
+        # A message quotes at most a short token of the file (and two paths).
+        assert all(len(line) <= 2 * len(path) + 400 for line in lines), f"{path}: {lines}"

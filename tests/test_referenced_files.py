@@ -151,7 +151,7 @@ def test_map_kd_outside_the_folder_is_refused(tmp_path):
         model = load_obj(d / "m.obj")
     assert model.materials["a"].map_kd is None
     assert [str(w.message) for w in got] == [
-        f"{d / 'm.mtl'}: material (...): texture refused: it is outside the asset's folder (an "
+        f"{d / 'm.mtl'}: material 'a': texture refused: it is outside the asset's folder (an "
         "absolute path, a .. or a symlink out of it); only files inside it are read "
         "(allow_outside=True, or --allow-outside-paths, reads others); drawing it in its "
         "colour"]
@@ -186,6 +186,13 @@ def test_scene_paths_stay_in_the_scene_folder_under_batch(tmp_path, data_dir):
         load_scene(scene)
     with confine_scene_paths(), allow_outside_paths():
         assert load_scene(scene).characters
+
+
+def test_a_library_inside_the_folder_is_quoted_as_usual(tmp_path):
+    (tmp_path / "m.mtl").write_text("newmtl a\nKd 1 0 0\nmap_Kd gone.png\n")
+    (tmp_path / "m.obj").write_text("mtllib m.mtl\nusemtl a\n" + SQUARE)
+    with pytest.warns(LoadWarning, match="material 'a': texture 'gone.png' not found"):
+        load_obj(tmp_path / "m.obj")
 
 
 def test_redact_keeps_the_kind_of_problem():
@@ -308,3 +315,26 @@ def test_a_decompression_bomb_is_one_gpuskin_warning(tmp_path, monkeypatch):
     monkeypatch.setattr(Image, "MAX_IMAGE_PIXELS", 50)  # twice over: refused
     with pytest.raises(ValueError, match="DecompressionBombError"):
         decode_image(str(tmp_path / "big.png"))
+
+
+def test_messages_quote_at_most_a_short_token(tmp_path, capsys):
+    (tmp_path / "v.obj").write_text("v 1 2 " + "Y" * 5000 + "\n")
+    (tmp_path / "k.mtl").write_text("newmtl a\n" + "K" * 5000 + " 1 1 1\n")
+    (tmp_path / "u.obj").write_text("usemtl " + "Z" * 5000 + "\n" + SQUARE)
+    assert main(["info", str(tmp_path / "v.obj")]) == 2
+    err = capsys.readouterr().err
+    assert err == f"{tmp_path / 'v.obj'}:1: v: '{'Y' * 61}...' is not a number\n"
+    for name in ("k.mtl", "u.obj"):
+        assert main(["info", str(tmp_path / name)]) == 0
+        (warning,) = [w for w in capsys.readouterr().err.splitlines() if w.startswith("warning")]
+        assert len(warning) < len(str(tmp_path)) + 170 and "...'" in warning
+
+
+def test_batch_info_on_a_fifo_input_does_not_block(tmp_path):
+    from engine.batch import tasks
+
+    fifo = tmp_path / "f.gltf"
+    os.mkfifo(fifo)
+    r = tasks.execute("info", str(fifo), None, {})
+    assert r["status"] == "error"
+    assert r["message"] == f"{fifo}:1: not a regular file (a FIFO); refusing to read it"

@@ -20,6 +20,23 @@ def one_line(text: str) -> str:
                        else f"\\u{ord(m.group()):04x}", text)
 
 
+#: The most characters of a file's text a message quotes: a longer quoted token is cut.
+QUOTE_LIMIT = 64
+#: A quoted token: '...' or "..." (as repr writes them), not an apostrophe in a word.
+QUOTED = re.compile(r"""(?<!\w)(?:'(?:[^'\\\n]|\\.)*'|"(?:[^"\\\n]|\\.)*")(?!\w)""")
+
+
+def short_quotes(message: str, limit: int = QUOTE_LIMIT) -> str:
+    """``message`` with every quoted token longer than ``limit`` characters cut to
+    ``limit`` (ending ``...``): a message quotes at most a short token of a file."""
+    def cut(m: re.Match[str]) -> str:
+        tok = m.group()
+        if len(tok) - 2 <= limit:
+            return tok
+        return tok[0] + tok[1:limit - 2] + "..." + tok[-1]
+    return QUOTED.sub(cut, message)
+
+
 class GpuskinError(Exception):
     """An error whose message is meant for the user as it is (the CLI prints it
     as one line and exits 2, with no traceback)."""
@@ -38,7 +55,7 @@ class ParseError(GpuskinError, ValueError):
     def __init__(self, source: str, line: int, message: str) -> None:
         self.source = str(source)
         self.line = int(line)
-        self.message = one_line(message)
+        self.message = one_line(short_quotes(message))
         super().__init__(f"{self.source}:{self.line}: {self.message}")
 
     def __reduce__(self):  # keep pickling (multiprocessing, pytest-xdist) working
@@ -49,5 +66,11 @@ class LoadWarning(UserWarning):
     """A non-fatal problem in an input file (missing texture, unknown statement...).
 
     Warnings go through :mod:`warnings` (so tests and users can filter them) and
-    loading goes on.
+    loading goes on. A quoted token of the file longer than :data:`QUOTE_LIMIT`
+    characters is cut (:func:`short_quotes`).
     """
+
+    def __init__(self, *args: object) -> None:
+        if args and isinstance(args[0], str):
+            args = (short_quotes(args[0]), *args[1:])
+        super().__init__(*args)

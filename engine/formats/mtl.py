@@ -413,7 +413,7 @@ def check_textures(materials: dict[str, Material], source: str,
             continue
         _REPORTED_MISSING.add(path)
         warnings.warn(f"{source}: material '{mat.name}': texture '{mat.map_kd}' "
-                      f"not found at '{path}'", LoadWarning, stacklevel=3)
+                      f"not found (in {os.path.dirname(path)})", LoadWarning, stacklevel=3)
     if moved:
         was, now, where = moved[0]
         n = "1 texture is" if len(moved) == 1 else f"{len(moved)} textures are"

@@ -25,7 +25,7 @@ import stat
 import warnings
 from collections.abc import Iterator
 
-from engine.formats.errors import LoadWarning, ParseError
+from engine.formats.errors import QUOTED, LoadWarning, ParseError
 
 __all__ = [
     "INT",
@@ -119,6 +119,13 @@ class OutsideFolder(ValueError):
     message is the short reason (it quotes nothing of the reference)."""
 
 
+def inside(folder: str, path: str) -> bool:
+    """Whether ``path``, ``..`` and symlinks resolved, is ``folder`` or below it."""
+    root = os.path.realpath(folder)
+    real = os.path.realpath(path)
+    return real == root or real.startswith(root.rstrip(os.sep) + os.sep)
+
+
 def confine(folder: str, path: str, allow_outside: bool | None = None) -> str:
     """``path`` (a file named inside an asset, already joined to ``folder`` where it
     was relative) if it is inside ``folder``; OutsideFolder otherwise.
@@ -131,9 +138,7 @@ def confine(folder: str, path: str, allow_outside: bool | None = None) -> str:
     """
     if outside_allowed(allow_outside):
         return path
-    root = os.path.realpath(folder)
-    real = os.path.realpath(path)
-    if real == root or real.startswith(root.rstrip(os.sep) + os.sep):
+    if inside(folder, path):
         return path
     raise OutsideFolder("it is outside the asset's folder (an absolute path, a .. or a "
                         "symlink out of it); only files inside it are read (allow_outside="
@@ -141,8 +146,8 @@ def confine(folder: str, path: str, allow_outside: bool | None = None) -> str:
 
 
 #: The most characters of a foreign file a message quotes (:func:`short`).
-QUOTE_LIMIT = 40
-_QUOTED = re.compile(r"'(?:[^'\\]|\\.)*'" + r'|"(?:[^"\\]|\\.)*"')
+QUOTE_LIMIT = 64
+_QUOTED = QUOTED
 
 
 def short(text: str, limit: int = QUOTE_LIMIT) -> str:
@@ -349,12 +354,19 @@ REFERENCED_WARNINGS = 3
 
 
 @contextlib.contextmanager
-def referenced_file(path: str) -> Iterator[None]:
+def referenced_file(path: str, folder: str) -> Iterator[None]:
     """Read a file reached only through another file's reference (an OBJ's
-    ``mtllib``, a scene's models and motions) within this block: its errors and
-    warnings keep their place (``path:line``) and their kind but quote nothing of
-    it (:func:`redact`), and past :data:`REFERENCED_WARNINGS` warnings the rest are
-    one count. A reference to ``/etc/shadow`` thus cannot print it."""
+    ``mtllib``, a scene's models and motions) within this block.
+
+    A file inside the referencing file's ``folder`` is part of that asset: its
+    messages are as usual (short tokens). One outside it (read as an absolute path,
+    through ``..``, or where outside paths are allowed) may be anything, say
+    ``/etc/shadow``: its errors and warnings keep their place (``path:line``) and
+    their kind but quote nothing of it (:func:`redact`), and past
+    :data:`REFERENCED_WARNINGS` warnings the rest are one count."""
+    if inside(folder, path):
+        yield
+        return
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:

@@ -244,9 +244,10 @@ def _load_libraries(text: _Text, st: _State, base_dir: str) -> dict[str, Materia
                 continue
             if not os.path.isfile(path):
                 warnings.warn(f"{text.source}:{line}: material library '{short(name)}' not "
-                              f"found ({path})", LoadWarning, stacklevel=4)
+                              f"found (in {os.path.dirname(path)})", LoadWarning,
+                              stacklevel=4)
                 continue
-            with referenced_file(path):  # its text is never quoted
+            with referenced_file(path, base_dir):  # quoted only from inside the folder
                 mats = read_mtl(path)
                 check_textures(mats, path, obj_dir=base_dir)
             found.update(mats)
