@@ -1,9 +1,9 @@
 """Export: a scene, or one glTF file, as the neutral asset model that
 :func:`engine.formats.gltf_write.write_gltf` writes (``gpuskin export``).
 
-* One glTF file on its own is taken from the neutral asset model
-  (:func:`engine.formats.gltf.load_gltf_asset`): its node tree, skin, clips (keys as
-  they are), morph targets and materials.
+* One glTF or FBX file on its own is taken from the neutral asset model
+  (:func:`engine.formats.registry.load`): its node tree, skin, clips (keys as they
+  are), morph targets and materials.
 * Anything else gpuskin plays (OBJ + BVH, a scene ``.toml``, a glTF with BVH motions
   retargeted onto it) is taken from the scene (:func:`scene_asset`): each character is
   a skeleton under a root joint that holds its placement, a skin (an OBJ's rigid groups
@@ -98,13 +98,16 @@ def scene_asset(scene: Scene, name: str = "scene") -> Asset:
             label = ch.name or Path(batch.model.source).stem or f"character{b}"
             t0, r0, s0 = _placement_trs(np.asarray(ch.G, np.float64))
             q, t, s = track0.rest_local
+            nsk = track0.num_joints  # the skeleton's joints (a skin's palette may differ)
+            palette = (np.arange(nj) if track0.skin_joints is None
+                       else np.asarray(track0.skin_joints, np.int64))
             names = [f"{label}#{i}" if len(batch.characters) > 1 else label] + [
                 str(n) for n in motion.joint_names]
             parents = np.r_[-1, np.where(motion.parents >= 0, motion.parents + 1, 0)]
             sk = Skeleton(names=tuple(names), parents=parents,
                           translation=np.r_[[t0], t],
                           rotation=np.r_[[r0], q],
-                          scale=np.r_[[s0], np.ones((nj, 3)) if s is None else s],
+                          scale=np.r_[[s0], np.ones((nsk, 3)) if s is None else s],
                           source=label)
             k = len(asset.skeletons)
             asset.skeletons.append(sk)
@@ -112,7 +115,7 @@ def scene_asset(scene: Scene, name: str = "scene") -> Asset:
                                   np.eye(4)[None]])
             asset.meshes.append(SkinnedMesh(
                 model=models[key], skeleton=k, joints=joints, weights=weights,
-                skin_joints=np.r_[np.arange(1, nj + 1), 0].astype(np.int32),
+                skin_joints=np.r_[palette + 1, 0].astype(np.int32),
                 inverse_bind=ibm, name=names[0]))
             for m, (tr, mo) in enumerate(zip(player.tracks, player.motions, strict=True)):
                 frames = max(tr.num_frames, 1)
@@ -125,7 +128,7 @@ def scene_asset(scene: Scene, name: str = "scene") -> Asset:
                 times = np.arange(frames) * float(mo.frame_time)
                 interp: Interpolation = "LINEAR" if player.interpolate else "STEP"
                 tracks = []
-                for j in range(nj):
+                for j in range(nsk):
                     tracks.append(JointTrack(j + 1, "rotation", interp, times,
                                              np.array([x[j] for x in qs])))
                     tracks.append(JointTrack(j + 1, "translation", interp, times,
@@ -160,14 +163,16 @@ def export_asset(files: Sequence[str | os.PathLike[str]], *, unit_scale: float |
                  spacing: float | None = None, skin: str | None = None) -> Asset:
     """The asset ``gpuskin export`` writes for ``files`` (and the scene options of
     :func:`engine.pipeline.files.scene_from_files`)."""
+    from engine.pipeline.files import kind_of
+
     files = [os.fspath(f) for f in files]
-    if (len(files) == 1 and files[0].lower().endswith((".gltf", ".glb"))
-            and skin in (None, "smooth")):
+    if len(files) == 1 and kind_of(files[0]) == "asset" and skin in (None, "smooth"):
+        # one skinned file (glTF, FBX): its own tree, skins, clips and morph targets
         if not Path(files[0]).exists():
             raise GpuskinError(f"{files[0]}: no such file")
-        from engine.formats.gltf import load_gltf_asset
+        from engine.formats.registry import load
 
-        return load_gltf_asset(files[0])
+        return load(files[0])
     from engine.pipeline.files import scene_from_files
 
     scene = scene_from_files(files, unit_scale=unit_scale, spacing=spacing, skin=skin)
