@@ -40,6 +40,11 @@ class FarUpdates:
 
     def __init__(self, rows: Sequence[slice], counts: Sequence[tuple[int, int]]) -> None:
         self.rows = list(rows)
+        # the character of each palette row, for copying the rows of many at once
+        total = max((r.stop for r in self.rows), default=0)
+        self._owner = np.full(total, -1, np.int64)
+        for i, r in enumerate(self.rows):
+            self._owner[r] = i
         self.counts = [(int(n), int(v)) for n, v in counts]
         self.num = len(self.rows)
         self.full = np.concatenate([np.full(n, v, np.int64) for n, v in self.counts]
@@ -70,9 +75,14 @@ class FarUpdates:
         if self.held is None:
             return np.zeros(self.num, bool)
         keep = ~self.due(heights) & (self.valid > 0)
-        for i in np.flatnonzero(keep).tolist():
-            staging[self.rows[i]] = self.held[self.rows[i]]
+        if keep.any():
+            rows = self._rows_of(keep)
+            staging[rows] = self.held[rows]
         return keep
+
+    def _rows_of(self, chars: np.ndarray) -> np.ndarray:
+        """(rows,) bool: the palette rows of the characters ``chars`` ((characters,) bool)."""
+        return np.append(chars, False)[self._owner]
 
     def leave_out(self, needed: Sequence[np.ndarray], keep: np.ndarray) -> list[np.ndarray]:
         """``needed`` (per batch, per character: vertices the frame draws) with 0 for
@@ -101,8 +111,8 @@ class FarUpdates:
             self.behind[:] = False
             return
         flat = np.concatenate([np.asarray(n, np.int64) for n in needed])
-        for i in np.flatnonzero(flat > 0).tolist():
-            self.held[self.rows[i]] = staging[self.rows[i]]
+        rows = self._rows_of(flat > 0)
+        self.held[rows] = staging[rows]
         self.valid = np.where(flat > 0, flat, self.valid)
 
     def forget(self) -> None:
