@@ -285,9 +285,11 @@ class _Builder:
             weighted = batch.weighted
             for part, tris, slots, pieces in part_pieces(lay):
                 material = batch.materials.get(part.material, DEFAULT_MATERIAL)
-                spheres = [[cl.add_sphere(*_sphere(rest, piece, weighted),
-                                          palette_base + i * lay.num_slots + int(s))
-                            for s, piece in zip(slots, pieces, strict=True)]
+                # One rest sphere per piece, shared by the batch's instances (only the
+                # palette slot differs): not n bounding-sphere searches of the same points.
+                rest_spheres = [_sphere(rest, piece, weighted) for piece in pieces]
+                spheres = [[cl.add_sphere(*sphere, palette_base + i * lay.num_slots + int(s))
+                            for s, sphere in zip(slots, rest_spheres, strict=True)]
                            for i in range(n)]
                 if material.transparent:
                     corners = tris.reshape(-1)
