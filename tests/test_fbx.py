@@ -309,3 +309,28 @@ def test_scale_inheritance_trs_cannot_hold_is_a_warning(tmp_path):
     with pytest.warns(LoadWarning, match=r"2 nodes \(first 'mixamorig:Spine'\) inherit their "
                                          "parents' scale"):
         load_fbx(path)
+
+
+UFBX_REFS = sorted(DATA.glob("*.ufbx.npz"))
+
+
+@pytest.mark.parametrize("ref_path", UFBX_REFS, ids=[p.name for p in UFBX_REFS])
+def test_posed_vertices_with_all_influences_match_ufbxs_own_skinning(ref_path: Path):
+    """Beside three.js (4 influences), ufbx's own evaluation (tools/fbx_ufbx_pose.py:
+    ufbx_evaluate_scene with skinning, all 8 influences, its node transforms rather
+    than the baked keys) at frame times over every stack."""
+    path = DATA / ref_path.name.replace(".ufbx.npz", ".fbx")
+    report = compare(quiet_load(path), dict(np.load(ref_path)), influences=None)
+    assert report.worst <= 1e-4 * report.size, "\n".join(report.lines())
+    assert report.errors and all(e.size >= 7 for e in report.errors.values())
+
+
+def test_a_higher_rate_bakes_more_keys():
+    walk30 = load_fbx(CHARACTER).clip("Walk")
+    walk120 = load_fbx(CHARACTER, rate=120).clip("Walk")
+    rot30 = next(t for t in walk30.tracks if t.path == "rotation")
+    rot120 = next(t for t in walk120.tracks if t.path == "rotation")
+    assert rot30.times.size == 31 and rot120.times.size == 121
+    np.testing.assert_allclose(rot120.values[::4], rot30.values, atol=1e-9)  # same frames
+    with pytest.raises(ValueError, match="rate"):
+        load_fbx(CHARACTER, rate=0)

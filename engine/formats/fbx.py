@@ -96,11 +96,11 @@ class FbxError(ParseError):
 # ------------------------------------------------------------------ the child process
 
 
-def _run_child(path: str, memory: int, timeout: float) -> tuple[dict[str, Any],
-                                                              dict[str, np.ndarray]]:
+def _run_child(path: str, memory: int, timeout: float, rate: float = 0.0
+               ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """The child's header and arrays for ``path``; :class:`FbxError` for whatever
     ended it otherwise (an error from ufbx, a crash, the memory cap, the timeout)."""
-    cmd = [sys.executable, "-I", str(CHILD), path, str(memory)]
+    cmd = [sys.executable, "-I", str(CHILD), path, str(memory), repr(float(rate))]
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
     try:
         done = subprocess.run(cmd, capture_output=True, timeout=timeout, env=env,
@@ -600,12 +600,14 @@ def _clips(head: dict[str, Any], arrays: dict[str, np.ndarray], joint_of: np.nda
 # ------------------------------------------------------------------ the loader
 
 
-def load_fbx(path: str | os.PathLike[str], *, memory: int | None = None,
-             timeout: float | None = None) -> Asset:
+def load_fbx(path: str | os.PathLike[str], *, rate: float | None = None,
+             memory: int | None = None, timeout: float | None = None) -> Asset:
     """Read an ``.fbx`` into the neutral model (see the module docstring).
 
     Args:
         path: the file.
+        rate: keys per second the stacks are baked to (default: the file's frame
+            rate); more keys follow FBX's Euler interpolation closer between frames.
         memory: bytes the reader process may map (default: 64 times the file's
             size, at least 1 GiB).
         timeout: seconds the reader may take (default: 120 plus one per MB).
@@ -629,7 +631,9 @@ def load_fbx(path: str | os.PathLike[str], *, memory: int | None = None,
         memory = max(MIN_MEMORY, MEMORY_PER_BYTE * size)
     if timeout is None:
         timeout = TIMEOUT_S + size / 1e6
-    head, arrays = _run_child(p, memory, timeout)
+    if rate is not None and not (0.0 < rate <= 1000.0):
+        raise ValueError(f"rate: keys per second in (0, 1000], got {rate!r}")
+    head, arrays = _run_child(p, memory, timeout, rate or 0.0)
     for w in head["warnings"]:
         warnings.warn(f"{p}: {w}", LoadWarning, stacklevel=2)
     skeleton, joint_of = _skeleton(head, p)

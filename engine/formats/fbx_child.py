@@ -1,4 +1,5 @@
-"""The FBX reader's child process: ``python -I fbx_child.py PATH MEMORY_BYTES``.
+"""The FBX reader's child process: ``python -I fbx_child.py PATH MEMORY_BYTES [RATE]``
+(RATE: baked keys per second, default the file's frame rate).
 
 It reads PATH with the ``ufbx`` library and writes everything gpuskin uses to
 stdout as one container (see :func:`write`): a JSON header (names, the node
@@ -93,7 +94,7 @@ def material_map(mm: Any) -> dict[str, Any]:
             "texture_enabled": bool(mm.texture_enabled)}
 
 
-def read(path: str, out: Out) -> dict[str, Any]:
+def read(path: str, out: Out, rate: float = 0.0) -> dict[str, Any]:
     import ufbx
 
     scene = pin(ufbx.load_file(
@@ -203,11 +204,16 @@ def read(path: str, out: Out) -> dict[str, Any]:
         head["meshes"].append(entry)
 
     fps = head["fps"] if 0.0 < head["fps"] <= 1000.0 else 30.0  # NaN and absurd rates too
+    if rate > 0.0:
+        fps = rate
     head["stacks"] = []
     for si, st in enumerate(items(pin(scene.anim_stacks))):
         anim = pin(st.anim)
+        # A rate asked for resamples curves keyed at least as densely too (ufbx leaves
+        # curves keyed at 19.5/s or more as they are, not to resample an exporter's bake)
+        dense = {"minimum_sample_rate": rate} if rate > 0.0 else {}
         baked = pin(ufbx.bake_anim(scene, anim, resample_rate=fps, trim_start_time=False,
-                                   key_reduction_enabled=False))
+                                   key_reduction_enabled=False, **dense))
         tracks = []
         for bn in items(pin(baked.nodes)):
             for path, keys, width in (("translation", bn.translation_keys, 3),
@@ -265,13 +271,14 @@ def write(stream: Any, head: dict[str, Any], out: Out) -> None:
 def main(argv: list[str]) -> None:
     gc.disable()
     path, memory = argv[1], int(argv[2])
+    rate = float(argv[3]) if len(argv) > 3 else 0.0
     if memory > 0:
         import resource
 
         resource.setrlimit(resource.RLIMIT_AS, (memory, memory))
     out = Out()
     try:
-        head = read(path, out)
+        head = read(path, out, rate)
     except MemoryError:
         head, out = {"error": "out of memory", "kind": "memory"}, Out()
     except ImportError as exc:
