@@ -110,10 +110,11 @@ def test_a_real_file_morphs_on_the_gpu_as_bake_does(ctx, name):
     try:
         clip = asset.clips[0]
         for f, t in enumerate(baked["times"]):
+            tc = float(t) % clip.end  # three.js's LoopRepeat: absolute time, period = end
             pal = np.tile(np.eye(4, dtype=np.float32), (1, p + 1, 1, 1))
-            pal[0, :p] = asset.skin_matrices(clip, clip.start + t)
+            pal[0, :p] = asset.skin_matrices(clip, tc)
             if morph is not None:
-                sp.set_morph_weights(0, asset.morph_weights(clip, clip.start + t))
+                sp.set_morph_weights(0, asset.morph_weights(clip, tc))
             sp.run([pal])
             got = sp.read_positions(0)
             extent = np.ptp(baked["positions"][f], axis=0).max()
