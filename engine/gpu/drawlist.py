@@ -121,6 +121,12 @@ class ClusterTable:
     def num_instances(self) -> int:
         return int(self.instance.max()) + 1 if len(self.instance) else 0
 
+    def triangles(self, draws: Sequence[Draw], visible: np.ndarray) -> int:
+        """Triangles of ``draws`` in the clusters ``visible`` ((C,) bool)."""
+        k = (np.concatenate([np.arange(d.clusters.start, d.clusters.stop) for d in draws])
+             if draws else np.zeros(0, np.int64))
+        return int(self.count[k[visible[k]]].sum()) // 3
+
     @property
     def full_triangles(self) -> int:
         """Triangles of the full-detail scene (level 0 and every-level clusters)."""

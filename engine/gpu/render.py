@@ -57,19 +57,17 @@ from typing import Any
 import moderngl
 import numpy as np
 
-from engine.formats.model import Material
-from engine.gpu import bindings
 from engine.gpu.camera import Camera
 from engine.gpu.cpu_path import CpuPath
-from engine.gpu.culling import runs
-from engine.gpu.drawlist import BufferData, Draw, build_draw_list, placement_matrix
+from engine.gpu.drawlist import Draw, build_draw_list, placement_matrix
 from engine.gpu.far_updates import FarUpdates
 from engine.gpu.lod import HYSTERESIS, THRESHOLDS_PX
 from engine.gpu.overlays import LineOverlay, line_vertices
+from engine.gpu.raster import RasterPass
 from engine.gpu.shaders import program
-from engine.gpu.skin import DEFAULT_WORKGROUP_SIZE, SkinPass, pack_normals
+from engine.gpu.skin import DEFAULT_WORKGROUP_SIZE, SkinPass
 from engine.gpu.targets import StaticCache, Targets
-from engine.gpu.textures import TextureCache, mirrored
+from engine.gpu.textures import TextureCache
 from engine.gpu.visibility import Settings, View, Visibility
 from engine.skinning.incremental import REANCHOR_EVERY, PaletteStream
 from engine.skinning.palette import FORMS, Form
@@ -158,20 +156,12 @@ class SceneRenderer:
         self.skin_drawn_only = self._build_lod
         self.packed_normals = packed_normals
         self.textures = TextureCache(ctx)
-        defines = {"PACKED_NORMALS": int(packed_normals)}
-        # One program per textured-or-not: an untextured material samples no texture
-        # (the same pixels: its white texel is exactly 1.0).
-        self._programs = {
-            tex: self._own(program(ctx, "raster/mesh.vert", "raster/mesh.frag",
-                                   {**defines, "TEXTURED": int(tex)}))
-            for tex in (True, False)}
+        self.raster = RasterPass(ctx, dl, self.skin.output if self.skin is not None else None,
+                                 self.textures, packed_normals=packed_normals)
         #: False: every material through the textured program (0.1's way)
         self.shader_variants = True
         self._lines = LineOverlay(ctx, self._own(program(ctx, "raster/lines.vert",
                                                          "raster/lines.frag")))
-        self._vaos_by: dict[bool, list[moderngl.VertexArray]] = {True: [], False: []}
-        for buf in dl.buffers:
-            self._upload(buf)
         # Opaque statics first, then the characters, then the transparent parts: the
         # order a cached frame (the statics' picture kept, the rest drawn over it)
         # gives, so that the two are the same pixels, ties in depth included.
@@ -235,41 +225,6 @@ class SceneRenderer:
     @reanchor_every.setter
     def reanchor_every(self, value: int | None) -> None:
         self._stream.reanchor_every = value
-
-    def _buffer(self, data: np.ndarray) -> Any:
-        """A GL buffer of ``data``; 16 bytes for an empty array (an empty model), as GL
-        has no empty buffers and nothing is drawn from it."""
-        if not data.nbytes:
-            return self.ctx.buffer(reserve=16)
-        return self.ctx.buffer(np.ascontiguousarray(data).tobytes())
-
-    def _upload(self, buf: BufferData) -> None:
-        """One VAO per program over ``buf`` (the skin pass's output when skinned)."""
-        if buf.skinned:
-            assert self.skin is not None
-            vbo = self.skin.output
-        else:
-            assert buf.positions is not None and buf.normals is not None
-            if self.packed_normals:
-                words = np.empty((len(buf.positions), 4), np.uint32)
-                words[:, :3] = buf.positions.astype(np.float32).view(np.uint32)
-                words[:, 3] = pack_normals(buf.normals)
-                data = words
-            else:
-                data = np.hstack([buf.positions, buf.normals]).astype(np.float32)
-            vbo = self._own(self._buffer(data))
-        uv = self._own(self._buffer(np.asarray(buf.uvs, np.float32)))
-        indices = buf.indices
-        if not indices.size:  # GL has no empty buffers; nothing will be drawn from it
-            indices = np.zeros(3, np.uint32)
-        ibo = self._own(self.ctx.buffer(indices.tobytes()))
-        fmt = "3f u4" if self.packed_normals else "3f 3f"
-        for key, prog in self._programs.items():
-            content: list[tuple[Any, ...]] = [(vbo, fmt, "in_position", "in_normal")]
-            if "in_uv" in prog:  # the untextured program has no use for UVs
-                content.append((uv, "2f", "in_uv"))
-            self._vaos_by[key].append(self._own(self.ctx.vertex_array(
-                prog, content, index_buffer=ibo, index_element_size=4)))
 
     # -- per frame ---------------------------------------------------------------
 
@@ -453,54 +408,6 @@ class SceneRenderer:
             raise ValueError("batch: the scene has no animated characters")
         return self.skin
 
-    def _set_material(self, m: Material) -> list[moderngl.VertexArray]:
-        """Set ``m``'s uniforms and texture; returns the VAOs of the program it needs."""
-        tex = self.textures.get(m)
-        textured = tex is not None or not self.shader_variants
-        prog = self._programs[textured]
-        prog["ka"].value = tuple(m.ka)
-        prog["kd"].value = tuple(m.kd)
-        prog["ks"].value = tuple(m.ks)
-        prog["ke"].value = tuple(m.ke)
-        prog["ns"].value = float(m.ns)
-        prog["opacity"].value = float(m.d)
-        if textured:
-            (tex or self.textures.white).use(bindings.TEXTURE_DIFFUSE)
-            prog["mirror"].value = mirrored(m.map_kd_sampler) if tex is not None else (
-                False, False)
-        return self._vaos_by[textured]
-
-    def _draw_parts(self, draws: list[Draw], visible: np.ndarray, culled: bool) -> tuple[int, int]:
-        """Draw the visible clusters of ``draws`` (back faces culled where a draw may
-        be, when ``culled``); returns (indices drawn, draw calls)."""
-        ctx = self.ctx
-        first, count = self.draw_list.clusters.first, self.draw_list.clusters.count
-        culling: bool | None = None
-        material = None
-        vaos: list[moderngl.VertexArray] = []
-        drawn = calls = 0
-        for d in draws:
-            starts, stops = runs(visible[d.clusters])
-            if not len(starts):
-                continue
-            cull = d.cull and culled
-            if cull is not culling:
-                (ctx.enable if cull else ctx.disable)(moderngl.CULL_FACE)
-                culling = cull
-            if d.material is not material:
-                vaos = self._set_material(d.material)
-                material = d.material
-            c0 = d.clusters.start
-            for a, b in zip(starts.tolist(), stops.tolist(), strict=True):
-                start = int(first[c0 + a])
-                last = c0 + b - 1
-                n = int(first[last] + count[last]) - start
-                vaos[d.vao].render(moderngl.TRIANGLES, vertices=n, first=start)
-                drawn += n
-            calls += len(starts)
-        ctx.disable(moderngl.CULL_FACE)
-        return drawn, calls
-
     def _look(self, view: View) -> tuple[np.ndarray, np.ndarray]:
         """The clusters and levels of this draw: update()'s look ahead when it looked at
         this very view, else a look now (skinning what it adds when update() left
@@ -531,31 +438,12 @@ class SceneRenderer:
 
     def _pass(self, opaque: list[list[Draw]], visible: np.ndarray, view: View,
               transparent: bool) -> tuple[int, int]:
-        """Draw the ``opaque`` groups in turn, then (``transparent``) the transparent
-        parts back to front with depth writes off; returns (indices, draw calls)."""
-        ctx = self.ctx
-        ctx.enable(moderngl.DEPTH_TEST)
-        ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
-        ctx.depth_mask = True  # type: ignore[attr-defined]
-        ctx.wireframe = self.wireframe
-        drawn = calls = 0
-        try:
-            for group in opaque:
-                more, n = self._draw_parts(group, visible, self.culling and not self.wireframe)
-                drawn, calls = drawn + more, calls + n
-            if transparent and self.draw_list.transparent:
-                ctx.enable(moderngl.BLEND)
-                ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
-                ctx.depth_mask = False  # type: ignore[attr-defined]
-                order = self.visibility.transparent_order(self.draw_list.transparent,
-                                                          view.eye, self._pose_palettes)
-                more, n = self._draw_parts(order, visible, False)
-                drawn, calls = drawn + more, calls + n
-        finally:
-            ctx.depth_mask = True  # type: ignore[attr-defined]
-            ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
-            ctx.wireframe = False
-        return drawn, calls
+        """The ``opaque`` groups in turn, then (``transparent``) the transparent parts
+        back to front; returns (indices drawn, draw calls)."""
+        order = self.visibility.transparent_order(
+            self.draw_list.transparent, view.eye, self._pose_palettes) if transparent else None
+        return self.raster.run(opaque, order, visible, culled=self.culling,
+                               wireframe=self.wireframe, variants=self.shader_variants)
 
     def _cache_key(self, view: View, level: np.ndarray, samples: int) -> tuple:
         """Everything the opaque statics' pixels depend on (their levels included)."""
@@ -570,13 +458,8 @@ class SceneRenderer:
         """Draw the scene into ``framebuffer`` (default: the offscreen target)."""
         view = self._view()
         vp_bytes = view.view_projection.T.astype(np.float32).tobytes()
-        for prog in self._programs.values():
-            prog["view_projection"].write(vp_bytes)
-            prog["eye"].value = tuple(view.eye)
-            prog["light_position"].value = tuple(np.asarray(self.light_position, np.float64))
-            prog["light_color"].value = tuple(self.light_color)
-            prog["ambient_light"].value = tuple(self.ambient_light)
-        self._programs[True]["diffuse_map"].value = bindings.TEXTURE_DIFFUSE
+        self.raster.frame(vp_bytes, view.eye, self.light_position, self.light_color,
+                          self.ambient_light)
         visible, level = self._look(view)
         # Culling: closed parts first, open ones (ground planes, mostly behind the
         # rest) after them in each group. Without culling, 0.1's order in each group.
@@ -594,7 +477,7 @@ class SceneRenderer:
         # A framebuffer whose depth is not a renderbuffer like the cache's (a window's,
         # with stencil bits) cannot take the cache's depth: the frame is composed
         # aside and its colour copied.
-        direct = own or self._takes_depth(fbo, samples)
+        direct = own or StaticCache.takes_depth(fbo, samples)
         composed = use and not direct
         if key is not None:  # made at the first frame, so their count stays the same
             cache = self.cache.target(self.size, samples)
@@ -610,7 +493,7 @@ class SceneRenderer:
                 drawn, draws = self._pass([statics], visible, view, False)
                 self.cache.key = key
             else:
-                cached = self._triangles(statics, visible)
+                cached = self.draw_list.clusters.triangles(statics, visible)
             target = self.cache.compose(self.size, samples) if composed else fbo
             self.ctx.copy_framebuffer(target, cache)  # colour and depth, sample by sample
             target.use()
@@ -625,21 +508,9 @@ class SceneRenderer:
             self.ctx.copy_framebuffer(fbo, self.cache.compose_color())
             fbo.use()
 
-    @staticmethod
-    def _takes_depth(fbo: moderngl.Framebuffer, samples: int) -> bool:
-        att = fbo.depth_attachment
-        return (isinstance(att, moderngl.Renderbuffer) and att.depth
-                and att.samples == samples and att.dtype == "f4")
-
     def invalidate_static_cache(self) -> None:
         """Draw the statics again next frame (for a change the cache cannot see)."""
         self.cache.key = None
-
-    def _triangles(self, draws: list[Draw], visible: np.ndarray) -> int:
-        t = self.draw_list.clusters
-        k = np.concatenate([np.arange(d.clusters.start, d.clusters.stop) for d in draws]
-                           ) if draws else np.zeros(0, np.int64)
-        return int(t.count[k[visible[k]]].sum()) // 3
 
     def render_image(self) -> np.ndarray:
         """Draw into the offscreen target and read it: (H, W, 3) uint8, top row first."""
@@ -656,6 +527,7 @@ class SceneRenderer:
         self.targets.release()
         self.cache.release()
         self._lines.release()
+        self.raster.release()
         for obj in reversed(self._objects):
             obj.release()
         self._objects = []

@@ -101,6 +101,14 @@ class StaticCache:
         self._compose: moderngl.Framebuffer | None = None
         self._compose_color: moderngl.Framebuffer | None = None
 
+    @staticmethod
+    def takes_depth(fbo: moderngl.Framebuffer, samples: int) -> bool:
+        """Whether ``fbo``'s depth is a renderbuffer like the cache's, so that a blit
+        copies the cache's depth into it (GL refuses the whole blit otherwise)."""
+        att = fbo.depth_attachment
+        return (isinstance(att, moderngl.Renderbuffer) and att.depth
+                and att.samples == samples and att.dtype == "f4")
+
     def _fit(self, size: tuple[int, int], samples: int) -> None:
         if self._shape != (size, samples):
             self.release()
