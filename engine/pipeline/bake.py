@@ -148,17 +148,17 @@ def _parts(parts, base: int, materials: dict[str, Material], taken: dict[str, Ma
 
 def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
               skin: str = "smooth") -> dict[str, np.ndarray]:
-    """The arrays of ``gpuskin bake`` for a glTF file (see the module docstring). The
+    """The arrays of ``gpuskin bake`` for a glTF file, or any other asset the loader
+    registry reads (FBX), see the module docstring. The
     poses are the scene's own playback (:meth:`~engine.scene.Scene.add_asset`), so
     ``bake`` and view/render/check give one pose for one time."""
     from engine.asset.sample import skin_matrices
-    from engine.formats.gltf import gltf_to_asset, load_gltf
+    from engine.formats.registry import load
     from engine.scene import Scene
     from engine.skinning.weighted import WeightedLayout, WeightedSkinner
 
     check_fps(fps)
-    asset = load_gltf(path)
-    neutral = gltf_to_asset(asset)
+    neutral = load(path)  # a glTF, an FBX: any asset the loader registry reads
     scene = Scene()
     chars = scene.add_asset(neutral, skin=skin, fps=fps, name=os.path.basename(path))
     if not chars:
@@ -166,8 +166,9 @@ def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
     ch, batch = chars[0], scene.batches()[0]
     layout = batch.layout
     assert isinstance(layout, WeightedLayout)  # a skin's layout
-    model = asset.model
     mesh = neutral.meshes[0]
+    model, morph = mesh.model, mesh.morph
+    defaults = np.zeros(0) if morph is None else morph.default_weights
     p = int(mesh.skin_joints.shape[0])
     a, b, step = frames
     wanted = list(range(a, b, step))
@@ -183,15 +184,15 @@ def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
             k += 1
         pal[f] = batch.palettes()[0]
         w = ch.player.morph_weights(0)
-        morph_weights.append(asset.morph_weights(None) if w is None else w)
+        morph_weights.append(defaults if w is None else w)
     blend = "lbs" if skin == "rigid" else methods.blend_of(skin)
-    if asset.morph is not None:  # morph targets: each frame's own morphed rest pose
+    if morph is not None:  # morph targets: each frame's own morphed rest pose
         from engine.skinning.morph import morphed_layout
 
         positions = np.empty((len(times), layout.num_vertices, 3), np.float32)
         normals = np.empty_like(positions)
         for f, weights in enumerate(morph_weights):
-            sk = WeightedSkinner(morphed_layout(layout, asset.morph, weights), 1, blend,
+            sk = WeightedSkinner(morphed_layout(layout, morph, weights), 1, blend,
                                  name=os.path.basename(path))
             sk.skin(pal[f:f + 1])
             positions[f], normals[f] = sk.positions[0], sk.normals[0]
@@ -203,10 +204,10 @@ def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
     rest_pal = np.tile(np.eye(4, dtype=np.float32), (1, p + 1, 1, 1))
     rest_pal[0, :p] = skin_matrices(neutral.skeletons[0], mesh.skin_joints, mesh.inverse_bind)
     rest_layout = layout
-    if asset.morph is not None:
+    if morph is not None:
         from engine.skinning.morph import morphed_layout
 
-        rest_layout = morphed_layout(layout, asset.morph, asset.morph_weights(None))
+        rest_layout = morphed_layout(layout, morph, defaults)
     rest = WeightedSkinner(rest_layout, 1, "lbs", name=os.path.basename(path))
     rest.skin(rest_pal)
     taken: dict[str, Material] = {}

@@ -203,25 +203,25 @@ def _same_skeletons(bvhs: list[str]) -> None:
 
 
 def _gltf_scene(paths: list[str], bvhs: list[str], skin: str, gap: float | None) -> Scene:
-    """Each glTF file as a character playing its animations (or the BVHs, retargeted by
-    joint name), side by side along X."""
+    """Each glTF (or other asset) file as a character playing its animations (or the
+    BVHs, retargeted by joint name), side by side along X."""
     import numpy as np
 
     from engine.formats import load_bvh
-    from engine.formats.gltf import load_gltf
+    from engine.formats.registry import load
     from engine.scene import Placement, Scene
 
-    assets = [load_gltf(p) for p in paths]
+    assets = [load(p) for p in paths]  # glTF, FBX: any asset the registry reads
     motions = [load_bvh(p) for p in bvhs]
     if gap is None:
-        widths = [float(np.ptp(a.model.positions[:, 0])) if a.model.num_vertices else 1.0
-                  for a in assets]
+        widths = [float(np.ptp(np.concatenate([m.model.positions[:, 0] for m in a.meshes])))
+                  if any(m.model.num_vertices for m in a.meshes) else 1.0 for a in assets]
         gap = 1.2 * max(widths, default=1.0)
     scene = Scene()
     for i, asset in enumerate(assets):
         try:
-            scene.add_gltf(asset, Placement(position=(i * gap, 0.0, 0.0)), skin=skin,
-                           motions=motions)
+            scene.add_asset(asset, Placement(position=(i * gap, 0.0, 0.0)), skin=skin,
+                            motions=motions)
         except ValueError as exc:  # no joint names in common
             raise GpuskinError(str(exc)) from None
     return scene
