@@ -624,7 +624,7 @@ class Scene:
     def add_asset(self, asset: Asset, placement: Placement | None = None, *,
                   skin: str = "smooth", fps: float = 30.0, name: str = "",
                   motions: Sequence[Motion] = (), clips: Sequence[int] | None = None,
-                  **play: Any) -> list[Character]:
+                  retarget_map: str | None = None, **play: Any) -> list[Character]:
         """Add an asset's skinned meshes as characters and its other meshes as statics.
 
         A skin's palette is ``G · W[skin_joints](t) · inverse_bind``, its skeleton posed
@@ -633,8 +633,9 @@ class Scene:
         ``next_frame`` and of frame counts), or by BVH ``motions`` retargeted onto it by
         joint name or, two humanoids, by the general retargeting
         (:func:`~engine.animation.name_retarget.retarget_onto`). A skin
-        without clips stands in its rest pose. ``skin``: ``"smooth"`` (linear blend),
-        ``"dqs"``, or ``"rigid"`` (each vertex on its heaviest influence). ``play``:
+        without clips stands in its rest pose (``retarget_map``: a mapping file for the
+        retargeting, :func:`engine.animation.retarget.read_map`). ``skin``: ``"smooth"``
+        (linear blend), ``"dqs"``, or ``"rigid"`` (each vertex on its heaviest influence). ``play``:
         :meth:`add_character`'s playback options (speed, phase, mode, root_motion,
         unit_scale).
         """
@@ -655,7 +656,8 @@ class Scene:
                 played = []
                 for m in motions:
                     clip, record = retarget_onto(sk, mesh.skin_joints, m, skeleton=mesh.skeleton,
-                                                 meters_per_unit=asset.meters_per_unit)
+                                                 meters_per_unit=asset.meters_per_unit,
+                                                 map_path=retarget_map)
                     played.append(clip)
                     made.append(record)
             else:

@@ -60,6 +60,8 @@ renderer's; metres by convention). A complete example (every key shown; only
     model_offset = [0.0, 0.0, 0.0]  # scales the whole character into the world's)
     up = "Y"                        # the model's up axis, "Y" or "Z"
     forward = "+Z"                  # the way it faces: "+Z", "-Z", "+X", "-X"
+    map = "map.toml"                # a glTF/FBX model with BVH motions: the retargeting's
+                                    # mapping file (see docs/retargeting.md)
     [instance.mapping]              # optional: explicit OBJ group -> joint names;
     "Bip01 L Thigh" = "LeftUpLeg"   # a group mapped to "" stays rigid with the model
 
@@ -162,6 +164,8 @@ class InstanceSpec:
     #: bind pose and model transform (:class:`engine.animation.bindpose.ModelOptions`),
     #: or None when the instance sets none of their keys
     model_options: Any = None
+    #: a retargeting mapping file (path resolved against the scene's folder), or None
+    retarget_map: str | None = None
 
 
 @dataclass
@@ -340,7 +344,8 @@ class SceneSpec:
             scene.add_asset(asset, Placement(inst.position, inst.rotation, inst.scale),
                             skin=inst.skin, name=inst.name or inst.model or "", motions=mots,
                             speed=inst.speed, phase=inst.phase, mode=inst.mode,
-                            root_motion=inst.root_motion, unit_scale=inst.unit_scale)
+                            root_motion=inst.root_motion, unit_scale=inst.unit_scale,
+                            retarget_map=inst.retarget_map)
         except ValueError as exc:
             raise self._error(("instance", k, "motions"), f"[[instance]] {exc}") from None
 
@@ -473,7 +478,7 @@ def _check_nesting(text: str, source: str) -> None:
 MAX_VALUE = 1e9
 _TOP = ("camera", "light", "models", "motions", "instance", "static")
 #: An instance's bind pose and model transform (engine.animation.bindpose).
-_MODEL_KEYS = ("bind_frame", "model_scale", "model_offset", "up", "forward", "align")
+_MODEL_KEYS = ("bind_frame", "model_scale", "model_offset", "up", "forward", "align", "map")
 _INSTANCE_KEYS = ("name", "model", "motion", "motions", "position", "rotation", "scale",
                   "unit_scale", "speed", "phase", "mode", "root_motion", "bind", "mapping",
                   "skin", *_MODEL_KEYS)
@@ -684,7 +689,12 @@ class _Checker:
                 self.fail(path + ("mapping",), "mapping names groups for bind = \"names\"; "
                                                "it has no effect with bind = \"auto\"")
             inst.mapping = mapping
-        given = [k for k in _MODEL_KEYS if k in t]
+        if "map" in t:
+            rel = self.string(t["map"], path + ("map",), "map")
+            inst.retarget_map = spec.path_of(rel)
+            if not os.path.isfile(inst.retarget_map):
+                self.fail(path + ("map",), f"[[instance]] map: no such file {rel!r}")
+        given = [k for k in _MODEL_KEYS if k in t and k != "map"]
         if given:
             from engine.animation.bindpose import parse_model_options
             from engine.formats.errors import GpuskinError

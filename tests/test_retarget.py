@@ -439,3 +439,25 @@ def test_newcomers_obj_with_cmu_passes_check(tmp_path, capsys):
     assert main(["check", str(tmp_path / "alex.obj"), str(CMU), "--frames", "4",
                  "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["ok"] is True
+
+
+def test_scene_file_map_key_for_a_gltf_instance(tmp_path):
+    """``map = "map.toml"`` on a glTF [[instance]] with BVH motions: the retargeting
+    takes the file's pairs (here the figure's arms swapped)."""
+    from engine.formats.errors import ParseError
+    from engine.scenefile import load_scene
+
+    (tmp_path / "map.toml").write_text('[joints]\nnode16 = "RightArm"\nnode13 = "LeftArm"\n')
+    scene = tmp_path / "scene.toml"
+    head = f'[models]\nfig = "{FIGURE}"\n[motions]\ncmu = "{CMU}"\n'
+    scene.write_text(head + '[[instance]]\nmodel = "fig"\nmotions = ["cmu"]\nmap = "map.toml"\n')
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        built = load_scene(scene)
+    [made] = rt.figures_of(built)
+    joints = {j.role: j for j in made.joints}
+    assert joints["right_upper_arm"].target == "node16"
+    assert joints["right_upper_arm"].how.startswith("map file")
+    scene.write_text(head + '[[instance]]\nmodel = "fig"\nmotions = ["cmu"]\nmap = "nope.toml"\n')
+    with pytest.raises(ParseError, match=r"scene.toml:8: .*nope.toml"):
+        load_scene(scene)

@@ -119,8 +119,8 @@ def retarget_by_name(target: Skeleton, skin_joints: np.ndarray, motion: Motion,
 
 
 def retarget_onto(target: Skeleton, skin_joints: np.ndarray, motion: Motion, *,
-                  skeleton: int = 0, meters_per_unit: float | None = None
-                  ) -> tuple[Clip, Any | None]:
+                  skeleton: int = 0, meters_per_unit: float | None = None,
+                  map_path: str | None = None) -> tuple[Clip, Any | None]:
     """The clip that plays ``motion`` on ``target``, and the retargeting's record.
 
     Two humanoids (both skeletons have the roles of :data:`engine.animation.rigs.REQUIRED`,
@@ -131,14 +131,13 @@ def retarget_onto(target: Skeleton, skin_joints: np.ndarray, motion: Motion, *,
     matched by name (:func:`retarget_by_name`; the record is None).
     """
     from engine.animation import retarget as rt
-    from engine.animation import rigs
 
     src = rt.posed_from_motion(motion)
-    for sk in (src.skeleton, target):
-        _, pos = rt.rest_world(sk)
-        if rigs.find_roles(sk.names, sk.parents, pos).missing():
-            return retarget_by_name(target, skin_joints, motion, skeleton), None
-    res = rt.retarget(src, target, target_metres=meters_per_unit)
+    src_roles, tgt_roles = rt.roles_for(src.skeleton, target, map_path)  # ``map_path``: a
+    if map_path is None and (src_roles.missing() or tgt_roles.missing()):  # mapping file
+        return retarget_by_name(target, skin_joints, motion, skeleton), None
+    res = rt.retarget(src, target, src_roles=src_roles, tgt_roles=tgt_roles,
+                      target_metres=meters_per_unit)
     times = np.arange(res.rotations.shape[0], dtype=np.float64) * motion.frame_time
     tracks = []
     for j in range(target.num_joints):

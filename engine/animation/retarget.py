@@ -973,6 +973,22 @@ class FileResult:
     target_path: str | None = None
 
 
+def roles_for(src: Skeleton, target: Skeleton, map_path: str | None = None
+              ) -> tuple[rigs.RoleMap, rigs.RoleMap]:
+    """The two skeletons' roles (:func:`rigs.find_roles`), a mapping file applied."""
+    _, s_pos = rest_world(src)
+    _, t_pos = rest_world(target)
+    src_roles = rigs.find_roles(src.names, src.parents, s_pos)
+    tgt_roles = rigs.find_roles(target.names, target.parents, t_pos)
+    if map_path is not None:
+        read_map(map_path, src, target, src_roles, tgt_roles)
+        for roles, sk in ((src_roles, src), (tgt_roles, target)):
+            if roles.how.get("chest") != "map file":
+                roles.joints.pop("chest", None)
+                rigs.add_chest(roles, sk.parents)
+    return src_roles, tgt_roles
+
+
 def retarget_files(src_path: str, target_path: str, *, map_path: str | None = None,
                    feet: bool = False, correct_rest: bool = True, clip: str | None = None,
                    fps: float = 30.0) -> FileResult:
@@ -980,16 +996,7 @@ def retarget_files(src_path: str, target_path: str, *, map_path: str | None = No
     mapping file) and retarget (:func:`retarget`)."""
     src = load_posed(src_path, clip, fps)
     target, tips, metres = load_target(target_path)
-    _, s_pos = rest_world(src.skeleton)
-    _, t_pos = rest_world(target)
-    src_roles = rigs.find_roles(src.skeleton.names, src.skeleton.parents, s_pos)
-    tgt_roles = rigs.find_roles(target.names, target.parents, t_pos)
-    if map_path is not None:
-        read_map(map_path, src.skeleton, target, src_roles, tgt_roles)
-        for roles, sk in ((src_roles, src.skeleton), (tgt_roles, target)):
-            if roles.how.get("chest") != "map file":
-                roles.joints.pop("chest", None)
-                rigs.add_chest(roles, sk.parents)
+    src_roles, tgt_roles = roles_for(src.skeleton, target, map_path)
     result = retarget(src, target, src_roles=src_roles, tgt_roles=tgt_roles, feet=feet,
                       correct_rest=correct_rest, target_metres=metres)
     dt = float(np.median(np.diff(src.times))) if src.num_frames > 1 else 1.0 / fps
