@@ -197,3 +197,34 @@ def test_an_fbx_export_keeps_its_skin_and_clip(tmp_path, name) -> None:
         got = np.einsum("vij,vj->vi", gm[:, :3, :3], back.model.positions) + gm[:, :3, 3]
         size = np.ptp(want, axis=0).max()
         assert np.abs(got - want[order]).max() <= 1e-5 * size, t
+
+
+def test_a_gltf_with_a_retargeted_bvh_keeps_its_skin_with_the_new_clip(tmp_path) -> None:
+    from engine.pipeline.bake import bake_scene
+    from engine.pipeline.export import _layout_model
+    from engine.pipeline.files import scene_from_files
+
+    files = [str(DATA / "gltf" / "RiggedFigure.gltf"), str(DATA / "bvh" / "mixamo_freebvh.bvh")]
+    out = tmp_path / "retargeted.glb"
+    export(files, out)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scene = scene_from_files(files)
+    batch = scene.batches()[0]
+    player = batch.characters[0].player
+    n = player.tracks[0].num_frames
+    frames = (0, n, max(n // 5, 1))
+    want = bake_scene(scene, frames)
+    got = reopened(out, frames, 1.0 / player.motion.frame_time)
+    order = part_order(_layout_model(batch.layout, batch.model))
+    size = np.ptp(want["positions"][0], axis=0).max()
+    assert np.abs(got["positions"] - want["positions"][:, order]).max() <= 1e-5 * size
+    assert np.abs(want["positions"][-1] - want["positions"][0]).max() > 1e-2 * size
+    # the skin is the file's own: its weights, per vertex
+    from engine.formats.gltf import load_gltf
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        src, back = load_gltf(files[0]), load_gltf(out)
+    np.testing.assert_allclose(np.sort(back.weights, axis=1),
+                               np.sort(src.weights[order], axis=1), atol=1e-6)
