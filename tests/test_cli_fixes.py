@@ -219,3 +219,134 @@ def test_bench_says_which_case_it_is_on(capsys):
                  "0.05"]) == 0
     err = capsys.readouterr().err
     assert "bench: case 1/1 pose" in err and "bench: 1 cases in" in err
+
+
+# -------------------------------------------------------------------------- clips
+
+
+@pytest.fixture
+def two_clips(tmp_path, data_dir):
+    """SimpleSkin with a second animation, "stepped": the same keys, STEP interpolation."""
+    data = json.loads((data_dir / "gltf" / "SimpleSkin.gltf").read_text())
+    first = data["animations"][0]
+    first["name"] = "smooth"
+    second = json.loads(json.dumps(first))
+    second["name"] = "stepped"
+    second["samplers"][0]["interpolation"] = "STEP"
+    data["animations"].append(second)
+    path = tmp_path / "two.gltf"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_info_lists_each_clip_with_its_start_duration_and_channels(two_clips, data_dir,
+                                                                   capsys):
+    assert main(["info", str(two_clips), "--json"]) == 0
+    clips = json.loads(capsys.readouterr().out)["animations"]
+    assert [(c["name"], c["channels"]) for c in clips] == [("smooth", 1), ("stepped", 1)]
+    assert all(c["start"] == 0.0 and c["duration"] > 0 for c in clips)
+    assert main(["info", str(two_clips)]) == 0
+    text = capsys.readouterr().out
+    assert "0: smooth: 1 channels, from 0 s for" in text and "1: stepped:" in text
+    assert main(["info", str(data_dir / "bvh" / "cmu_01_01.bvh"), "--json"]) == 0
+    (clip,) = json.loads(capsys.readouterr().out)["animations"]
+    assert clip["name"] == "cmu_01_01" and clip["channels"] == 96 and clip["duration"] > 20
+
+
+def test_bake_clip_by_name_or_index_and_all(two_clips, tmp_path, capsys):
+    import numpy as np
+
+    def baked(*extra, name="b.npz"):
+        out = tmp_path / name
+        assert main(["bake", str(two_clips), "--frames", "0:12", "--fps", "7", "-o", str(out),
+                     *extra]) == 0
+        return out
+
+    with np.load(baked()) as default, np.load(baked("--clip", "smooth", name="s.npz")) as s:
+        np.testing.assert_array_equal(default["positions"], s["positions"])
+    with np.load(baked("--clip", "1", name="i.npz")) as i, \
+            np.load(baked("--clip", "stepped", name="n.npz")) as n, \
+            np.load(tmp_path / "s.npz") as s:
+        np.testing.assert_array_equal(i["positions"], n["positions"])
+        assert np.abs(n["positions"] - s["positions"]).max() > 1e-3  # another clip
+    capsys.readouterr()
+    baked("--clip", "all", name="all.npz")
+    err = capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.glob("all.*.npz")) == ["all.smooth.npz",
+                                                                  "all.stepped.npz"]
+    assert "clip 'stepped'" in err
+    with np.load(tmp_path / "all.stepped.npz") as a, np.load(tmp_path / "n.npz") as n:
+        np.testing.assert_array_equal(a["positions"], n["positions"])
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["bake", "GLTF", "--frames", "0:2", "--clip", "walk", "-o", "x.npz"],
+     "--clip: no clip 'walk' in"),
+    (["bake", "GLTF", "--frames", "0:2", "--clip", "7", "-o", "x.npz"], "(clips: 'smooth', "),
+    (["render", "GLTF", "--clip", "all", "-o", "x.png"], "--clip all: only bake"),
+    (["check", "BVH", "--clip", "run"], "no clip 'run' in the BVH files"),
+    (["batch", "bake", "BVH", "--frames", "0:2", "--clip", "all", "--out", "o"],
+     "a batch takes one clip"),
+])
+def test_a_clip_that_is_not_there_is_one_line(two_clips, data_dir, tmp_path, capsys,
+                                              monkeypatch, argv, message):
+    monkeypatch.chdir(tmp_path)
+    swap = {"GLTF": str(two_clips), "BVH": str(data_dir / "bvh" / "cmu_01_01.bvh")}
+    code, err = _refused([swap.get(a, a) for a in argv], capsys)
+    assert code == 2 and message in err and err.count("\n") == 1, err
+
+
+@pytest.mark.gl
+def test_a_clip_of_a_scene_file_plays_that_motion(tmp_path, capsys):
+    from engine.demo import motions
+    from engine.pipeline.files import scene_from_files
+
+    for name in ("walk", "wave"):
+        (tmp_path / f"{name}.bvh").write_text(motions.motion_text(name))
+    scene = tmp_path / "s.toml"
+    scene.write_text('[motions]\nwalk = "walk.bvh"\nwave = "wave.bvh"\n'
+                     '[[instance]]\nmotions = ["walk", "wave"]\n')
+    assert len(scene_from_files([scene]).characters[0].motions) == 2
+    for key in ("wave", "1"):
+        (ch,) = scene_from_files([scene], clip=key).characters
+        assert [m.source for m in ch.motions] == [str(tmp_path / "wave.bvh")], key
+    assert main(["render", str(scene), "--clip", "wave", "--size", "32x24", "--samples", "0",
+                 "-o", str(tmp_path / "w.png")]) == 0
+
+
+def test_a_batch_task_plays_the_clip_it_is_given(two_clips, tmp_path):
+    import numpy as np
+
+    from engine.batch import tasks
+
+    for clip in ("smooth", "stepped"):
+        r = tasks.execute("bake", str(two_clips), str(tmp_path / f"{clip}.npz"),
+                          {"frames": (0, 12, 1), "fps": 7.0, "clip": clip})
+        assert r["status"] == "ok", r
+    assert main(["bake", str(two_clips), "--frames", "0:12", "--fps", "7", "--clip",
+                 "stepped", "-o", str(tmp_path / "alone.npz")]) == 0
+    with np.load(tmp_path / "stepped.npz") as b, np.load(tmp_path / "alone.npz") as a:
+        np.testing.assert_array_equal(a["positions"], b["positions"])
+
+
+def test_docs_cli_names_every_command_and_option():
+    import argparse
+    from pathlib import Path
+
+    from engine.cli import build_parser
+
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "cli.md").read_text()
+    missing = []
+
+    def walk(parser, where):
+        for a in parser._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                for name, sub in a.choices.items():
+                    if f"`gpuskin {where}{name}`" not in doc:
+                        missing.append(f"{where}{name}")
+                    walk(sub, f"{where}{name} ")
+            elif not isinstance(a, argparse._HelpAction):
+                missing.extend(f"{where}{o}" for o in a.option_strings if f"`{o}`" not in doc)
+
+    walk(build_parser(), "")
+    assert not missing, missing

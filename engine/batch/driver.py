@@ -21,12 +21,13 @@ from engine.pipeline.files import kind_of
 MODEL_OPTIONS = ("bind_frame", "model_scale", "model_offset", "up", "forward")
 #: Options each kind takes (those of its subcommand), beyond ``model``/``out``/``force``.
 OPTIONS: dict[str, frozenset[str]] = {
-    "check": frozenset({"frames", "form", "workgroup_size", "packed_normals", "unit_scale",
+    "check": frozenset({"clip", "frames", "form", "workgroup_size", "packed_normals",
+                        "unit_scale",
                         "spacing", "skin", *MODEL_OPTIONS}),
-    "render": frozenset({"frame", "frames", "clamp", "size", "fps", "form", "axes",
+    "render": frozenset({"clip", "frame", "frames", "clamp", "size", "fps", "form", "axes",
                          "skeleton", "samples", "lod", "unit_scale", "spacing", "skin",
                          "ext", "camera", "eye", "target", *MODEL_OPTIONS}),
-    "bake": frozenset({"frames", "fps", "skin", "unit_scale", "spacing", *MODEL_OPTIONS}),
+    "bake": frozenset({"clip", "frames", "fps", "skin", "unit_scale", "spacing", *MODEL_OPTIONS}),
     "info": frozenset(),
 }
 # files that name files outside their folder (off by default; see engine.formats.text)
@@ -269,6 +270,9 @@ def _validate(kind: str | tasks.KindFunction, options: dict[str, Any]) -> None:
     if options.get("spacing") is not None:
         options["spacing"] = check_spacing(float(options["spacing"]))
     check_skin(options.get("skin"))
+    if options.get("clip") == "all":
+        raise GpuskinError("--clip all: bake writes every clip of one input; a batch takes "
+                           "one clip of each (name it, or its index)")
     frames = options.get("frames")
     if kind == "check" and frames is not None and int(frames) < 1:
         raise GpuskinError(f"--frames: must be >= 1, got {frames}")

@@ -164,7 +164,7 @@ def _scene(path: str, options: dict[str, Any]) -> Scene:
 
     return scene_from_files(_files(path, options), unit_scale=options.get("unit_scale", "auto"),
                             spacing=options.get("spacing"), skin=options.get("skin"),
-                            model=_model_options(options))
+                            model=_model_options(options), clip=options.get("clip"))
 
 
 def _model_options(options: dict[str, Any]) -> Any:
@@ -247,7 +247,8 @@ def bake(path: str, output: str | None, options: dict[str, Any]) -> dict[str, An
     arrays = bake_files(_files(path, options), tuple(options["frames"]),
                         fps=float(options.get("fps") or 30.0), skin=options.get("skin"),
                         unit_scale=options.get("unit_scale", "auto"),
-                        spacing=options.get("spacing"), model=_model_options(options))
+                        spacing=options.get("spacing"), model=_model_options(options),
+                        clip=options.get("clip"))
     write_npz(Path(output), arrays)
     f, v = arrays["positions"].shape[:2]
     return {"output": output, "frames": int(f), "vertices": int(v),

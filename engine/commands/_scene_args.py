@@ -60,6 +60,11 @@ def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--unit-scale", default="auto", metavar="S|auto",
                         help="scale of BVH units to the scene's (default auto: 0.01 for "
                              "centimetre skeletons); files only")
+    parser.add_argument("--clip", default=None, metavar="NAME|INDEX",
+                        help="play only this clip: a glTF file's animation, one of the BVH "
+                             "files (named after its file), or in a scene file each "
+                             "instance's motion of that [motions] name (or place in its list); "
+                             "default: every clip, the first playing first (info lists them)")
     parser.add_argument("--spacing", type=float, default=None, metavar="D",
                         help="distance between characters built from files (default: 1.2 "
                              "times the widest model)")
@@ -89,4 +94,14 @@ def scene_from_args(args: argparse.Namespace) -> Scene:
                             unit_scale=getattr(args, "unit_scale", "auto"),
                             spacing=getattr(args, "spacing", None),
                             skin=getattr(args, "skin", None),
-                            model=model_options(args))
+                            model=model_options(args), clip=clip_arg(args))
+
+
+def clip_arg(args: argparse.Namespace) -> str | None:
+    """``--clip``: None, or a name or index (``all`` only where a command takes it)."""
+    clip = getattr(args, "clip", None)
+    if clip == "all":
+        from engine.formats.errors import GpuskinError
+
+        raise GpuskinError("--clip all: only bake writes every clip; name one (or its index)")
+    return clip

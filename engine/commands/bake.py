@@ -64,14 +64,34 @@ def run(args: argparse.Namespace) -> int:
                                "out/frame_%04d.obj") from None
     elif out.suffix.lower() != ".npz":
         raise GpuskinError(f"{out}: bake writes an .npz file (or DIR/frame_%04d.obj)")
-    arrays = bake_files(args.files, args.frames, fps=args.fps, skin=args.skin,
-                        unit_scale=args.unit_scale, spacing=args.spacing,
-                        model=model_options(args))
-    if sequence:
-        write_obj_sequence(str(out), arrays)
+    if args.clip == "all":
+        from engine.pipeline.files import clips_of
+
+        names = clips_of(args.files)
+        if not names:
+            raise GpuskinError(f"--clip all: {args.files[0]} has no clips")
+        jobs = [(name, _clip_output(out, name, sequence)) for name in names]
     else:
-        write_npz(out, arrays)
-    f, v = arrays["positions"].shape[:2]
-    print(f"wrote {out} ({f} frames, {v} vertices, {arrays['triangles'].shape[0]} triangles)",
-          file=sys.stderr)
+        jobs = [(args.clip, out)]
+    for clip, target in jobs:
+        arrays = bake_files(args.files, args.frames, fps=args.fps, skin=args.skin,
+                            unit_scale=args.unit_scale, spacing=args.spacing,
+                            model=model_options(args), clip=clip)
+        if sequence:
+            write_obj_sequence(str(target), arrays)
+        else:
+            write_npz(target, arrays)
+        f, v = arrays["positions"].shape[:2]
+        what = "" if args.clip != "all" else f"clip {clip!r}, "
+        print(f"wrote {target} ({what}{f} frames, {v} vertices, "
+              f"{arrays['triangles'].shape[0]} triangles)", file=sys.stderr)
     return 0
+
+
+def _clip_output(out: Path, clip: str, sequence: bool) -> Path:
+    """Where ``--clip all`` writes clip ``clip``: ``OUT.<clip>.npz``, or an OBJ sequence
+    in a folder of the clip's name beside the pattern's."""
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in clip).strip(".") or "clip"
+    if sequence:
+        return out.parent / safe / out.name
+    return out.with_name(f"{out.stem}.{safe}{out.suffix}")

@@ -59,6 +59,8 @@ def register(subparsers) -> None:
                        help="scale of BVH units to the scene's (default auto)")
     scene.add_argument("--spacing", type=float, default=None, metavar="D",
                        help="distance between characters built from files")
+    scene.add_argument("--clip", default=None, metavar="NAME|INDEX",
+                       help="play only this clip of each input (as render --clip says)")
     scene.add_argument("--skin", choices=methods.NAMES, default=None,
                        help="rigid, smooth (automatic weights) or dqs (default: rigid for "
                             "OBJ + BVH, smooth for glTF)")

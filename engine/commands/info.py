@@ -60,6 +60,8 @@ def _format_bvh(s: dict[str, Any]) -> list[str]:
         f"  channels:    {s['num_channels']}",
         f"  rest height: {s['rest_height']:.4g} (Y extent of the rest skeleton, file units)",
     ]
+    out += [f"  clip:        {a['name']} (from {a['start']:g} s for {a['duration']:g} s, "
+            f"{a['channels']} channels)" for a in s["animations"]]
     depths = _depths(s["joints"])
     levels = max(depths, default=-1) + 1
     out.append(f"  depth:       {levels} level{'' if levels == 1 else 's'}")
@@ -127,9 +129,10 @@ def _format_gltf(s: dict[str, Any]) -> list[str]:
                        f"({t['mime_type'] or 'no mime type'}, {t['bytes']} bytes)")
         else:
             out.append(f"    {t['material']}: file {t['file']}")
-    out.append(f"  animations: {len(s['animations'])}")
-    out += [f"    {a['name']}: {a['channels']} channels, {a['duration']:g} s, "
-            f"{'/'.join(a['interpolation'])}" for a in s["animations"]]
+    out.append(f"  animations: {len(s['animations'])} (--clip NAME or INDEX plays one)")
+    out += [f"    {i}: {a['name']}: {a['channels']} channels, from {a['start']:g} s for "
+            f"{a['duration']:g} s, {'/'.join(a['interpolation'])}"
+            for i, a in enumerate(s["animations"])]
     return out
 
 

@@ -78,21 +78,24 @@ def _check_bake_memory(frames: int, vertices: int) -> None:
 
 def bake_files(files: Sequence[str | os.PathLike[str]], frames: Sequence[int], *,
                fps: float = 30.0, skin: str | None = None, unit_scale: float | str = "auto",
-               spacing: float | None = None, model: Any = None) -> dict[str, np.ndarray]:
+               spacing: float | None = None, model: Any = None,
+               clip: str | int | None = None) -> dict[str, np.ndarray]:
     """The arrays of ``gpuskin bake`` for ``files`` (see the module docstring): a single
     glTF file is sampled at ``fps``; anything else is built into a scene
-    (:func:`engine.pipeline.files.scene_from_files`) and stepped frame by frame."""
-    from engine.pipeline.files import kind_of, scene_from_files
+    (:func:`engine.pipeline.files.scene_from_files`) and stepped frame by frame.
+    ``clip``: the clip played, by name or index (default: the first)."""
+    from engine.pipeline.files import clip_index, kind_of, scene_from_files
 
     span = check_frames(frames)
     paths = [os.fspath(f) for f in files]
     if len(paths) == 1 and kind_of(paths[0]) == "asset":
         if not Path(paths[0]).exists():
             raise GpuskinError(f"{paths[0]}: no such file")
-        arrays = bake_gltf(paths[0], span, fps, methods.method(skin or "smooth").name)
+        index = 0 if clip is None else clip_index(paths[0], clip)
+        arrays = bake_gltf(paths[0], span, fps, methods.method(skin or "smooth").name, index)
     else:
         scene = scene_from_files(paths, unit_scale=unit_scale, spacing=spacing, skin=skin,
-                                 model=model)
+                                 model=model, clip=clip)
         arrays = bake_scene(scene, span)
     refuse_nonfinite(arrays, paths[0] if len(paths) == 1 else ", ".join(paths))
     return arrays
@@ -146,8 +149,9 @@ def _parts(parts, base: int, materials: dict[str, Material], taken: dict[str, Ma
 
 
 def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
-              skin: str = "smooth") -> dict[str, np.ndarray]:
-    """The arrays of ``gpuskin bake`` for a glTF file (see the module docstring)."""
+              skin: str = "smooth", clip: int = 0) -> dict[str, np.ndarray]:
+    """The arrays of ``gpuskin bake`` for a glTF file (see the module docstring), its
+    animation ``clip`` (an index) sampled."""
     from engine.formats.gltf import load_gltf
     from engine.skinning.weighted import WeightedSkinner, build_weighted_layout
 
@@ -164,7 +168,7 @@ def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
     a, b, step = frames
     _check_bake_memory(len(range(a, b, step)), model.num_vertices)
     times = np.arange(a, b, step, dtype=np.float64) / fps
-    clip = asset.clips[0] if asset.clips else None
+    clip = asset.clips[clip] if asset.clips else None
     pal = np.tile(np.eye(4, dtype=np.float32), (len(times), p + 1, 1, 1))
     for f, t in enumerate(times):
         pal[f, :p] = asset.skin_matrices(clip, float(t) + (clip.start if clip else 0.0))

@@ -26,6 +26,7 @@ from engine.skinning import methods
 
 if TYPE_CHECKING:
     from engine.animation.bindpose import ModelOptions
+    from engine.asset import Asset
     from engine.formats.motion import Motion
     from engine.scene import Scene
 
@@ -99,7 +100,8 @@ def check_skin(value: str | None) -> str | None:
 
 def scene_from_files(files: Sequence[str | os.PathLike[str]], *, unit_scale: float | str = "auto",
                      spacing: float | None = None, skin: str | None = None,
-                     model: ModelOptions | None = None) -> Scene:
+                     model: ModelOptions | None = None,
+                     clip: str | int | None = None) -> Scene:
     """The :class:`engine.scene.Scene` that ``files`` name (loading every file).
 
     Args:
@@ -111,6 +113,11 @@ def scene_from_files(files: Sequence[str | os.PathLike[str]], *, unit_scale: flo
             OBJ + BVH, smooth for glTF. A scene file says it per instance.
         model: how an OBJ meets its BVH's skeleton: bind pose, model transforms,
             automatic alignment (:mod:`engine.animation.bindpose`; default: automatic).
+        clip: the one clip every character plays, by name or index (``--clip``): a glTF
+            file's animation (:meth:`engine.asset.Asset.clip`), one of the BVH files
+            (each is a clip, named after its file), or in a scene file one of each
+            instance's motions (by its ``[motions]`` name, or its place in the
+            instance's list). None: every clip, the first playing first.
 
     Raises:
         GpuskinError: a missing file, an unknown extension, a mix that cannot be played.
@@ -137,7 +144,9 @@ def scene_from_files(files: Sequence[str | os.PathLike[str]], *, unit_scale: flo
         from engine.scenefile import load_scene
 
         _check_instances(tomls[0])
-        return load_scene(tomls[0])
+        if clip is None:
+            return load_scene(tomls[0])
+        return _scene_file_clip(tomls[0], clip)
     other = [f for k, fs in by_kind.items() if k not in ("model", "motion", "asset")
              for f in fs]
     if other:
@@ -146,11 +155,15 @@ def scene_from_files(files: Sequence[str | os.PathLike[str]], *, unit_scale: flo
     objs, bvhs, gltfs = (by_kind.get(k, []) for k in ("model", "motion", "asset"))
     from engine.scene import Scene
 
+    if clip is not None and bvhs:
+        bvhs = [_bvh_clip(bvhs, clip)]
+        clip = None if gltfs else clip
+
     if gltfs:
         if objs:
             raise GpuskinError(f"{gltfs[0]}: give glTF files with BVH files (retargeted onto "
                                "their skins by joint name) or on their own, not with OBJ files")
-        return _gltf_scene(gltfs, bvhs, skin or "smooth", gap)
+        return _gltf_scene(gltfs, bvhs, skin or "smooth", gap, clip)
     if objs:
         _same_skeletons(bvhs)
         from engine.animation.bindpose import prepare
@@ -165,6 +178,81 @@ def scene_from_files(files: Sequence[str | os.PathLike[str]], *, unit_scale: flo
     from engine.formats import load_bvh
 
     return bone_mesh_scene([load_bvh(p) for p in bvhs], unit_scale=scale)
+
+
+def _quiet_load(path: str | os.PathLike[str]) -> Asset:
+    """``engine.load(path)`` without its warnings (the scene's own load gives them)."""
+    from engine.formats.registry import load
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LoadWarning)
+        return load(path)
+
+
+def clip_names(path: str | os.PathLike[str]) -> list[str]:
+    """The clips a file holds, in order (a BVH: one, named after the file)."""
+    return [c.name for c in _quiet_load(path).clips]
+
+
+def clips_of(files: Sequence[str | os.PathLike[str]]) -> list[str]:
+    """The names of the clips ``files`` can play (``--clip all``): a glTF file's
+    animations, the BVH files' stems, a scene file's ``[motions]`` names."""
+    paths = [os.fspath(f) for f in files]
+    kinds = [kind_of(p) for p in paths]
+    if "scene" in kinds:
+        from engine.scenefile import read_spec
+
+        return list(read_spec(paths[kinds.index("scene")]).motions)
+    bvhs = [p for p, k in zip(paths, kinds, strict=True) if k == "motion"]
+    if bvhs:
+        return [os.path.splitext(os.path.basename(p))[0] for p in bvhs]
+    assets = [p for p, k in zip(paths, kinds, strict=True) if k == "asset"]
+    return clip_names(assets[0]) if assets else []
+
+
+def clip_index(path: str | os.PathLike[str], key: str | int) -> int:
+    """The index of clip ``key`` (a name, or an index) of ``path``'s asset
+    (:meth:`engine.asset.Asset.clip`); GpuskinError naming the clips otherwise."""
+    asset = _quiet_load(path)
+    try:
+        chosen = asset.clip(key)
+    except KeyError as exc:
+        raise GpuskinError(f"--clip: {exc.args[0]}") from None
+    return next(i for i, c in enumerate(asset.clips) if c is chosen)
+
+
+def _bvh_clip(bvhs: list[str], key: str | int) -> str:
+    """The BVH file that is clip ``key``: each BVH file is one clip, named after it."""
+    names = [os.path.splitext(os.path.basename(p))[0] for p in bvhs]
+    text = str(key)
+    if text.isdigit() and int(text) < len(bvhs):
+        return bvhs[int(text)]
+    if text in names:
+        return bvhs[names.index(text)]
+    listed = ", ".join(repr(n) for n in names)
+    raise GpuskinError(f"--clip: no clip {text!r} in the BVH files (clips: {listed}; or "
+                       f"0..{len(bvhs) - 1})")
+
+
+def _scene_file_clip(path: str, key: str | int) -> Scene:
+    """A scene file's scene, each instance playing only its motion ``key`` (its
+    ``[motions]`` name, or its place in the instance's list)."""
+    from engine.scenefile import read_spec
+
+    spec = read_spec(path)
+    text = str(key)
+    for inst in spec.instances:
+        if text in inst.motions:
+            inst.motions = [text]
+        elif text.isdigit() and int(text) < len(inst.motions):
+            inst.motions = [inst.motions[int(text)]]
+        else:
+            who = inst.name or inst.model or inst.motions[0]
+            raise GpuskinError(f"--clip: instance {who!r} of {path} has no motion {text!r} "
+                               f"(its motions: {', '.join(inst.motions)})")
+    played = {m for inst in spec.instances for m in inst.motions}
+    spec.motions = {k: v for k, v in spec.motions.items() if k in played}  # no "never played"
+    return spec.build()
 
 
 def _check_instances(path: str) -> None:
@@ -202,9 +290,12 @@ def _same_skeletons(bvhs: list[str]) -> None:
                 f"with separate models in a scene file")
 
 
-def _gltf_scene(paths: list[str], bvhs: list[str], skin: str, gap: float | None) -> Scene:
+def _gltf_scene(paths: list[str], bvhs: list[str], skin: str, gap: float | None,
+                clip: str | int | None = None) -> Scene:
     """Each glTF file as a character playing its animations (or the BVHs, retargeted by
-    joint name), side by side along X."""
+    joint name; or only its animation ``clip``), side by side along X."""
+    import dataclasses
+
     import numpy as np
 
     from engine.formats import load_bvh
@@ -212,6 +303,9 @@ def _gltf_scene(paths: list[str], bvhs: list[str], skin: str, gap: float | None)
     from engine.scene import Placement, Scene
 
     assets = [load_gltf(p) for p in paths]
+    if clip is not None:
+        assets = [dataclasses.replace(a, clips=[a.clips[clip_index(p, clip)]])
+                  for a, p in zip(assets, paths, strict=True)]
     motions = [load_bvh(p) for p in bvhs]
     if gap is None:
         widths = [float(np.ptp(a.model.positions[:, 0])) if a.model.num_vertices else 1.0

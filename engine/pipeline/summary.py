@@ -120,6 +120,10 @@ def summarize_bvh(motion: Motion, path: str) -> dict[str, Any]:
         "fps": 1.0 / motion.frame_time,
         "duration": motion.duration,
         "rest_height": height,
+        # A BVH is one clip, named after its file (``--clip``), from time 0.
+        "animations": [{"name": os.path.splitext(os.path.basename(path))[0], "start": 0.0,
+                        "duration": round(motion.duration, 6),
+                        "channels": motion.num_channels}],
     }
 
 
@@ -155,7 +159,7 @@ def summarize_gltf(asset: Any, path: str) -> dict[str, Any]:
         "influences": {"per_vertex_max": int(used.sum(axis=1).max(initial=0)),
                        "slots": asset.num_influences},
         "animations": [{"name": c.name, "channels": len(c.channels),
-                        "duration": round(c.duration, 6),
+                        "start": round(c.start, 6), "duration": round(c.duration, 6),
                         "interpolation": sorted({ch.interpolation for ch in c.channels})}
                        for c in asset.clips],
         "textures": [_texture_json(m) for m in asset.model.materials.values()
