@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +52,20 @@ def client():
     with local_cluster(2) as cluster, Client(cluster) as c:
         c.wait_for_workers(2, timeout=120)
         yield c
+
+
+def _worker_pids(client) -> dict[str, int]:
+    """Each worker's process id, once the scheduler has let go of workers killed by an
+    earlier test (until then ``client.run`` can meet an address being removed)."""
+    from distributed.comm.core import CommClosedError
+
+    for _ in range(60):
+        client.wait_for_workers(2, timeout=120)
+        try:
+            return client.run(os.getpid)
+        except (CommClosedError, OSError):
+            time.sleep(0.5)
+    return client.run(os.getpid)
 
 
 def _by_name(results: list[Result], root: Path) -> dict[str, Result]:
@@ -303,7 +318,7 @@ def test_a_worker_killed_from_outside_mid_batch_loses_nothing(tmp_path, client):
         _time.sleep(0.4)
         return {"pid": _os.getpid()}
 
-    pids = client.run(os.getpid)
+    pids = _worker_pids(client)
     killed = None
     results = []
     for r in run(slow, [tmp_path], client):
