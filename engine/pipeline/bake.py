@@ -17,7 +17,8 @@
 The materials themselves (for the OBJ sequence's MTL) travel under ``_materials``, which
 :func:`write_npz` leaves out (it writes arrays only).
 
-A glTF file's first animation is sampled at ``fps`` (default 30) from time 0, with
+A glTF file's first animation plays at ``fps`` (default 30) frames a second at its
+absolute time, looping with period = its last key time (three.js's ``LoopRepeat``), with
 its weights (``smooth``, the default: linear blend; ``dqs``; ``rigid``: the heaviest
 influence alone); a scene's frames are its motions' frames (the ``render --frame``
 numbering), each character skinned as the scene or ``skin`` says. The numpy path
@@ -151,35 +152,50 @@ def _parts(parts, base: int, materials: dict[str, Material], taken: dict[str, Ma
 def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
               skin: str = "smooth", clip: int = 0) -> dict[str, np.ndarray]:
     """The arrays of ``gpuskin bake`` for a glTF file (see the module docstring), its
-    animation ``clip`` (an index) sampled."""
-    from engine.formats.gltf import load_gltf
-    from engine.skinning.weighted import WeightedSkinner, build_weighted_layout
+    animation ``clip`` (an index) played. The poses are the scene's own playback
+    (:meth:`~engine.scene.Scene.add_asset`), so ``bake`` and view/render/check give one
+    pose for one time."""
+    from engine.asset.sample import skin_matrices
+    from engine.formats.gltf import gltf_to_asset, load_gltf
+    from engine.scene import Scene
+    from engine.skinning.weighted import WeightedLayout, WeightedSkinner
 
     check_fps(fps)
     asset = load_gltf(path)
+    neutral = gltf_to_asset(asset)
+    scene = Scene()
+    chars = scene.add_asset(neutral, skin=skin, fps=fps, name=os.path.basename(path),
+                            clips=[clip] if neutral.clips else None)
+    if not chars:
+        raise GpuskinError(f"{path}: no mesh to bake")
+    ch, batch = chars[0], scene.batches()[0]
+    layout = batch.layout
+    assert isinstance(layout, WeightedLayout)  # a skin's layout
     model = asset.model
-    p = asset.palette_nodes.shape[0]
-    j, w = asset.joints, asset.weights
-    if skin == "rigid":  # the heaviest influence alone
-        top = np.argmax(w, axis=1)
-        j = j[np.arange(len(j)), top][:, None]
-        w = np.ones((len(j), 1), np.float32)
-    layout = build_weighted_layout(model, j, w, p, max_influences=8 if j.shape[1] > 4 else 4)
+    mesh = neutral.meshes[0]
+    p = int(mesh.skin_joints.shape[0])
     a, b, step = frames
-    _check_bake_memory(len(range(a, b, step)), model.num_vertices)
-    times = np.arange(a, b, step, dtype=np.float64) / fps
-    clip = asset.clips[clip] if asset.clips else None
-    pal = np.tile(np.eye(4, dtype=np.float32), (len(times), p + 1, 1, 1))
-    for f, t in enumerate(times):
-        pal[f, :p] = asset.skin_matrices(clip, float(t) + (clip.start if clip else 0.0))
+    wanted = list(range(a, b, step))
+    _check_bake_memory(len(wanted), model.num_vertices)
+    times = np.array(wanted, np.float64) * ch.player.track.frame_time
+    pal = np.empty((len(wanted), p + 1, 4, 4), np.float32)
+    morph_weights = []
+    scene.rewind()
+    k = 0
+    for f, frame in enumerate(wanted):
+        while k < frame:
+            scene.next_frame()
+            k += 1
+        pal[f] = batch.palettes()[0]
+        w = ch.player.morph_weights(0)
+        morph_weights.append(asset.morph_weights(None) if w is None else w)
     blend = "lbs" if skin == "rigid" else methods.blend_of(skin)
     if asset.morph is not None:  # morph targets: each frame's own morphed rest pose
         from engine.skinning.morph import morphed_layout
 
         positions = np.empty((len(times), layout.num_vertices, 3), np.float32)
         normals = np.empty_like(positions)
-        for f, t in enumerate(times):
-            weights = asset.morph_weights(clip, float(t) + (clip.start if clip else 0.0))
+        for f, weights in enumerate(morph_weights):
             sk = WeightedSkinner(morphed_layout(layout, asset.morph, weights), 1, blend,
                                  name=os.path.basename(path))
             sk.skin(pal[f:f + 1])
@@ -190,7 +206,7 @@ def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
         positions, normals = sk.positions, sk.normals
     # the rest pose where the posed one is: the nodes' rest transforms, default weights
     rest_pal = np.tile(np.eye(4, dtype=np.float32), (1, p + 1, 1, 1))
-    rest_pal[0, :p] = asset.skin_matrices(None)
+    rest_pal[0, :p] = skin_matrices(neutral.skeletons[0], mesh.skin_joints, mesh.inverse_bind)
     rest_layout = layout
     if asset.morph is not None:
         from engine.skinning.morph import morphed_layout
@@ -206,7 +222,7 @@ def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
             "triangles": layout.triangles.copy(), "uvs": layout.uvs.astype(np.float32),
             "part_first": np.array(first, np.int64), "part_count": np.array(count, np.int64),
             "part_material": np.array(names, dtype=str),
-            "frames": np.arange(a, b, step, dtype=np.int64), "times": times,
+            "frames": np.array(wanted, np.int64), "times": times,
             "_materials": taken}  # type: ignore[dict-item]
 
 

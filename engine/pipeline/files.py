@@ -292,30 +292,36 @@ def _same_skeletons(bvhs: list[str]) -> None:
 
 def _gltf_scene(paths: list[str], bvhs: list[str], skin: str, gap: float | None,
                 clip: str | int | None = None) -> Scene:
-    """Each glTF file as a character playing its animations (or the BVHs, retargeted by
-    joint name; or only its animation ``clip``), side by side along X."""
-    import dataclasses
-
+    """Each asset file (glTF, GLB, FBX ... read through the loader registry) as a
+    character playing its animations (or the BVHs, retargeted by joint name; or only its
+    animation ``clip``), side by side along X."""
     import numpy as np
 
     from engine.formats import load_bvh
-    from engine.formats.gltf import load_gltf
+    from engine.formats.registry import load
     from engine.scene import Placement, Scene
 
-    assets = [load_gltf(p) for p in paths]
+    assets = [load(p) for p in paths]
+    chosen: list[list[int] | None] = [None] * len(assets)
     if clip is not None:
-        assets = [dataclasses.replace(a, clips=[a.clips[clip_index(p, clip)]])
-                  for a, p in zip(assets, paths, strict=True)]
+        for k, asset in enumerate(assets):
+            try:
+                picked = asset.clip(clip)
+            except KeyError as exc:
+                raise GpuskinError(f"--clip: {exc.args[0]}") from None
+            chosen[k] = [next(i for i, c in enumerate(asset.clips) if c is picked)]
     motions = [load_bvh(p) for p in bvhs]
     if gap is None:
-        widths = [float(np.ptp(a.model.positions[:, 0])) if a.model.num_vertices else 1.0
-                  for a in assets]
+        widths = []
+        for a in assets:
+            points = [m.model.positions for m in a.meshes if m.model.num_vertices]
+            widths.append(float(np.ptp(np.concatenate(points)[:, 0])) if points else 1.0)
         gap = 1.2 * max(widths, default=1.0)
     scene = Scene()
-    for i, asset in enumerate(assets):
+    for i, (asset, clips) in enumerate(zip(assets, chosen, strict=True)):
         try:
-            scene.add_gltf(asset, Placement(position=(i * gap, 0.0, 0.0)), skin=skin,
-                           motions=motions)
+            scene.add_asset(asset, Placement(position=(i * gap, 0.0, 0.0)), skin=skin,
+                            motions=motions, clips=clips)
         except ValueError as exc:  # no joint names in common
             raise GpuskinError(str(exc)) from None
     return scene
