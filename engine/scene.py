@@ -473,7 +473,7 @@ class Scene:
                 hit = self._given_layouts.get(gkey, [])
                 found = [derived for src, derived in hit if src is given]
                 if not found:  # held with its source, compared by identity
-                    found = [given.with_method("dqs" if skin == "dqs" else "lbs")]
+                    found = [given.with_method(skin_methods.blend_of(skin))]
                     self._given_layouts.setdefault(gkey, []).append((given, found[0]))
                 layout = found[0]
         else:
@@ -487,7 +487,7 @@ class Scene:
                 smooth = layouts.get(lkey[:-2] + ("smooth", rest_frame))
                 if smooth is None:
                     smooth = smooth_layout(model, motion0, rest_frame)
-                layout = smooth.with_method("dqs" if skin == "dqs" else "lbs")  # type: ignore[attr-defined]
+                layout = smooth.with_method(skin_methods.blend_of(skin))  # type: ignore[attr-defined]
             layouts[lkey] = layout
         if unit_scale == "auto":
             unit_scale = detect_unit_scale(motion0)

@@ -350,3 +350,23 @@ def test_docs_cli_names_every_command_and_option():
 
     walk(build_parser(), "")
     assert not missing, missing
+
+
+@pytest.mark.gl
+def test_an_fbx_plays_in_every_command_through_the_registry(data_dir, tmp_path, capsys):
+    import numpy as np
+
+    from engine.pipeline.files import extensions
+
+    fbx = str(data_dir / "fbx" / "animation_with_skeleton.fbx")
+    assert ".fbx" in extensions("asset")  # a registry line is all a format needs here
+    assert main(["info", fbx, "--json"]) == 0
+    (clip,) = json.loads(capsys.readouterr().out)["animations"]
+    assert main(["check", fbx, "--frames", "3", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["ok"] is True
+    assert main(["render", fbx, "--size", "32x24", "--samples", "0", "-o",
+                 str(tmp_path / "f.png")]) == 0
+    assert main(["bake", fbx, "--frames", "0:3", "--clip", clip["name"], "-o",
+                 str(tmp_path / "f.npz")]) == 0
+    with np.load(tmp_path / "f.npz") as baked:
+        assert baked["positions"].shape[0] == 3 and np.isfinite(baked["positions"]).all()

@@ -386,8 +386,8 @@ def test_info_summarises_a_gltf(capsys) -> None:
     assert s["type"] == "gltf" and s["vertices"] == 10 and s["triangles"] == 8
     assert s["skins"] == 1 and s["joints"] == ["node1", "node2"]
     assert s["influences"]["per_vertex_max"] == 2
-    assert s["animations"] == [{"name": "animation0", "channels": 1, "duration": 5.5,
-                                "interpolation": ["LINEAR"]}]
+    assert s["animations"] == [{"name": "animation0", "channels": 1, "start": 0.0,
+                                "duration": 5.5, "interpolation": ["LINEAR"]}]
     assert main(["info", str(DATA / "SimpleSkin.gltf")]) == 0
     assert "glTF 2.0" in capsys.readouterr().out
 

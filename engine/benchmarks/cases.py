@@ -18,7 +18,7 @@ from __future__ import annotations
 import logging
 import math
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -229,10 +229,10 @@ def label(n: int) -> str:
 
 # -- the cases ------------------------------------------------------------------------
 
-Batches = Iterator[list[Workload]]
+Batches = Generator[list[Workload], None, None]
 
 
-def _single(gen: Iterator[Workload]) -> Batches:
+def _single(gen: Generator[Workload, None, None]) -> Batches:
     """A one-workload generator as a case: one list, freed when the case is resumed."""
     try:
         yield [next(gen)]
@@ -242,7 +242,7 @@ def _single(gen: Iterator[Workload]) -> Batches:
             close()
 
 
-def floor_workload(env: BenchEnv, scene: Any, name: str) -> Iterator[Workload]:
+def floor_workload(env: BenchEnv, scene: Any, name: str) -> Generator[Workload, None, None]:
     """numpy copying once the 48 bytes a vertex the skin pass must move."""
     nv = skinned_vertices(scene)
     arrays = peer.floor_arrays(nv)
@@ -255,7 +255,7 @@ def case_floor(env: BenchEnv) -> Batches:
     yield from _single(floor_workload(env, env.scene, "floor"))
 
 
-def gpu_skin_workload(env: BenchEnv, scene: Any, name: str) -> Iterator[Workload]:
+def gpu_skin_workload(env: BenchEnv, scene: Any, name: str) -> Generator[Workload, None, None]:
     from engine.gpu.skin import SkinPass
 
     batches = scene.batches()
@@ -301,7 +301,7 @@ def case_gpu_skin(env: BenchEnv) -> Batches:
     yield from _single(gpu_skin_workload(env, env.scene, "gpu_skin"))
 
 
-def cpu_skin_workload(scene: Any, name: str) -> Iterator[Workload]:
+def cpu_skin_workload(scene: Any, name: str) -> Generator[Workload, None, None]:
     from engine.skinning.cpu import CpuSkinner
 
     batches = scene.batches()
@@ -363,7 +363,8 @@ def _renderer(env: BenchEnv) -> Any:
     return r
 
 
-def _frame_workload(env: BenchEnv, name: str, skinning: str | None) -> Iterator[Workload]:
+def _frame_workload(env: BenchEnv, name: str,
+                    skinning: str | None) -> Generator[Workload, None, None]:
     scene = env.scene
     ctx = env.ctx
     r = _renderer(env)
@@ -406,7 +407,7 @@ def case_frame_static(env: BenchEnv) -> Batches:
 
 
 def view_frame_workload(env: BenchEnv, scene: Any, name: str, *, naive: bool = False
-                        ) -> Iterator[Workload]:
+                        ) -> Generator[Workload, None, None]:
     """One viewer frame at ``env.size`` without MSAA, short of the swap: advance the
     clock, pose and skin on the GPU, draw (culling and LOD on), finish. ``naive``: the
     same frame drawn as 0.1 drew it: every triangle, no culling, one program for every

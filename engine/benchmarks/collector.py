@@ -359,7 +359,7 @@ def machine_info(gl: dict[str, str] | None = None) -> dict[str, Any]:
     try:
         import moderngl
 
-        info["moderngl"] = moderngl.__version__
+        info["moderngl"] = getattr(moderngl, "__version__", "?")
     except ImportError:  # pragma: no cover - a hard dependency
         pass
     if "torch" in sys.modules:

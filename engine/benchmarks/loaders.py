@@ -175,7 +175,7 @@ def obj_loaders(path: str | os.PathLike) -> dict[str, Callable[[], object]]:
     try:
         import trimesh
     except ImportError:
-        trimesh = None
+        trimesh = None  # type: ignore[assignment]
     if trimesh is not None:
         out["trimesh"] = lambda: trimesh.load(path, process=False, force="mesh")
     return out

@@ -11,7 +11,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Generator
 from typing import Any
 
 import numpy as np
@@ -43,7 +43,7 @@ def _weighted_vertices(scene: Any) -> int:
 
 
 def gpu_weighted_workload(env: BenchEnv, scene: Any, name: str,
-                          method: str) -> Iterator[Workload]:
+                          method: str) -> Generator[Workload, None, None]:
     from engine.gpu.skin import SkinPass
     from engine.skinning.weighted import WeightedSkinner
 

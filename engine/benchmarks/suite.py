@@ -98,7 +98,7 @@ def scale_summary(results: dict[str, Result]) -> dict[str, Any]:
     vertices, the intercept, R² and the worst relative residual of the linear fit."""
     out: dict[str, Any] = {}
     for path in ("gpu_skin", "cpu_skin", "floor"):
-        pts = []
+        pts: list[dict[str, Any]] = []
         for name, r in results.items():
             prefix = f"scale.{path}."
             if name.startswith(prefix):
@@ -206,8 +206,9 @@ def run(
     groups: dict[str, list[str]] = {}
     if interleave:
         for n in names:
-            if CASES[n].group is not None:
-                groups.setdefault(CASES[n].group, []).append(n)
+            group = CASES[n].group
+            if group is not None:
+                groups.setdefault(group, []).append(n)
     together = {n for members in groups.values() for n in members}
     for members in groups.values():
         gens = []
@@ -318,7 +319,7 @@ def format_table(report: dict[str, Any]) -> str:
     errs = {k: r["max_error_vs_cpu"] for k, r in report["results"].items()
             if "max_error_vs_cpu" in r}
     if errs:
-        worst = max(errs, key=errs.get)
+        worst = max(errs, key=lambda k: errs[k])
         lines.append(f"\nchecked before timing: every GPU output matches the numpy path to "
                      f"{errs[worst]:.1e} of the scene's extent (worst: {worst})")
     lines.append(f"\n{report['elapsed_s']:.1f} s")

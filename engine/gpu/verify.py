@@ -54,6 +54,7 @@ import moderngl
 import numpy as np
 
 from engine.gpu.skin import FORMS, SkinPass
+from engine.skinning.weighted import WeightedLayout
 
 log = logging.getLogger(__name__)
 
@@ -501,7 +502,7 @@ def compare_weighted(ctx: moderngl.Context, scene, frames: int | None,
     if layouts is None:
         layouts = [b.layout for b in batches]
     methods = sorted({getattr(lay, "method", "rigid") for lay in layouts
-                      if hasattr(lay, "weights")})
+                      if lay.kind == "weighted"})
     method = "+".join(methods) or "rigid"
     steps = _plan(scene, frames)
     instances = sum(b.num_instances for b in batches)
@@ -516,7 +517,7 @@ def compare_weighted(ctx: moderngl.Context, scene, frames: int | None,
     # Per layout: the palette slots its vertices use, its largest rest coordinate, K.
     used, rest_reach, influences, blends = [], [], [], []
     for lay in layouts:
-        if hasattr(lay, "weights"):
+        if isinstance(lay, WeightedLayout):
             slots = np.unique(np.asarray(lay.joints)[np.asarray(lay.weights) > 0])
             influences.append(int(lay.joints.shape[1]))
         else:
@@ -580,7 +581,7 @@ def compare_weighted(ctx: moderngl.Context, scene, frames: int | None,
                     lo[i0:i1] = np.minimum(lo[i0:i1], rp.min(axis=1))
                     hi[i0:i1] = np.maximum(hi[i0:i1], rp.max(axis=1))
                     reach[i0:i1] = np.maximum(reach[i0:i1], _per_instance_max(rp))
-                if not hasattr(lay, "weights"):
+                if lay.kind != "weighted":
                     continue  # a rigid layout splits vertices by slot: seams are its own
                 for posed in (gp, cpu[b].positions):  # relative to 1: the absolute gap
                     gaps[b] = max(gaps[b], seam_gap(lay.rest_positions, posed, 1.0))

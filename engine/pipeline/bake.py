@@ -89,7 +89,8 @@ def bake_files(files: Sequence[str | os.PathLike[str]], frames: Sequence[int], *
 
     span = check_frames(frames)
     paths = [os.fspath(f) for f in files]
-    if len(paths) == 1 and kind_of(paths[0]) == "asset":
+    if (len(paths) == 1 and kind_of(paths[0]) == "asset"
+            and os.path.splitext(paths[0])[1].lower() in (".gltf", ".glb")):
         if not Path(paths[0]).exists():
             raise GpuskinError(f"{paths[0]}: no such file")
         index = 0 if clip is None else clip_index(paths[0], clip)
