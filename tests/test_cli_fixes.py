@@ -370,3 +370,13 @@ def test_an_fbx_plays_in_every_command_through_the_registry(data_dir, tmp_path, 
                  str(tmp_path / "f.npz")]) == 0
     with np.load(tmp_path / "f.npz") as baked:
         assert baked["positions"].shape[0] == 3 and np.isfinite(baked["positions"]).all()
+
+
+@pytest.mark.gl
+def test_demo_headless_checks_its_framebuffer_first(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("GPUSKIN_MEMORY_LIMIT", "1G")
+    code, err = _refused(["demo", "--headless", "--size", "16384x16384", "--frames", "1",
+                          "--output", str(tmp_path)], capsys)
+    assert code == 2 and "--size: 16384x16384 pixels with 4 samples need about" in err
+    assert "(GPUSKIN_MEMORY_LIMIT)" in err and err.strip().count("\n") <= 1
+    assert not list(tmp_path.glob("*.png"))

@@ -167,6 +167,10 @@ def _headless(scene, demo, size, frames: int, out_dir: Path, *, force: bool = Fa
     still_at = frames // 2
     ctx = create_headless()
     try:
+        from engine.pipeline.limits import check_framebuffer, check_scene_memory
+
+        check_framebuffer(ctx, size, 4)  # the renderer's default samples
+        check_scene_memory(scene, "--crowd" if len(scene.characters) > 6 else "the scene")
         renderer = SceneRenderer(ctx, scene, size, lod=lod)
         try:
             _aim(renderer, demo)

@@ -69,9 +69,10 @@ def check_memory(option: str, what: str, estimate: float) -> None:
     frames of 3000 vertices"``)."""
     limit = memory_limit()
     if not estimate <= limit:
+        why = ("GPUSKIN_MEMORY_LIMIT" if os.environ.get("GPUSKIN_MEMORY_LIMIT", "").strip()
+               else "half this machine's memory; GPUSKIN_MEMORY_LIMIT sets it")
         raise GpuskinError(f"{option}: {what} need about {size_text(estimate)}, more than "
-                           f"the memory limit of {size_text(limit)} (half this machine's "
-                           "memory; GPUSKIN_MEMORY_LIMIT sets it)")
+                           f"the memory limit of {size_text(limit)} ({why})")
 
 
 def framebuffer_bytes(size: tuple[int, int], samples: int) -> int:
