@@ -334,3 +334,31 @@ def test_a_higher_rate_bakes_more_keys():
     np.testing.assert_allclose(rot120.values[::4], rot30.values, atol=1e-9)  # same frames
     with pytest.raises(ValueError, match="rate"):
         load_fbx(CHARACTER, rate=0)
+
+
+def test_a_texture_outside_the_fbxs_folder_is_not_read(tmp_path):
+    """As glTF's image URIs: an absolute path (or ../) out of the FBX's folder is
+    refused with a warning unless outside paths are allowed."""
+    from engine.formats.text import allow_outside_paths
+
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    (outside / "albedo.png").write_bytes(b"\x89PNG\r\n\x1a\n")
+    text = build()
+    # a texture on the material's diffuse colour, named by an absolute path
+    tex = (f'\tTexture: 3100, "Texture::Albedo", "" {{\n\t\tType: "TextureVideoClip"\n'
+           f'\t\tFileName: "{outside / "albedo.png"}"\n'
+           f'\t\tRelativeFilename: "../elsewhere/albedo.png"\n\t}}\n')
+    text = text.replace("\tModel: 2000,", tex + "\tModel: 2000,", 1)
+    text = text.replace('\tC: "OO",3000,2000\n',
+                        '\tC: "OO",3000,2000\n\tC: "OP",3100,3000,"DiffuseColor"\n', 1)
+    folder = tmp_path / "asset"
+    folder.mkdir()
+    path = folder / "c.fbx"
+    path.write_text(text, encoding="utf-8")
+    with pytest.warns(LoadWarning, match="texture 'Albedo' of material 'Skin' is outside"):
+        mat = load_fbx(path).meshes[0].model.materials["Skin"]
+    assert mat.map_kd is None
+    with allow_outside_paths():
+        mat = load_fbx(path).meshes[0].model.materials["Skin"]
+    assert mat.map_kd == str(outside / "albedo.png")

@@ -59,6 +59,7 @@ from engine.formats.model import (
     Part,
     TextureSampler,
 )
+from engine.formats.text import inside, outside_allowed
 
 __all__ = ["FbxError", "MAX_INFLUENCES", "load_fbx"]
 
@@ -100,10 +101,11 @@ def _run_child(path: str, memory: int, timeout: float, rate: float = 0.0
                ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """The child's header and arrays for ``path``; :class:`FbxError` for whatever
     ended it otherwise (an error from ufbx, a crash, the memory cap, the timeout)."""
+    # -I: no PYTHON* variables, no user site, nothing prepended to sys.path (the
+    # child imports ufbx and the standard library, never a file beside the FBX)
     cmd = [sys.executable, "-I", str(CHILD), path, str(memory), repr(float(rate))]
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
     try:
-        done = subprocess.run(cmd, capture_output=True, timeout=timeout, env=env,
+        done = subprocess.run(cmd, capture_output=True, timeout=timeout,
                               stdin=subprocess.DEVNULL, check=False)
     except subprocess.TimeoutExpired:
         raise FbxError(path, f"the FBX reader took longer than {timeout:.0f} s") from None
@@ -249,8 +251,13 @@ def _materials(head: dict[str, Any], arrays: dict[str, np.ndarray], source: str
                 data = arrays[t["content"]].tobytes()
                 image = EmbeddedImage(data, _sniff(data), label, source)
             else:
-                map_kd = _texture_file(t, base_dir)
-                if map_kd is None:
+                map_kd, outside = _texture_file(t, base_dir)
+                if outside:
+                    warnings.warn(f"{source}: texture {label!r} of material {name!r} is "
+                                  "outside the FBX's folder and refused (allow_outside=True "
+                                  "or --allow-outside-paths reads it); its colour is used",
+                                  LoadWarning, stacklevel=3)
+                elif map_kd is None:
                     warnings.warn(f"{source}: texture {label!r} of material {name!r} not "
                                   "found (looked for "
                                   f"{t['relative_filename'] or t['filename']!r})",
@@ -263,19 +270,23 @@ def _materials(head: dict[str, Any], arrays: dict[str, np.ndarray], source: str
     return out
 
 
-def _texture_file(t: dict[str, Any], base_dir: str) -> str | None:
+def _texture_file(t: dict[str, Any], base_dir: str) -> tuple[str | None, bool]:
     """The texture's file: its relative name beside the FBX, its absolute name, or its
-    base name beside the FBX (exporters write the artist's own absolute paths)."""
+    base name beside the FBX (exporters write the artist's own absolute paths); and
+    whether the only one found is outside the FBX's folder, which is not read unless
+    allowed (:func:`engine.formats.text.allow_outside_paths`), as glTF's images."""
     candidates = []
     for key in ("relative_filename", "filename", "absolute_filename"):
         f = str(t[key]).replace("\\", "/")
         if f:
             candidates.append(f if os.path.isabs(f) else os.path.join(base_dir, f))
             candidates.append(os.path.join(base_dir, os.path.basename(f)))
-    for c in candidates:
-        if os.path.isfile(c):
-            return os.path.normpath(c)
-    return None
+    found = [os.path.normpath(c) for c in candidates if os.path.isfile(c)]
+    allowed = outside_allowed()
+    for c in found:
+        if allowed or inside(base_dir, c):
+            return c, False
+    return None, bool(found)
 
 
 # ------------------------------------------------------------------ meshes
