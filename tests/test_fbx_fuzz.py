@@ -2,10 +2,11 @@
 
 Mutations of binary and ASCII FBX: byte flips, 32-bit fields (array counts,
 lengths, offsets) set to huge or zero values, truncation, deleted and repeated
-spans, splices of another file. Each case goes through ``engine.load`` in a
-child process with a timeout and a memory cap (as tests/test_fuzz_files.py does
-for the other readers), so a hang or a blow-up fails this test; every case must
-give an asset or one ``path: reason`` line (FbxError), never another exception.
+spans, splices of another file. Each case goes through ``gpuskin info`` in the
+fuzz worker of tests/test_fuzz_files.py (tests/fuzz_worker.py), in a child
+process with a timeout and a memory cap, so a hang or a blow-up fails this test;
+every case must end in exit 0, or in exit 2 with one ``path: reason`` line (a
+binary format has no line number), never in a traceback.
 """
 
 from __future__ import annotations
@@ -30,27 +31,6 @@ MEMORY_CAP = 2 << 30
 SEEDS = ["huesitos.fbx", "zup_cm_character.fbx", "box_orphant_embedded_texture.fbx",
          "animation_with_skeleton.fbx"]
 HUGE = [0xFFFFFFFF, 0x7FFFFFFF, 0x80000000, 0x3FFFFFFF, 0x10000000, 0]
-
-WORKER = r"""
-import json, sys, traceback, warnings
-warnings.simplefilter("ignore")
-import engine
-from engine.formats.errors import ParseError
-from engine.asset.sample import sample
-for path in open(sys.argv[1], encoding="utf-8").read().splitlines():
-    print(json.dumps({"start": path}), flush=True)
-    out = {"path": path, "error": None, "traceback": None}
-    try:
-        asset = engine.load(path)
-        for clip in asset.clips:  # the clips must play, too
-            sample(clip, asset.skeletons[clip.skeleton], (clip.start + clip.end) / 2)
-    except ParseError as exc:
-        out["error"] = str(exc)
-    except BaseException:
-        out["traceback"] = traceback.format_exc()
-    print(json.dumps(out), flush=True)
-"""
-
 
 def mutate(data: bytes, rng: random.Random, others: list[bytes]) -> bytes:
     buf = bytearray(data)
@@ -97,9 +77,9 @@ def test_mutated_fbx_ends_in_an_asset_or_one_error_line(tmp_path, seed_name):
     listing.write_text("\n".join(paths) + "\n", encoding="utf-8")
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONPATH=str(HERE.parent))
     try:
-        got = subprocess.run([sys.executable, "-c", WORKER, str(listing)], capture_output=True,
-                             text=True, timeout=TIMEOUT_S, preexec_fn=_cap, env=env,
-                             cwd=str(HERE.parent))
+        got = subprocess.run([sys.executable, str(HERE / "fuzz_worker.py"), str(listing)],
+                             capture_output=True, text=True, timeout=TIMEOUT_S,
+                             preexec_fn=_cap, env=env, cwd=str(HERE.parent))
         out = got.stdout
     except subprocess.TimeoutExpired as exc:
         out = exc.stdout.decode() if isinstance(exc.stdout, bytes) else (exc.stdout or "")
@@ -111,10 +91,14 @@ def test_mutated_fbx_ends_in_an_asset_or_one_error_line(tmp_path, seed_name):
         last = started[-1] if started else "(none)"
         why = "timed out" if got is None else f"died (status {got.returncode})"
         pytest.fail(f"the worker {why} on {last}: {got.stderr[-2000:] if got else ''}")
-    errors = 0
     for r in results:
-        assert r["traceback"] is None, f"{r['path']}: {r['traceback']}"
-        if r["error"] is not None:
-            errors += 1
-            assert re.fullmatch(re.escape(r["path"]) + r": \S[^\n]*", r["error"]), r["error"]
-    assert errors > 0  # the mutations do break files
+        path = r["path"]
+        assert r["traceback"] is None, f"{path}: {r['traceback']}"
+        assert r["status"] in (0, 2), f"{path}: exit {r['status']}"
+        lines = r["stderr"].splitlines()
+        if r["status"] == 2:
+            assert lines and re.fullmatch(re.escape(path) + r": \S.*", lines[-1]), (
+                f"{path}: {r['stderr']!r}")
+            lines = lines[:-1]
+        assert all(line.startswith("warning: ") for line in lines), f"{path}: {lines}"
+    assert any(r["status"] == 2 for r in results)  # the mutations do break files
