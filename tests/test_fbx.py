@@ -275,3 +275,90 @@ def test_loader_never_imports_ufbx_in_this_process():
                          cwd=str(Path(__file__).parent.parent), check=True,
                          env=dict(os.environ, PYTHONPATH=str(Path(__file__).parent.parent)))
     assert got.stdout.strip() == "False"
+
+
+@pytest.mark.parametrize("field,what", [("Vertices", "mesh 'Body' vertices"),
+                                        ("KeyValueFloat", "stack 'Walk' keys"),
+                                        ("Transform", "cluster 'mixamorig:Hips'")])
+def test_numbers_that_are_not_finite_are_refused(tmp_path, field, what):
+    text = build()
+    at = text.index("a: ", text.index(f"{field}: *")) + 3
+    path = tmp_path / "inf.fbx"
+    path.write_text(text[:at] + "1e999" + text[text.index(",", at):], encoding="utf-8")
+    with pytest.raises(FbxError) as info:
+        load_fbx(path)
+    assert str(info.value) == (f"{path}: {what}: numbers must be finite and within 1e+09 "
+                               "in magnitude")
+
+
+def _edit_node(text: str, node: str, prop: str) -> str:
+    """``text`` with the property line ``prop`` added to the Model ``node``."""
+    at = text.index(f'"Model::{node}"')
+    at = text.index("Properties70:  {", at) + len("Properties70:  {")
+    return text[:at] + f"\n\t\t\tP: {prop}" + text[at:]
+
+
+def test_scale_inheritance_trs_cannot_hold_is_a_warning(tmp_path):
+    """A non-uniformly scaled parent whose child does not inherit its scale (FBX's
+    InheritType 2, Maya's segment scale compensation): no local TRS gives the
+    child's world matrix, so the loader says it is posed approximately."""
+    text = _edit_node(build(), "mixamorig:Hips", '"Lcl Scaling", "Lcl Scaling", "", "A",2,1,1')
+    path = tmp_path / "inherit.fbx"
+    path.write_text(_edit_node(text, "mixamorig:Spine", '"InheritType", "enum", "", "",2'),
+                    encoding="utf-8")
+    with pytest.warns(LoadWarning, match=r"2 nodes \(first 'mixamorig:Spine'\) inherit their "
+                                         "parents' scale"):
+        load_fbx(path)
+
+
+UFBX_REFS = sorted(DATA.glob("*.ufbx.npz"))
+
+
+@pytest.mark.parametrize("ref_path", UFBX_REFS, ids=[p.name for p in UFBX_REFS])
+def test_posed_vertices_with_all_influences_match_ufbxs_own_skinning(ref_path: Path):
+    """Beside three.js (4 influences), ufbx's own evaluation (tools/fbx_ufbx_pose.py:
+    ufbx_evaluate_scene with skinning, all 8 influences, its node transforms rather
+    than the baked keys) at frame times over every stack."""
+    path = DATA / ref_path.name.replace(".ufbx.npz", ".fbx")
+    report = compare(quiet_load(path), dict(np.load(ref_path)), influences=None)
+    assert report.worst <= 1e-4 * report.size, "\n".join(report.lines())
+    assert report.errors and all(e.size >= 7 for e in report.errors.values())
+
+
+def test_a_higher_rate_bakes_more_keys():
+    walk30 = load_fbx(CHARACTER).clip("Walk")
+    walk120 = load_fbx(CHARACTER, rate=120).clip("Walk")
+    rot30 = next(t for t in walk30.tracks if t.path == "rotation")
+    rot120 = next(t for t in walk120.tracks if t.path == "rotation")
+    assert rot30.times.size == 31 and rot120.times.size == 121
+    np.testing.assert_allclose(rot120.values[::4], rot30.values, atol=1e-9)  # same frames
+    with pytest.raises(ValueError, match="rate"):
+        load_fbx(CHARACTER, rate=0)
+
+
+def test_a_texture_outside_the_fbxs_folder_is_not_read(tmp_path):
+    """As glTF's image URIs: an absolute path (or ../) out of the FBX's folder is
+    refused with a warning unless outside paths are allowed."""
+    from engine.formats.text import allow_outside_paths
+
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    (outside / "albedo.png").write_bytes(b"\x89PNG\r\n\x1a\n")
+    text = build()
+    # a texture on the material's diffuse colour, named by an absolute path
+    tex = (f'\tTexture: 3100, "Texture::Albedo", "" {{\n\t\tType: "TextureVideoClip"\n'
+           f'\t\tFileName: "{outside / "albedo.png"}"\n'
+           f'\t\tRelativeFilename: "../elsewhere/albedo.png"\n\t}}\n')
+    text = text.replace("\tModel: 2000,", tex + "\tModel: 2000,", 1)
+    text = text.replace('\tC: "OO",3000,2000\n',
+                        '\tC: "OO",3000,2000\n\tC: "OP",3100,3000,"DiffuseColor"\n', 1)
+    folder = tmp_path / "asset"
+    folder.mkdir()
+    path = folder / "c.fbx"
+    path.write_text(text, encoding="utf-8")
+    with pytest.warns(LoadWarning, match="texture 'Albedo' of material 'Skin' is outside"):
+        mat = load_fbx(path).meshes[0].model.materials["Skin"]
+    assert mat.map_kd is None
+    with allow_outside_paths():
+        mat = load_fbx(path).meshes[0].model.materials["Skin"]
+    assert mat.map_kd == str(outside / "albedo.png")

@@ -26,6 +26,33 @@ def parse_size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def sample_count(text: str) -> int:
+    """``--samples N``: 0 (off) or a power of two up to 64 (an argparse ``type=``; the
+    driver's GL_MAX_SAMPLES is checked once a context exists)."""
+    from engine.pipeline.limits import SAMPLE_COUNTS
+
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if n not in SAMPLE_COUNTS:
+        raise argparse.ArgumentTypeError(
+            f"expected one of {', '.join(map(str, SAMPLE_COUNTS))} (0 = off), got {n}")
+    return n
+
+
+def workgroup_size(text: str) -> int:
+    """``--workgroup-size N``: 1..1024 (an argparse ``type=``; the driver's compute limits
+    are checked once a context exists)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not 1 <= n <= 1024:
+        raise argparse.ArgumentTypeError(f"expected 1..1024 threads, got {n}")
+    return n
+
+
 def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``SCENE_OR_FILES`` and the options that shape a scene built from files."""
     parser.add_argument("files", nargs="+", metavar="SCENE_OR_FILES",
@@ -33,6 +60,11 @@ def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--unit-scale", default="auto", metavar="S|auto",
                         help="scale of BVH units to the scene's (default auto: 0.01 for "
                              "centimetre skeletons); files only")
+    parser.add_argument("--clip", default=None, metavar="NAME|INDEX",
+                        help="play only this clip: a glTF file's animation, one of the BVH "
+                             "files (named after its file), or in a scene file each "
+                             "instance's motion of that [motions] name (or place in its list); "
+                             "default: every clip, the first playing first (info lists them)")
     parser.add_argument("--spacing", type=float, default=None, metavar="D",
                         help="distance between characters built from files (default: 1.2 "
                              "times the widest model)")
@@ -62,4 +94,14 @@ def scene_from_args(args: argparse.Namespace) -> Scene:
                             unit_scale=getattr(args, "unit_scale", "auto"),
                             spacing=getattr(args, "spacing", None),
                             skin=getattr(args, "skin", None),
-                            model=model_options(args))
+                            model=model_options(args), clip=clip_arg(args))
+
+
+def clip_arg(args: argparse.Namespace) -> str | None:
+    """``--clip``: None, or a name or index (``all`` only where a command takes it)."""
+    clip = getattr(args, "clip", None)
+    if clip == "all":
+        from engine.formats.errors import GpuskinError
+
+        raise GpuskinError("--clip all: only bake writes every clip; name one (or its index)")
+    return clip

@@ -98,13 +98,16 @@ def scene_asset(scene: Scene, name: str = "scene") -> Asset:
             label = ch.name or Path(batch.model.source).stem or f"character{b}"
             t0, r0, s0 = _placement_trs(np.asarray(ch.G, np.float64))
             q, t, s = track0.rest_local
+            nsk = track0.num_joints  # the skeleton's joints (a skin's palette may differ)
+            palette = (np.arange(nj) if track0.skin_joints is None
+                       else np.asarray(track0.skin_joints, np.int64))
             names = [f"{label}#{i}" if len(batch.characters) > 1 else label] + [
                 str(n) for n in motion.joint_names]
             parents = np.r_[-1, np.where(motion.parents >= 0, motion.parents + 1, 0)]
             sk = Skeleton(names=tuple(names), parents=parents,
                           translation=np.r_[[t0], t],
                           rotation=np.r_[[r0], q],
-                          scale=np.r_[[s0], np.ones((nj, 3)) if s is None else s],
+                          scale=np.r_[[s0], np.ones((nsk, 3)) if s is None else s],
                           source=label)
             k = len(asset.skeletons)
             asset.skeletons.append(sk)
@@ -112,7 +115,7 @@ def scene_asset(scene: Scene, name: str = "scene") -> Asset:
                                   np.eye(4)[None]])
             asset.meshes.append(SkinnedMesh(
                 model=models[key], skeleton=k, joints=joints, weights=weights,
-                skin_joints=np.r_[np.arange(1, nj + 1), 0].astype(np.int32),
+                skin_joints=np.r_[palette + 1, 0].astype(np.int32),
                 inverse_bind=ibm, name=names[0]))
             for m, (tr, mo) in enumerate(zip(player.tracks, player.motions, strict=True)):
                 frames = max(tr.num_frames, 1)
@@ -125,7 +128,7 @@ def scene_asset(scene: Scene, name: str = "scene") -> Asset:
                 times = np.arange(frames) * float(mo.frame_time)
                 interp: Interpolation = "LINEAR" if player.interpolate else "STEP"
                 tracks = []
-                for j in range(nj):
+                for j in range(nsk):
                     tracks.append(JointTrack(j + 1, "rotation", interp, times,
                                              np.array([x[j] for x in qs])))
                     tracks.append(JointTrack(j + 1, "translation", interp, times,
