@@ -48,13 +48,15 @@ def test_the_numpy_scene_path_morphs_as_bake_does() -> None:
 
 
 @pytest.mark.gl
-def test_the_renderer_morphs_on_the_gpu(ctx) -> None:
+@pytest.mark.parametrize("skinning", ["gpu", "cpu"])
+def test_the_renderer_morphs_on_either_path(ctx, skinning) -> None:
     from engine.gpu.render import SceneRenderer
     from engine.pipeline.bake import bake_gltf
 
     scene = cube_scene()
     baked = bake_gltf(str(CUBE), (0, 60, 1), 30.0)
     r = SceneRenderer(ctx, scene, (64, 64))
+    r.skinning = skinning
     try:
         scene.rewind()
         for f in range(60):

@@ -22,6 +22,7 @@ class CpuPath:
     def __init__(self, skin: SkinPass, batches: Sequence[SkinnedBatch]) -> None:
         self.skin = skin
         self.skinners = [CpuSkinner(b.layout, len(b.characters)) for b in batches]
+        self.batches = list(batches)
         #: whether the VBO holds what these skinners hold (the last frame was theirs)
         self.current = False
 
@@ -36,5 +37,12 @@ class CpuPath:
                 sk.incremental(view)
             else:
                 sk.absolute(view)
+                batch = self.batches[b]
+                morph = getattr(batch, "morph", None)
+                if morph is not None:  # morph targets, as the compute pass blends them
+                    from engine.skinning.morph import skin_morphed
+
+                    skin_morphed(batch.layout, morph, batch.morph_weights(),  # type: ignore[attr-defined]
+                                 view, sk.positions, sk.normals)
             skin.write_vertices(b, sk.positions, sk.normals)
         self.current = True
