@@ -461,3 +461,17 @@ def test_scene_file_map_key_for_a_gltf_instance(tmp_path):
     scene.write_text(head + '[[instance]]\nmodel = "fig"\nmotions = ["cmu"]\nmap = "nope.toml"\n')
     with pytest.raises(ParseError, match=r"scene.toml:8: .*nope.toml"):
         load_scene(scene)
+
+
+def test_gltf_clip_onto_a_bvh_skeleton(tmp_path, capsys):
+    """A glTF source (RiggedFigure's own animation, unnamed joints) onto the demo's
+    skeleton: matched by topology, directions kept, a BVH written."""
+    from engine.demo.motions import motion_text
+
+    demo = tmp_path / "walk.bvh"
+    demo.write_text(motion_text("walk"))
+    out = tmp_path / "out.bvh"
+    assert main(["retarget", str(FIGURE), "--to", str(demo), "-o", str(out), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["frames"] > 10 and report["direction_error_deg"]["p95"] <= 2.0
+    assert load_bvh(out).num_frames == report["frames"]
