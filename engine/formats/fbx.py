@@ -117,7 +117,7 @@ def _run_child(path: str, memory: int, timeout: float, rate: float = 0.0
             raise FbxError(path, "the FBX reader gave no result")
         why = (f"killed by signal {-done.returncode}" if done.returncode < 0
                else f"exit status {done.returncode}")
-        if "MemoryError" in err:
+        if "MemoryError" in err or "Cannot allocate memory" in err:
             why += f", out of memory (its cap: {memory >> 20} MiB)"
         raise FbxError(path, f"the FBX reader failed ({why})")
     (n,) = struct.unpack_from("<Q", data, len(MAGIC))
@@ -312,9 +312,8 @@ def _triangulate(faces: np.ndarray, verts: np.ndarray, vi: np.ndarray
 class _Builder:
     """Collects the meshes' vertices, triangles, parts, skin and blend shapes."""
 
-    def __init__(self, skeleton: Skeleton, joint_of: np.ndarray, materials: list[Material],
-                 source: str) -> None:
-        self.skeleton, self.joint_of, self.source = skeleton, joint_of, source
+    def __init__(self, joint_of: np.ndarray, materials: list[Material], source: str) -> None:
+        self.joint_of, self.source = joint_of, source
         self.materials = materials
         self.positions: list[np.ndarray] = []
         self.normals: list[np.ndarray] = []
@@ -392,7 +391,10 @@ class _Builder:
         per_face = (np.asarray(mats, np.int64)[np.clip(fm, 0, len(mats) - 1)]
                     if mats and fm.size == faces.shape[0] else np.full(faces.shape[0], -1))
         self.tri_material.append(per_face[face_of_tri])
-        self.group_sets.append((str(mesh["name"]) or nodes[node]["name"] or f"mesh{node}",))
+        group = str(mesh["name"]) or nodes[node]["name"] or f"mesh{node}"
+        if any(gs[0] == group for gs in self.group_sets):  # an instance, a repeated name
+            group = f"{group}#{len(self.group_sets)}"
+        self.group_sets.append((group,))
         self.tri_group.append(np.full(corners.shape[0], len(self.group_sets) - 1, np.int32))
         self._skin(mesh, node, control, arrays, nodes, np.linalg.inv(to_world))
         self._blend(mesh, control, arrays, lin)
@@ -649,7 +651,7 @@ def load_fbx(path: str | os.PathLike[str], *, rate: float | None = None,
         warnings.warn(f"{p}: {w}", LoadWarning, stacklevel=2)
     skeleton, joint_of = _skeleton(head, p)
     materials = _materials(head, arrays, p)
-    builder = _Builder(skeleton, joint_of, materials, p)
+    builder = _Builder(joint_of, materials, p)
     for mesh in head["meshes"]:
         instances = [i for i in mesh["instances"] if joint_of[i] >= 0]
         if mesh["skins"]:

@@ -29,6 +29,7 @@ otherwise, and the caller reports that as the file's error.
 from __future__ import annotations
 
 import array
+import errno
 import gc
 import json
 import os
@@ -284,12 +285,12 @@ def main(argv: list[str]) -> None:
     except ImportError as exc:
         head, out = {"error": f"{exc}", "kind": "import"}, Out()
     except Exception as exc:  # noqa: BLE001 - ufbx's errors and any binding error alike
-        import ufbx
-
-        if isinstance(exc, (ufbx.OutOfMemoryError, ufbx.MemoryLimitError,
-                            ufbx.AllocationLimitError)):
+        ufbx = sys.modules.get("ufbx")  # not imported again: that may be what failed
+        if isinstance(exc, OSError) and exc.errno == errno.ENOMEM or ufbx is not None and (
+                isinstance(exc, (ufbx.OutOfMemoryError, ufbx.MemoryLimitError,
+                                 ufbx.AllocationLimitError))):
             head = {"error": "out of memory", "kind": "memory"}
-        elif isinstance(exc, ufbx.UfbxError):
+        elif ufbx is not None and isinstance(exc, ufbx.UfbxError):
             text = str(exc).strip().splitlines()
             head = {"error": (text[0] if text else type(exc).__name__),
                     "kind": type(exc).__name__}
