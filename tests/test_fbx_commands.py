@@ -27,7 +27,8 @@ def test_info_text_and_json(capsys):
     assert main(["info", str(CHARACTER)]) == 0
     out = capsys.readouterr().out
     assert out.startswith(f"{CHARACTER}: FBX\n  unit:      1 m (Y up)\n")
-    assert "    Walk: 10 channels, 1 s, LINEAR" in out
+    assert "Walk: 10 channels, from 0 s for 1 s, LINEAR" in out
+    assert "Wave: 9 channels, from 0.5 s for 1.5 s, LINEAR" in out  # starts after 0
     assert "  blend shapes: 1: Body.Smile" in out
     assert main(["info", "--json", str(CHARACTER)]) == 0
     s = json.loads(capsys.readouterr().out)
