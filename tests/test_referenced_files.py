@@ -338,3 +338,15 @@ def test_batch_info_on_a_fifo_input_does_not_block(tmp_path):
     r = tasks.execute("info", str(fifo), None, {})
     assert r["status"] == "error"
     assert r["message"] == f"{fifo}:1: not a regular file (a FIFO); refusing to read it"
+
+
+def test_extensions_required_as_a_string_is_refused_at_its_line(tmp_path):
+    """A string would be skipped as "no extension", and a required Draco not refused."""
+    path = _animated(tmp_path, lambda doc, b: None)
+    d = json.loads(path.read_text())
+    d["extensionsRequired"] = "KHR_draco_mesh_compression"  # as written, not via pygltflib
+    path.write_text(json.dumps(d, indent=1))
+    line = next(i for i, text in enumerate(path.read_text().splitlines(), 1)
+                if '"extensionsRequired"' in text)
+    with pytest.raises(ParseError, match=f":{line}: extensionsRequired must be an array"):
+        load_gltf(path)
