@@ -405,3 +405,15 @@ def test_a_scene_file_names_a_gltf_model(tmp_path):
                    '[[instance]]\nmodel = "fig"\nmotions = ["walk"]\n')
     with pytest.raises(engine.ParseError, match=r"bad.toml:\d+: .*fewer than two"):
         read_spec(bad).build()
+
+
+def test_a_gltf_clip_plays_once_and_pingpong_on_its_timeline():
+    a, p = _gltf_player(DATA / "gltf" / "SimpleSkin.gltf", mode="once")
+    end = a.clips[0].end
+    p.advance(end + 2.0)
+    assert p.finished and np.allclose(p.skin_matrices(), _palette_at(a, end), atol=1e-12)
+    a, q = _gltf_player(DATA / "gltf" / "SimpleSkin.gltf", mode="pingpong")
+    q.advance(end + 1.5)  # on the way back: 1.5 s before the end
+    assert np.allclose(q.skin_matrices(), _palette_at(a, end - 1.5), atol=1e-12)
+    q.advance(end - 1.5 + 0.25)  # past the start again: 0.25 s into the next period
+    assert np.allclose(q.skin_matrices(), _palette_at(a, 0.25), atol=1e-12)
