@@ -309,3 +309,56 @@ def test_scale_inheritance_trs_cannot_hold_is_a_warning(tmp_path):
     with pytest.warns(LoadWarning, match=r"2 nodes \(first 'mixamorig:Spine'\) inherit their "
                                          "parents' scale"):
         load_fbx(path)
+
+
+UFBX_REFS = sorted(DATA.glob("*.ufbx.npz"))
+
+
+@pytest.mark.parametrize("ref_path", UFBX_REFS, ids=[p.name for p in UFBX_REFS])
+def test_posed_vertices_with_all_influences_match_ufbxs_own_skinning(ref_path: Path):
+    """Beside three.js (4 influences), ufbx's own evaluation (tools/fbx_ufbx_pose.py:
+    ufbx_evaluate_scene with skinning, all 8 influences, its node transforms rather
+    than the baked keys) at frame times over every stack."""
+    path = DATA / ref_path.name.replace(".ufbx.npz", ".fbx")
+    report = compare(quiet_load(path), dict(np.load(ref_path)), influences=None)
+    assert report.worst <= 1e-4 * report.size, "\n".join(report.lines())
+    assert report.errors and all(e.size >= 7 for e in report.errors.values())
+
+
+def test_a_higher_rate_bakes_more_keys():
+    walk30 = load_fbx(CHARACTER).clip("Walk")
+    walk120 = load_fbx(CHARACTER, rate=120).clip("Walk")
+    rot30 = next(t for t in walk30.tracks if t.path == "rotation")
+    rot120 = next(t for t in walk120.tracks if t.path == "rotation")
+    assert rot30.times.size == 31 and rot120.times.size == 121
+    np.testing.assert_allclose(rot120.values[::4], rot30.values, atol=1e-9)  # same frames
+    with pytest.raises(ValueError, match="rate"):
+        load_fbx(CHARACTER, rate=0)
+
+
+def test_a_texture_outside_the_fbxs_folder_is_not_read(tmp_path):
+    """As glTF's image URIs: an absolute path (or ../) out of the FBX's folder is
+    refused with a warning unless outside paths are allowed."""
+    from engine.formats.text import allow_outside_paths
+
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    (outside / "albedo.png").write_bytes(b"\x89PNG\r\n\x1a\n")
+    text = build()
+    # a texture on the material's diffuse colour, named by an absolute path
+    tex = (f'\tTexture: 3100, "Texture::Albedo", "" {{\n\t\tType: "TextureVideoClip"\n'
+           f'\t\tFileName: "{outside / "albedo.png"}"\n'
+           f'\t\tRelativeFilename: "../elsewhere/albedo.png"\n\t}}\n')
+    text = text.replace("\tModel: 2000,", tex + "\tModel: 2000,", 1)
+    text = text.replace('\tC: "OO",3000,2000\n',
+                        '\tC: "OO",3000,2000\n\tC: "OP",3100,3000,"DiffuseColor"\n', 1)
+    folder = tmp_path / "asset"
+    folder.mkdir()
+    path = folder / "c.fbx"
+    path.write_text(text, encoding="utf-8")
+    with pytest.warns(LoadWarning, match="texture 'Albedo' of material 'Skin' is outside"):
+        mat = load_fbx(path).meshes[0].model.materials["Skin"]
+    assert mat.map_kd is None
+    with allow_outside_paths():
+        mat = load_fbx(path).meshes[0].model.materials["Skin"]
+    assert mat.map_kd == str(outside / "albedo.png")
