@@ -38,8 +38,10 @@ def test_gltfpack_quantized_figure_poses_like_the_original() -> None:
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        a = bake_gltf(str(DATA / "RiggedFigure.gltf"), (0, 40, 13), 30)
-        b = bake_gltf(str(DATA / "RiggedFigure_q.glb"), (0, 40, 13), 30)
+        # within the first loop: gltfpack's resampling ends the clip at 1.267 s, not
+        # 1.25 s, so the two loop with different periods (three.js's LoopRepeat)
+        a = bake_gltf(str(DATA / "RiggedFigure.gltf"), (0, 38, 12), 30)
+        b = bake_gltf(str(DATA / "RiggedFigure_q.glb"), (0, 38, 12), 30)
     size = np.ptp(a["positions"][0], axis=0).max()
     for f in range(a["positions"].shape[0]):
         d = cKDTree(a["positions"][f]).query(b["positions"][f])[0]

@@ -149,8 +149,11 @@ class Clip:
     """A named animation of one skeleton (three.js's ``AnimationClip``).
 
     Time is absolute: the clip covers ``[start, end]`` seconds, as the file's
-    keys do; a player that loops repeats that range with period
-    :attr:`duration` (three.js's ``LoopRepeat``), with no held frame at the wrap.
+    keys do (before ``start`` the first keys hold). A player that loops a keyed
+    clip repeats its timeline ``[min(0, start), end)`` as three.js's
+    ``LoopRepeat`` does (three.js's duration is the last key time), with no held
+    frame at the wrap; a frame clip (:attr:`frame_time` set) may close its loop
+    over one more frame instead, as BVH players do.
 
     Attributes:
         name: the clip's name (``"clip<i>"`` where the file gives none).
