@@ -59,13 +59,15 @@ def _worker_pids(client) -> dict[str, int]:
     earlier test (until then ``client.run`` can meet an address being removed)."""
     from distributed.comm.core import CommClosedError
 
-    for _ in range(60):
-        client.wait_for_workers(2, timeout=120)
+    deadline = time.monotonic() + 600  # a restart is slow on a loaded 2-core machine
+    while True:
         try:
+            client.wait_for_workers(2, timeout=60)
             return client.run(os.getpid)
-        except (CommClosedError, OSError):
+        except (CommClosedError, OSError, TimeoutError):
+            if time.monotonic() > deadline:
+                raise
             time.sleep(0.5)
-    return client.run(os.getpid)
 
 
 def _by_name(results: list[Result], root: Path) -> dict[str, Result]:
