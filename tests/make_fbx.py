@@ -178,6 +178,20 @@ def build() -> str:
         puid = 0 if parent is None else 4000 + 10 * [n for n, _, _ in BONES].index(parent)
         connections += [f'\tC: "OO",{uid},{puid}\n', f'\tC: "OO",{uid + 1},{uid}\n',
                         f'\tC: "OO",{5010 + b},5000\n', f'\tC: "OO",{uid},{5010 + b}\n']
+    def curve_node(uid: int, kind: str, times: list[float], values: list[list[float]],
+                   layer: int, model: int, prop: str) -> None:
+        """A curve node ``kind`` (R, T) animating ``model``'s ``prop`` with one curve
+        per axis, in ``layer``; its defaults are the first keys."""
+        objects.append(f'\tAnimationCurveNode: {uid}, "AnimCurveNode::{kind}", "" {{\n'
+                       '\t\tProperties70:  {\n'
+                       + "".join(f'\t\t\tP: "d|{a}", "Number", "", "A",{v[0]:.6g}\n'
+                                 for a, v in zip("XYZ", values, strict=True))
+                       + '\t\t}\n\t}\n')
+        connections.extend([f'\tC: "OO",{uid},{layer}\n', f'\tC: "OP",{uid},{model},"{prop}"\n'])
+        for axis in range(3):
+            objects.append(curve(uid + 1 + axis, times, values[axis]))
+            connections.append(f'\tC: "OP",{uid + 1 + axis},{uid},"d|{"XYZ"[axis]}"\n')
+
     # two stacks; uid blocks of 100 per stack
     stacks = [("Walk", 0.0, 1.0), ("Wave", 0.5, 2.0)]
     for s, (name, t0, t1) in enumerate(stacks):
@@ -198,29 +212,11 @@ def build() -> str:
             amp = [(20.0, 10.0, 5.0), (35.0, -15.0, 25.0)][s][b]
             rot = [[amp * math.sin(2 * math.pi * (t - t0) / (t1 - t0) + b + axis)
                     * (1.0 if axis != 2 else 0.5) for t in times] for axis in range(3)]
-            objects.append(f'\tAnimationCurveNode: {uid}, "AnimCurveNode::R", "" {{\n'
-                           '\t\tProperties70:  {\n'
-                           f'\t\t\tP: "d|X", "Number", "", "A",{rot[0][0]:.6g}\n'
-                           f'\t\t\tP: "d|Y", "Number", "", "A",{rot[1][0]:.6g}\n'
-                           f'\t\t\tP: "d|Z", "Number", "", "A",{rot[2][0]:.6g}\n'
-                           '\t\t}\n\t}\n')
-            connections += [f'\tC: "OO",{uid},{base + 1}\n',
-                            f'\tC: "OP",{uid},{4000 + 10 * b},"Lcl Rotation"\n']
-            for axis in range(3):
-                objects.append(curve(uid + 1 + axis, times, rot[axis]))
-                connections.append(f'\tC: "OP",{uid + 1 + axis},{uid},"d|{"XYZ"[axis]}"\n')
+            curve_node(uid, "R", times, rot, base + 1, 4000 + 10 * b, "Lcl Rotation")
             uid += 10
         if s == 0:  # Walk also moves the hips forward (Y, the file's front) and smiles
             tr = [[0.0 for _ in times], [40.0 * (t - t0) for t in times], [90.0 for _ in times]]
-            objects.append(f'\tAnimationCurveNode: {uid}, "AnimCurveNode::T", "" {{\n'
-                           '\t\tProperties70:  {\n\t\t\tP: "d|X", "Number", "", "A",0\n'
-                           '\t\t\tP: "d|Y", "Number", "", "A",0\n'
-                           '\t\t\tP: "d|Z", "Number", "", "A",90\n\t\t}\n\t}\n')
-            connections += [f'\tC: "OO",{uid},{base + 1}\n',
-                            f'\tC: "OP",{uid},4000,"Lcl Translation"\n']
-            for axis in range(3):
-                objects.append(curve(uid + 1 + axis, times, tr[axis]))
-                connections.append(f'\tC: "OP",{uid + 1 + axis},{uid},"d|{"XYZ"[axis]}"\n')
+            curve_node(uid, "T", times, tr, base + 1, 4000, "Lcl Translation")
             uid += 10
             smile = [100.0 * math.sin(math.pi * (t - t0) / (t1 - t0)) ** 2 for t in times]
             objects.append(f'\tAnimationCurveNode: {uid}, "AnimCurveNode::DeformPercent", "" {{\n'

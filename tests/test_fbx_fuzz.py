@@ -11,26 +11,20 @@ binary format has no line number), never in a traceback.
 
 from __future__ import annotations
 
-import json
 import os
 import random
-import re
-import resource
 import struct
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from test_fuzz_files import run_cases
 
-HERE = Path(__file__).parent
-DATA = HERE / "data" / "fbx"
+DATA = Path(__file__).parent / "data" / "fbx"
 CASES_PER_SEED = int(os.environ.get("GPUSKIN_FUZZ_CASES", "24"))
-TIMEOUT_S = 240
-MEMORY_CAP = 2 << 30
 SEEDS = ["huesitos.fbx", "zup_cm_character.fbx", "box_orphant_embedded_texture.fbx",
          "animation_with_skeleton.fbx"]
 HUGE = [0xFFFFFFFF, 0x7FFFFFFF, 0x80000000, 0x3FFFFFFF, 0x10000000, 0]
+
 
 def mutate(data: bytes, rng: random.Random, others: list[bytes]) -> bytes:
     buf = bytearray(data)
@@ -59,10 +53,6 @@ def mutate(data: bytes, rng: random.Random, others: list[bytes]) -> bytes:
     return bytes(buf)
 
 
-def _cap() -> None:
-    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_CAP, MEMORY_CAP))
-
-
 @pytest.mark.parametrize("seed_name", SEEDS)
 def test_mutated_fbx_ends_in_an_asset_or_one_error_line(tmp_path, seed_name):
     seed = (DATA / seed_name).read_bytes()
@@ -73,32 +63,5 @@ def test_mutated_fbx_ends_in_an_asset_or_one_error_line(tmp_path, seed_name):
         path = tmp_path / f"fuzz{k:03d}.fbx"
         path.write_bytes(mutate(seed, rng, others))
         paths.append(str(path))
-    listing = tmp_path / "cases.txt"
-    listing.write_text("\n".join(paths) + "\n", encoding="utf-8")
-    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONPATH=str(HERE.parent))
-    try:
-        got = subprocess.run([sys.executable, str(HERE / "fuzz_worker.py"), str(listing)],
-                             capture_output=True, text=True, timeout=TIMEOUT_S,
-                             preexec_fn=_cap, env=env, cwd=str(HERE.parent))
-        out = got.stdout
-    except subprocess.TimeoutExpired as exc:
-        out = exc.stdout.decode() if isinstance(exc.stdout, bytes) else (exc.stdout or "")
-        got = None
-    records = [json.loads(line) for line in out.splitlines() if line.strip()]
-    started = [r["start"] for r in records if "start" in r]
-    results = [r for r in records if "start" not in r]
-    if got is None or len(results) < len(paths):
-        last = started[-1] if started else "(none)"
-        why = "timed out" if got is None else f"died (status {got.returncode})"
-        pytest.fail(f"the worker {why} on {last}: {got.stderr[-2000:] if got else ''}")
-    for r in results:
-        path = r["path"]
-        assert r["traceback"] is None, f"{path}: {r['traceback']}"
-        assert r["status"] in (0, 2), f"{path}: exit {r['status']}"
-        lines = r["stderr"].splitlines()
-        if r["status"] == 2:
-            assert lines and re.fullmatch(re.escape(path) + r": \S.*", lines[-1]), (
-                f"{path}: {r['stderr']!r}")
-            lines = lines[:-1]
-        assert all(line.startswith("warning: ") for line in lines), f"{path}: {lines}"
+    results = run_cases(paths, tmp_path, place=": ")  # a binary format: no line
     assert any(r["status"] == 2 for r in results)  # the mutations do break files

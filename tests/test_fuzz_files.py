@@ -141,6 +141,14 @@ def test_mutated_real_files_end_in_a_result_or_one_error_line(tmp_path, seed_nam
         path = folder / f"{stem}_fuzz{k:03d}{ext}"
         path.write_bytes(mutate(seed, rng, others))
         paths.append(str(path))
+    run_cases(paths, tmp_path)
+
+
+def run_cases(paths: list[str], tmp_path: Path, place: str = r":\d+: ") -> list[dict]:
+    """Run ``paths`` through fuzz_worker.py (``gpuskin info``) in one child process
+    with the timeout and the memory cap; every case must end in exit 0, or exit 2
+    with one ``path<place>reason`` line (``place`` ``": "`` for a binary format,
+    which has no lines), never in a traceback. The results, one per case."""
     listing = tmp_path / "cases.txt"
     listing.write_text("\n".join(paths) + "\n", encoding="utf-8")
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
@@ -165,9 +173,10 @@ def test_mutated_real_files_end_in_a_result_or_one_error_line(tmp_path, seed_nam
         assert r["status"] in (0, 2), f"{path}: exit {r['status']}"
         lines = r["stderr"].splitlines()
         if r["status"] == 2:
-            assert lines and re.fullmatch(re.escape(path) + r":\d+: \S.*", lines[-1]), (
+            assert lines and re.fullmatch(re.escape(path) + place + r"\S.*", lines[-1]), (
                 f"{path}: {r['stderr']!r}")
             lines = lines[:-1]
         assert all(line.startswith("warning: ") for line in lines), f"{path}: {lines}"
         # A message quotes at most a short token of the file (and two paths).
         assert all(len(line) <= 2 * len(path) + 400 for line in lines), f"{path}: {lines}"
+    return results
