@@ -380,3 +380,18 @@ def test_demo_headless_checks_its_framebuffer_first(tmp_path, capsys, monkeypatc
     assert code == 2 and "--size: 16384x16384 pixels with 4 samples need about" in err
     assert "(GPUSKIN_MEMORY_LIMIT)" in err and err.strip().count("\n") <= 1
     assert not list(tmp_path.glob("*.png"))
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["view", "BVH", "--seconds", "nan"], "--seconds: must be a finite number > 0"),
+    (["view", "BVH", "--frames", "0"], "--frames: must be >= 1"),
+    (["view", "BVH", "--fps-limit", "-3"], "--fps-limit: must be >= 0"),
+    (["batch", "info", "BVH", "--workers", "100000"], "--workers: 100000 worker processes"),
+])
+def test_view_and_batch_numbers_are_checked_before_anything_starts(data_dir, capsys,
+                                                                    monkeypatch, argv,
+                                                                    message):
+    monkeypatch.setenv("GPUSKIN_MEMORY_LIMIT", "8G")
+    code, err = _refused([str(data_dir / "bvh" / "cmu_01_01.bvh") if a == "BVH" else a
+                          for a in argv], capsys)
+    assert code == 2 and message in err and err.count("\n") == 1, err

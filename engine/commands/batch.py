@@ -122,6 +122,11 @@ def run(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise GpuskinError(f"--workers: must be >= 1, got {args.workers}")
+    if args.workers is not None:
+        from engine.pipeline.limits import WORKER_BYTES, check_memory
+
+        check_memory("--workers", f"{args.workers} worker processes (each with its GL "
+                     "context)", args.workers * WORKER_BYTES)
     if args.workers is not None and args.scheduler:
         raise GpuskinError("--workers sizes the local cluster; with --scheduler the "
                            "cluster's own workers run the tasks")

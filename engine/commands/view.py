@@ -67,6 +67,14 @@ def run(args: argparse.Namespace) -> int:
     for f in args.files:  # a missing file is the first thing to say
         if not Path(f).exists():
             raise GpuskinError(f"{f}: no such file")
+    import math
+
+    if args.frames is not None and args.frames < 1:
+        raise GpuskinError(f"--frames: must be >= 1, got {args.frames}")
+    if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise GpuskinError(f"--seconds: must be a finite number > 0, got {args.seconds:g}")
+    if args.fps_limit is not None and args.fps_limit < 0:
+        raise GpuskinError(f"--fps-limit: must be >= 0 (0: none), got {args.fps_limit}")
     # Before loading: no point parsing a large scene only to fail on the window.
     if not display_available():
         raise ViewerError(no_display_message())

@@ -26,6 +26,9 @@ DEMO_CHARACTER_VERTICES = 5_300
 #: Bytes a triangle of ``bench``'s scale case takes, built and skinned (its mesh, the
 #: layout, the skin pass and draw buffers).
 SCALE_BYTES_PER_TRIANGLE = 200
+#: Bytes a batch worker process takes before its first task (Python, numpy, Dask and
+#: a headless GL context), generously: ``batch --workers N`` is checked against it.
+WORKER_BYTES = 400 << 20
 #: Scene files with more instances than this are refused before they are read.
 MAX_INSTANCES = 10_000
 #: MSAA sample counts a framebuffer may ask for (0 = off), before the driver's limit.
