@@ -13,7 +13,7 @@ import the GPU layer when first asked for.
 
     from engine import CpuSceneSkinner, Placement, Scene, load, load_bvh, load_obj
 
-``engine.load(path)`` reads any format gpuskin knows (OBJ, BVH, glTF/GLB) into the
+``engine.load(path)`` reads any format gpuskin knows (OBJ, BVH, glTF/GLB, FBX) into the
 format-neutral :class:`engine.asset.Asset`.
 """
 

@@ -56,7 +56,7 @@ def workgroup_size(text: str) -> int:
 def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``SCENE_OR_FILES`` and the options that shape a scene built from files."""
     parser.add_argument("files", nargs="+", metavar="SCENE_OR_FILES",
-                        help="a scene .toml, or .obj, .bvh and .gltf/.glb files")
+                        help="a scene .toml, or .obj, .bvh, .gltf/.glb and .fbx files")
     parser.add_argument("--unit-scale", default="auto", metavar="S|auto",
                         help="scale of BVH units to the scene's (default auto: 0.01 for "
                              "centimetre skeletons); files only")

@@ -1,4 +1,4 @@
-"""``gpuskin info PATH [--json]``: what an OBJ, MTL, BVH or glTF file holds.
+"""``gpuskin info PATH [--json]``: what an OBJ, MTL, BVH, glTF or FBX file holds.
 
 The summary is :func:`engine.pipeline.summary.summarize`'s; this module prints it
 as text or JSON. A malformed file raises :class:`engine.ParseError`, which the CLI
@@ -24,7 +24,7 @@ MAX_INDENT = 24
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "info",
-        help="summarise an OBJ, MTL, BVH or glTF file",
+        help="summarise an OBJ, MTL, BVH, glTF or FBX file",
         description="Print what an OBJ (vertices, triangles, groups, materials, parts, bounds), "
         "MTL (materials, their values and textures) or BVH (joints, channel orders, End Sites, "
         "frames, frame time) file holds. The type is taken from the extension.",
