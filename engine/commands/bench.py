@@ -55,7 +55,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         epilog="cases: " + ", ".join(CASES),
     )
     p.add_argument("files", nargs="*", metavar="SCENE_OR_FILES",
-                   help="a scene .toml, or .obj and .bvh files (default: the demo scene)")
+                   help="a scene .toml, or .obj, .bvh and .gltf/.glb/.fbx files (default: the "
+                        "demo scene)")
     p.add_argument("--unit-scale", default="auto", metavar="S|auto",
                    help="scale of BVH units to the scene's (files only; default auto)")
     p.add_argument("--spacing", type=float, default=None, metavar="D",

@@ -26,8 +26,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "info",
         help="summarise an OBJ, MTL, BVH, glTF or FBX file",
         description="Print what an OBJ (vertices, triangles, groups, materials, parts, bounds), "
-        "MTL (materials, their values and textures) or BVH (joints, channel orders, End Sites, "
-        "frames, frame time) file holds. The type is taken from the extension.",
+        "MTL (materials, their values and textures), BVH (joints, channel orders, End Sites, "
+        "frames, frame time, its clip), glTF/GLB or FBX (meshes, skins, joints, textures, "
+        "each clip's index, name, start, duration and channels: what --clip takes) file "
+        "holds. The type is taken from the extension.",
     )
     p.add_argument("path", help="a .obj, .mtl, .bvh, .gltf, .glb or .fbx file")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
