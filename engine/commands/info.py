@@ -1,4 +1,4 @@
-"""``gpuskin info PATH [--json]``: what an OBJ, MTL, BVH or glTF file holds.
+"""``gpuskin info PATH [--json]``: what an OBJ, MTL, BVH, glTF or FBX file holds.
 
 The summary is :func:`engine.pipeline.summary.summarize`'s; this module prints it
 as text or JSON. A malformed file raises :class:`engine.ParseError`, which the CLI
@@ -24,10 +24,12 @@ MAX_INDENT = 24
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "info",
-        help="summarise an OBJ, MTL, BVH or glTF file",
+        help="summarise an OBJ, MTL, BVH, glTF or FBX file",
         description="Print what an OBJ (vertices, triangles, groups, materials, parts, bounds), "
-        "MTL (materials, their values and textures) or BVH (joints, channel orders, End Sites, "
-        "frames, frame time) file holds. The type is taken from the extension.",
+        "MTL (materials, their values and textures), BVH (joints, channel orders, End Sites, "
+        "frames, frame time, its clip), glTF/GLB or FBX (meshes, skins, joints, textures, "
+        "each clip's index, name, start, duration and channels: what --clip takes) file "
+        "holds. The type is taken from the extension.",
     )
     p.add_argument("path", help="a .obj, .mtl, .bvh, .gltf, .glb or .fbx file")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
