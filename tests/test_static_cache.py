@@ -145,3 +145,22 @@ def test_the_cache_follows_a_resize_and_the_settings(ctx):
         assert r.stats["cached"] == 0
     finally:
         r.release()
+
+
+def test_a_scene_without_statics_keeps_no_cache(ctx):
+    from engine.demo.crowd import build_crowd
+    from engine.gpu.render import SceneRenderer
+    from engine.scene import Scene
+
+    crowd = build_crowd(2).scene()
+    scene = Scene()
+    for ch in crowd.characters:  # the characters alone, no ground
+        scene.add_character(ch.model, ch.motions, ch.placement)
+    r = SceneRenderer(ctx, scene, SIZE, samples=0)
+    r.static_cache = True
+    try:
+        for _ in range(3):
+            r.render_image()
+        assert r.cache._cache is None and r.stats["cached"] == 0 and r.stats["drawn"] > 0
+    finally:
+        r.release()

@@ -468,7 +468,8 @@ class SceneRenderer:
         fbo = self.targets.pair()[0] if framebuffer is None else framebuffer
         cached = 0
         samples = self.samples if own else int(fbo.samples)
-        key = self._cache_key(view, level, samples) if self.static_cache else None
+        # nothing to keep without opaque statics: no blits for nothing
+        key = self._cache_key(view, level, samples) if self.static_cache and statics else None
         # Cache only once the view has stood still for a frame: while it moves, a cache
         # would be drawn every frame and never used.
         use = key is not None and (own or tuple(fbo.size) == self.size) and (
