@@ -37,7 +37,7 @@ def test_far_characters_lag_at_most_three_frames_and_near_ones_never(ctx):
     scene.advance(0.1)
     ref, far = _renderer(ctx, scene, False), _renderer(ctx, scene, True)
     try:
-        n = far._far.num
+        n = far.frames.far.num
         last = _vbo(far)  # per character: the vertices of its last update
         since = np.zeros(n, np.int64)
         periods_seen = set()
@@ -47,8 +47,8 @@ def test_far_characters_lag_at_most_three_frames_and_near_ones_never(ctx):
                 r.camera.look_at((0.5, 1.6, 4.0 + 1.8 * frame), (0.0, 1.0, -4.0))
                 r.update()
                 r.draw()
-            heights = ref.visibility.projected_heights(ref._view(), ref._pose_palettes)[:n]
-            period = far._far.periods(heights)
+            heights = ref.visibility.projected_heights(ref._view(), ref.frames.pose_palettes)[:n]
+            period = far.frames.far.periods(heights)
             periods_seen.update(period.tolist())
             now_ref, now_far = _vbo(ref), _vbo(far)
             updated = []
@@ -72,7 +72,7 @@ def test_far_characters_lag_at_most_three_frames_and_near_ones_never(ctx):
         # A read-back is the current pose for every character.
         for b in range(len(ref.batches)):
             np.testing.assert_array_equal(far.read_positions(b), ref.read_positions(b))
-        assert not far._far.behind.any()
+        assert not far.frames.far.behind.any()
     finally:
         ref.release()
         far.release()
@@ -85,7 +85,7 @@ def test_with_lod_near_characters_are_current_and_read_backs_complete(ctx):
     scene.advance(0.1)
     ref, far = _renderer(ctx, scene, False, lod=True), _renderer(ctx, scene, True, lod=True)
     try:
-        n = far._far.num
+        n = far.frames.far.num
         for frame in range(14):
             scene.advance(1 / 30)
             z = 30.0 - 2.0 * frame  # walking towards the crowd: levels get finer
@@ -93,13 +93,13 @@ def test_with_lod_near_characters_are_current_and_read_backs_complete(ctx):
                 r.camera.look_at((0.5, 1.6, z), (0.0, 1.0, -4.0))
                 r.update()
                 r.draw()
-            heights = ref.visibility.projected_heights(ref._view(), ref._pose_palettes)[:n]
-            period = far._far.periods(heights)
+            heights = ref.visibility.projected_heights(ref._view(), ref.frames.pose_palettes)[:n]
+            period = far.frames.far.periods(heights)
             need = np.concatenate(ref.skin.needed)
             # every vertex the far renderer draws is in the pose its rows hold
-            drawn = far._needs(*far.visibility.look(far._view(), far._settings(),
-                                                    far._pose_palettes, commit=False))
-            assert (far._far.valid >= np.concatenate(drawn)).all(), frame
+            drawn = far.frames.needs(*far.visibility.look(far._view(), far._settings(),
+                                                    far.frames.pose_palettes, commit=False))
+            assert (far.frames.far.valid >= np.concatenate(drawn)).all(), frame
             now_ref, now_far = _vbo(ref), _vbo(far)
             for i in np.flatnonzero(period == 1).tolist():
                 k = int(need[i])

@@ -128,6 +128,16 @@ class Camera:
         step = min(amount, self.distance - 1e-6 * max(self.distance, 1.0))
         self.eye = self.eye + forward * step
 
+    def look_from(self, eye, target, fov_y: float, lo, hi) -> None:
+        """Look from ``eye`` at ``target`` with ``fov_y`` degrees (a scene file's
+        ``[camera]``), near and far set from the distance and the box ``[lo, hi]``."""
+        self.look_at(eye, target)
+        self.fov_y = float(fov_y)
+        radius = max(float(np.linalg.norm(np.asarray(hi) - np.asarray(lo))) / 2.0, 1e-6)
+        dist = self.distance
+        self.near = max(dist * 1e-3, 1e-4)
+        self.far = dist + radius * 4.0
+
     def frame_bounds(self, lo, hi, *, direction=(0.35, 0.45, 1.0)) -> None:
         """Aim at the box ``[lo, hi]`` from ``direction`` so all of it is in view,
         and set near/far to suit its size."""

@@ -409,6 +409,20 @@ def _sphere(rest: np.ndarray, piece: np.ndarray, weighted: bool) -> tuple[np.nda
     return centre, (1e30 if weighted else radius)
 
 
+def opaque_groups(dl: DrawList) -> dict[bool, list[list[Draw]]]:
+    """The opaque draws as [statics, characters], without culling (False) in the
+    list's order and with it (True) closed parts first in each group.
+
+    Opaque statics first, then the characters, then the transparent parts: the order
+    a cached frame (the statics' picture kept, the rest drawn over it) gives, so that
+    the two are the same pixels, ties in depth included."""
+    moving = {i for i, buf in enumerate(dl.buffers) if buf.skinned}
+    return {by_state: [sorted(group, key=lambda d: not d.cull) if by_state else group
+                       for group in ([d for d in dl.opaque if d.vao not in moving],
+                                     [d for d in dl.opaque if d.vao in moving])]
+            for by_state in (False, True)}
+
+
 def build_draw_list(batches: Sequence[SkinnedBatch], statics: Sequence[StaticModel], *,
                     lod: bool = False, slot_groups: bool = False) -> DrawList:
     """The :class:`DrawList` of a scene's ``batches`` (skinned, in the skin pass's order)
@@ -427,4 +441,4 @@ def build_draw_list(batches: Sequence[SkinnedBatch], statics: Sequence[StaticMod
 
 
 __all__ = ["DEFAULT_MATERIAL", "STATIC_LOD_MIN", "BufferData", "ClusterTable", "Draw",
-           "DrawList", "build_draw_list", "part_pieces", "placement_matrix"]
+           "DrawList", "build_draw_list", "opaque_groups", "part_pieces", "placement_matrix"]

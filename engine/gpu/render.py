@@ -1,11 +1,11 @@
 """The scene renderer: compute skinning + raster pass, into any framebuffer.
 
-The facade over four parts, and the one owner of every GL object they use:
+The facade over its parts, and the one owner of every GL object they use:
 :mod:`engine.gpu.drawlist` (draws, clusters and LOD index sets, built once, numpy),
 :mod:`engine.gpu.visibility` (each frame's clusters and levels, numpy),
-:mod:`engine.gpu.overlays` (axes and skeleton lines) and the palette stream
-(:class:`engine.skinning.incremental.PaletteStream`: absolute, incremental,
-re-anchoring, shared with the CPU skinner and ``check``).
+:mod:`engine.gpu.frames` (each frame's skinning: the palette stream, morph weights,
+drawn-only and far updates, the CPU path), :mod:`engine.gpu.raster`,
+:mod:`engine.gpu.targets` (with the static cache) and :mod:`engine.gpu.overlays`.
 
 Usage (headless)::
 
@@ -58,9 +58,8 @@ import moderngl
 import numpy as np
 
 from engine.gpu.camera import Camera
-from engine.gpu.cpu_path import CpuPath
-from engine.gpu.drawlist import Draw, build_draw_list, placement_matrix
-from engine.gpu.far_updates import FarUpdates
+from engine.gpu.drawlist import Draw, build_draw_list, opaque_groups, placement_matrix
+from engine.gpu.frames import SkinFrames
 from engine.gpu.lod import HYSTERESIS, THRESHOLDS_PX
 from engine.gpu.overlays import LineOverlay, line_vertices
 from engine.gpu.raster import RasterPass
@@ -69,7 +68,7 @@ from engine.gpu.skin import DEFAULT_WORKGROUP_SIZE, SkinPass
 from engine.gpu.targets import StaticCache, Targets
 from engine.gpu.textures import TextureCache
 from engine.gpu.visibility import Settings, View, Visibility
-from engine.skinning.incremental import REANCHOR_EVERY, PaletteStream
+from engine.skinning.incremental import REANCHOR_EVERY
 from engine.skinning.palette import FORMS, Form
 from engine.skinning.protocols import SkinnableScene
 
@@ -149,7 +148,9 @@ class SceneRenderer:
         if self.skin is not None and self.skin.batch_offsets != dl.batch_offsets:
             raise AssertionError("draw list and skin pass disagree on the vertex offsets")
         self.visibility = Visibility(dl.clusters, self._build_lod)
-        self._stream = PaletteStream(self.batches, reanchor_every=reanchor_every)
+        #: per-frame skinning: palette stream, CPU path, drawn-only, far updates
+        self.frames = SkinFrames(self.skin, self.batches, self.visibility, dl.level_need,
+                                 reanchor_every)
         #: skin only what the frame draws: nothing for a character out of view, the
         #: vertices of its level of detail for the rest (on with LOD; what is read
         #: back is always complete)
@@ -162,26 +163,11 @@ class SceneRenderer:
         self.shader_variants = True
         self._lines = LineOverlay(ctx, self._own(program(ctx, "raster/lines.vert",
                                                          "raster/lines.frag")))
-        # Opaque statics first, then the characters, then the transparent parts: the
-        # order a cached frame (the statics' picture kept, the rest drawn over it)
-        # gives, so that the two are the same pixels, ties in depth included.
-        moving = {i for i, buf in enumerate(dl.buffers) if buf.skinned}
-        self._opaque_groups = {
-            by_state: [sorted(group, key=lambda d: not d.cull) if by_state else group
-                       for group in ([d for d in dl.opaque if d.vao not in moving],
-                                     [d for d in dl.opaque if d.vao in moving])]
-            for by_state in (False, True)}
+        self._opaque_groups = opaque_groups(dl)
         self._num_characters = sum(len(b.characters) for b in self.batches)
-        rows, base = [], 0
-        for b in self.batches:
-            for _ in b.characters:
-                rows.append(slice(base, base + b.layout.num_slots))
-                base += b.layout.num_slots
         #: re-skin characters small on screen every 2nd or 4th frame, staggered
         #: (:mod:`engine.gpu.far_updates`; off by default: the viewer turns it on)
         self.far_updates = False
-        self._far = FarUpdates(rows, [(len(b.characters), b.layout.num_vertices)
-                                      for b in self.batches])
         #: keep the opaque statics' picture (colour + depth) while the view, the light,
         #: the size and the settings stay the same, and draw only the characters and
         #: the transparent parts over it each frame: the same pixels (off by default;
@@ -197,10 +183,6 @@ class SceneRenderer:
         #: triangles of the last ``draw``: ``drawn`` of ``submitted`` (the full scene)
         self.stats = {"drawn": 0, "submitted": self._full_triangles, "draws": 0, "cached": 0}
         self.targets = Targets(ctx, self.samples)
-        self._cpu: CpuPath | None = None
-        self._pose_palettes: np.ndarray | None = None  # (rows, 4, 4) of the pose drawn
-        self._lookahead: tuple | None = None  # update()'s view key, clusters and levels
-        self._absolute: np.ndarray | None = None
         self.size = (0, 0)
         self.resize(*size)
         if self.skin is not None:
@@ -215,16 +197,16 @@ class SceneRenderer:
     @property
     def far_skipped(self) -> int:
         """Character updates :attr:`far_updates` has left out so far."""
-        return self._far.skipped
+        return self.frames.far.skipped
 
     @property
     def reanchor_every(self) -> int | None:
         """The incremental form's re-anchoring (see :class:`PaletteStream`)."""
-        return self._stream.reanchor_every
+        return self.frames.stream.reanchor_every
 
     @reanchor_every.setter
     def reanchor_every(self, value: int | None) -> None:
-        self._stream.reanchor_every = value
+        self.frames.stream.reanchor_every = value
 
     # -- per frame ---------------------------------------------------------------
 
@@ -250,51 +232,13 @@ class SceneRenderer:
         if self.scene.version != self._scene_version:
             raise ValueError("scene: characters or statics were added after this renderer "
                              "was built; build a new SceneRenderer")
-        skin = self.skin
-        if skin is None:
-            return
-        if skin.weighted:  # weighted layouts have no incremental form (SkinPass)
-            form = "absolute"
-        # Only an absolute GPU pose may leave out what the frame does not draw: the
-        # incremental form and the CPU path read or write every vertex.
-        gpu_absolute = form == "absolute" and self.skinning == "gpu"
-        drawn_only = gpu_absolute and self.skin_drawn_only
-        far = gpu_absolute and self.far_updates
-        if not (drawn_only or far):
-            skin.set_needed(None)
-        self._lookahead = None
-        applied: Form = form
-        for applied in self._stream.frame(skin.palette_views(), form):
-            if drawn_only or far:  # the absolute form: one step, the pose itself
-                staging = self._pose_palettes = skin.palette_staging
-                view = self._view()
-                keep = None
-                if far:  # characters small on screen keep their last pose this frame
-                    heights = self.visibility.projected_heights(view, staging)
-                    keep = self._far.hold(staging, heights[:self._far.num])
-                if drawn_only:
-                    visible, level = self.visibility.look(view, self._settings(), staging,
-                                                          commit=False)
-                    need = self._needs(visible, level)
-                    # what draw() would compute again for the same view and settings
-                    self._lookahead = (self._view_key(view), visible, level)
-                else:
-                    need = [np.full(len(b.characters), b.layout.num_vertices, np.int64)
-                            for b in self.batches]
-                skin.set_needed(need if keep is None else self._far.leave_out(need, keep))
-            self._skin_with(applied)
-        if applied == "absolute":
-            self._pose_palettes = skin.palette_staging
-        else:  # the staging holds frame-to-frame steps: culling needs the pose itself
-            if self._absolute is None:
-                self._absolute = np.zeros_like(skin.palette_staging)
-            start = 0
-            for batch in self.batches:
-                rows = batch.num_instances * batch.layout.num_slots
-                batch.palettes(self._absolute[start:start + rows].reshape(
-                    batch.num_instances, batch.layout.num_slots, 4, 4))
-                start += rows
-            self._pose_palettes = self._absolute
+        if self.skin is not None:
+            self.frames.update(form, self.skinning, self.skin_drawn_only, self.far_updates,
+                               self._looking)
+
+    def _looking(self) -> tuple[View, Settings, tuple]:
+        view = self._view()
+        return view, self._settings(), self._view_key(view)
 
     def _view(self) -> View:
         vp = self.camera.view_projection(self.size[0] / self.size[1])
@@ -308,46 +252,6 @@ class SceneRenderer:
     def _view_key(self, view: View) -> tuple:
         """What the clusters drawn depend on besides the pose: the view and the settings."""
         return (view.view_projection.tobytes(), self._settings().key(), self.size)
-
-    def _needs(self, visible: np.ndarray, level: np.ndarray) -> list[np.ndarray]:
-        return self.visibility.needs(visible, level, [len(b.characters) for b in self.batches],
-                                     self.draw_list.level_need)
-
-    def _complete(self) -> None:
-        """Skin every vertex at the current pose when the last dispatch left some out or
-        kept far characters at an older one (before a read-back)."""
-        skin = self.skin
-        if skin is None or not (skin.partial or self._far.behind.any()):
-            return
-        if self._far.behind.any():  # the staging holds older rows for those
-            for batch, view in zip(self.batches, skin.palette_views(), strict=True):
-                batch.palettes(view)
-            skin.upload_palettes()
-        skin.set_needed(None)
-        skin.dispatch("absolute")  # the staging holds the absolute pose then
-        self._far.skinned(skin.palette_staging, None)
-        self._pose_palettes = skin.palette_staging
-
-    def _skin_with(self, form: Form) -> None:
-        skin = self.skin
-        assert skin is not None
-        if self.skinning == "gpu":
-            skin.upload_palettes()
-            if skin.morphing:  # each character's weights at its pose
-                for b, batch in enumerate(self.batches):
-                    if getattr(batch, "morph", None) is not None:
-                        skin.set_morph_weights(b, batch.morph_weights())  # type: ignore[attr-defined]
-            skin.dispatch(form)
-            if self._cpu is not None:
-                self._cpu.current = False
-        else:
-            if self._cpu is None:
-                self._cpu = CpuPath(skin, self.batches)
-            self._cpu.run(form)
-        if form == "absolute":
-            self._far.skinned(skin.palette_staging, skin.needed)
-        else:
-            self._far.forget()
 
     def apply_scene_view(self, scene: SkinnableScene) -> bool:
         """Start from the camera and light a scene file gives (``[camera]``,
@@ -363,72 +267,32 @@ class SceneRenderer:
             self.background = (float(background[0]), float(background[1]),
                                float(background[2]))
         view = scene.view_hint
-        if view is None:
-            return False
-        self.camera.look_at(view.eye, view.target)
-        self.camera.fov_y = float(view.fov)
-        lo, hi = scene.bounds()
-        radius = max(float(np.linalg.norm(np.asarray(hi) - np.asarray(lo))) / 2.0, 1e-6)
-        dist = self.camera.distance
-        self.camera.near = max(dist * 1e-3, 1e-4)
-        self.camera.far = dist + radius * 4.0
-        return True
+        if view is not None:
+            self.camera.look_from(view.eye, view.target, view.fov, *scene.bounds())
+        return view is not None
 
     def current_bounds(self, statics: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(min (3,), max (3,)) float64 of the skinned vertices as they are in the VBO
         now (read back), and of the static models unless ``statics=False``: for
         framing a posed scene."""
-        boxes = [s.bounds() for s in self.scene.statics] if statics else []
-        if self.skin is not None:
-            self._complete()
-            for b in range(len(self.batches)):
-                p = self.skin.read_positions(b).reshape(-1, 3)
-                if len(p):
-                    boxes.append((p.min(axis=0), p.max(axis=0)))
-        if not boxes:
-            return np.zeros(3), np.zeros(3)
-        lo = np.min([b[0] for b in boxes], axis=0).astype(np.float64)
-        hi = np.max([b[1] for b in boxes], axis=0).astype(np.float64)
-        return lo, hi
+        return self.frames.bounds([s.bounds() for s in self.scene.statics] if statics else [])
 
     def read_positions(self, batch: int = 0) -> np.ndarray:
         """(N, V, 3) float32 skinned positions of batch ``batch``, read from the GPU."""
         skin = self._skin_or_raise()
-        self._complete()
+        self.frames.complete()
         return skin.read_positions(batch)
 
     def read_normals(self, batch: int = 0) -> np.ndarray:
         """(N, V, 3) float32 skinned normals of batch ``batch``, read from the GPU."""
         skin = self._skin_or_raise()
-        self._complete()
+        self.frames.complete()
         return skin.read_normals(batch)
 
     def _skin_or_raise(self) -> SkinPass:
         if self.skin is None:
             raise ValueError("batch: the scene has no animated characters")
         return self.skin
-
-    def _look(self, view: View) -> tuple[np.ndarray, np.ndarray]:
-        """The clusters and levels of this draw: update()'s look ahead when it looked at
-        this very view, else a look now (skinning what it adds when update() left
-        vertices out)."""
-        ahead, self._lookahead = self._lookahead, None
-        if ahead is not None and ahead[0] == self._view_key(view):
-            _, visible, level = ahead
-            if self.lod and self._build_lod:
-                self.visibility.commit(level)
-            return visible, level
-        visible, level = self.visibility.look(view, self._settings(), self._pose_palettes)
-        skin = self.skin
-        if skin is not None and skin.partial:
-            # The view changed since update(): skin what this draw needs too.
-            need = self._needs(visible, level)
-            have = skin.needed or need
-            if any((n > h).any() for n, h in zip(need, have, strict=True)):
-                skin.set_needed([np.maximum(n, h) for n, h in zip(need, have, strict=True)])
-                skin.dispatch("absolute")
-                self._far.skinned(skin.palette_staging, skin.needed)
-        return visible, level
 
     def _begin(self, fbo: moderngl.Framebuffer, viewport: bool) -> None:
         fbo.use()
@@ -440,19 +304,11 @@ class SceneRenderer:
               transparent: bool) -> tuple[int, int]:
         """The ``opaque`` groups in turn, then (``transparent``) the transparent parts
         back to front; returns (indices drawn, draw calls)."""
-        order = self.visibility.transparent_order(
-            self.draw_list.transparent, view.eye, self._pose_palettes) if transparent else None
+        pose = self.frames.pose_palettes
+        order = self.visibility.transparent_order(self.draw_list.transparent, view.eye,
+                                                  pose) if transparent else None
         return self.raster.run(opaque, order, visible, culled=self.culling,
                                wireframe=self.wireframe, variants=self.shader_variants)
-
-    def _cache_key(self, view: View, level: np.ndarray, samples: int) -> tuple:
-        """Everything the opaque statics' pixels depend on (their levels included)."""
-        return (self.size, samples, view.view_projection.tobytes(), view.eye.tobytes(),
-                np.asarray(self.light_position, np.float64).tobytes(),
-                np.asarray(self.light_color, np.float64).tobytes(),
-                np.asarray(self.ambient_light, np.float64).tobytes(),
-                tuple(self.background), self.wireframe, self.culling, self.shader_variants,
-                level[self._num_characters:].tobytes())
 
     def draw(self, framebuffer: moderngl.Framebuffer | None = None) -> None:
         """Draw the scene into ``framebuffer`` (default: the offscreen target)."""
@@ -460,7 +316,8 @@ class SceneRenderer:
         vp_bytes = view.view_projection.T.astype(np.float32).tobytes()
         self.raster.frame(vp_bytes, view.eye, self.light_position, self.light_color,
                           self.ambient_light)
-        visible, level = self._look(view)
+        visible, level = self.frames.look(view, self._settings(), self._view_key(view),
+                                          self.lod and self._build_lod)
         # Culling: closed parts first, open ones (ground planes, mostly behind the
         # rest) after them in each group. Without culling, 0.1's order in each group.
         statics, characters = self._opaque_groups[self.culling]
@@ -469,7 +326,11 @@ class SceneRenderer:
         cached = 0
         samples = self.samples if own else int(fbo.samples)
         # nothing to keep without opaque statics: no blits for nothing
-        key = self._cache_key(view, level, samples) if self.static_cache and statics else None
+        key = StaticCache.key_of(
+            self.size, samples, view, (self.light_position, self.light_color,
+                                       self.ambient_light), tuple(self.background),
+            (self.wireframe, self.culling, self.shader_variants),
+            level[self._num_characters:]) if self.static_cache and statics else None
         # Cache only once the view has stood still for a frame: while it moves, a cache
         # would be drawn every frame and never used.
         use = key is not None and (own or tuple(fbo.size) == self.size) and (
@@ -535,4 +396,4 @@ class SceneRenderer:
         self.textures.release()
         if self.skin is not None:
             self.skin.release()
-            self.skin = None
+            self.skin = self.frames.skin = None

@@ -7,6 +7,9 @@ on a resize; the renderer releases it with the rest of its GL objects.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import moderngl
 import numpy as np
 
@@ -100,6 +103,17 @@ class StaticCache:
         self._cache: moderngl.Framebuffer | None = None
         self._compose: moderngl.Framebuffer | None = None
         self._compose_color: moderngl.Framebuffer | None = None
+
+    @staticmethod
+    def key_of(size: tuple[int, int], samples: int, view: Any, lights: Sequence[Any],
+               background: tuple, flags: tuple, levels: np.ndarray) -> tuple:
+        """Everything the opaque statics' pixels depend on: the target's size and
+        samples, the ``view`` (its view-projection and eye), the ``lights`` (position,
+        colour, ambient), the ``background``, the draw's ``flags`` and the statics'
+        ``levels``."""
+        return (size, samples, view.view_projection.tobytes(), view.eye.tobytes(),
+                *(np.asarray(x, np.float64).tobytes() for x in lights),
+                background, *flags, levels.tobytes())
 
     @staticmethod
     def takes_depth(fbo: moderngl.Framebuffer, samples: int) -> bool:
