@@ -27,13 +27,10 @@ triangles drawn of submitted, and the ratios to ``naive`` of the same run.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 
-import numpy as np
-
-from engine.benchmarks.collector import Collector, machine_info
+from engine.benchmarks.collector import Collector, run_window_bench
 
 CONFIGS = {
     "naive": {"culling": False, "lod": False, "shader_variants": False,
@@ -105,28 +102,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rounds", type=int, default=15, help="samples of each (15)")
     p.add_argument("--json", default=None, metavar="OUT", help="also write the figures here")
     args = p.parse_args(argv)
-    from engine.demo import build_demo
-    from engine.demo.crowd import build_crowd
-    from engine.viewer import display_available
-
-    if not display_available():
-        print("draw_less: needs a display (try xvfb-run)", file=sys.stderr)
-        return 2
-    report: dict = {"machine": machine_info(), "size": [1280, 720]}
-    report["demo"] = measure(build_demo(), "demo", args.rounds)
-    print(table("demo", report["demo"]), flush=True)
-    report[f"crowd{args.crowd}"] = measure(build_crowd(args.crowd), f"crowd {args.crowd}",
-                                           max(5, args.rounds // 2))
-    print(table(f"crowd {args.crowd}", report[f"crowd{args.crowd}"]))
-    report["load_average_end"] = machine_info()["load_average"]
-    print(f"load average: {report['machine']['load_average']} at the start, "
-          f"{report['load_average_end']} at the end")
-    if args.json:
-        from engine.outputs import write_text
-
-        write_text(args.json, json.dumps(report, indent=2, default=lambda o: o.tolist()
-                                         if isinstance(o, np.ndarray) else str(o)) + "\n")
-    return 0
+    return run_window_bench("draw_less", measure, table, rounds=args.rounds, crowd=args.crowd,
+                            json_out=args.json)
 
 
 if __name__ == "__main__":

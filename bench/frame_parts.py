@@ -23,7 +23,6 @@ On two cores a part whose CPU time is T cannot take less than T / 2 of wall time
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shutil
 import sys
@@ -33,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from engine.benchmarks.collector import machine_info
+from engine.benchmarks.collector import run_window_bench
 
 #: The flat variant of mesh.frag: the same inputs and uniforms, the diffuse colour out.
 FLAT_FRAGMENT = """#version 430
@@ -158,26 +157,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rounds", type=int, default=30, help="samples of each part (30)")
     p.add_argument("--json", default=None, metavar="OUT", help="also write the figures here")
     args = p.parse_args(argv)
-    from engine.demo import build_demo
-    from engine.demo.crowd import build_crowd
-    from engine.outputs import write_text
-    from engine.viewer import display_available
-
-    if not display_available():
-        print("frame_parts: needs a display (try xvfb-run)", file=sys.stderr)
-        return 2
-    report: dict = {"machine": machine_info(), "size": [1280, 720]}
-    report["demo"] = measure(build_demo(), args.rounds)
-    print(table("demo", report["demo"]), flush=True)
-    key = f"crowd{args.crowd}"
-    report[key] = measure(build_crowd(args.crowd), max(5, args.rounds // 2))
-    print(table(f"crowd {args.crowd}", report[key]))
-    report["load_average_end"] = machine_info()["load_average"]
-    print(f"load average: {report['machine']['load_average']} at the start, "
-          f"{report['load_average_end']} at the end")
-    if args.json:
-        write_text(args.json, json.dumps(report, indent=2, default=str) + "\n")
-    return 0
+    return run_window_bench("frame_parts", lambda scene, label, rounds: measure(scene, rounds),
+                            table, rounds=args.rounds, crowd=args.crowd, json_out=args.json)
 
 
 if __name__ == "__main__":

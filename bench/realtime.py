@@ -26,13 +26,12 @@ the ratio to ``before`` with the same camera.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
 import time
 
-from engine.benchmarks.collector import Collector, machine_info
+from engine.benchmarks.collector import Collector, run_window_bench
 
 TECHNIQUES = {
     "before": {"static_cache": False, "far_updates": False},
@@ -115,29 +114,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--skip-crowd", action="store_true", help="the demo only")
     p.add_argument("--json", default=None, metavar="OUT", help="also write the figures here")
     args = p.parse_args(argv)
-    from engine.demo import build_demo
-    from engine.demo.crowd import build_crowd
-    from engine.viewer import display_available
-
-    if not display_available():
-        print("realtime: needs a display (try xvfb-run)", file=sys.stderr)
-        return 2
-    report: dict = {"machine": machine_info(), "size": [1280, 720]}
-    report["demo"] = measure(build_demo(), "demo", args.rounds)
-    print(table("demo", report["demo"]), flush=True)
-    if not args.skip_crowd:
-        key = f"crowd{args.crowd}"
-        report[key] = measure(build_crowd(args.crowd), f"crowd {args.crowd}",
-                              max(5, args.rounds // 2))
-        print(table(f"crowd {args.crowd}", report[key]))
-    report["load_average_end"] = machine_info()["load_average"]
-    print(f"load average: {report['machine']['load_average']} at the start, "
-          f"{report['load_average_end']} at the end")
-    if args.json:
-        from engine.outputs import write_text
-
-        write_text(args.json, json.dumps(report, indent=2, default=str) + "\n")
-    return 0
+    return run_window_bench("realtime", measure, table, rounds=args.rounds, crowd=args.crowd,
+                            json_out=args.json, skip_crowd=args.skip_crowd)
 
 
 if __name__ == "__main__":

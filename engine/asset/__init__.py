@@ -64,8 +64,11 @@ PATHS: tuple[Path, ...] = ("translation", "rotation", "scale", "weights")
 
 def frozen_array(value: object, dtype: type, shape_tail: tuple[int, ...] | None = None
                  ) -> np.ndarray:
-    """A read-only copy of ``value`` as ``dtype``, reshaped to ``(-1, *shape_tail)``."""
-    a: np.ndarray = np.array(value, dtype=dtype)
+    """A read-only copy of ``value`` as ``dtype``, reshaped to ``(-1, *shape_tail)``
+    (an array that is already a read-only owner of its data is kept as it is)."""
+    a: np.ndarray = np.asarray(value, dtype=dtype)
+    if a.flags.writeable or a.base is not None:
+        a = a.copy()  # a read-only copy of the caller's data: later edits to theirs can't leak
     if shape_tail is not None:
         a = a.reshape((-1, *shape_tail))
     a.flags.writeable = False

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from engine.asset import Asset, Clip, JointTrack, Skeleton, quat
+from engine.asset import Asset, Clip, JointTrack, Skeleton, frozen_array, quat
 
 #: The six channel names, normalised to this spelling whatever case the file used.
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
@@ -25,16 +25,6 @@ _ARRAYS = (
     ("end_site_parents", np.int32, ()),
     ("end_site_offsets", np.float64, (3,)),
 )
-
-
-def _frozen(value: object, dtype: type, tail: tuple[int, ...] | None) -> np.ndarray:
-    a: np.ndarray = np.asarray(value, dtype=dtype)
-    if a.flags.writeable or a.base is not None:
-        a = a.copy()  # a read-only copy of the caller's data: later edits to theirs can't leak
-    if tail is not None:
-        a = a.reshape((-1, *tail))
-    a.flags.writeable = False
-    return a
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,10 +62,10 @@ class Motion:
 
     def __post_init__(self) -> None:
         for name, dtype, tail in _ARRAYS:
-            object.__setattr__(self, name, _frozen(getattr(self, name), dtype, tail))
+            object.__setattr__(self, name, frozen_array(getattr(self, name), dtype, tail))
         if self.frames.ndim != 2:
             width = sum(len(c) for c in self.channels)
-            object.__setattr__(self, "frames", _frozen(self.frames, np.float64, (width,)))
+            object.__setattr__(self, "frames", frozen_array(self.frames, np.float64, (width,)))
         object.__setattr__(self, "joint_names", list(self.joint_names))
         object.__setattr__(self, "channels", [tuple(c) for c in self.channels])
         object.__setattr__(self, "frame_time", float(self.frame_time))

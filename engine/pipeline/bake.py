@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -149,6 +149,18 @@ def _parts(parts, base: int, materials: dict[str, Material], taken: dict[str, Ma
     return first, count, names
 
 
+def _walk(scene: Scene, wanted: Iterable[int]) -> Iterator[int]:
+    """Step ``scene`` from its first frame to each of the increasing frame numbers
+    ``wanted`` in turn, yielding each one's index in ``wanted`` when the scene is there."""
+    scene.rewind()
+    k = 0
+    for f, frame in enumerate(wanted):
+        while k < frame:
+            scene.next_frame()
+            k += 1
+        yield f
+
+
 def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
               skin: str = "smooth", clip: int = 0) -> dict[str, np.ndarray]:
     """The arrays of ``gpuskin bake`` for a glTF file, or any other asset the loader
@@ -181,12 +193,7 @@ def bake_gltf(path: str, frames: tuple[int, int, int], fps: float,
     times = np.array(wanted, np.float64) * ch.player.track.frame_time
     pal = np.empty((len(wanted), p + 1, 4, 4), np.float32)
     morph_weights = []
-    scene.rewind()
-    k = 0
-    for f, frame in enumerate(wanted):
-        while k < frame:
-            scene.next_frame()
-            k += 1
+    for f in _walk(scene, wanted):
         pal[f] = batch.palettes()[0]
         w = ch.player.morph_weights(0)
         morph_weights.append(defaults if w is None else w)
@@ -404,12 +411,7 @@ def bake_scene(scene: Scene, frames: tuple[int, int, int],
     ft = min(ch.player.motion.frame_time for ch in scene.characters)
     positions = np.empty((len(wanted), base, 3), np.float32)
     normals = np.empty_like(positions)
-    scene.rewind()
-    k = 0
-    for f, frame in enumerate(wanted):
-        while k < frame:
-            scene.next_frame()
-            k += 1
+    for f in _walk(scene, wanted):
         start = 0
         for b, sk in zip(batches, skinners, strict=True):
             sk.absolute(b.palettes())
