@@ -68,6 +68,8 @@ class Material:
             data URI), undecoded; ``None`` otherwise. Takes the place of ``map_kd``.
         map_kd_sampler: the diffuse texture's filtering and wrapping; ``None``: the
             renderer's default (trilinear, repeat).
+        texture_missing: the loader found no file for ``map_kd`` and has warned about
+            it (the GPU layer draws the part in its colour without a second warning).
     """
 
     name: str
@@ -83,6 +85,7 @@ class Material:
     base_dir: str | None = None
     map_kd_image: EmbeddedImage | None = None
     map_kd_sampler: TextureSampler | None = None
+    texture_missing: bool = False
 
     @property
     def transparent(self) -> bool:

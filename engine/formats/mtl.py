@@ -366,16 +366,6 @@ def find_file(written: str, folders: list[str | None]) -> tuple[str, str] | None
     return None
 
 
-#: Texture paths :func:`check_textures` has warned about as missing: the GPU layer
-#: does not warn about them a second time when it finds no file to upload.
-_REPORTED_MISSING: set[str] = set()
-
-
-def reported_missing(path: str) -> bool:
-    """Whether :func:`check_textures` has warned that texture ``path`` is missing."""
-    return path in _REPORTED_MISSING
-
-
 def check_textures(materials: dict[str, Material], source: str,
                    obj_dir: str | None = None) -> None:
     """Find each material's ``map_kd`` file; warn (LoadWarning) for those that are
@@ -383,7 +373,9 @@ def check_textures(materials: dict[str, Material], source: str,
 
     A texture that is not where the MTL says but whose file name is beside the
     MTL (or beside the OBJ, ``obj_dir``) is used from there: ``map_kd`` is
-    rewritten to it, and one warning says how many were found so.
+    rewritten to it, and one warning says how many were found so. A texture not
+    found at all is marked on its material (``texture_missing``), so the report
+    goes with the loaded data rather than into process-wide state.
     """
     moved: list[tuple[str, str, str]] = []
     for mat in materials.values():
@@ -411,7 +403,7 @@ def check_textures(materials: dict[str, Material], source: str,
             moved.append((mat.map_kd or "", os.path.basename(found[0]), found[1]))
             mat.map_kd = os.path.relpath(found[0], mat.base_dir)
             continue
-        _REPORTED_MISSING.add(path)
+        mat.texture_missing = True
         warnings.warn(f"{source}: material '{mat.name}': texture '{mat.map_kd}' "
                       f"not found (in {os.path.dirname(path)})", LoadWarning, stacklevel=3)
     if moved:

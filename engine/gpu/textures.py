@@ -35,7 +35,6 @@ from engine.formats.model import (
     Material,
     TextureSampler,
 )
-from engine.formats.mtl import reported_missing
 from engine.formats.text import read_bytes
 
 log = logging.getLogger(__name__)
@@ -138,7 +137,7 @@ class TextureCache:
             return None
         key: _Key = (source, material.map_kd_sampler)
         if (key not in self._by_path and isinstance(source, str) and not os.path.exists(source)
-                and reported_missing(source)):
+                and material.texture_missing):
             # The MTL reader has warned about the missing file already: once is enough.
             self._by_path[key] = None
         if key not in self._by_path:
