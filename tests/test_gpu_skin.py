@@ -63,12 +63,16 @@ def reference_absolute(layout: SkinLayout, palettes: np.ndarray):
     return p, n
 
 
-def test_absolute_matches_float64_reference_across_batches(ctx):
+@pytest.mark.parametrize("options", [{}, {"palette_texture": False},
+                                     {"packed_normals": True}])
+def test_absolute_matches_float64_reference_across_batches(ctx, options):
+    # {}: palette and rest data read as texel fetches; palette_texture=False: the SSBOs
     rng = np.random.default_rng(1)
     layouts = [random_layout(rng, 1000, 7), random_layout(rng, 333, 3)]
     counts = [3, 2]
-    skin = SkinPass(ctx, layouts, counts)
+    skin = SkinPass(ctx, layouts, counts, **options)
     try:
+        assert skin.palette_texture == options.get("palette_texture", True)
         pals = [random_rigid(rng, (n, lay.num_slots), scale=1.5)
                 for lay, n in zip(layouts, counts, strict=True)]
         skin.run([p.astype(np.float32) for p in pals])
@@ -76,7 +80,8 @@ def test_absolute_matches_float64_reference_across_batches(ctx):
             p_ref, n_ref = reference_absolute(lay, pals[b])
             extent = np.ptp(p_ref.reshape(-1, 3), axis=0).max()
             assert np.abs(skin.read_positions(b) - p_ref).max() <= 1e-5 * extent
-            assert np.abs(skin.read_normals(b) - n_ref).max() <= 1e-5
+            tol = 4e-3 if options.get("packed_normals") else 1e-5
+            assert np.abs(skin.read_normals(b) - n_ref).max() <= tol
     finally:
         skin.release()
 
@@ -102,10 +107,12 @@ def test_poisoned_output_is_fully_written(ctx, workgroup_size):
         skin.release()
 
 
-def test_incremental_applies_increments_in_place_with_the_seeds_normal_rule(ctx):
+@pytest.mark.parametrize("palette_texture", [True, False])
+def test_incremental_applies_increments_in_place_with_the_seeds_normal_rule(ctx,
+                                                                           palette_texture):
     rng = np.random.default_rng(3)
     lay = random_layout(rng, 400, 4)
-    skin = SkinPass(ctx, [lay], [2])
+    skin = SkinPass(ctx, [lay], [2], palette_texture=palette_texture)
     try:
         p0 = rng.uniform(-10, 10, (2, lay.num_vertices, 3))
         n0 = rng.normal(size=(2, lay.num_vertices, 3))

@@ -69,6 +69,9 @@ COUNT_MASK = skin_methods.COUNT_MASK
 
 #: moderngl's cap on one dispatch dimension is 65535 workgroups; larger scenes use y.
 _MAX_GROUPS_X = 65535
+#: Texels a row of the palette texture (``PALETTE_TEXTURE``), and its texture unit.
+PALETTE_TEXTURE_WIDTH = 4096
+PALETTE_TEXTURE_UNIT = 15
 
 BARRIERS = (
     moderngl.VERTEX_ATTRIB_ARRAY_BARRIER_BIT
@@ -139,6 +142,11 @@ class SkinPass:
             Each instance's weights are set with :meth:`set_morph_weights` (0 until
             then); the shader blends the targets of non-zero weight alone
             (``MORPH 1``, compiled only when a batch has targets).
+        palette_texture: rigid passes read the palette rows (an RGBA32F texture) and
+            the rest data (an RGBA32UI one, two texels a vertex) as texel fetches
+            (``PALETTE_TEXTURE 1``): one gather a row on llvmpipe, where an SSBO load
+            with an index per lane is a loop over the lanes, a component at a time
+            (per-vertex slope 0.78x; ``bench/skin_slope.py``). False: from the SSBOs.
     """
 
     def __init__(
@@ -154,6 +162,7 @@ class SkinPass:
         names: Sequence[str] | None = None,
         orders: Sequence[np.ndarray | None] | None = None,
         morphs: Sequence[MorphTargets | None] | None = None,
+        palette_texture: bool = True,
     ) -> None:
         if len(layouts) != len(counts):
             raise ValueError(f"counts: expected {len(layouts)} entries, got {len(counts)}")
@@ -273,7 +282,29 @@ class SkinPass:
             self.joints = buffer(np.concatenate(jw) if jw else None)
             self.weights = buffer(np.concatenate(ww) if ww else None)
         self.palette = buffer(reserve=self.num_matrices * 48)
-        self._rows = np.zeros((self.num_matrices, 3, 4), np.float32)
+        # Rigid passes: the rows also go up as an RGBA32F texture, the rest data as an
+        # RGBA32UI one (see texture_inputs), where the driver's size allows.
+        tex_rows = -(-self.num_matrices * 3 // PALETTE_TEXTURE_WIDTH)
+        rest_rows = -(-len(rest) * 2 // PALETTE_TEXTURE_WIDTH)
+        self.palette_texture = (bool(palette_texture) and not self.weighted
+                                and bool(self.num_matrices) and max(tex_rows, rest_rows)
+                                <= int(ctx.info["GL_MAX_TEXTURE_SIZE"]))
+        self._padded = np.zeros(tex_rows * PALETTE_TEXTURE_WIDTH * 4 if self.palette_texture
+                                else self.num_matrices * 12, np.float32)
+        self._rows = self._padded[:self.num_matrices * 12].reshape(self.num_matrices, 3, 4)
+        self._texture: moderngl.Texture | None = None
+        self._rest_texture: moderngl.Texture | None = None
+        if self.palette_texture:
+            self._texture = ctx.texture((PALETTE_TEXTURE_WIDTH, tex_rows), 4, dtype="f4")
+            self._texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            # texel 2v: position bits and slot, texel 2v + 1: the normal's words
+            texels = np.zeros((rest_rows * PALETTE_TEXTURE_WIDTH // 2, 2, 4), np.uint32)
+            texels[:len(rest), 0] = rest
+            words = normal_words.reshape(len(rest), -1)
+            texels[:len(rest), 1, :words.shape[1]] = words
+            self._rest_texture = ctx.texture((PALETTE_TEXTURE_WIDTH, rest_rows), 4,
+                                             texels.tobytes(), dtype="u4")
+            self._rest_texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self.output = buffer(reserve=self.num_vertices * self.stride_words * 4)
         #: (num_matrices, 4, 4) float32 staging array; :meth:`palette_views` slices it.
         self.palette_staging = np.zeros((self.num_matrices, 4, 4), np.float32)
@@ -286,6 +317,8 @@ class SkinPass:
         defines = {"WORKGROUP_SIZE": wg, "PACKED_NORMALS": int(packed_normals),
                    "SLOT_GROUPS": int(slot_groups), "WEIGHTED": int(self.weighted),
                    "INFLUENCES": self.influences, "MORPH": int(self.morphing),
+                   "PALETTE_TEXTURE": int(self.palette_texture),
+                   "PALETTE_TEXTURE_WIDTH": PALETTE_TEXTURE_WIDTH,
                    **skin_methods.shader_defines()}
         if self.weighted:
             program = compute_shader(ctx, "compute/skin.comp", {**defines, "INCREMENTAL": 0})
@@ -296,6 +329,12 @@ class SkinPass:
                                      {**defines, "INCREMENTAL": int(form == "incremental")})
                 for form in FORMS
             }
+        for prog in self._programs.values():  # a form may not read one of them
+            for uniform, unit in (("palette_texture", PALETTE_TEXTURE_UNIT),
+                                  ("rest_texture", PALETTE_TEXTURE_UNIT - 1)):
+                member = prog.get(uniform, None) if self.palette_texture else None
+                if isinstance(member, moderngl.Uniform):
+                    member.value = unit
         self._copy: moderngl.ComputeShader | None = None
         log.info("skin pass: %d batches, %d vertices out, %d workgroups of %d",
                  len(self.layouts), self.num_vertices, self.num_groups, wg)
@@ -494,7 +533,10 @@ class SkinPass:
             np.copyto(self._rows, self.palette_staging[:, :3])
             if self.weighted:
                 self._dqs_rows()
-            self.palette.write(self._rows)
+            if self._texture is not None:  # the shader reads the texture alone then
+                self._texture.write(self._padded)
+            else:
+                self.palette.write(self._rows)
 
     def _dqs_rows(self) -> None:
         """Overwrite DQS batches' rows with dual quaternions; an instance whose palette is
@@ -542,6 +584,10 @@ class SkinPass:
         if not self.num_active_groups:
             return
         program = self._programs[cast(Form, form)]
+        if self._texture is not None:
+            assert self._rest_texture is not None
+            self._texture.use(PALETTE_TEXTURE_UNIT)
+            self._rest_texture.use(PALETTE_TEXTURE_UNIT - 1)
         if self.morphing:
             if self._morph_dirty:
                 self._upload_morph_table()
@@ -650,7 +696,8 @@ class SkinPass:
     def release(self) -> None:
         """Free every GL object this pass owns."""
         extra = [b for b in (self.joints, self.weights, self._copy, self.morph_deltas,
-                             self.morph_table) if b is not None]
+                             self.morph_table, self._texture, self._rest_texture)
+                 if b is not None]
         for obj in (self.rest, self.rest_normals, self.groups, self.palette,
                     self.output, *extra, *{id(p): p for p in self._programs.values()}.values()):
             obj.release()

@@ -36,6 +36,12 @@
 #ifndef MORPH
 #define MORPH 0
 #endif
+#ifndef PALETTE_TEXTURE
+#define PALETTE_TEXTURE 0
+#endif
+#ifndef PALETTE_TEXTURE_WIDTH
+#define PALETTE_TEXTURE_WIDTH 4096
+#endif
 
 layout(local_size_x = WORKGROUP_SIZE) in;
 
@@ -68,9 +74,32 @@ layout(std430, binding = BINDING_SSBO_PALETTE) readonly restrict buffer Palette 
     vec4 palette[];
 };
 
+#if PALETTE_TEXTURE
+// PALETTE_TEXTURE 1 (rigid passes): the same rows also in an RGBA32F texture,
+// PALETTE_TEXTURE_WIDTH texels a row, row i of matrix k at texel 3k + i. On llvmpipe an
+// SSBO load whose index differs across the SIMD lanes is a loop over the lanes, one
+// component at a time, with a bounds check each; a texel fetch is one gather for all of
+// them.
+uniform sampler2D palette_texture;
+vec4 palette_row(uint t) {
+    return texelFetch(palette_texture, ivec2(int(t % uint(PALETTE_TEXTURE_WIDTH)),
+                                             int(t / uint(PALETTE_TEXTURE_WIDTH))), 0);
+}
+mat3x4 load_matrix(uint k) {
+    return mat3x4(palette_row(3u * k), palette_row(3u * k + 1u), palette_row(3u * k + 2u));
+}
+// The rest data as RGBA32UI texels: 2v = rest[v] (position bits, slot), 2v + 1 = the
+// vertex's normal words (three float bits, or the packed word in x).
+uniform usampler2D rest_texture;
+uvec4 rest_texel(uint t) {
+    return texelFetch(rest_texture, ivec2(int(t % uint(PALETTE_TEXTURE_WIDTH)),
+                                          int(t / uint(PALETTE_TEXTURE_WIDTH))), 0);
+}
+#else
 mat3x4 load_matrix(uint k) {
     return mat3x4(palette[3u * k], palette[3u * k + 1u], palette[3u * k + 2u]);
 }
+#endif
 
 #if WEIGHTED
 // Per vertex its slots, relative to the instance's first matrix, two 16-bit slots a word
@@ -249,7 +278,11 @@ void main() {
     }
     uint src = g.x + local;
     uint dst = g.z + local;
+#if PALETTE_TEXTURE
+    uvec4 r = rest_texel(2u * src);
+#else
     uvec4 r = rest[src];
+#endif
 #if SLOT_GROUPS
     mat3x4 m = load_matrix(g.w);
 #else
@@ -264,7 +297,13 @@ void main() {
     vec3 nn = vec3(dot(m[0], tip), dot(m[1], tip), dot(m[2], tip)) - p;
 #else
     vec4 v = vec4(uintBitsToFloat(r.xyz), 1.0);
+#if PALETTE_TEXTURE && PACKED_NORMALS
+    vec3 n = unpack_normal(rest_texel(2u * src + 1u).x);
+#elif PALETTE_TEXTURE
+    vec3 n = uintBitsToFloat(rest_texel(2u * src + 1u).xyz);
+#else
     vec3 n = load_rest_normal(src);
+#endif
     vec3 p = vec3(dot(m[0], v), dot(m[1], v), dot(m[2], v));
     vec3 nn = vec3(dot(m[0].xyz, n), dot(m[1].xyz, n), dot(m[2].xyz, n));
     nn *= inversesqrt(max(dot(nn, nn), 1e-30));
