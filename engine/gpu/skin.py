@@ -287,7 +287,8 @@ class SkinPass:
         tex_rows = -(-self.num_matrices * 3 // PALETTE_TEXTURE_WIDTH)
         rest_rows = -(-len(rest) * 2 // PALETTE_TEXTURE_WIDTH)
         self.palette_texture = (bool(palette_texture) and not self.weighted
-                                and bool(self.num_matrices) and max(tex_rows, rest_rows)
+                                and bool(self.num_matrices) and len(rest) > 0
+                                and max(tex_rows, rest_rows)
                                 <= int(ctx.info["GL_MAX_TEXTURE_SIZE"]))
         self._padded = np.zeros(tex_rows * PALETTE_TEXTURE_WIDTH * 4 if self.palette_texture
                                 else self.num_matrices * 12, np.float32)
