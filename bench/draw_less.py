@@ -30,7 +30,9 @@ import argparse
 import os
 import sys
 
-from engine.benchmarks.collector import Collector, run_window_bench
+from window_bench import run_window_bench
+
+from engine.benchmarks.collector import Collector
 
 CONFIGS = {
     "naive": {"culling": False, "lod": False, "shader_variants": False,

@@ -31,8 +31,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-from engine.benchmarks.collector import run_window_bench
+from window_bench import run_window_bench
 
 #: The flat variant of mesh.frag: the same inputs and uniforms, the diffuse colour out.
 FLAT_FRAGMENT = """#version 430

@@ -31,7 +31,9 @@ import os
 import sys
 import time
 
-from engine.benchmarks.collector import Collector, run_window_bench
+from window_bench import run_window_bench
+
+from engine.benchmarks.collector import Collector
 
 TECHNIQUES = {
     "before": {"static_cache": False, "far_updates": False},
