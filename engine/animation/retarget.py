@@ -781,7 +781,9 @@ def posed_from_asset(asset: Asset, clip: int | str | None = None, fps: float = 3
                      np.asarray(sk.translation)[None], metres=asset.meters_per_unit)
     sk = asset.skeletons[chosen.skeleton]
     step = getattr(chosen, "frame_time", None) or 1.0 / fps
-    n = max(int(np.floor(chosen.duration / step + 1e-6)) + 1, 1)
+    # a clip keyed a hair off the frame rate (a BVH's 0.0333333 s frames, baked at
+    # 30 fps) keeps its last frame
+    n = max(int(np.floor(chosen.duration / step + 1e-3)) + 1, 1)
     times = chosen.start + np.arange(n) * step
     pose = sample(chosen, sk, times)
     return Posed(sk, times, np.asarray(pose.rotation), np.asarray(pose.translation),
