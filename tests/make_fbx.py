@@ -77,6 +77,30 @@ def curve(uid: int, times: list[float], values: list[float]) -> str:
             + arr("KeyAttrRefCount", [len(times)], ints=True) + "\t}\n")
 
 
+def fbx_header(comment: str, creator: str) -> str:
+    """The ASCII FBX 7.4 header and GlobalSettings these generated files share: Z up,
+    centimetres (``UnitScaleFactor`` 1), 30 fps. ``comment`` is the file's second line;
+    three.js tells ASCII from binary by characters at fixed places near the start, so
+    keep it plain words."""
+    return (
+        f"; FBX 7.4.0 project file\n; {comment}\n\n"
+        "FBXHeaderExtension:  {\n\tFBXHeaderVersion: 1003\n\tFBXVersion: 7400\n"
+        f'\tCreator: "{creator}"\n}}\n'
+        "GlobalSettings:  {\n\tVersion: 1000\n\tProperties70:  {\n"
+        '\t\tP: "UpAxis", "int", "Integer", "",2\n'
+        '\t\tP: "UpAxisSign", "int", "Integer", "",1\n'
+        '\t\tP: "FrontAxis", "int", "Integer", "",1\n'
+        '\t\tP: "FrontAxisSign", "int", "Integer", "",-1\n'
+        '\t\tP: "CoordAxis", "int", "Integer", "",0\n'
+        '\t\tP: "CoordAxisSign", "int", "Integer", "",1\n'
+        '\t\tP: "OriginalUpAxis", "int", "Integer", "",2\n'
+        '\t\tP: "OriginalUpAxisSign", "int", "Integer", "",1\n'
+        '\t\tP: "UnitScaleFactor", "double", "Number", "",1\n'
+        '\t\tP: "OriginalUnitScaleFactor", "double", "Number", "",1\n'
+        '\t\tP: "TimeMode", "enum", "", "",6\n'
+        '\t\tP: "CustomFrameRate", "double", "Number", "",-1\n\t}\n}\n')
+
+
 def build() -> str:
     verts, polys, _ = geometry()
     nv = len(verts) // 3
@@ -226,23 +250,7 @@ def build() -> str:
                             f'\tC: "OP",{uid},6010,"DeformPercent"\n',
                             f'\tC: "OP",{uid + 1},{uid},"d|DeformPercent"\n']
             objects.append(curve(uid + 1, times, smile))
-    header = (
-        "; FBX 7.4.0 project file\n; written by tests/make_fbx.py (gpuskin)\n\n"
-        "FBXHeaderExtension:  {\n\tFBXHeaderVersion: 1003\n\tFBXVersion: 7400\n"
-        '\tCreator: "gpuskin tests/make_fbx.py"\n}\n'
-        "GlobalSettings:  {\n\tVersion: 1000\n\tProperties70:  {\n"
-        '\t\tP: "UpAxis", "int", "Integer", "",2\n'
-        '\t\tP: "UpAxisSign", "int", "Integer", "",1\n'
-        '\t\tP: "FrontAxis", "int", "Integer", "",1\n'
-        '\t\tP: "FrontAxisSign", "int", "Integer", "",-1\n'
-        '\t\tP: "CoordAxis", "int", "Integer", "",0\n'
-        '\t\tP: "CoordAxisSign", "int", "Integer", "",1\n'
-        '\t\tP: "OriginalUpAxis", "int", "Integer", "",2\n'
-        '\t\tP: "OriginalUpAxisSign", "int", "Integer", "",1\n'
-        '\t\tP: "UnitScaleFactor", "double", "Number", "",1\n'
-        '\t\tP: "OriginalUnitScaleFactor", "double", "Number", "",1\n'
-        '\t\tP: "TimeMode", "enum", "", "",6\n'
-        '\t\tP: "CustomFrameRate", "double", "Number", "",-1\n\t}\n}\n')
+    header = fbx_header("written by tests/make_fbx.py (gpuskin)", "gpuskin tests/make_fbx.py")
     return (header + "Objects:  {\n" + "".join(objects) + "}\n"
             + "Connections:  {\n" + "".join(connections) + "}\n")
 

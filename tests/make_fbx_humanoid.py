@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from make_fbx import KTIME
+from make_fbx import KTIME, fbx_header
 
 HERE = Path(__file__).parent
 BVH = HERE / "data" / "bvh" / "mixamo_freebvh.bvh"
@@ -101,23 +101,8 @@ def curve(uid: int, ticks: list[int], values: list[float]) -> str:
 def header() -> str:
     # three.js's FBXLoader tells ASCII from binary by 20 characters at fixed places of
     # the file's start: none may match its binary magic's (so keep this text as is)
-    return (
-        "; FBX 7.4.0 project file\n; written by gpuskin tests/make_fbx_humanoid.py\n\n"
-        "FBXHeaderExtension:  {\n\tFBXHeaderVersion: 1003\n\tFBXVersion: 7400\n"
-        '\tCreator: "gpuskin tests/make_fbx_humanoid.py"\n}\n'
-        "GlobalSettings:  {\n\tVersion: 1000\n\tProperties70:  {\n"
-        '\t\tP: "UpAxis", "int", "Integer", "",2\n'
-        '\t\tP: "UpAxisSign", "int", "Integer", "",1\n'
-        '\t\tP: "FrontAxis", "int", "Integer", "",1\n'
-        '\t\tP: "FrontAxisSign", "int", "Integer", "",-1\n'
-        '\t\tP: "CoordAxis", "int", "Integer", "",0\n'
-        '\t\tP: "CoordAxisSign", "int", "Integer", "",1\n'
-        '\t\tP: "OriginalUpAxis", "int", "Integer", "",2\n'
-        '\t\tP: "OriginalUpAxisSign", "int", "Integer", "",1\n'
-        '\t\tP: "UnitScaleFactor", "double", "Number", "",1\n'
-        '\t\tP: "OriginalUnitScaleFactor", "double", "Number", "",1\n'
-        '\t\tP: "TimeMode", "enum", "", "",6\n'
-        '\t\tP: "CustomFrameRate", "double", "Number", "",-1\n\t}\n}\n')
+    return fbx_header("written by gpuskin tests/make_fbx_humanoid.py",
+                      "gpuskin tests/make_fbx_humanoid.py")
 
 
 def build() -> str:

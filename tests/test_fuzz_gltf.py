@@ -25,8 +25,14 @@ def paths(value, here=()):
             yield from paths(v, here + (i,))
 
 
-def mutate(doc: dict, rng: random.Random) -> None:
-    all_paths = [p for p in paths(doc) if p and p[0] != "buffers"]
+def mutate(doc: dict, rng: random.Random, aim: tuple[str, ...] | None = None,
+           values: list | None = None) -> None:
+    """One to three edits of ``doc`` in place: a key dropped or a value replaced by
+    one of ``values`` (:data:`ODD`), anywhere but the buffers, or only on paths
+    through one of the keys ``aim``."""
+    all_paths = [p for p in paths(doc) if p and p[0] != "buffers"
+                 and (aim is None or any(k in p for k in aim))]
+    values = ODD if values is None else values
     for _ in range(rng.randint(1, 3)):
         path = rng.choice(all_paths)
         parent = doc
@@ -36,7 +42,7 @@ def mutate(doc: dict, rng: random.Random) -> None:
             if rng.random() < 0.3 and isinstance(parent, dict):
                 parent.pop(path[-1], None)
             else:
-                parent[path[-1]] = rng.choice(ODD)
+                parent[path[-1]] = rng.choice(values)
         except (KeyError, IndexError, TypeError):
             pass
 
