@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from engine.asset import Asset, JointTrack, MorphTargets, Skeleton, SkinnedMesh, quat
+from engine.asset import Asset, JointTrack, MorphTargets, Skeleton, SkinnedMesh, hierarchy, quat
 from engine.asset import Clip as AssetClip
 from engine.formats import gltf_ext
 from engine.formats.errors import LoadWarning, ParseError
@@ -213,14 +213,10 @@ class GltfAsset:
 
 def trs_matrices(t: np.ndarray, r: np.ndarray, s: np.ndarray) -> np.ndarray:
     """(..., 4, 4) ``T @ R @ S`` from (..., 3) translations, (..., 4) (w, x, y, z)
-    quaternions (normalised here) and (..., 3) scales."""
-    t = np.asarray(t, np.float64)
-    out = np.zeros(t.shape[:-1] + (4, 4))
-    scale = np.asarray(s, np.float64)[..., None, :]
-    out[..., :3, :3] = quat.to_matrices(quat.normalize(r)) * scale
-    out[..., :3, 3] = t
-    out[..., 3, 3] = 1.0
-    return out
+    quaternions (normalised here) and (..., 3) scales: the asset model's composition
+    (:func:`engine.asset.hierarchy.trs_matrices`) of the normalised rotations."""
+    return hierarchy.trs_matrices(np.asarray(t, np.float64), quat.normalize(r),
+                                  np.asarray(s, np.float64))
 
 
 def sample_channel(ch: Channel, time: float) -> np.ndarray:
